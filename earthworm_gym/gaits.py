@@ -1,0 +1,391 @@
+"""Hand-designed gaits: actuator target histories (shared/GAITS.md section 2).
+
+Conventions (MODEL.md section 1): ``n`` segments, segment ``i`` (0 = head) joins plate
+``i`` to ``i + 1`` with a left actuator ``a_i`` and a right one ``b_i``. A target array
+has shape ``(n, 2)`` (one instant) or ``(T, n, 2)`` (a table), float64, with
+``[..., 0]`` the left and ``[..., 1]`` the right target length in metres, always inside
+``[params.length_contracted, params.length_relaxed]``. A table row is held for
+``dt_control`` seconds; the actuator model (MODEL.md section 5) turns the steps into
+smooth length histories.
+
+Two families:
+
+- :class:`DiscreteGait`: Zhan et al.'s ``{n2, n3, n1 | nP}`` gaits, a head-to-tail state
+  string of digits 0-3 rotated ``nP`` places toward the tail at each gait step.
+- :class:`PhaseGait`: every segment follows the same square-wave contraction with a
+  fixed phase lag between neighbours and per-side amplitudes.
+
+A discrete gait's step duration may be left unset (``state_duration=None``); it is then
+taken from ``params.gait_state_duration`` wherever ``params`` is passed, and
+:attr:`DiscreteGait.period` raises until it is resolved (use :meth:`Gait.period_for`,
+:meth:`DiscreteGait.from_params` or :func:`preset` with ``params``).
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from earthworm_gym.params import RobotParams
+
+__all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "preset"]
+
+# Sampling at k * dt_control lands exactly on step / phase boundaries in exact
+# arithmetic; this relative slack keeps float rounding (3 * 0.1 = 0.30000000000000004,
+# or 0.2999...) from picking the previous step.
+_EPS = 1e-9
+
+_STATE_LENGTHS = {  # digit -> (left is contracted, right is contracted)
+    "0": (False, False),
+    "1": (True, True),
+    "2": (True, False),
+    "3": (False, True),
+}
+
+
+def _real(name: str, value: Any) -> float:
+    """``value`` as a finite float, or ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} = {value!r}: must be a finite real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} = {value!r}: must be finite")
+    return v
+
+
+def _positive(name: str, value: Any, unit: str = "") -> float:
+    v = _real(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} = {value!r}{unit}: must be a finite number > 0")
+    return v
+
+
+def _integer(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} = {value!r}: must be an integer")
+    return int(value)
+
+
+class Gait(abc.ABC):
+    """A periodic hand-designed gait for a robot of :attr:`n_segments` segments."""
+
+    #: Number of segments n the gait drives.
+    n_segments: int
+    #: Gait period in s (a :class:`DiscreteGait` without ``state_duration`` raises).
+    period: float
+
+    @abc.abstractmethod
+    def mirror(self) -> Gait:
+        """The same gait with left and right swapped."""
+
+    @abc.abstractmethod
+    def _targets_at(self, t: np.ndarray, params: RobotParams) -> np.ndarray:
+        """Targets ``(len(t), n, 2)`` in m at the times ``t`` (s); inputs already checked."""
+
+    def period_for(self, params: RobotParams) -> float:
+        """Gait period in s for a robot with ``params`` (equals :attr:`period` when set)."""
+        self._check_params(params)
+        return self.period
+
+    def target_at(self, t: float, params: RobotParams) -> np.ndarray:
+        """Target lengths commanded at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time in s (any finite real; the gait is periodic, t = 0 starts a period).
+        params : RobotParams
+            Robot whose ``n_segments`` must equal the gait's; gives ``l_min``, ``l_max``.
+
+        Returns
+        -------
+        np.ndarray, shape (n, 2), float64
+            ``[:, 0]`` left, ``[:, 1]`` right target length in m.
+        """
+        t = _real("t", t)
+        self._check_params(params)
+        return self._targets_at(np.array([t]), params)[0]
+
+    def targets(self, params: RobotParams, dt_control: float, n_periods: float) -> np.ndarray:
+        """Target table for ``n_periods`` periods at the control interval ``dt_control``.
+
+        Row ``k`` is :meth:`target_at` sampled at the *start* of its control interval,
+        ``t = k * dt_control``, and is held for ``dt_control`` s. The table has
+        ``T = round(n_periods * period / dt_control)`` rows.
+
+        Parameters
+        ----------
+        params : RobotParams
+            Robot; ``params.n_segments`` must equal the gait's.
+        dt_control : float
+            Control interval in s, finite and > 0.
+        n_periods : float
+            Number of gait periods, finite and > 0.
+
+        Returns
+        -------
+        np.ndarray, shape (T, n, 2), float64
+            Target lengths in m within ``[length_contracted, length_relaxed]``.
+        """
+        dt = _positive("dt_control", dt_control, " s")
+        n_per = _positive("n_periods", n_periods)
+        period = self.period_for(params)
+        rows = round(n_per * period / dt)
+        if rows < 1:
+            raise ValueError(
+                f"n_periods * period / dt_control = {n_per * period / dt!r}: must be >= 0.5 so "
+                "that the table has at least one row"
+            )
+        return self._targets_at(np.arange(rows) * dt, params)
+
+    def _check_params(self, params: RobotParams) -> None:
+        if not isinstance(params, RobotParams):
+            raise ValueError(f"params = {params!r}: must be a RobotParams")
+        if params.n_segments != self.n_segments:
+            raise ValueError(
+                f"params.n_segments = {params.n_segments}: must equal the gait's n_segments "
+                f"= {self.n_segments}"
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class DiscreteGait(Gait):
+    """Zhan et al.'s discrete gait ``{n2, n3, n1 | nP}`` (GAITS.md section 2).
+
+    Parameters
+    ----------
+    states : str
+        Initial state string ``S0``, head to tail, one digit per segment: ``'0'`` relaxed
+        (a = b = l_max), ``'1'`` contracted (a = b = l_min), ``'2'`` left-contracted
+        (a = l_min, b = l_max, bends left), ``'3'`` right-contracted (a = l_max, b = l_min).
+    n_p : int
+        Places the wave moves toward the tail per gait step (any integer; negative runs
+        it toward the head). At step ``j`` segment ``i`` is in state ``S0[(i - j*nP) mod n]``.
+    state_duration : float or None
+        Dwell per gait step in s; ``None`` takes ``params.gait_state_duration`` wherever
+        ``params`` is given (then :attr:`period` raises; use :meth:`period_for`).
+    """
+
+    states: str
+    n_p: int = 1
+    state_duration: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.states, str) or not self.states:
+            raise ValueError(f"DiscreteGait.states = {self.states!r}: must be a non-empty string")
+        bad = sorted(set(self.states) - set(_STATE_LENGTHS))
+        if bad:
+            raise ValueError(
+                f"DiscreteGait.states = {self.states!r}: has {bad}; allowed digits are "
+                "'0', '1', '2', '3'"
+            )
+        object.__setattr__(self, "n_p", _integer("DiscreteGait.n_p", self.n_p))
+        if self.state_duration is not None:
+            object.__setattr__(
+                self, "state_duration",
+                _positive("DiscreteGait.state_duration", self.state_duration, " s"),
+            )
+
+    @classmethod
+    def from_params(cls, states: str, params: RobotParams, n_p: int = 1) -> DiscreteGait:
+        """A gait whose step duration is ``params.gait_state_duration`` (resolved now)."""
+        gait = cls(states, n_p, params.gait_state_duration)
+        gait._check_params(params)
+        return gait
+
+    # ------------------------------------------------------------------ structure
+    @property
+    def n_segments(self) -> int:  # type: ignore[override]
+        return len(self.states)
+
+    @property
+    def n1(self) -> int:
+        """Number of contracted (anchoring) segments."""
+        return self.states.count("1")
+
+    @property
+    def n2(self) -> int:
+        """Number of left-contracted (left-bent) segments."""
+        return self.states.count("2")
+
+    @property
+    def n3(self) -> int:
+        """Number of right-contracted (right-bent) segments."""
+        return self.states.count("3")
+
+    @property
+    def family(self) -> str:
+        """``'rectilinear'`` (n2 = n3 = 0), ``'sidewinding'`` (n2 = n3 > 0) or ``'circular'``."""
+        if self.n2 == self.n3:
+            return "rectilinear" if self.n2 == 0 else "sidewinding"
+        return "circular"
+
+    @property
+    def steps_per_period(self) -> int:
+        """Gait steps in one period: n / gcd(n, nP)."""
+        return self.n_segments // math.gcd(self.n_segments, self.n_p)
+
+    def state_string(self, step: int) -> str:
+        """State string (head to tail) at gait step ``step``: S0 rotated step*nP toward the tail."""
+        n = self.n_segments
+        return "".join(self.states[(i - step * self.n_p) % n] for i in range(n))
+
+    # ------------------------------------------------------------------ timing
+    @property
+    def period(self) -> float:  # type: ignore[override]
+        """Gait period in s: steps_per_period * state_duration."""
+        if self.state_duration is None:
+            raise ValueError(
+                "DiscreteGait.state_duration is None: pass state_duration, build with "
+                "DiscreteGait.from_params(...), or use period_for(params)"
+            )
+        return self.steps_per_period * self.state_duration
+
+    def duration_for(self, params: RobotParams) -> float:
+        """Step duration in s: :attr:`state_duration`, else ``params.gait_state_duration``."""
+        if self.state_duration is not None:
+            return self.state_duration
+        return float(params.gait_state_duration)
+
+    def period_for(self, params: RobotParams) -> float:
+        self._check_params(params)
+        return self.steps_per_period * self.duration_for(params)
+
+    def mirror(self) -> DiscreteGait:
+        return dataclasses.replace(self, states=self.states.translate(str.maketrans("23", "32")))
+
+    def _targets_at(self, t: np.ndarray, params: RobotParams) -> np.ndarray:
+        n = self.n_segments
+        step = np.floor(t / self.duration_for(params) + _EPS).astype(np.int64)
+        digits = np.array([int(c) for c in self.states])
+        idx = (np.arange(n)[None, :] - step[:, None] * self.n_p) % n
+        s = digits[idx]  # (T, n) state of each segment at each time
+        left = (s == 1) | (s == 2)
+        right = (s == 1) | (s == 3)
+        contracted = np.stack([left, right], axis=-1)
+        return np.where(contracted, params.length_contracted, params.length_relaxed).astype(
+            np.float64
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class PhaseGait(Gait):
+    """Phase-coordinated square-wave gait (GAITS.md section 2, Fang et al. 2015).
+
+    Every segment follows the contraction ``c(t)`` in {0, 1}: 1 for the first
+    ``duty * period`` of each period, else 0. Segment ``i`` (0 = head) follows
+    ``c(t - i * lag)``; its targets are ``l_max - c * amplitude_left * stroke`` (left)
+    and ``l_max - c * amplitude_right * stroke`` (right).
+
+    Parameters
+    ----------
+    period : float
+        Period in s, > 0.
+    lag : float
+        Phase lag between neighbouring segments in s (any finite real, taken modulo
+        ``period``); 0 contracts all segments together, ``period / n`` runs one wave.
+    amplitude_left, amplitude_right : float
+        Fractions of the stroke in [0, 1]; equal values go straight, unequal ones bend.
+    duty : float
+        Contracted fraction of the period, in (0, 1).
+    n_segments : int
+        Number of segments n >= 1 (must match ``params.n_segments``).
+    """
+
+    period: float
+    lag: float
+    amplitude_left: float = 1.0
+    amplitude_right: float = 1.0
+    duty: float = 0.5
+    n_segments: int = 6
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "period", _positive("PhaseGait.period", self.period, " s"))
+        set_(self, "lag", _real("PhaseGait.lag", self.lag))
+        for name in ("amplitude_left", "amplitude_right"):
+            v = _real(f"PhaseGait.{name}", getattr(self, name))
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"PhaseGait.{name} = {v!r}: must be in [0, 1]")
+            set_(self, name, v)
+        duty = _real("PhaseGait.duty", self.duty)
+        if not 0.0 < duty < 1.0:
+            raise ValueError(f"PhaseGait.duty = {duty!r}: must be in (0, 1)")
+        set_(self, "duty", duty)
+        n = _integer("PhaseGait.n_segments", self.n_segments)
+        if n < 1:
+            raise ValueError(f"PhaseGait.n_segments = {n}: must be >= 1")
+        set_(self, "n_segments", n)
+
+    def mirror(self) -> PhaseGait:
+        return dataclasses.replace(
+            self, amplitude_left=self.amplitude_right, amplitude_right=self.amplitude_left
+        )
+
+    def contraction(self, t: np.ndarray | float) -> np.ndarray:
+        """``c(t)`` in {0., 1.} for the head segment at times ``t`` (s), same shape as ``t``."""
+        phase = np.mod(np.asarray(t, dtype=np.float64) / self.period + _EPS, 1.0)
+        return (phase < self.duty).astype(np.float64)
+
+    def _targets_at(self, t: np.ndarray, params: RobotParams) -> np.ndarray:
+        c = self.contraction(t[:, None] - np.arange(self.n_segments)[None, :] * self.lag)
+        amp = np.array([self.amplitude_left, self.amplitude_right])
+        out = params.length_relaxed - c[..., None] * amp * params.stroke
+        # Amplitudes <= 1 keep this >= l_min up to rounding; clip so the contract is exact.
+        return np.clip(out, params.length_contracted, params.length_relaxed)
+
+
+#: Preset name -> (head of the state string, nP); the string is padded with '0' to n.
+#: For n = 6: rectilinear {0,0,2|1} "110000", circular_left {1,0,1|1} "210000",
+#: circular_right {0,1,1|1} "310000", sidewinding {1,1,1|1} "231000".
+PRESETS: dict[str, tuple[str, int]] = {
+    "rectilinear": ("11", 1),
+    "circular_left": ("21", 1),
+    "circular_right": ("31", 1),
+    "sidewinding": ("231", 1),
+}
+
+
+def preset(
+    name: str, params: RobotParams | None = None, n_segments: int | None = None
+) -> DiscreteGait:
+    """A preset discrete gait of :data:`PRESETS`.
+
+    Parameters
+    ----------
+    name : str
+        One of ``PRESETS`` (rectilinear, circular_left, circular_right, sidewinding).
+    params : RobotParams, optional
+        If given, the gait gets ``params.n_segments`` segments and the step duration
+        ``params.gait_state_duration`` (resolved now). Without it the step duration is
+        left to be taken from the ``params`` of later calls.
+    n_segments : int, optional
+        Number of segments when ``params`` is not given (default 6).
+
+    Returns
+    -------
+    DiscreteGait
+        State string ``head + '0' * (n - len(head))``.
+    """
+    if name not in PRESETS:
+        raise ValueError(f"unknown gait preset {name!r}; allowed: {sorted(PRESETS)}")
+    if params is not None:
+        if n_segments is not None and n_segments != params.n_segments:
+            raise ValueError(
+                f"n_segments = {n_segments!r}: must equal params.n_segments = "
+                f"{params.n_segments} (or be omitted)"
+            )
+        n = params.n_segments
+    else:
+        n = _integer("n_segments", 6 if n_segments is None else n_segments)
+    head, n_p = PRESETS[name]
+    if n < len(head):
+        raise ValueError(
+            f"n_segments = {n}: preset {name!r} ({head!r}) needs n_segments >= {len(head)}"
+        )
+    duration = None if params is None else params.gait_state_duration
+    return DiscreteGait(head + "0" * (n - len(head)), n_p, duration)

@@ -1,0 +1,472 @@
+"""Time stepping: the dynamic model, the kinematic model and the explicit validation integrator.
+
+Per-robot state on plain arrays (no Python objects in the hot loop):
+
+* ``body`` (6,): centre of mass x, y (m), head heading theta_1 (rad), centre-of-mass
+  velocity vx, vy (m/s), head angular velocity w (rad/s) -- the coordinates of
+  MODEL.md section 3;
+* ``plan`` (2n, 4): the actuator plans of :mod:`.actuator`;
+* ``p`` (N_PARAMS,): the packed :class:`earthworm_gym.RobotParams` row.
+
+Departure from the paper (documented here because the kernels implement it): the
+paper eliminates the actuator forces through ``(D1 D2)^-1`` in eqs. (8)-(9) and
+(13), but D1 D2 is n x 2n and has no inverse, so those equations cannot be
+implemented as written. The actuator and trapezoid forces are internal (they come
+in equal and opposite pairs, ``e^T D2 = 0``) and drop out of the whole-body
+balances; with the shape prescribed by ideal displacement actuators, the exact
+equations of motion are Newton-Euler for the whole robot -- linear momentum
+``M dv_c/dt = sum F_i`` and angular momentum about the centre of mass
+``d/dt (I(s) w + k(s, sdot)) = sum rho_i x F_i`` -- which is what (8)-(13) stand for.
+
+Batched entry point: :func:`step_batch` advances B robots by one control interval
+in one call, in parallel over robots (``numba.prange``). Each robot's arithmetic is
+independent of the others and of the thread count, so results are bit-identical
+for any batch size and any number of threads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..params import (
+    P_A_MAX,
+    P_GRAVITY,
+    P_INERTIA,
+    P_KIN_FRACTION,
+    P_KIN_W_ANCHOR,
+    P_KIN_W_FORMING,
+    P_KIN_W_FREE,
+    P_L_MAX,
+    P_L_MIN,
+    P_MASS,
+    P_MAX_ITER,
+    P_RADIUS,
+    P_SMOOTHING,
+    P_TOL,
+    P_V_MAX,
+    P_XI_N,
+    P_XI_TN,
+    P_XI_TP,
+)
+from .actuator import PLAN_TARGET, advance, set_targets, shape_at
+from .friction import solve_friction
+from .kinematics import head_frame_shape, inertia_and_shape_momentum
+
+MODEL_DYNAMIC = 0
+MODEL_KINEMATIC = 1
+MODELS = {"dynamic": MODEL_DYNAMIC, "kinematic": MODEL_KINEMATIC}
+
+BODY_SIZE = 6
+
+
+@njit(cache=True)
+def make_workspace(n: int):
+    """Scratch arrays for one robot with n segments (allocated once per call, reused per step)."""
+    npl = n + 1
+    K = 2 * npl
+    return (
+        np.empty(2 * n), np.empty(2 * n), np.empty(2 * n), np.empty(2 * n),  # s0 sd0 s1 sd1
+        np.empty(npl), np.empty(npl), np.empty((npl, 2)), np.empty((npl, 2)),  # beta0 bd0 q0 qd0
+        np.empty(npl), np.empty((npl, 2)),  # bdj qdj: Jacobian at s0 times sd1
+        np.empty(npl), np.empty(npl), np.empty((npl, 2)), np.empty((npl, 2)),  # beta1 bd1 q1 qd1
+        np.empty((K, 3)), np.empty(K), np.empty(K), np.empty(K),  # rows A, b, hi, lo
+        np.empty(K), np.empty(3 * K), np.empty(3), np.empty(3),  # lam, brk, zstar, z
+    )
+
+
+@njit(cache=True)
+def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
+    """One semi-implicit momentum step of length h (s) with implicit friction (MODEL.md 6).
+
+    Returns the friction energy dissipated in the step (J) and the solver status.
+    """
+    (s0, sd0, s1, sd1, beta0, bd0, q0, qd0, bdj, qdj, beta1, bd1, q1, qd1,
+     A, bb, hi, lo, lam, brk, zstar, z) = ws
+    m = p[P_MASS]
+    r = p[P_RADIUS]
+    J = p[P_INERTIA]
+    vmax = p[P_V_MAX]
+    amax = p[P_A_MAX]
+    npl = beta0.shape[0]
+    M = npl * m
+    # 1. actuators at t and t + h
+    shape_at(plan, 0.0, vmax, amax, s0, sd0)
+    shape_at(plan, h, vmax, amax, s1, sd1)
+    head_frame_shape(s0, sd0, r, beta0, bd0, q0, qd0)
+    I0, k0 = inertia_and_shape_momentum(q0, qd0, bd0, m, J)
+    head_frame_shape(s1, sd1, r, beta1, bd1, q1, qd1)
+    I1, k1 = inertia_and_shape_momentum(q1, qd1, bd1, m, J)
+    head_frame_shape(s0, sd1, r, beta0, bdj, q0, qdj)  # geometry frozen at t, rates at t + h
+    # 2. frictionless targets, in the head frame at t (rotation-invariant metric)
+    th = body[2]
+    c = math.cos(th)
+    sn = math.sin(th)
+    sM = math.sqrt(M)
+    sI = math.sqrt(I1)
+    zstar[0] = sM * (c * body[3] + sn * body[4])
+    zstar[1] = sM * (-sn * body[3] + c * body[4])
+    zstar[2] = sI * (I0 * body[5] + k0 - k1) / I1
+    # 3. sliding speeds at t + h, affine in z: tangential row 2i, normal row 2i+1
+    W = h * m * p[P_GRAVITY]
+    for i in range(npl):
+        cb = math.cos(beta0[i])
+        sb = math.sin(beta0[i])
+        qx = q0[i, 0]
+        qy = q0[i, 1]
+        kt = 2 * i
+        A[kt, 0] = cb / sM
+        A[kt, 1] = sb / sM
+        A[kt, 2] = (qx * sb - qy * cb) / sI
+        bb[kt] = cb * qdj[i, 0] + sb * qdj[i, 1]
+        hi[kt] = W * p[P_XI_TP]
+        lo[kt] = W * p[P_XI_TN]
+        kn = kt + 1
+        A[kn, 0] = -sb / sM
+        A[kn, 1] = cb / sM
+        A[kn, 2] = (qx * cb + qy * sb) / sI
+        bb[kn] = -sb * qdj[i, 0] + cb * qdj[i, 1]
+        hi[kn] = W * p[P_XI_N]
+        lo[kn] = W * p[P_XI_N]
+    # 4. the convex friction step
+    status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
+                            z, lam, brk)
+    diss = 0.0
+    for k in range(A.shape[0]):
+        u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + bb[k]
+        diss += hi[k] * u if u > 0.0 else -lo[k] * u
+    # 5. positions
+    vbx = z[0] / sM
+    vby = z[1] / sM
+    w = z[2] / sI
+    vx = c * vbx - sn * vby
+    vy = sn * vbx + c * vby
+    body[0] += h * vx
+    body[1] += h * vy
+    body[2] += h * w
+    body[3] = vx
+    body[4] = vy
+    body[5] = w
+    advance(plan, h)
+    return diss, status
+
+
+@njit(cache=True)
+def _solve3(N, rhs, out) -> None:
+    """out = N^-1 rhs for a symmetric positive definite 3x3 (Cramer's rule)."""
+    a, b, c = N[0, 0], N[0, 1], N[0, 2]
+    d, e, f = N[1, 1], N[1, 2], N[2, 2]
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    c11 = a * f - c * c
+    c12 = b * c - a * e
+    c22 = a * d - b * b
+    out[0] = (c00 * rhs[0] + c01 * rhs[1] + c02 * rhs[2]) / det
+    out[1] = (c01 * rhs[0] + c11 * rhs[1] + c12 * rhs[2]) / det
+    out[2] = (c02 * rhs[0] + c12 * rhs[1] + c22 * rhs[2]) / det
+
+
+@njit(cache=True)
+def kinematic_step(p, body, plan, h: float, ws) -> float:
+    """One midpoint step of the kinematic model (GAITS.md section 3).
+
+    The rigid velocity minimises the weighted squared speeds of the plates'
+    actuator attachment points; weights mark anchors (see the module of GAITS.md).
+    Returns the friction energy the plates' sliding would dissipate (J), for the
+    cost of transport: the kinematic model itself has no forces.
+    """
+    (s0, sd0, s1, sd1, beta0, bd0, q0, qd0, bdj, qdj, beta1, bd1, q1, qd1,
+     A, bb, hi, lo, lam, brk, zstar, z) = ws
+    m = p[P_MASS]
+    r = p[P_RADIUS]
+    lmin = p[P_L_MIN]
+    thresh = lmin + p[P_KIN_FRACTION] * (p[P_L_MAX] - lmin)
+    npl = beta0.shape[0]
+    n = npl - 1
+    shape_at(plan, 0.5 * h, p[P_V_MAX], p[P_A_MAX], s0, sd0)
+    head_frame_shape(s0, sd0, r, beta0, bd0, q0, qd0)
+    seg_w = bdj  # reuse scratch: weight of each segment
+    for j in range(n):
+        commanded = plan[2 * j, PLAN_TARGET] <= thresh and plan[2 * j + 1, PLAN_TARGET] <= thresh
+        contracted = s0[2 * j] <= thresh and s0[2 * j + 1] <= thresh
+        if commanded and contracted:
+            seg_w[j] = p[P_KIN_W_ANCHOR]
+        elif commanded:
+            seg_w[j] = p[P_KIN_W_FORMING]
+        else:
+            seg_w[j] = p[P_KIN_W_FREE]
+    N = A[:3, :]  # scratch 3x3 normal matrix
+    for i in range(3):
+        zstar[i] = 0.0
+        for j in range(3):
+            N[i, j] = 0.0
+    for i in range(npl):
+        wt = seg_w[0] if i == 0 else (seg_w[n - 1] if i == n else max(seg_w[i - 1], seg_w[i]))
+        ex = math.cos(beta0[i])
+        ey = math.sin(beta0[i])
+        for sgn in (1.0, -1.0):  # left and right attachment points
+            px = q0[i, 0] - sgn * r * ey
+            py = q0[i, 1] + sgn * r * ex
+            pdx = qd0[i, 0] - sgn * r * bd0[i] * ex
+            pdy = qd0[i, 1] - sgn * r * bd0[i] * ey
+            # point velocity = (Vx - w py + pdx, Vy + w px + pdy)
+            N[0, 0] += wt
+            N[1, 1] += wt
+            N[0, 2] -= wt * py
+            N[1, 2] += wt * px
+            N[2, 2] += wt * (px * px + py * py)
+            zstar[0] -= wt * pdx
+            zstar[1] -= wt * pdy
+            zstar[2] -= wt * (-py * pdx + px * pdy)
+    N[2, 0] = N[0, 2]
+    N[2, 1] = N[1, 2]
+    N[1, 0] = 0.0
+    _solve3(N, zstar, z)
+    w = z[2]
+    thm = body[2] + 0.5 * h * w
+    c = math.cos(thm)
+    sn = math.sin(thm)
+    vx = c * z[0] - sn * z[1]
+    vy = sn * z[0] + c * z[1]
+    diss = 0.0
+    mgh = m * p[P_GRAVITY] * h
+    for i in range(npl):
+        ex = math.cos(beta0[i])
+        ey = math.sin(beta0[i])
+        ux = z[0] - w * q0[i, 1] + qd0[i, 0]
+        uy = z[1] + w * q0[i, 0] + qd0[i, 1]
+        ut = ex * ux + ey * uy
+        un = -ey * ux + ex * uy
+        diss += mgh * ((p[P_XI_TP] * ut if ut > 0.0 else -p[P_XI_TN] * ut) + p[P_XI_N] * abs(un))
+    body[0] += h * vx
+    body[1] += h * vy
+    body[2] += h * w
+    body[3] = vx
+    body[4] = vy
+    body[5] = w
+    advance(plan, h)
+    return diss
+
+
+@njit(cache=True)
+def _step(model: int, p, body, plan, h: float, ws) -> tuple[float, int]:
+    if model == MODEL_KINEMATIC:
+        return kinematic_step(p, body, plan, h, ws), 0
+    return dynamic_step(p, body, plan, h, ws)
+
+
+@njit(cache=True, parallel=True)
+def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
+               smoothed_steps) -> None:
+    """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
+
+    Parameters
+    ----------
+    phys : (B, N_PARAMS) packed parameters, one row per robot (domain randomisation).
+    body : (B, 6) in/out robot states. plan : (B, 2n, 4) in/out actuator plans.
+    targets : (B, 2n) actuator targets (m) held over the interval.
+    dissipation : (B,) out: friction energy of the interval (J).
+    smoothed_steps : (B,) out: steps whose friction solve fell back to the smoothed
+        solution (diagnostic; 0 almost always).
+    """
+    B = body.shape[0]
+    n = plan.shape[1] // 2
+    for bi in prange(B):
+        ws = make_workspace(n)
+        set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX])
+        e = 0.0
+        bad = 0
+        for _ in range(n_sub):
+            de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws)
+            e += de
+            bad += st
+        dissipation[bi] = e
+        smoothed_steps[bi] = bad
+
+
+@njit(cache=True)
+def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_every: int,
+            rec_body, rec_s, rec_sd, rec_diss) -> int:
+    """Run one robot through ``targets`` (T, 2n), recording every ``record_every`` steps.
+
+    Records (including the initial state) go to rec_body (K, 6), rec_s and rec_sd (K, 2n)
+    actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J). Returns the number of steps
+    whose friction solve fell back to the smoothed solution.
+    """
+    n = plan.shape[0] // 2
+    ws = make_workspace(n)
+    s = np.empty(2 * n)
+    sd = np.empty(2 * n)
+    vmax = p[P_V_MAX]
+    amax = p[P_A_MAX]
+    shape_at(plan, 0.0, vmax, amax, s, sd)
+    rec_body[0] = body
+    rec_s[0] = s
+    rec_sd[0] = sd
+    rec_diss[0] = 0.0
+    kk = 1
+    step = 0
+    e = 0.0
+    bad = 0
+    for t in range(targets.shape[0]):
+        set_targets(plan, targets[t], vmax, amax)
+        for _ in range(n_sub):
+            de, st = _step(model, p, body, plan, h, ws)
+            e += de
+            bad += st
+            step += 1
+            if step % record_every == 0:
+                shape_at(plan, 0.0, vmax, amax, s, sd)
+                rec_body[kk] = body
+                rec_s[kk] = s
+                rec_sd[kk] = sd
+                rec_diss[kk] = e
+                kk += 1
+    return bad
+
+
+# --------------------------------------------------------------------------- validation
+@njit(cache=True)
+def _explicit_rhs(p, plan, dt: float, y, eps: float, ws, dy) -> None:
+    """Right-hand side of the smoothed-friction ODE in (c, theta_1, v_c, L, E)."""
+    (s0, sd0, s1, sd1, beta0, bd0, q0, qd0, bdj, qdj, beta1, bd1, q1, qd1,
+     A, bb, hi, lo, lam, brk, zstar, z) = ws
+    m = p[P_MASS]
+    g = p[P_GRAVITY]
+    npl = beta0.shape[0]
+    shape_at(plan, dt, p[P_V_MAX], p[P_A_MAX], s0, sd0)
+    head_frame_shape(s0, sd0, p[P_RADIUS], beta0, bd0, q0, qd0)
+    inertia, k = inertia_and_shape_momentum(q0, qd0, bd0, m, p[P_INERTIA])
+    w = (y[5] - k) / inertia
+    c = math.cos(y[2])
+    sn = math.sin(y[2])
+    vbx = c * y[3] + sn * y[4]
+    vby = -sn * y[3] + c * y[4]
+    fx = 0.0
+    fy = 0.0
+    torque = 0.0
+    power = 0.0
+    for i in range(npl):
+        ex = math.cos(beta0[i])
+        ey = math.sin(beta0[i])
+        ux = vbx - w * q0[i, 1] + qd0[i, 0]
+        uy = vby + w * q0[i, 0] + qd0[i, 1]
+        ut = ex * ux + ey * uy
+        un = -ey * ux + ex * uy
+        xit = p[P_XI_TP] if ut > 0.0 else p[P_XI_TN]
+        ft = -m * g * xit * math.tanh(ut / eps)
+        fn = -m * g * p[P_XI_N] * math.tanh(un / eps)
+        fbx = ft * ex - fn * ey
+        fby = ft * ey + fn * ex
+        fx += fbx
+        fy += fby
+        torque += q0[i, 0] * fby - q0[i, 1] * fbx
+        power += ft * ut + fn * un
+    M = npl * m
+    dy[0] = y[3]
+    dy[1] = y[4]
+    dy[2] = w
+    dy[3] = (c * fx - sn * fy) / M
+    dy[4] = (sn * fx + c * fy) / M
+    dy[5] = torque
+    dy[6] = -power
+
+
+@njit(cache=True)
+def explicit_rollout(p, y, plan, targets, h: float, n_sub: int, eps: float, record_every: int,
+                     rec_y) -> None:
+    """Validation integrator: classical RK4 on (c, theta_1, v_c, L, E), friction sign
+    smoothed as tanh(u / eps). ``y`` (7,) is updated in place; records go to rec_y (K, 7).
+
+    It creeps at speeds of order eps and needs h well below eps / (g xi_max); use it
+    only to cross-check :func:`dynamic_step`.
+    """
+    n = plan.shape[0] // 2
+    ws = make_workspace(n)
+    k1 = np.empty(7)
+    k2 = np.empty(7)
+    k3 = np.empty(7)
+    k4 = np.empty(7)
+    yt = np.empty(7)
+    rec_y[0] = y
+    kk = 1
+    step = 0
+    for t in range(targets.shape[0]):
+        set_targets(plan, targets[t], p[P_V_MAX], p[P_A_MAX])
+        for _ in range(n_sub):
+            _explicit_rhs(p, plan, 0.0, y, eps, ws, k1)
+            for i in range(7):
+                yt[i] = y[i] + 0.5 * h * k1[i]
+            _explicit_rhs(p, plan, 0.5 * h, yt, eps, ws, k2)
+            for i in range(7):
+                yt[i] = y[i] + 0.5 * h * k2[i]
+            _explicit_rhs(p, plan, 0.5 * h, yt, eps, ws, k3)
+            for i in range(7):
+                yt[i] = y[i] + h * k3[i]
+            _explicit_rhs(p, plan, h, yt, eps, ws, k4)
+            for i in range(7):
+                y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            advance(plan, h)
+            step += 1
+            if step % record_every == 0:
+                rec_y[kk] = y
+                kk += 1
+
+
+@njit(cache=True)
+def records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading) -> None:
+    """Plate centres (K, N, 2) and headings (K, N) from recorded states and shapes."""
+    n = rec_s.shape[1] // 2
+    npl = n + 1
+    beta = np.empty(npl)
+    bd = np.empty(npl)
+    q = np.empty((npl, 2))
+    qd = np.empty((npl, 2))
+    zero = np.zeros(2 * n)
+    for kk in range(rec_body.shape[0]):
+        head_frame_shape(rec_s[kk], zero, p[P_RADIUS], beta, bd, q, qd)
+        th = rec_body[kk, 2]
+        c = math.cos(th)
+        sn = math.sin(th)
+        for i in range(npl):
+            plate_xy[kk, i, 0] = rec_body[kk, 0] + c * q[i, 0] - sn * q[i, 1]
+            plate_xy[kk, i, 1] = rec_body[kk, 1] + sn * q[i, 0] + c * q[i, 1]
+            plate_heading[kk, i] = th + beta[i]
+
+
+@njit(cache=True, parallel=True)
+def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
+    """Observable kinematics of B robots at the plans' current instant.
+
+    Writes s, sdot (B, 2n) actuator lengths (m) and rates (m/s); beta (B, N) plate
+    heading offsets from the head (rad); plate_xy (B, N, 2) world plate centres (m);
+    head (B, 6): head x, y (m), heading (rad), and the head plate's velocity in its
+    own frame: forward, lateral (m/s) and yaw rate (rad/s).
+    """
+    B = body.shape[0]
+    n = plan.shape[1] // 2
+    npl = n + 1
+    for bi in prange(B):
+        bd = np.empty(npl)
+        q = np.empty((npl, 2))
+        qd = np.empty((npl, 2))
+        shape_at(plan[bi], 0.0, phys[bi, P_V_MAX], phys[bi, P_A_MAX], s[bi], sdot[bi])
+        head_frame_shape(s[bi], sdot[bi], phys[bi, P_RADIUS], beta[bi], bd, q, qd)
+        th = body[bi, 2]
+        c = math.cos(th)
+        sn = math.sin(th)
+        for i in range(npl):
+            plate_xy[bi, i, 0] = body[bi, 0] + c * q[i, 0] - sn * q[i, 1]
+            plate_xy[bi, i, 1] = body[bi, 1] + sn * q[i, 0] + c * q[i, 1]
+        w = body[bi, 5]
+        # head velocity in the head frame: R^T v_c + w q_1^perp + q_dot_1
+        head[bi, 0] = plate_xy[bi, 0, 0]
+        head[bi, 1] = plate_xy[bi, 0, 1]
+        head[bi, 2] = th
+        head[bi, 3] = c * body[bi, 3] + sn * body[bi, 4] - w * q[0, 1] + qd[0, 0]
+        head[bi, 4] = -sn * body[bi, 3] + c * body[bi, 4] + w * q[0, 0] + qd[0, 1]
+        head[bi, 5] = w + bd[0]

@@ -1,0 +1,115 @@
+"""Shape kinematics of the segment trapezoids (MODEL.md section 2), in the head frame.
+
+Shape vector ``s = (a_1, b_1, ..., a_n, b_n)``: left and right actuator lengths (m).
+For plate i (0 = head) the head-frame functions are its heading offset
+``beta_i`` (theta_i = theta_1 + beta_i) and its centre ``p_i`` (head at the origin,
+heading 0); ``q_i = p_i - mean(p)`` is the centre relative to the centre of mass
+(all plates have the same mass).
+
+Departure from the paper: eq. (1.c) writes the bend angle with sgn(l_l - l_r).
+With the left actuator at +90 degrees from the heading, a shorter right side must
+turn the front plate clockwise relative to the rear one, so the consistent sign is
+sgn(b - a): ``phi_j = theta_j - theta_{j+1} = 2 asin((b_j - a_j) / (4 r))``, which has
+the paper's cos(phi) = 1 - (a - b)^2 / (8 r^2) and is smooth through a = b.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def head_frame_shape(s, sdot, r: float, beta, beta_dot, q, q_dot) -> None:
+    """Head-frame plate offsets and their rates for shape ``s`` moving at ``sdot``.
+
+    Parameters
+    ----------
+    s, sdot : (2n,) actuator lengths (m) and rates (m/s).
+    r : plate half-width (m).
+    beta, beta_dot : (N,) out: heading offsets (rad) and rates (rad/s).
+    q, q_dot : (N, 2) out: plate centres relative to the centre of mass, head
+        frame (m), and their rates (m/s).
+
+    The rates are linear in ``sdot`` at fixed ``s`` (the shape Jacobian times sdot).
+    """
+    n = s.shape[0] // 2
+    npl = n + 1
+    beta[0] = 0.0
+    beta_dot[0] = 0.0
+    px = 0.0
+    py = 0.0
+    pxd = 0.0
+    pyd = 0.0
+    q[0, 0] = 0.0
+    q[0, 1] = 0.0
+    q_dot[0, 0] = 0.0
+    q_dot[0, 1] = 0.0
+    sx = 0.0
+    sy = 0.0
+    sxd = 0.0
+    syd = 0.0
+    for j in range(n):
+        a = s[2 * j]
+        b = s[2 * j + 1]
+        ad = sdot[2 * j]
+        bd = sdot[2 * j + 1]
+        half = math.asin((b - a) / (4.0 * r))  # phi_j / 2
+        phi = 2.0 * half
+        phid = (bd - ad) / (2.0 * r * math.cos(half))
+        ell = 0.5 * (a + b)
+        elld = 0.5 * (ad + bd)
+        g = beta[j] - half  # gamma_j: direction of the midline, head frame
+        gd = beta_dot[j] - 0.5 * phid
+        cg = math.cos(g)
+        sg = math.sin(g)
+        px -= ell * cg
+        py -= ell * sg
+        pxd -= elld * cg - ell * gd * sg
+        pyd -= elld * sg + ell * gd * cg
+        beta[j + 1] = beta[j] - phi
+        beta_dot[j + 1] = beta_dot[j] - phid
+        q[j + 1, 0] = px
+        q[j + 1, 1] = py
+        q_dot[j + 1, 0] = pxd
+        q_dot[j + 1, 1] = pyd
+        sx += px
+        sy += py
+        sxd += pxd
+        syd += pyd
+    mx = sx / npl
+    my = sy / npl
+    mxd = sxd / npl
+    myd = syd / npl
+    for i in range(npl):
+        q[i, 0] -= mx
+        q[i, 1] -= my
+        q_dot[i, 0] -= mxd
+        q_dot[i, 1] -= myd
+
+
+@njit(cache=True)
+def inertia_and_shape_momentum(q, q_dot, beta_dot, m: float, J: float) -> tuple[float, float]:
+    """``I(s) = sum (J + m |q_i|^2)`` (kg m^2) and ``k = sum m q_i x q_dot_i + J sum beta_dot_i``.
+
+    ``I w + k`` is the angular momentum about the centre of mass (kg m^2/s); ``k``
+    is the part that shape change alone produces.
+    """
+    inertia = 0.0
+    k = 0.0
+    for i in range(q.shape[0]):
+        inertia += J + m * (q[i, 0] * q[i, 0] + q[i, 1] * q[i, 1])
+        k += m * (q[i, 0] * q_dot[i, 1] - q[i, 1] * q_dot[i, 0]) + J * beta_dot[i]
+    return inertia, k
+
+
+@njit(cache=True)
+def plate_poses(cx: float, cy: float, theta1: float, beta, q, out_xy, out_heading) -> None:
+    """World plate centres (N, 2) and headings (N,) from the centre of mass and theta_1."""
+    c = math.cos(theta1)
+    s = math.sin(theta1)
+    for i in range(q.shape[0]):
+        out_xy[i, 0] = cx + c * q[i, 0] - s * q[i, 1]
+        out_xy[i, 1] = cy + s * q[i, 0] + c * q[i, 1]
+        out_heading[i] = theta1 + beta[i]

@@ -1,0 +1,219 @@
+"""Public simulation API: :func:`simulate` runs one robot through a table of actuator targets."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .params import RobotParams
+from .physics.actuator import PLAN_SIZE, PLAN_TARGET, PLAN_X0
+from .physics.dynamics import (
+    BODY_SIZE,
+    MODELS,
+    explicit_rollout,
+    records_to_plates,
+    rollout,
+)
+from .physics.kinematics import head_frame_shape, inertia_and_shape_momentum
+
+MODEL_NAMES = ("dynamic", "kinematic", "explicit")
+
+
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """A recorded run. K records, N = n + 1 plates; SI units; index 0 is the start.
+
+    Attributes
+    ----------
+    time : (K,) s.
+    head_xy : (K, 2) m, head plate centre. head_heading : (K,) rad, unwrapped.
+    com_xy : (K, 2) m, centre of mass. com_velocity : (K, 2) m/s.
+    angular_velocity : (K,) rad/s of the head plate.
+    plate_xy : (K, N, 2) m. plate_heading : (K, N) rad.
+    lengths : (K, n, 2) actuator lengths (left, right), m.
+    length_rates : (K, n, 2) m/s (zeros for the explicit model, which does not record them).
+    dissipation : (K,) cumulative friction energy, J.
+    smoothed_steps : friction solves that fell back to the smoothed solution (diagnostic).
+    """
+
+    params: RobotParams
+    model: str
+    dt_control: float
+    physics_dt: float
+    time: np.ndarray
+    head_xy: np.ndarray
+    head_heading: np.ndarray
+    com_xy: np.ndarray
+    com_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    plate_xy: np.ndarray
+    plate_heading: np.ndarray
+    lengths: np.ndarray
+    length_rates: np.ndarray
+    dissipation: np.ndarray
+    smoothed_steps: int
+
+    def angular_momentum(self) -> np.ndarray:
+        """(K,) angular momentum about the centre of mass, ``I(s) w + k(s, sdot)`` (kg m^2/s)."""
+        p = self.params
+        n = p.n_segments
+        out = np.empty(len(self.time))
+        beta = np.empty(n + 1)
+        bd = np.empty(n + 1)
+        q = np.empty((n + 1, 2))
+        qd = np.empty((n + 1, 2))
+        for k in range(len(self.time)):
+            head_frame_shape(self.lengths[k].reshape(-1), self.length_rates[k].reshape(-1),
+                             p.plate_radius, beta, bd, q, qd)
+            inertia, km = inertia_and_shape_momentum(q, qd, bd, p.plate_mass, p.inertia)
+            out[k] = inertia * self.angular_velocity[k] + km
+        return out
+
+
+def validate_targets(params: RobotParams, targets: np.ndarray, name: str = "targets") -> np.ndarray:
+    """Check a (T, n, 2) table of target lengths; returns it as C-contiguous float64."""
+    arr = np.asarray(targets, dtype=np.float64)
+    n = params.n_segments
+    if arr.ndim != 3 or arr.shape[1:] != (n, 2) or arr.shape[0] < 1:
+        raise ValueError(f"{name} must have shape (T, {n}, 2) with T >= 1, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    lo, hi = params.length_contracted, params.length_relaxed
+    if arr.min() < lo or arr.max() > hi:
+        raise ValueError(
+            f"{name} must lie in [length_contracted, length_relaxed] = [{lo}, {hi}] m, "
+            f"got values in [{arr.min()}, {arr.max()}]"
+        )
+    return np.ascontiguousarray(arr)
+
+
+def relaxed_state(params: RobotParams, initial_pose=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Body (6,) and actuator plans (2n, 4) of a robot at rest, all actuators relaxed,
+    head plate at ``initial_pose`` = (x m, y m, heading rad)."""
+    pose = np.asarray(initial_pose, dtype=np.float64)
+    if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"initial_pose must be three finite numbers (x, y, heading), got {initial_pose!r}")
+    n = params.n_segments
+    s = np.full(2 * n, params.length_relaxed)
+    beta = np.empty(n + 1)
+    bd = np.empty(n + 1)
+    q = np.empty((n + 1, 2))
+    qd = np.empty((n + 1, 2))
+    head_frame_shape(s, np.zeros(2 * n), params.plate_radius, beta, bd, q, qd)
+    c, sn = math.cos(pose[2]), math.sin(pose[2])
+    body = np.zeros(BODY_SIZE)
+    body[0] = pose[0] - (c * q[0, 0] - sn * q[0, 1])
+    body[1] = pose[1] - (sn * q[0, 0] + c * q[0, 1])
+    body[2] = pose[2]
+    plan = np.zeros((2 * n, PLAN_SIZE))
+    plan[:, PLAN_X0] = params.length_relaxed
+    plan[:, PLAN_TARGET] = params.length_relaxed
+    return body, plan
+
+
+def simulate(
+    params: RobotParams,
+    targets: np.ndarray,
+    dt_control: float,
+    *,
+    model: str = "dynamic",
+    initial_pose=(0.0, 0.0, 0.0),
+    record_every: int = 1,
+    validation_eps: float = 1e-4,
+    _phys: np.ndarray | None = None,
+) -> Trajectory:
+    """Simulate one robot driven by a table of actuator targets.
+
+    Parameters
+    ----------
+    params : the robot.
+    targets : (T, n, 2) left and right target lengths (m), in [l_min, l_max]; row t is
+        held for ``dt_control`` s and passed through the actuator model.
+    dt_control : s, > 0. It is cut into ``params.substeps(dt_control)`` equal physics steps.
+    model : ``"dynamic"`` (the paper's model, default), ``"kinematic"`` (GAITS.md 3) or
+        ``"explicit"`` (validation only: RK4 with tanh(u / validation_eps) friction and a
+        step of eps / (4 g xi_max); records once per control interval).
+    initial_pose : head (x m, y m, heading rad); the robot starts at rest, relaxed.
+    record_every : record every this many physics steps (>= 1).
+
+    Returns
+    -------
+    Trajectory
+    """
+    if not isinstance(params, RobotParams):
+        raise ValueError(f"params must be a RobotParams, got {type(params).__name__}")
+    if model not in MODEL_NAMES:
+        raise ValueError(f"model = {model!r}: must be one of {MODEL_NAMES}")
+    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise ValueError(f"record_every = {record_every!r}: must be an integer >= 1")
+    tg = validate_targets(params, targets)
+    T = tg.shape[0]
+    n = params.n_segments
+    tg2 = tg.reshape(T, 2 * n)
+    p = params.to_array() if _phys is None else np.ascontiguousarray(_phys, dtype=np.float64)
+    body, plan = relaxed_state(params, initial_pose)
+
+    if model == "explicit":
+        if not (validation_eps > 0 and math.isfinite(validation_eps)):
+            raise ValueError(f"validation_eps = {validation_eps!r}: must be > 0")
+        xi_max = max(params.xi_tp, params.xi_tn, params.xi_n)
+        n_sub = params.substeps(dt_control)  # checks dt_control
+        n_sub = max(n_sub, math.ceil(dt_control / (validation_eps / (4.0 * params.gravity * xi_max))))
+        h = dt_control / n_sub
+        y = np.zeros(7)
+        y[:3] = body[:3]
+        rec_y = np.empty((T + 1, 7))
+        explicit_rollout(p, y, plan, tg2, h, n_sub, validation_eps, n_sub, rec_y)
+        K = T + 1
+        rec_body = np.zeros((K, BODY_SIZE))
+        rec_body[:, :5] = rec_y[:, :5]
+        rec_s = np.empty((K, 2 * n))
+        # actuator lengths at the control instants, replayed through the same actuator model
+        _, plan2 = relaxed_state(params, initial_pose)
+        rec_s[0] = params.length_relaxed
+        from .physics.actuator import advance, set_targets, shape_at
+
+        sd = np.empty(2 * n)
+        for t in range(T):
+            set_targets(plan2, tg2[t], params.actuator_speed, params.actuator_accel)
+            advance(plan2, dt_control)
+            shape_at(plan2, 0.0, params.actuator_speed, params.actuator_accel, rec_s[t + 1], sd)
+        rec_sd = np.zeros_like(rec_s)
+        rec_diss = rec_y[:, 6].copy()
+        smoothed = 0
+        time = np.arange(K) * dt_control
+    else:
+        n_sub = params.substeps(dt_control)
+        h = dt_control / n_sub
+        K = 1 + (T * n_sub) // record_every
+        rec_body = np.empty((K, BODY_SIZE))
+        rec_s = np.empty((K, 2 * n))
+        rec_sd = np.empty((K, 2 * n))
+        rec_diss = np.empty(K)
+        smoothed = int(rollout(p, body, plan, tg2, h, n_sub, MODELS[model], record_every,
+                               rec_body, rec_s, rec_sd, rec_diss))
+        time = np.arange(K) * (record_every * h)
+
+    plate_xy = np.empty((K, n + 1, 2))
+    plate_heading = np.empty((K, n + 1))
+    records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading)
+    return Trajectory(
+        params=params,
+        model=model,
+        dt_control=float(dt_control),
+        physics_dt=float(h),
+        time=time,
+        head_xy=plate_xy[:, 0, :].copy(),
+        head_heading=plate_heading[:, 0].copy(),
+        com_xy=rec_body[:, :2].copy(),
+        com_velocity=rec_body[:, 3:5].copy(),
+        angular_velocity=rec_body[:, 5].copy(),
+        plate_xy=plate_xy,
+        plate_heading=plate_heading,
+        lengths=rec_s.reshape(K, n, 2),
+        length_rates=rec_sd.reshape(K, n, 2),
+        dissipation=rec_diss,
+        smoothed_steps=smoothed,
+    )
