@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from .params import RobotParams
-from .physics.actuator import PLAN_SIZE, PLAN_TARGET, PLAN_X0
+from .physics.actuator import PLAN_SIZE, advance, plans_at_rest, set_targets, shape_at
 from .physics.dynamics import (
     BODY_SIZE,
     MODELS,
@@ -33,7 +33,7 @@ class Trajectory:
     angular_velocity : (K,) rad/s of the head plate.
     plate_xy : (K, N, 2) m. plate_heading : (K, N) rad.
     lengths : (K, n, 2) actuator lengths (left, right), m.
-    length_rates : (K, n, 2) m/s (zeros for the explicit model, which does not record them).
+    length_rates : (K, n, 2) m/s.
     dissipation : (K,) cumulative friction energy, J.
     smoothed_steps : friction solves that fell back to the smoothed solution (diagnostic).
     """
@@ -60,13 +60,12 @@ class Trajectory:
         p = self.params
         n = p.n_segments
         out = np.empty(len(self.time))
-        beta = np.empty(n + 1)
-        bd = np.empty(n + 1)
+        cb, sb, bd = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
         q = np.empty((n + 1, 2))
         qd = np.empty((n + 1, 2))
         for k in range(len(self.time)):
             head_frame_shape(self.lengths[k].reshape(-1), self.length_rates[k].reshape(-1),
-                             p.plate_radius, beta, bd, q, qd)
+                             p.plate_radius, cb, sb, bd, q, qd)
             inertia, km = inertia_and_shape_momentum(q, qd, bd, p.plate_mass, p.inertia)
             out[k] = inertia * self.angular_velocity[k] + km
         return out
@@ -97,19 +96,17 @@ def relaxed_state(params: RobotParams, initial_pose=(0.0, 0.0, 0.0)) -> tuple[np
         raise ValueError(f"initial_pose must be three finite numbers (x, y, heading), got {initial_pose!r}")
     n = params.n_segments
     s = np.full(2 * n, params.length_relaxed)
-    beta = np.empty(n + 1)
-    bd = np.empty(n + 1)
+    cb, sb, bd = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
     q = np.empty((n + 1, 2))
     qd = np.empty((n + 1, 2))
-    head_frame_shape(s, np.zeros(2 * n), params.plate_radius, beta, bd, q, qd)
+    head_frame_shape(s, np.zeros(2 * n), params.plate_radius, cb, sb, bd, q, qd)
     c, sn = math.cos(pose[2]), math.sin(pose[2])
     body = np.zeros(BODY_SIZE)
     body[0] = pose[0] - (c * q[0, 0] - sn * q[0, 1])
     body[1] = pose[1] - (sn * q[0, 0] + c * q[0, 1])
     body[2] = pose[2]
     plan = np.zeros((2 * n, PLAN_SIZE))
-    plan[:, PLAN_X0] = params.length_relaxed
-    plan[:, PLAN_TARGET] = params.length_relaxed
+    plans_at_rest(plan, params.length_relaxed)
     return body, plan
 
 
@@ -173,14 +170,18 @@ def simulate(
         # actuator lengths at the control instants, replayed through the same actuator model
         _, plan2 = relaxed_state(params, initial_pose)
         rec_s[0] = params.length_relaxed
-        from .physics.actuator import advance, set_targets, shape_at
-
-        sd = np.empty(2 * n)
+        rec_sd = np.zeros_like(rec_s)
         for t in range(T):
             set_targets(plan2, tg2[t], params.actuator_speed, params.actuator_accel)
             advance(plan2, dt_control)
-            shape_at(plan2, 0.0, params.actuator_speed, params.actuator_accel, rec_s[t + 1], sd)
-        rec_sd = np.zeros_like(rec_s)
+            shape_at(plan2, 0.0, params.actuator_accel, rec_s[t + 1], rec_sd[t + 1])
+        # head angular velocity from the recorded angular momentum: w = (L - k) / I
+        for t in range(K):
+            cb, sb, bd = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
+            q, qd = np.empty((n + 1, 2)), np.empty((n + 1, 2))
+            head_frame_shape(rec_s[t], rec_sd[t], params.plate_radius, cb, sb, bd, q, qd)
+            inertia, km = inertia_and_shape_momentum(q, qd, bd, params.plate_mass, params.inertia)
+            rec_body[t, 5] = (rec_y[t, 5] - km) / inertia
         rec_diss = rec_y[:, 6].copy()
         smoothed = 0
         time = np.arange(K) * dt_control

@@ -8,26 +8,36 @@ most at v_max, decelerate at a_max. The profile is piecewise quadratic in time,
 so length, velocity and acceleration are evaluated in closed form at any instant;
 nothing is integrated. A new target re-plans from the current length and velocity.
 
-Plan layout, one row per actuator: ``plan[k] = (x0, v0, tau, target)``.
+Plan layout, one row per actuator (the phase data are computed once per re-plan so
+that evaluating the profile, three times per physics step, is branches and products):
+``(x0, v0, tau, target, sig, u0, vp, t1, t2, t3, x1, x2)``.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-PLAN_X0 = 0
-PLAN_V0 = 1
-PLAN_TAU = 2
-PLAN_TARGET = 3
-PLAN_SIZE = 4
+PLAN_X0 = 0  # m, length when the plan was made
+PLAN_V0 = 1  # m/s, velocity then
+PLAN_TAU = 2  # s, time since then
+PLAN_TARGET = 3  # m
+PLAN_SIG = 4  # +-1, sign of the first acceleration
+PLAN_U0 = 5  # m/s, v0 along sig
+PLAN_VP = 6  # m/s, peak speed
+PLAN_T1 = 7  # s, end of the acceleration phase
+PLAN_T2 = 8  # s, duration of the cruise
+PLAN_T3 = 9  # s, duration of the braking
+PLAN_X1 = 10  # m, length at the end of the acceleration
+PLAN_X2 = 11  # m, length at the end of the cruise
+PLAN_SIZE = 12
 
 
-@njit(cache=True)
-def actuator_state(x0: float, v0: float, target: float, tau: float, v_max: float,
-                   a_max: float) -> tuple[float, float, float]:
-    """Length (m), velocity (m/s) and acceleration (m/s^2) at ``tau`` s into a plan.
+@njit(cache=True, error_model="numpy")
+def make_plan(row, x0: float, v0: float, target: float, v_max: float, a_max: float) -> None:
+    """Write the time-optimal plan from (x0 m, v0 m/s) to ``target`` (m) into ``row``.
 
     The first phase accelerates with sign ``sig`` toward the side of the target
     that lies beyond the stopping point (an actuator moving too fast toward a
@@ -50,21 +60,58 @@ def actuator_state(x0: float, v0: float, target: float, tau: float, v_max: float
     else:
         t1 = (vp - u0) / a_max
         t2 = 0.0
-    t3 = vp / a_max
-    if tau <= t1:
-        return (x0 + sig * (u0 * tau + 0.5 * a_max * tau * tau),
-                sig * (u0 + a_max * tau), sig * a_max)
     x1 = x0 + sig * (u0 * t1 + 0.5 * a_max * t1 * t1)
-    if tau <= t1 + t2:
-        return x1 + sig * vp * (tau - t1), sig * vp, 0.0
-    tt = tau - t1 - t2
-    if tt < t3:
-        x2 = x1 + sig * vp * t2
-        return x2 + sig * (vp * tt - 0.5 * a_max * tt * tt), sig * (vp - a_max * tt), -sig * a_max
-    return target, 0.0, 0.0
+    row[PLAN_X0] = x0
+    row[PLAN_V0] = v0
+    row[PLAN_TAU] = 0.0
+    row[PLAN_TARGET] = target
+    row[PLAN_SIG] = sig
+    row[PLAN_U0] = u0
+    row[PLAN_VP] = vp
+    row[PLAN_T1] = t1
+    row[PLAN_T2] = t2
+    row[PLAN_T3] = vp / a_max
+    row[PLAN_X1] = x1
+    row[PLAN_X2] = x1 + sig * vp * t2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def plan_state(row, tau: float, a_max: float) -> tuple[float, float, float]:
+    """Length (m), velocity (m/s) and acceleration (m/s^2) ``tau`` s into the plan ``row``."""
+    sig = row[PLAN_SIG]
+    t1 = row[PLAN_T1]
+    if tau <= t1:
+        u0 = row[PLAN_U0]
+        return (row[PLAN_X0] + sig * (u0 * tau + 0.5 * a_max * tau * tau),
+                sig * (u0 + a_max * tau), sig * a_max)
+    vp = row[PLAN_VP]
+    t12 = t1 + row[PLAN_T2]
+    if tau <= t12:
+        return row[PLAN_X1] + sig * vp * (tau - t1), sig * vp, 0.0
+    tt = tau - t12
+    if tt < row[PLAN_T3]:
+        return (row[PLAN_X2] + sig * (vp * tt - 0.5 * a_max * tt * tt), sig * (vp - a_max * tt),
+                -sig * a_max)
+    return row[PLAN_TARGET], 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def actuator_state(x0: float, v0: float, target: float, tau: float, v_max: float,
+                   a_max: float) -> tuple[float, float, float]:
+    """Length, velocity and acceleration ``tau`` s after planning from (x0, v0) to target."""
+    row = np.empty(PLAN_SIZE)
+    make_plan(row, x0, v0, target, v_max, a_max)
+    return plan_state(row, tau, a_max)
+
+
+@njit(cache=True, error_model="numpy")
+def plans_at_rest(plan, length: float) -> None:
+    """Every actuator at rest at ``length`` (m), holding it as its target."""
+    for k in range(plan.shape[0]):
+        make_plan(plan[k], length, 0.0, length, 1.0, 1.0)
+
+
+@njit(cache=True, error_model="numpy")
 def set_targets(plan, targets, v_max: float, a_max: float) -> None:
     """Re-plan every actuator whose target changed; ``targets`` is (2n,) in metres.
 
@@ -73,25 +120,20 @@ def set_targets(plan, targets, v_max: float, a_max: float) -> None:
     """
     for k in range(plan.shape[0]):
         if targets[k] != plan[k, PLAN_TARGET]:
-            x, v, _ = actuator_state(plan[k, PLAN_X0], plan[k, PLAN_V0], plan[k, PLAN_TARGET],
-                                     plan[k, PLAN_TAU], v_max, a_max)
-            plan[k, PLAN_X0] = x
-            plan[k, PLAN_V0] = v
-            plan[k, PLAN_TAU] = 0.0
-            plan[k, PLAN_TARGET] = targets[k]
+            x, v, _ = plan_state(plan[k], plan[k, PLAN_TAU], a_max)
+            make_plan(plan[k], x, v, targets[k], v_max, a_max)
 
 
-@njit(cache=True)
-def shape_at(plan, dt: float, v_max: float, a_max: float, s, sdot) -> None:
+@njit(cache=True, error_model="numpy")
+def shape_at(plan, dt: float, a_max: float, s, sdot) -> None:
     """Write the shape s (2n,) and its rate sdot (2n,) at ``dt`` s after the plan's now."""
     for k in range(plan.shape[0]):
-        x, v, _ = actuator_state(plan[k, PLAN_X0], plan[k, PLAN_V0], plan[k, PLAN_TARGET],
-                                 plan[k, PLAN_TAU] + dt, v_max, a_max)
+        x, v, _ = plan_state(plan[k], plan[k, PLAN_TAU] + dt, a_max)
         s[k] = x
         sdot[k] = v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(plan, dt: float) -> None:
     """Move every plan's clock forward by ``dt`` s."""
     for k in range(plan.shape[0]):

@@ -52,8 +52,8 @@ from ..params import (
     P_XI_TP,
 )
 from .actuator import PLAN_TARGET, advance, set_targets, shape_at
-from .friction import solve_friction
-from .kinematics import head_frame_shape, inertia_and_shape_momentum
+from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
+from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
 
 MODEL_DYNAMIC = 0
 MODEL_KINEMATIC = 1
@@ -62,85 +62,120 @@ MODELS = {"dynamic": MODEL_DYNAMIC, "kinematic": MODEL_KINEMATIC}
 BODY_SIZE = 6
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def make_workspace(n: int):
     """Scratch arrays for one robot with n segments (allocated once per call, reused per step)."""
     npl = n + 1
     K = 2 * npl
     return (
         np.empty(2 * n), np.empty(2 * n), np.empty(2 * n), np.empty(2 * n),  # s0 sd0 s1 sd1
-        np.empty(npl), np.empty(npl), np.empty((npl, 2)), np.empty((npl, 2)),  # beta0 bd0 q0 qd0
-        np.empty(npl), np.empty((npl, 2)),  # bdj qdj: Jacobian at s0 times sd1
-        np.empty(npl), np.empty(npl), np.empty((npl, 2)), np.empty((npl, 2)),  # beta1 bd1 q1 qd1
-        np.empty((K, 3)), np.empty(K), np.empty(K), np.empty(K),  # rows A, b, hi, lo
-        np.empty(K), np.empty(3 * K), np.empty(3), np.empty(3),  # lam, brk, zstar, z
+        np.empty(2 * n), np.empty(2 * n),  # sm sdm: shape and rate at mid-step (kinematic model)
+        np.empty(npl), np.empty(npl), np.empty(npl),  # cb sb bd: cos, sin, rate of beta at t+h
+        np.empty((npl, 2)), np.empty((npl, 2)),  # q qd at t + h
+        np.empty((K, 3)), np.empty(K), np.empty(K), np.empty(K),  # friction rows A, b, hi, lo
+        np.full(K, CODE_UNKNOWN), np.zeros(K), np.empty(3), np.empty(3),  # code lam zstar z
+        np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)),  # friction solver scratch
+        np.zeros(3),  # cache: (valid, I, k) at the start of the step
+        np.empty(npl), np.empty(npl), np.empty((npl, 2)),  # cb0 sb0 q0 at the start of the step
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
     """One semi-implicit momentum step of length h (s) with implicit friction (MODEL.md 6).
 
-    Returns the friction energy dissipated in the step (J) and the solver status.
+    Returns the friction energy dissipated in the step (J) and 1 if the friction solve
+    fell back to its smoothed solution (0 otherwise).
     """
-    (s0, sd0, s1, sd1, beta0, bd0, q0, qd0, bdj, qdj, beta1, bd1, q1, qd1,
-     A, bb, hi, lo, lam, brk, zstar, z) = ws
+    (s0, sd0, s1, sd1, sm, sdm, cb, sb, bd, q, qd, A, bb, hi, lo, code, lam, zstar, z,
+     H3, G3, v3, cache, cb0, sb0, q0) = ws
     m = p[P_MASS]
     r = p[P_RADIUS]
     J = p[P_INERTIA]
-    vmax = p[P_V_MAX]
     amax = p[P_A_MAX]
-    npl = beta0.shape[0]
+    npl = cb.shape[0]
     M = npl * m
-    # 1. actuators at t and t + h
-    shape_at(plan, 0.0, vmax, amax, s0, sd0)
-    shape_at(plan, h, vmax, amax, s1, sd1)
-    head_frame_shape(s0, sd0, r, beta0, bd0, q0, qd0)
-    I0, k0 = inertia_and_shape_momentum(q0, qd0, bd0, m, J)
-    head_frame_shape(s1, sd1, r, beta1, bd1, q1, qd1)
-    I1, k1 = inertia_and_shape_momentum(q1, qd1, bd1, m, J)
-    head_frame_shape(s0, sd1, r, beta0, bdj, q0, qdj)  # geometry frozen at t, rates at t + h
-    # 2. frictionless targets, in the head frame at t (rotation-invariant metric)
-    th = body[2]
-    c = math.cos(th)
-    sn = math.sin(th)
+    # 1. actuators and shape at t (cached from the last step, whose end is this start,
+    # bit for bit) and at t + h; angular momentum terms I and k at both
+    if cache[0] != 1.0:
+        shape_at(plan, 0.0, amax, s0, sd0)
+        head_frame_shape(s0, sd0, r, cb0, sb0, bd, q0, qd)
+        cache[1], cache[2] = inertia_and_shape_momentum(q0, qd, bd, m, J)
+    I0 = cache[1]
+    k0 = cache[2]
+    shape_at(plan, h, amax, s1, sd1)
+    head_frame_shape(s1, sd1, r, cb, sb, bd, q, qd)
+    I1, k1 = inertia_and_shape_momentum(q, qd, bd, m, J)
+    # 2. frictionless targets, in the mid-step head frame (the metric is rotation invariant)
+    thm = body[2] + 0.5 * h * body[5]
+    c = math.cos(thm)
+    sn = math.sin(thm)
     sM = math.sqrt(M)
     sI = math.sqrt(I1)
+    iM = 1.0 / sM
+    iI = 1.0 / sI
     zstar[0] = sM * (c * body[3] + sn * body[4])
     zstar[1] = sM * (-sn * body[3] + c * body[4])
-    zstar[2] = sI * (I0 * body[5] + k0 - k1) / I1
-    # 3. sliding speeds at t + h, affine in z: tangential row 2i, normal row 2i+1
+    zstar[2] = (I0 * body[5] + k0 - k1) * iI
+    # 3. Sliding speeds over the step, affine in z: tangential row 2i, normal row 2i+1.
+    # Departure from MODEL.md 6.3, which freezes the plate geometry at t and takes the
+    # shape rate at t + h: that scheme is consistent only to first order (1 % in
+    # displacement and 8 % in heading over 5 periods at h = 10 ms against the RK4
+    # reference) and lets an anchored plate creep whenever an actuator accelerates
+    # (positions advance by h v_c+ while the shape advances by its exact increment).
+    # Here the rows use the mid-step geometry -- plate offsets (q(s) + q(s+)) / 2,
+    # directions bisecting beta(s) and beta(s+), frame theta_1 + h w / 2 -- and the
+    # secant shape rate (q(s+) - q(s)) / h, so a row's u = 0 means exactly that the
+    # plate's frame-relative displacement over the step is zero, and the displacement
+    # it predicts matches the exact c+ + R(theta+) q(s+) - c - R(theta) q(s) to second
+    # order. Momentum keeps the exact rates: k(s, sdot) and k(s+, sdot+).
     W = h * m * p[P_GRAVITY]
+    ih = 1.0 / h
     for i in range(npl):
-        cb = math.cos(beta0[i])
-        sb = math.sin(beta0[i])
-        qx = q0[i, 0]
-        qy = q0[i, 1]
+        tx = cb0[i] + cb[i]
+        ty = sb0[i] + sb[i]
+        inv = 1.0 / math.sqrt(tx * tx + ty * ty)
+        ci = tx * inv
+        si = ty * inv
+        qx = 0.5 * (q0[i, 0] + q[i, 0])
+        qy = 0.5 * (q0[i, 1] + q[i, 1])
+        qdx = (q[i, 0] - q0[i, 0]) * ih
+        qdy = (q[i, 1] - q0[i, 1]) * ih
         kt = 2 * i
-        A[kt, 0] = cb / sM
-        A[kt, 1] = sb / sM
-        A[kt, 2] = (qx * sb - qy * cb) / sI
-        bb[kt] = cb * qdj[i, 0] + sb * qdj[i, 1]
+        A[kt, 0] = ci * iM
+        A[kt, 1] = si * iM
+        A[kt, 2] = (qx * si - qy * ci) * iI
+        bb[kt] = ci * qdx + si * qdy
         hi[kt] = W * p[P_XI_TP]
         lo[kt] = W * p[P_XI_TN]
         kn = kt + 1
-        A[kn, 0] = -sb / sM
-        A[kn, 1] = cb / sM
-        A[kn, 2] = (qx * cb + qy * sb) / sI
-        bb[kn] = -sb * qdj[i, 0] + cb * qdj[i, 1]
+        A[kn, 0] = -si * iM
+        A[kn, 1] = ci * iM
+        A[kn, 2] = (qx * ci + qy * si) * iI
+        bb[kn] = -si * qdx + ci * qdy
         hi[kn] = W * p[P_XI_N]
         lo[kn] = W * p[P_XI_N]
+    # the end of this step is the start of the next
+    cache[0] = 1.0
+    cache[1] = I1
+    cache[2] = k1
+    for i in range(npl):
+        cb0[i] = cb[i]
+        sb0[i] = sb[i]
+        q0[i, 0] = q[i, 0]
+        q0[i, 1] = q[i, 1]
     # 4. the convex friction step
     status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
-                            z, lam, brk)
+                            z, code, lam, H3, G3, v3)
     diss = 0.0
     for k in range(A.shape[0]):
         u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + bb[k]
         diss += hi[k] * u if u > 0.0 else -lo[k] * u
+    smoothed = 1 if status == STATUS_SMOOTHED else 0
     # 5. positions
-    vbx = z[0] / sM
-    vby = z[1] / sM
-    w = z[2] / sI
+    vbx = z[0] * iM
+    vby = z[1] * iM
+    w = z[2] * iI
     vx = c * vbx - sn * vby
     vy = sn * vbx + c * vby
     body[0] += h * vx
@@ -150,10 +185,10 @@ def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
     body[4] = vy
     body[5] = w
     advance(plan, h)
-    return diss, status
+    return diss, smoothed
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve3(N, rhs, out) -> None:
     """out = N^-1 rhs for a symmetric positive definite 3x3 (Cramer's rule)."""
     a, b, c = N[0, 0], N[0, 1], N[0, 2]
@@ -170,7 +205,7 @@ def _solve3(N, rhs, out) -> None:
     out[2] = (c02 * rhs[0] + c12 * rhs[1] + c22 * rhs[2]) / det
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinematic_step(p, body, plan, h: float, ws) -> float:
     """One midpoint step of the kinematic model (GAITS.md section 3).
 
@@ -179,20 +214,20 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
     Returns the friction energy the plates' sliding would dissipate (J), for the
     cost of transport: the kinematic model itself has no forces.
     """
-    (s0, sd0, s1, sd1, beta0, bd0, q0, qd0, bdj, qdj, beta1, bd1, q1, qd1,
-     A, bb, hi, lo, lam, brk, zstar, z) = ws
+    (s0, sd0, s1, sd1, sm, sdm, cb, sb, bd, q, qd, A, bb, hi, lo, code, lam, zstar, z,
+     H3, G3, v3, cache, cb0, sb0, q0) = ws
     m = p[P_MASS]
     r = p[P_RADIUS]
     lmin = p[P_L_MIN]
     thresh = lmin + p[P_KIN_FRACTION] * (p[P_L_MAX] - lmin)
-    npl = beta0.shape[0]
+    npl = cb.shape[0]
     n = npl - 1
-    shape_at(plan, 0.5 * h, p[P_V_MAX], p[P_A_MAX], s0, sd0)
-    head_frame_shape(s0, sd0, r, beta0, bd0, q0, qd0)
-    seg_w = bdj  # reuse scratch: weight of each segment
+    shape_at(plan, 0.5 * h, p[P_A_MAX], sm, sdm)
+    head_frame_shape(sm, sdm, r, cb, sb, bd, q, qd)
+    seg_w = lam  # scratch: weight of each segment
     for j in range(n):
         commanded = plan[2 * j, PLAN_TARGET] <= thresh and plan[2 * j + 1, PLAN_TARGET] <= thresh
-        contracted = s0[2 * j] <= thresh and s0[2 * j + 1] <= thresh
+        contracted = sm[2 * j] <= thresh and sm[2 * j + 1] <= thresh
         if commanded and contracted:
             seg_w[j] = p[P_KIN_W_ANCHOR]
         elif commanded:
@@ -206,13 +241,13 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
             N[i, j] = 0.0
     for i in range(npl):
         wt = seg_w[0] if i == 0 else (seg_w[n - 1] if i == n else max(seg_w[i - 1], seg_w[i]))
-        ex = math.cos(beta0[i])
-        ey = math.sin(beta0[i])
+        ex = cb[i]
+        ey = sb[i]
         for sgn in (1.0, -1.0):  # left and right attachment points
-            px = q0[i, 0] - sgn * r * ey
-            py = q0[i, 1] + sgn * r * ex
-            pdx = qd0[i, 0] - sgn * r * bd0[i] * ex
-            pdy = qd0[i, 1] - sgn * r * bd0[i] * ey
+            px = q[i, 0] - sgn * r * ey
+            py = q[i, 1] + sgn * r * ex
+            pdx = qd[i, 0] - sgn * r * bd[i] * ex
+            pdy = qd[i, 1] - sgn * r * bd[i] * ey
             # point velocity = (Vx - w py + pdx, Vy + w px + pdy)
             N[0, 0] += wt
             N[1, 1] += wt
@@ -235,10 +270,10 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
     diss = 0.0
     mgh = m * p[P_GRAVITY] * h
     for i in range(npl):
-        ex = math.cos(beta0[i])
-        ey = math.sin(beta0[i])
-        ux = z[0] - w * q0[i, 1] + qd0[i, 0]
-        uy = z[1] + w * q0[i, 0] + qd0[i, 1]
+        ex = cb[i]
+        ey = sb[i]
+        ux = z[0] - w * q[i, 1] + qd[i, 0]
+        uy = z[1] + w * q[i, 0] + qd[i, 1]
         ut = ex * ux + ey * uy
         un = -ey * ux + ex * uy
         diss += mgh * ((p[P_XI_TP] * ut if ut > 0.0 else -p[P_XI_TN] * ut) + p[P_XI_N] * abs(un))
@@ -252,14 +287,14 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
     return diss
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step(model: int, p, body, plan, h: float, ws) -> tuple[float, int]:
     if model == MODEL_KINEMATIC:
         return kinematic_step(p, body, plan, h, ws), 0
     return dynamic_step(p, body, plan, h, ws)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
                smoothed_steps) -> None:
     """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
@@ -288,7 +323,7 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
         smoothed_steps[bi] = bad
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_every: int,
             rec_body, rec_s, rec_sd, rec_diss) -> int:
     """Run one robot through ``targets`` (T, 2n), recording every ``record_every`` steps.
@@ -303,7 +338,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     sd = np.empty(2 * n)
     vmax = p[P_V_MAX]
     amax = p[P_A_MAX]
-    shape_at(plan, 0.0, vmax, amax, s, sd)
+    shape_at(plan, 0.0, amax, s, sd)
     rec_body[0] = body
     rec_s[0] = s
     rec_sd[0] = sd
@@ -320,7 +355,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
             bad += st
             step += 1
             if step % record_every == 0:
-                shape_at(plan, 0.0, vmax, amax, s, sd)
+                shape_at(plan, 0.0, amax, s, sd)
                 rec_body[kk] = body
                 rec_s[kk] = s
                 rec_sd[kk] = sd
@@ -330,17 +365,17 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
 
 
 # --------------------------------------------------------------------------- validation
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _explicit_rhs(p, plan, dt: float, y, eps: float, ws, dy) -> None:
     """Right-hand side of the smoothed-friction ODE in (c, theta_1, v_c, L, E)."""
-    (s0, sd0, s1, sd1, beta0, bd0, q0, qd0, bdj, qdj, beta1, bd1, q1, qd1,
-     A, bb, hi, lo, lam, brk, zstar, z) = ws
+    (s0, sd0, s1, sd1, sm, sdm, cb, sb, bd, q, qd, A, bb, hi, lo, code, lam, zstar, z,
+     H3, G3, v3, cache, cb0, sb0, q0) = ws
     m = p[P_MASS]
     g = p[P_GRAVITY]
-    npl = beta0.shape[0]
-    shape_at(plan, dt, p[P_V_MAX], p[P_A_MAX], s0, sd0)
-    head_frame_shape(s0, sd0, p[P_RADIUS], beta0, bd0, q0, qd0)
-    inertia, k = inertia_and_shape_momentum(q0, qd0, bd0, m, p[P_INERTIA])
+    npl = cb.shape[0]
+    shape_at(plan, dt, p[P_A_MAX], s0, sd0)
+    head_frame_shape(s0, sd0, p[P_RADIUS], cb, sb, bd, q, qd)
+    inertia, k = inertia_and_shape_momentum(q, qd, bd, m, p[P_INERTIA])
     w = (y[5] - k) / inertia
     c = math.cos(y[2])
     sn = math.sin(y[2])
@@ -351,10 +386,10 @@ def _explicit_rhs(p, plan, dt: float, y, eps: float, ws, dy) -> None:
     torque = 0.0
     power = 0.0
     for i in range(npl):
-        ex = math.cos(beta0[i])
-        ey = math.sin(beta0[i])
-        ux = vbx - w * q0[i, 1] + qd0[i, 0]
-        uy = vby + w * q0[i, 0] + qd0[i, 1]
+        ex = cb[i]
+        ey = sb[i]
+        ux = vbx - w * q[i, 1] + qd[i, 0]
+        uy = vby + w * q[i, 0] + qd[i, 1]
         ut = ex * ux + ey * uy
         un = -ey * ux + ex * uy
         xit = p[P_XI_TP] if ut > 0.0 else p[P_XI_TN]
@@ -364,7 +399,7 @@ def _explicit_rhs(p, plan, dt: float, y, eps: float, ws, dy) -> None:
         fby = ft * ey + fn * ex
         fx += fbx
         fy += fby
-        torque += q0[i, 0] * fby - q0[i, 1] * fbx
+        torque += q[i, 0] * fby - q[i, 1] * fbx
         power += ft * ut + fn * un
     M = npl * m
     dy[0] = y[3]
@@ -376,7 +411,7 @@ def _explicit_rhs(p, plan, dt: float, y, eps: float, ws, dy) -> None:
     dy[6] = -power
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def explicit_rollout(p, y, plan, targets, h: float, n_sub: int, eps: float, record_every: int,
                      rec_y) -> None:
     """Validation integrator: classical RK4 on (c, theta_1, v_c, L, E), friction sign
@@ -417,18 +452,21 @@ def explicit_rollout(p, y, plan, targets, h: float, n_sub: int, eps: float, reco
                 kk += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading) -> None:
     """Plate centres (K, N, 2) and headings (K, N) from recorded states and shapes."""
     n = rec_s.shape[1] // 2
     npl = n + 1
-    beta = np.empty(npl)
+    cb = np.empty(npl)
+    sb = np.empty(npl)
     bd = np.empty(npl)
+    beta = np.empty(npl)
     q = np.empty((npl, 2))
     qd = np.empty((npl, 2))
     zero = np.zeros(2 * n)
     for kk in range(rec_body.shape[0]):
-        head_frame_shape(rec_s[kk], zero, p[P_RADIUS], beta, bd, q, qd)
+        head_frame_shape(rec_s[kk], zero, p[P_RADIUS], cb, sb, bd, q, qd)
+        plate_angles(rec_s[kk], p[P_RADIUS], beta)
         th = rec_body[kk, 2]
         c = math.cos(th)
         sn = math.sin(th)
@@ -438,7 +476,7 @@ def records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading) -> None:
             plate_heading[kk, i] = th + beta[i]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     """Observable kinematics of B robots at the plans' current instant.
 
@@ -451,11 +489,14 @@ def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     n = plan.shape[1] // 2
     npl = n + 1
     for bi in prange(B):
+        cb = np.empty(npl)
+        sb = np.empty(npl)
         bd = np.empty(npl)
         q = np.empty((npl, 2))
         qd = np.empty((npl, 2))
-        shape_at(plan[bi], 0.0, phys[bi, P_V_MAX], phys[bi, P_A_MAX], s[bi], sdot[bi])
-        head_frame_shape(s[bi], sdot[bi], phys[bi, P_RADIUS], beta[bi], bd, q, qd)
+        shape_at(plan[bi], 0.0, phys[bi, P_A_MAX], s[bi], sdot[bi])
+        head_frame_shape(s[bi], sdot[bi], phys[bi, P_RADIUS], cb, sb, bd, q, qd)
+        plate_angles(s[bi], phys[bi, P_RADIUS], beta[bi])
         th = body[bi, 2]
         c = math.cos(th)
         sn = math.sin(th)

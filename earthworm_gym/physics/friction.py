@@ -32,11 +32,11 @@ import math
 import numpy as np
 from numba import njit
 
-STATUS_EXACT = 0
-STATUS_SMOOTHED = 1
+STATUS_WARM = 0  # exact: the previous step's active set passed the KKT check
+STATUS_SMOOTHED = 4  # 1, 2, 3: exact from the first, second or third polish attempt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dpsi(u: float, hi: float, lo: float, eps: float) -> float:
     """Derivative of the Huber-smoothed D at speed u (J s/m)."""
     if u >= 0.0:
@@ -44,14 +44,14 @@ def _dpsi(u: float, hi: float, lo: float, eps: float) -> float:
     return -lo if u <= -eps else lo * u / eps
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _ddpsi(u: float, hi: float, lo: float, eps: float) -> float:
     if u >= 0.0:
         return hi / eps if u < eps else 0.0
     return lo / eps if u > -eps else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _line_slope(alpha: float, z, d, zstar, A, b, hi, lo, eps) -> float:
     """d/dalpha of the smoothed F at z + alpha d."""
     val = 0.0
@@ -65,43 +65,53 @@ def _line_slope(alpha: float, z, d, zstar, A, b, hi, lo, eps) -> float:
     return val
 
 
-@njit(cache=True)
-def _exact_line_search(z, d, zstar, A, b, hi, lo, eps, brk) -> float:
-    """Root of the monotone piecewise-linear slope along d (alpha > 0)."""
-    nb = 0
+@njit(cache=True, error_model="numpy")
+def _line_curvature(alpha: float, z, d, A, b, hi, lo, eps) -> float:
+    """d^2/dalpha^2 of the smoothed F at z + alpha d (right-sided at kinks); > 0."""
+    val = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
     for k in range(A.shape[0]):
         c = A[k, 0] * d[0] + A[k, 1] * d[1] + A[k, 2] * d[2]
-        if c == 0.0:
-            continue
-        u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k]
-        for target in (-eps, 0.0, eps):
-            a = (target - u) / c
-            if a > 0.0:
-                brk[nb] = a
-                nb += 1
-    kinks = np.sort(brk[:nb])
-    # bisection over the kinks for the last kink with negative slope
-    lo_i = -1  # index of the last kink known to have slope < 0 (-1: alpha = 0)
-    hi_i = nb  # first kink known to have slope >= 0 (nb: beyond all)
-    while hi_i - lo_i > 1:
-        mid = (lo_i + hi_i) // 2
-        if _line_slope(kinks[mid], z, d, zstar, A, b, hi, lo, eps) < 0.0:
-            lo_i = mid
+        if c != 0.0:
+            u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k] + alpha * c
+            if c < 0.0:
+                u -= 1e-300  # right-sided: the side toward which alpha grows
+            val += c * c * _ddpsi(u, hi[k], lo[k], eps)
+    return val
+
+
+@njit(cache=True, error_model="numpy")
+def _exact_line_search(z, d, zstar, A, b, hi, lo, eps) -> float:
+    """Root alpha > 0 of the monotone piecewise-linear slope of F along d.
+
+    Safeguarded Newton on the slope: on a linear piece one Newton step lands on the
+    root, so it ends after a few pieces; bisection keeps it inside the bracket.
+    """
+    s0 = _line_slope(0.0, z, d, zstar, A, b, hi, lo, eps)
+    lo_a = 0.0
+    hi_a = -1.0  # no upper bracket yet
+    a = 1.0
+    for _ in range(100):
+        sa = _line_slope(a, z, d, zstar, A, b, hi, lo, eps)
+        if sa == 0.0 or abs(sa) <= 1e-13 * abs(s0):
+            return a
+        if sa > 0.0:
+            hi_a = a
         else:
-            hi_i = mid
-    a0 = 0.0 if lo_i < 0 else kinks[lo_i]
-    if hi_i < nb:
-        a1 = kinks[hi_i]
-    else:
-        a1 = a0 + 1.0  # slope is linear beyond the last kink
-    s0 = _line_slope(a0, z, d, zstar, A, b, hi, lo, eps)
-    s1 = _line_slope(a1, z, d, zstar, A, b, hi, lo, eps)
-    if s1 <= s0:  # flat (rounding): take the segment's end
-        return a1
-    return a0 - s0 * (a1 - a0) / (s1 - s0)
+            lo_a = a
+        if hi_a > 0.0 and hi_a - lo_a <= 1e-15 * hi_a:
+            return hi_a
+        cur = _line_curvature(a, z, d, A, b, hi, lo, eps)
+        a_new = a - sa / cur
+        if hi_a > 0.0:
+            if not (lo_a < a_new < hi_a):
+                a_new = 0.5 * (lo_a + hi_a)
+        elif a_new <= lo_a:
+            a_new = 2.0 * lo_a
+        a = a_new
+    return a
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve3_spd(H, g, out) -> None:
     """out = H^-1 g for a symmetric positive definite 3x3 H (Cholesky)."""
     l00 = math.sqrt(H[0, 0])
@@ -118,20 +128,18 @@ def _solve3_spd(H, g, out) -> None:
     out[0] = (y0 - l10 * out[1] - l20 * out[2]) / l00
 
 
-@njit(cache=True)
-def _eigh3(G, vals, vecs) -> None:
-    """Eigen decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations.
-
-    vecs[:, i] is the unit eigenvector of vals[i]. Converges to rounding in a few sweeps.
+@njit(cache=True, error_model="numpy")
+def _eigh3(a, vals, vecs) -> None:
+    """Eigen decomposition of a symmetric 3x3 matrix ``a`` (overwritten) by cyclic Jacobi
+    rotations. vecs[:, i] is the unit eigenvector of vals[i]; a few sweeps reach rounding.
     """
-    a = G.copy()
     for i in range(3):
         for j in range(3):
             vecs[i, j] = 1.0 if i == j else 0.0
-    for _sweep in range(12):
+    for _sweep in range(8):
         off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
         scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
-        if off <= 1e-32 * scale or off == 0.0:
+        if off <= 1e-28 * scale:  # off-diagonal 1e-14 of the diagonal: rounding level
             break
         for p in range(2):
             for qq in range(p + 1, 3):
@@ -161,45 +169,64 @@ def _eigh3(G, vals, vecs) -> None:
         vals[i] = a[i, i]
 
 
-@njit(cache=True)
-def _polish(z_s, zstar, A, b, hi, lo, eps, tol, z_out, lam) -> bool:
-    """Active-set polish of the smoothed minimiser z_s; True if KKT holds exactly."""
+CODE_STICK = 0.0
+CODE_FORWARD = 1.0  # sliding with u > 0: pushed by -hi
+CODE_BACKWARD = -1.0  # sliding with u < 0: pushed by +lo
+CODE_FREE = 2.0  # a row without friction
+CODE_UNKNOWN = 9.0  # no active set to warm-start from
+
+
+@njit(cache=True, error_model="numpy")
+def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3) -> bool:
+    """Solve F for a guessed active set and check its KKT conditions exactly.
+
+    ``code[k]`` says whether row k sticks (u = 0) or slides at its Coulomb bound;
+    ``lam[k]`` holds, for sticking rows, a reference multiplier (J s/m, within its
+    bounds). The sticking rows define an affine set, possibly rank-deficient; z is
+    the point of it nearest (in the scaled metric) to z* minus the sliding pushes.
+    The multipliers of a rank-deficient set are not unique: the candidate nearest to
+    the reference is checked against the Coulomb bounds (a sufficient test). On
+    success ``lam`` holds the multipliers of the solution and True is returned.
+    G, vecs: (3, 3) scratch; v3: (8, 3) scratch (rows 0-4).
+    """
     K = A.shape[0]
-    zf = zstar.copy()  # free target: z* minus the pushes of the sliding rows
-    G = np.zeros((3, 3))
-    Ab = np.zeros(3)
-    w = np.zeros(3)  # G^+ (z_s - z): maps the polish shift to multiplier corrections
+    zf = v3[0]  # z* minus the pushes of the sliding rows
+    Ab = v3[1]
+    w = v3[2]
+    vals = v3[3]
+    rho = v3[4]
+    for i in range(3):
+        zf[i] = zstar[i]
+        Ab[i] = 0.0
+        w[i] = 0.0
+        for j in range(3):
+            G[i, j] = 0.0
     nstick = 0
     for k in range(K):
-        u = A[k, 0] * z_s[0] + A[k, 1] * z_s[1] + A[k, 2] * z_s[2] + b[k]
-        if hi[k] == 0.0 and lo[k] == 0.0:
-            lam[k] = np.nan  # no friction on this row: neither sticks nor pushes
-            continue
-        if -eps < u < eps:
-            lam[k] = _dpsi(u, hi[k], lo[k], eps)  # smoothed multiplier, in [-lo, hi]
+        ck = code[k]
+        if ck == CODE_STICK:
             nstick += 1
             for i in range(3):
                 Ab[i] += A[k, i] * b[k]
                 for j in range(3):
                     G[i, j] += A[k, i] * A[k, j]
-        else:
-            lam[k] = np.inf if u > 0.0 else -np.inf  # marks a sliding row
-            push = hi[k] if u > 0.0 else -lo[k]
+        elif ck == CODE_FORWARD:
             for i in range(3):
-                zf[i] -= push * A[k, i]
+                zf[i] -= hi[k] * A[k, i]
+        elif ck == CODE_BACKWARD:
+            for i in range(3):
+                zf[i] += lo[k] * A[k, i]
     if nstick == 0:
         for i in range(3):
             z_out[i] = zf[i]
     else:
-        vals = np.empty(3)
-        vecs = np.empty((3, 3))
         _eigh3(G, vals, vecs)
         vmax = max(vals[0], max(vals[1], vals[2]))
         rank = 0
         for i in range(3):
             if vals[i] > 1e-10 * vmax:
                 rank += 1
-        # z = -G^+ A^T b (min-norm point of the sticking plane) + null-space part of zf
+        # z = -G^+ A_S^T b_S (min-norm point of the sticking set) + null-space part of zf
         for i in range(3):
             z_out[i] = 0.0
         for e in range(3):
@@ -211,54 +238,140 @@ def _polish(z_s, zstar, A, b, hi, lo, eps, tol, z_out, lam) -> bool:
                 coef = 0.0
             for i in range(3):
                 z_out[i] += coef * vecs[i, e]
-        # multipliers: lam_S + delta with A_S^T delta = z_s - z (min-norm delta)
-        dz = np.empty(3)
+        # multipliers mu_S with A_S^T mu_S = zf - z, nearest to the reference lam_S
         for i in range(3):
-            dz[i] = z_s[i] - z_out[i]
+            rho[i] = zf[i] - z_out[i]
+        for k in range(K):
+            if code[k] == CODE_STICK:
+                for i in range(3):
+                    rho[i] -= lam[k] * A[k, i]
         for e in range(3):
             if vals[e] > 1e-10 * vmax:
-                coef = (vecs[0, e] * dz[0] + vecs[1, e] * dz[1] + vecs[2, e] * dz[2]) / vals[e]
+                coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
                 for i in range(3):
                     w[i] += coef * vecs[i, e]
-    # KKT check on the unsmoothed problem
-    zscale = 1e-300
+    # KKT conditions of the unsmoothed problem
+    # (a floor far below any physical speed, but far above the denormal range, whose
+    # arithmetic is a hundred times slower)
+    zscale = 1e-20
     for i in range(3):
         zscale = max(zscale, abs(z_out[i]), abs(zstar[i]))
     for k in range(K):
-        lk = lam[k]
-        if np.isnan(lk):
+        ck = code[k]
+        if ck == CODE_FREE:
             continue
         u = A[k, 0] * z_out[0] + A[k, 1] * z_out[1] + A[k, 2] * z_out[2] + b[k]
         arow = abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])
-        utol = tol * (arow * zscale + abs(b[k])) + 1e-300
-        if np.isinf(lk):
-            if (lk > 0.0 and u < -utol) or (lk < 0.0 and u > utol):
+        utol = tol * (arow * zscale + abs(b[k]))
+        if ck == CODE_FORWARD:
+            if u < -utol:
                 return False  # a sliding row reversed: wrong active set
+        elif ck == CODE_BACKWARD:
+            if u > utol:
+                return False
         else:
             if abs(u) > utol:
                 return False  # inconsistent sticking rows
-            mu = lk + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
+            mu = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
             btol = tol * (hi[k] + lo[k])
             if mu > hi[k] + btol or mu < -lo[k] - btol:
                 return False  # static friction would exceed its Coulomb bound
+    for k in range(K):  # accepted: keep the multipliers as the next reference
+        if code[k] == CODE_STICK:
+            lam[k] = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
+        elif code[k] == CODE_FORWARD:
+            lam[k] = hi[k]
+        elif code[k] == CODE_BACKWARD:
+            lam[k] = -lo[k]
     return True
 
 
-@njit(cache=True)
-def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z, lam, brk) -> int:
-    """Minimise F(z) (see module docstring). Writes z (3,); returns a STATUS_* code.
+@njit(cache=True, error_model="numpy")
+def _polish(z_s, zstar, A, b, hi, lo, eps, width, tol, z_out, code, lam, G, vecs, v3) -> bool:
+    """Active set from the smoothed minimiser z_s: rows with |u| < width stick (with
+    their smoothed multipliers as reference), the others slide at their bound."""
+    for k in range(A.shape[0]):
+        if hi[k] == 0.0 and lo[k] == 0.0:
+            code[k] = CODE_FREE
+            continue
+        u = A[k, 0] * z_s[0] + A[k, 1] * z_s[1] + A[k, 2] * z_s[2] + b[k]
+        if -width < u < width:
+            code[k] = CODE_STICK
+            lam[k] = _dpsi(u, hi[k], lo[k], eps)
+        else:
+            code[k] = CODE_FORWARD if u > 0.0 else CODE_BACKWARD
+    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3)
+
+
+@njit(cache=True, error_model="numpy")
+def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
+    """Projected Gauss-Seidel on the dual of F, then the exact active-set check.
+
+    Dual: multipliers lam_k in [-lo_k, hi_k], z = z* - sum lam_k A_k; each update
+    sets one multiplier to its best value given the others. Warm-started at 0.
+    """
+    K = A.shape[0]
+    for i in range(3):
+        z[i] = zstar[i]
+    for k in range(K):
+        lam[k] = 0.0
+    for _sweep in range(20000):
+        change = 0.0
+        for k in range(K):
+            nrm = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1] + A[k, 2] * A[k, 2]
+            if nrm == 0.0 or (hi[k] == 0.0 and lo[k] == 0.0):
+                continue
+            u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k]
+            new = min(hi[k], max(-lo[k], lam[k] + u / nrm))
+            dl = new - lam[k]
+            if dl != 0.0:
+                lam[k] = new
+                for i in range(3):
+                    z[i] -= dl * A[k, i]
+                change = max(change, abs(dl) / (hi[k] + lo[k]))
+        if change < 1e-16:
+            break
+    # multipliers within 1e-6 of a bound count as sliding at it (PGS approaches bounds slowly)
+    for k in range(K):
+        margin = 1e-6 * (hi[k] + lo[k])
+        if hi[k] == 0.0 and lo[k] == 0.0:
+            code[k] = CODE_FREE
+        elif lam[k] >= hi[k] - margin:
+            code[k] = CODE_FORWARD
+        elif lam[k] <= -lo[k] + margin:
+            code[k] = CODE_BACKWARD
+        else:
+            code[k] = CODE_STICK
+    zt = v3[7]
+    for i in range(3):
+        zt[i] = z[i]
+    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, vecs, v3)
+
+
+@njit(cache=True, error_model="numpy")
+def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z, code, lam,
+                   H, G, v3) -> int:
+    """Minimise F(z) (see module docstring). Writes z (3,); returns a status: 0 exact from
+    the warm start, 1-3 exact from a polish attempt, STATUS_SMOOTHED otherwise.
+
+    ``code`` and ``lam`` (K,) carry the active set and multipliers from the previous
+    step (``code[0] = CODE_UNKNOWN`` for none) and are updated: time stepping
+    mostly keeps its active set, so the exact KKT check of the previous one usually
+    settles the step without any Newton iteration.
 
     Parameters
     ----------
     A : (K, 3) scaled rows; b : (K,) speeds (m/s) at z = 0.
     hi, lo : (K,) friction work per unit forward / backward speed (J s/m), >= 0.
     zstar : (3,) frictionless target. eps : smoothing speed (m/s).
-    lam : (K,) workspace; brk : (3K,) workspace.
+    H, G : (3, 3) and v3 : (8, 3) workspaces.
     """
-    H = np.empty((3, 3))
-    g = np.empty(3)
-    d = np.empty(3)
-    zt = np.empty(3)
+    if code[0] != CODE_UNKNOWN:
+        if _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, H, v3):
+            return STATUS_WARM
+    g = v3[5]
+    d = v3[6]
+    zt = v3[7]
     for i in range(3):
         z[i] = zstar[i]
     for _it in range(max_iter):
@@ -294,7 +407,7 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
             for i in range(3):
                 z[i] += d[i]
             break
-        alpha = _exact_line_search(z, d, zstar, A, b, hi, lo, eps, brk)
+        alpha = _exact_line_search(z, d, zstar, A, b, hi, lo, eps)
         for i in range(3):
             zt[i] = z[i] + alpha * d[i]
         moved = False
@@ -306,14 +419,27 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
             break
     for i in range(3):
         zt[i] = z[i]
-    if _polish(zt, zstar, A, b, hi, lo, eps, tol, z, lam):
-        return STATUS_EXACT
+    # The smoothing zone decides the active set; a truly sticking row can sit a few eps
+    # outside it when many rows share a direction (static indeterminacy), so wider
+    # zones get a second and third chance. Each candidate must pass the KKT check.
+    width = eps
+    for attempt in range(2):
+        if _polish(zt, zstar, A, b, hi, lo, eps, width, tol, z, code, lam, G, H, v3):
+            return attempt + 1
+        width *= 10.0
+    # Rare (well under 1 % of steps): nearly parallel rows make the smoothed minimiser
+    # differ from the exact one by far more than eps. Projected Gauss-Seidel on the
+    # dual (box-constrained multipliers) is slow but exact in the limit; its
+    # multipliers give the active set, which must again pass the KKT check.
+    if _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, H, v3):
+        return 3
     for i in range(3):
         z[i] = zt[i]
+    code[0] = CODE_UNKNOWN
     return STATUS_SMOOTHED
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _zone(u: float, eps: float) -> int:
     if u <= -eps:
         return 0

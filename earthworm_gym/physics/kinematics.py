@@ -11,6 +11,9 @@ With the left actuator at +90 degrees from the heading, a shorter right side mus
 turn the front plate clockwise relative to the rear one, so the consistent sign is
 sgn(b - a): ``phi_j = theta_j - theta_{j+1} = 2 asin((b_j - a_j) / (4 r))``, which has
 the paper's cos(phi) = 1 - (a - b)^2 / (8 r^2) and is smooth through a = b.
+
+The hot function :func:`head_frame_shape` needs no trigonometric call: sin(phi/2) is
+(b - a) / (4 r) itself, and the plate directions follow by exact rotations.
 """
 
 from __future__ import annotations
@@ -20,15 +23,16 @@ import math
 from numba import njit
 
 
-@njit(cache=True)
-def head_frame_shape(s, sdot, r: float, beta, beta_dot, q, q_dot) -> None:
-    """Head-frame plate offsets and their rates for shape ``s`` moving at ``sdot``.
+@njit(cache=True, error_model="numpy")
+def head_frame_shape(s, sdot, r: float, cb, sb, beta_dot, q, q_dot) -> None:
+    """Head-frame plate directions and offsets, and their rates, for shape ``s`` at ``sdot``.
 
     Parameters
     ----------
     s, sdot : (2n,) actuator lengths (m) and rates (m/s).
     r : plate half-width (m).
-    beta, beta_dot : (N,) out: heading offsets (rad) and rates (rad/s).
+    cb, sb : (N,) out: cos and sin of the heading offsets beta_i.
+    beta_dot : (N,) out: rates of beta_i (rad/s).
     q, q_dot : (N, 2) out: plate centres relative to the centre of mass, head
         frame (m), and their rates (m/s).
 
@@ -36,7 +40,8 @@ def head_frame_shape(s, sdot, r: float, beta, beta_dot, q, q_dot) -> None:
     """
     n = s.shape[0] // 2
     npl = n + 1
-    beta[0] = 0.0
+    cb[0] = 1.0
+    sb[0] = 0.0
     beta_dot[0] = 0.0
     px = 0.0
     py = 0.0
@@ -53,22 +58,24 @@ def head_frame_shape(s, sdot, r: float, beta, beta_dot, q, q_dot) -> None:
     for j in range(n):
         a = s[2 * j]
         b = s[2 * j + 1]
-        ad = sdot[2 * j]
-        bd = sdot[2 * j + 1]
-        half = math.asin((b - a) / (4.0 * r))  # phi_j / 2
-        phi = 2.0 * half
-        phid = (bd - ad) / (2.0 * r * math.cos(half))
+        x = (b - a) / (4.0 * r)  # sin(phi_j / 2)
+        ch = math.sqrt(1.0 - x * x)  # cos(phi_j / 2)
+        phid = (sdot[2 * j + 1] - sdot[2 * j]) / (2.0 * r * ch)
         ell = 0.5 * (a + b)
-        elld = 0.5 * (ad + bd)
-        g = beta[j] - half  # gamma_j: direction of the midline, head frame
+        elld = 0.5 * (sdot[2 * j] + sdot[2 * j + 1])
+        c0 = cb[j]
+        s0 = sb[j]
+        cg = c0 * ch + s0 * x  # gamma_j = beta_j - phi_j / 2: direction of the midline
+        sg = s0 * ch - c0 * x
         gd = beta_dot[j] - 0.5 * phid
-        cg = math.cos(g)
-        sg = math.sin(g)
         px -= ell * cg
         py -= ell * sg
         pxd -= elld * cg - ell * gd * sg
         pyd -= elld * sg + ell * gd * cg
-        beta[j + 1] = beta[j] - phi
+        cp = 1.0 - 2.0 * x * x  # cos(phi_j)
+        sp = 2.0 * x * ch  # sin(phi_j)
+        cb[j + 1] = c0 * cp + s0 * sp  # beta_{j+1} = beta_j - phi_j
+        sb[j + 1] = s0 * cp - c0 * sp
         beta_dot[j + 1] = beta_dot[j] - phid
         q[j + 1, 0] = px
         q[j + 1, 1] = py
@@ -89,7 +96,15 @@ def head_frame_shape(s, sdot, r: float, beta, beta_dot, q, q_dot) -> None:
         q_dot[i, 1] -= myd
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def plate_angles(s, r: float, beta) -> None:
+    """Heading offsets beta_i (N,) of the plates from the head (rad), beta_1 = 0."""
+    beta[0] = 0.0
+    for j in range(s.shape[0] // 2):
+        beta[j + 1] = beta[j] - 2.0 * math.asin((s[2 * j + 1] - s[2 * j]) / (4.0 * r))
+
+
+@njit(cache=True, error_model="numpy")
 def inertia_and_shape_momentum(q, q_dot, beta_dot, m: float, J: float) -> tuple[float, float]:
     """``I(s) = sum (J + m |q_i|^2)`` (kg m^2) and ``k = sum m q_i x q_dot_i + J sum beta_dot_i``.
 
@@ -102,14 +117,3 @@ def inertia_and_shape_momentum(q, q_dot, beta_dot, m: float, J: float) -> tuple[
         inertia += J + m * (q[i, 0] * q[i, 0] + q[i, 1] * q[i, 1])
         k += m * (q[i, 0] * q_dot[i, 1] - q[i, 1] * q_dot[i, 0]) + J * beta_dot[i]
     return inertia, k
-
-
-@njit(cache=True)
-def plate_poses(cx: float, cy: float, theta1: float, beta, q, out_xy, out_heading) -> None:
-    """World plate centres (N, 2) and headings (N,) from the centre of mass and theta_1."""
-    c = math.cos(theta1)
-    s = math.sin(theta1)
-    for i in range(q.shape[0]):
-        out_xy[i, 0] = cx + c * q[i, 0] - s * q[i, 1]
-        out_xy[i, 1] = cy + s * q[i, 0] + c * q[i, 1]
-        out_heading[i] = theta1 + beta[i]

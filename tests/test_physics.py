@@ -1,0 +1,291 @@
+"""Physics invariants of the dynamic model, the kinematic model and the actuator model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from earthworm_gym import RobotParams, gaits, metrics, simulate
+from earthworm_gym.params import P_XI_N, P_XI_TN, P_XI_TP
+from earthworm_gym.physics.actuator import actuator_state
+from earthworm_gym.physics.kinematics import (
+    head_frame_shape,
+    inertia_and_shape_momentum,
+    plate_angles,
+)
+
+P = RobotParams.default()
+PRESETS = ("rectilinear", "circular_left", "circular_right", "sidewinding")
+
+
+def shape_functions(params, s, sd):
+    n = params.n_segments
+    cb, sb, bd, beta = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
+    q, qd = np.empty((n + 1, 2)), np.empty((n + 1, 2))
+    head_frame_shape(s, sd, params.plate_radius, cb, sb, bd, q, qd)
+    plate_angles(s, params.plate_radius, beta)
+    np.testing.assert_allclose(cb, np.cos(beta), rtol=0, atol=1e-15)  # rotations stay exact
+    np.testing.assert_allclose(sb, np.sin(beta), rtol=0, atol=1e-15)
+    return beta, bd, q, qd
+
+
+def random_shape(rng, params):
+    return rng.uniform(params.length_contracted, params.length_relaxed, 2 * params.n_segments)
+
+
+# ----------------------------------------------------------------------------- kinematics
+@pytest.mark.parametrize("seed", range(5))
+def test_shape_derivatives_match_finite_differences(seed):
+    rng = np.random.default_rng(seed)
+    s = random_shape(rng, P)
+    sd = rng.normal(size=s.shape) * P.actuator_speed
+    beta, bd, q, qd = shape_functions(P, s, sd)
+    h = 1e-6
+    bp, _, qp, _ = shape_functions(P, s + h * sd, np.zeros_like(sd))
+    bm, _, qm, _ = shape_functions(P, s - h * sd, np.zeros_like(sd))
+    np.testing.assert_allclose(bd, (bp - bm) / (2 * h), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(qd, (qp - qm) / (2 * h), rtol=0, atol=1e-9)
+    # the inertia's rate too: d/dt I(s) = 2 m sum q . q_dot
+    inertia_p, _ = inertia_and_shape_momentum(qp, qd, bd, P.plate_mass, P.inertia)
+    inertia_m, _ = inertia_and_shape_momentum(qm, qd, bd, P.plate_mass, P.inertia)
+    assert (inertia_p - inertia_m) / (2 * h) == pytest.approx(
+        2 * P.plate_mass * float(np.sum(q * qd)), abs=1e-10)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_trapezoids_close(seed):
+    """Plates keep length 2r, and the actuator attachment points are a_j, b_j apart on
+    parallel lines: every segment is the isosceles trapezoid of MODEL.md section 2."""
+    rng = np.random.default_rng(100 + seed)
+    s = random_shape(rng, P)
+    beta, _, q, _ = shape_functions(P, s, np.zeros_like(s))
+    r = P.plate_radius
+    nrm = np.stack([-np.sin(beta), np.cos(beta)], axis=1)
+    left = q + r * nrm
+    right = q - r * nrm
+    np.testing.assert_allclose(np.linalg.norm(left - right, axis=1), 2 * r, atol=1e-15)
+    da = left[:-1] - left[1:]
+    db = right[:-1] - right[1:]
+    np.testing.assert_allclose(np.linalg.norm(da, axis=1), s[0::2], atol=1e-14)
+    np.testing.assert_allclose(np.linalg.norm(db, axis=1), s[1::2], atol=1e-14)
+    cross = da[:, 0] * db[:, 1] - da[:, 1] * db[:, 0]
+    np.testing.assert_allclose(cross, 0.0, atol=1e-15)
+    # sign convention (departure from eq. 1.c): a shorter right side turns the front plate right
+    bent = np.full_like(s, P.length_relaxed)
+    bent[1] = P.length_contracted
+    beta_b, _, _, _ = shape_functions(P, bent, np.zeros_like(s))
+    assert beta_b[1] > 0.0  # rear plate rotated ccw = front plate cw relative to it
+
+
+# ----------------------------------------------------------------------------- actuators
+def test_actuator_profile_limits_and_arrival():
+    vmax, amax = P.actuator_speed, P.actuator_accel
+    for x0, v0, target in [(0.1, 0.0, 0.07), (0.07, 0.0, 0.1), (0.09, 0.05, 0.091),
+                           (0.08, -0.08, 0.1), (0.1, 0.0, 0.0995)]:
+        ts = np.linspace(0, 1.0, 20001)
+        xs = np.array([actuator_state(x0, v0, target, t, vmax, amax) for t in ts])
+        assert np.all(np.abs(xs[:, 1]) <= vmax + 1e-15)
+        assert np.all(np.abs(xs[:, 2]) <= amax)
+        assert xs[-1, 0] == target and xs[-1, 1] == 0.0
+        # the velocity is the derivative of the length, the acceleration that of the velocity
+        dt = ts[1] - ts[0]
+        np.testing.assert_allclose(np.diff(xs[:, 0]) / dt, 0.5 * (xs[1:, 1] + xs[:-1, 1]),
+                                   atol=2 * amax * dt)
+        assert np.max(np.abs(np.diff(xs[:, 1]))) <= amax * dt * (1 + 1e-9)
+
+
+def test_actuator_time_optimal_full_stroke():
+    """From rest over the full stroke: accelerate to v_max, cruise, brake -- exact duration."""
+    vmax, amax, d = P.actuator_speed, P.actuator_accel, P.stroke
+    t_total = d / vmax + vmax / amax
+    x_before = actuator_state(P.length_relaxed, 0.0, P.length_contracted, t_total - 1e-9, vmax, amax)
+    x_after = actuator_state(P.length_relaxed, 0.0, P.length_contracted, t_total, vmax, amax)
+    assert x_before[1] < 0.0
+    assert x_after[0] == pytest.approx(P.length_contracted, abs=1e-15)
+    assert x_after[1] == pytest.approx(0.0, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- conservation
+def frictionless(params):
+    ph = params.to_array()
+    ph[[P_XI_TP, P_XI_TN, P_XI_N]] = 0.0
+    return ph
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_no_friction_conserves_momentum(name):
+    g = gaits.preset(name, P)
+    tr = simulate(P, g.targets(P, 0.1, 20), 0.1, _phys=frictionless(P))
+    assert np.max(np.linalg.norm(tr.com_xy - tr.com_xy[0], axis=1)) < 1e-9
+    assert np.max(np.abs(tr.angular_momentum())) < 1e-12
+    assert np.all(tr.dissipation == 0.0)
+
+
+def test_rest_with_constant_actuators_is_exactly_still():
+    tg = np.full((50, P.n_segments, 2), P.length_relaxed)
+    tr = simulate(P, tg, 0.1, initial_pose=(0.3, -0.2, 0.7))
+    assert np.all(tr.plate_xy == tr.plate_xy[0])
+    assert np.all(tr.plate_heading == tr.plate_heading[0])
+    assert np.all(tr.com_velocity == 0.0) and np.all(tr.angular_velocity == 0.0)
+
+
+def test_stopped_robot_comes_to_rest_and_stays_exactly_still():
+    g = gaits.preset("circular_left", P)
+    moving = g.targets(P, 0.1, 2)
+    hold = np.repeat(moving[-1:], 30, axis=0)  # freeze the last command: actuators settle
+    tr = simulate(P, np.concatenate([moving, hold]), 0.1)
+    moving_idx = np.flatnonzero((tr.com_velocity != 0).any(axis=1) | (tr.angular_velocity != 0))
+    assert moving_idx.size > 10  # it did move
+    first = moving_idx[-1] + 1  # first record of the final rest
+    assert tr.time[first] < tr.time[-1] - 1.0  # at rest well before the end ...
+    assert np.all(tr.plate_xy[first:] == tr.plate_xy[first])  # ... and exactly still after
+    assert np.all(tr.lengths[first:] == tr.lengths[first])
+    assert tr.smoothed_steps == 0
+
+
+# ----------------------------------------------------------------------------- two plates
+def two_plate_cycle(xi_tp, xi_tn, cycles=3):
+    params = RobotParams.default(n_segments=1, xi_tp=xi_tp, xi_tn=xi_tn, actuator_speed=0.02,
+                                 actuator_accel=0.5)
+    half = 3.0  # s per half-cycle: far longer than the 1.5 s stroke
+    dt = 0.1
+    k = round(half / dt)
+    one = np.concatenate([np.full((k, 1, 2), params.length_contracted),
+                          np.full((k, 1, 2), params.length_relaxed)])
+    tr = simulate(params, np.tile(one, (cycles, 1, 1)), dt, record_every=params.substeps(dt))
+    return params, tr, k
+
+
+def test_two_plate_robot_advances_by_the_stroke():
+    params, tr, k = two_plate_cycle(0.15, 0.60)
+    per_cycle = np.diff(tr.head_xy[:: 2 * k, 0])  # one record per control step
+    assert per_cycle.shape == (3,)
+    np.testing.assert_allclose(per_cycle, params.stroke, rtol=0.01)
+    assert np.all(np.abs(tr.head_xy[:, 1]) < 1e-15) and np.all(tr.head_heading == 0.0)
+
+
+def test_two_plate_robot_with_isotropic_friction_does_not_advance():
+    _, tr, _ = two_plate_cycle(0.4, 0.4)
+    assert np.max(np.abs(tr.com_xy[:, 0] - tr.com_xy[0, 0])) < 1e-12
+
+
+def test_two_plate_robot_reversed_friction_goes_backwards():
+    params, tr, k = two_plate_cycle(0.60, 0.15)
+    disp = tr.head_xy[-1, 0] - tr.head_xy[0, 0]
+    assert disp == pytest.approx(-3 * params.stroke, rel=0.01)
+
+
+def test_static_friction_anchors_exactly():
+    """While the segment contracts the rear plate is pulled forward and the front one
+    must stick; while it extends the front plate is pushed forward and the rear sticks."""
+    params, tr, k = two_plate_cycle(0.15, 0.60, cycles=2)
+    for c in range(2):
+        a = 2 * k * c
+        front = tr.plate_xy[a:a + k + 1, 0, 0]
+        rear = tr.plate_xy[a + k:a + 2 * k + 1, 1, 0]
+        assert np.ptp(front) < 1e-9  # front anchored during contraction
+        assert np.ptp(rear) < 1e-9  # rear anchored during extension
+    assert tr.smoothed_steps == 0
+
+
+# ----------------------------------------------------------------------------- integrators
+@pytest.mark.parametrize("name", ["rectilinear", "circular_left"])
+def test_default_and_explicit_integrators_agree(name):
+    g = gaits.preset(name, P)
+    tg = g.targets(P, 0.5, 5)
+    d = simulate(P, tg, 0.5)
+    e = simulate(P, tg, 0.5, model="explicit", validation_eps=1e-4)
+    disp_d = d.head_xy[-1] - d.head_xy[0]
+    disp_e = e.head_xy[-1] - e.head_xy[0]
+    assert np.linalg.norm(disp_d - disp_e) < 0.01 * np.linalg.norm(disp_d)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_halving_the_step_changes_per_period_displacement_below_half_percent(name):
+    g = gaits.preset(name, P)
+    fine = P.replace(physics_dt=P.physics_dt / 2)
+    out = []
+    for params in (P, fine):
+        tr = simulate(params, g.targets(params, 0.1, 8), 0.1, record_every=1)
+        out.append(metrics.per_period(tr, g.period)["mean_displacement"])
+    assert abs(out[1] - out[0]) < 0.005 * abs(out[1])
+
+
+# ----------------------------------------------------------------------------- symmetry
+@pytest.mark.parametrize("model", ["dynamic", "kinematic"])
+def test_circular_right_mirrors_circular_left(model):
+    left = simulate(P, gaits.preset("circular_left", P).targets(P, 0.1, 6), 0.1, model=model)
+    right = simulate(P, gaits.preset("circular_right", P).targets(P, 0.1, 6), 0.1, model=model)
+    np.testing.assert_allclose(right.plate_xy[..., 0], left.plate_xy[..., 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(right.plate_xy[..., 1], -left.plate_xy[..., 1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(right.plate_heading, -left.plate_heading, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("model", ["dynamic", "kinematic"])
+def test_rectilinear_moves_straight(model):
+    tr = simulate(P, gaits.preset("rectilinear", P).targets(P, 0.1, 5), 0.1, model=model)
+    assert np.max(np.abs(tr.plate_xy[..., 1])) < 1e-15
+    assert np.max(np.abs(tr.plate_heading)) < 1e-15
+    assert tr.head_xy[-1, 0] - tr.head_xy[0, 0] > 0.1
+
+
+def test_kinematic_model_turns_about_one_bend_angle_per_period():
+    """GAITS.md 3: the kinematic model turns {1,0,1|1} by about (n2 - n3) theta_0 per period,
+    several times more than the dynamic model."""
+    g = gaits.preset("circular_left", P)
+    theta0 = 2 * math.asin(P.stroke / (4 * P.plate_radius))
+    kin = simulate(P, g.targets(P, 0.1, 6), 0.1, model="kinematic")
+    dyn = simulate(P, g.targets(P, 0.1, 6), 0.1)
+    dk = metrics.heading_change_per_period(kin, g.period)
+    dd = metrics.heading_change_per_period(dyn, g.period)
+    assert dk == pytest.approx(theta0, rel=0.1)
+    assert dk > 2.5 * dd > 0
+
+
+# ----------------------------------------------------------------------------- validation
+@pytest.mark.parametrize(
+    "field, value",
+    [("n_segments", 0), ("plate_radius", 0.0), ("plate_radius", -0.1), ("plate_mass", 0.0),
+     ("plate_inertia", -1.0), ("xi_tp", 0.0), ("xi_tn", -0.1), ("xi_n", 0.0), ("gravity", 0.0),
+     ("actuator_speed", 0.0), ("actuator_accel", -2.0), ("length_relaxed", float("nan")),
+     ("length_contracted", float("inf")), ("gait_state_duration", 0.0), ("physics_dt", 0.0),
+     ("n_segments", 2.5)],
+)
+def test_invalid_parameters_raise(field, value):
+    with pytest.raises(ValueError, match=field):
+        P.replace(**{field: value})
+
+
+def test_invalid_stroke_and_limits_raise():
+    with pytest.raises(ValueError, match="length_contracted"):
+        P.replace(length_contracted=0.1, length_relaxed=0.1)
+    with pytest.raises(ValueError, match="4 \\* plate_radius"):
+        P.replace(plate_radius=0.0075)  # stroke 0.03 m = 4 r
+    with pytest.raises(ValueError, match="unknown"):
+        P.replace(plate_size=1.0)
+
+
+@pytest.mark.parametrize(
+    "targets, match",
+    [(np.full((5, 6), 0.08), "shape"), (np.full((5, 5, 2), 0.08), "shape"),
+     (np.full((0, 6, 2), 0.08), "shape"), (np.full((5, 6, 2), np.nan), "NaN"),
+     (np.full((5, 6, 2), 0.101), "length_contracted, length_relaxed"),
+     (np.full((5, 6, 2), 0.069), "length_contracted, length_relaxed")],
+)
+def test_malformed_targets_raise(targets, match):
+    with pytest.raises(ValueError, match=match):
+        simulate(P, targets, 0.1)
+
+
+def test_bad_simulate_arguments_raise():
+    tg = np.full((3, 6, 2), 0.09)
+    with pytest.raises(ValueError, match="dt_control"):
+        simulate(P, tg, 0.0)
+    with pytest.raises(ValueError, match="model"):
+        simulate(P, tg, 0.1, model="quasi-static")
+    with pytest.raises(ValueError, match="record_every"):
+        simulate(P, tg, 0.1, record_every=0)
+    with pytest.raises(ValueError, match="initial_pose"):
+        simulate(P, tg, 0.1, initial_pose=(0.0, float("nan"), 0.0))
