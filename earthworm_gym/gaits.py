@@ -341,12 +341,18 @@ class PhaseGait(Gait):
 
 #: Preset name -> (head of the state string, nP); the string is padded with '0' to n.
 #: For n = 6: rectilinear {0,0,2|1} "110000", circular_left {1,0,1|1} "210000",
-#: circular_right {0,1,1|1} "310000", sidewinding {1,1,1|1} "231000".
+#: circular_right {0,1,1|1} "310000", sidewinding {1,1,3|1} "311120".
+#: Sidewinding: GAITS.md suggests "231000", but on the dynamic model with the default
+#: parameters that gait also turns (-0.026 rad per period). A search over every
+#: state string with n2 = n3 = 1 (python -m earthworm_gym.paper --search-sidewinding)
+#: picked "311120": heading change 5e-5 rad per period (a straight path) at a slope of
+#: about -15 degrees to the body axis on the dynamic model, while the kinematic model
+#: slopes it by about -48 degrees and turns it -- the disagreement the paper reports.
 PRESETS: dict[str, tuple[str, int]] = {
     "rectilinear": ("11", 1),
     "circular_left": ("21", 1),
     "circular_right": ("31", 1),
-    "sidewinding": ("231", 1),
+    "sidewinding": ("31112", 1),
 }
 
 

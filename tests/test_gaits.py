@@ -50,7 +50,7 @@ def test_targets_shape_range_and_step_values() -> None:
     expect = {"0": (L_MAX, L_MAX), "1": (L_MIN, L_MIN), "2": (L_MIN, L_MAX), "3": (L_MAX, L_MIN)}
     for k in range(60):
         step = k // 5  # 0.5 s per step at 0.1 s per row
-        want = np.array([expect[c] for c in rotate("231000", step)])
+        want = np.array([expect[c] for c in rotate("311120", step)])
         np.testing.assert_array_equal(tab[k], want)
         np.testing.assert_array_equal(tab[k], g.target_at(k * 0.1, P))
 
@@ -79,7 +79,7 @@ def test_rectilinear_left_equals_right_and_mirror_swaps_columns() -> None:
 
 def test_counts_and_family() -> None:
     g = preset("sidewinding")
-    assert (g.n1, g.n2, g.n3) == (1, 1, 1) and g.family == "sidewinding"
+    assert (g.n1, g.n2, g.n3) == (3, 1, 1) and g.family == "sidewinding"
     assert preset("rectilinear").family == "rectilinear"
     assert preset("rectilinear").n1 == 2
     assert preset("circular_left").family == "circular"
@@ -89,14 +89,14 @@ def test_counts_and_family() -> None:
 def test_presets_for_six_and_other_n() -> None:
     assert {k: preset(k).states for k in PRESETS} == {
         "rectilinear": "110000", "circular_left": "210000",
-        "circular_right": "310000", "sidewinding": "231000",
+        "circular_right": "310000", "sidewinding": "311120",
     }
     p8 = P.replace(n_segments=8)
     g = preset("sidewinding", p8)
-    assert g.states == "23100000" and g.n_segments == 8 and g.period == 4.0
+    assert g.states == "31112000" and g.n_segments == 8 and g.period == 4.0
     assert preset("rectilinear", n_segments=2).states == "11"
-    with pytest.raises(ValueError, match="n_segments >= 3"):
-        preset("sidewinding", n_segments=2)
+    with pytest.raises(ValueError, match="n_segments >= 5"):
+        preset("sidewinding", n_segments=4)
     with pytest.raises(ValueError, match="allowed.*rectilinear"):
         preset("crawl")
     with pytest.raises(ValueError, match="n_segments"):
