@@ -6,6 +6,7 @@ shared/MODEL.md. See README.md.
 """
 
 from . import gaits, metrics
+from .envs import registration as _registration  # noqa: F401  (registers the Gymnasium ids)
 from .params import RobotParams
 from .simulate import Trajectory, simulate
 

@@ -1,0 +1,1 @@
+"""Agents: hand-designed gait search and learned policies for earthworm_gym."""

@@ -1,0 +1,277 @@
+"""The shared single-robot Gymnasium environment: :class:`EarthwormEnv`.
+
+An ``EarthwormEnv`` is a :class:`~earthworm_gym.envs.core.RobotBatch` of one robot plus a
+:class:`~earthworm_gym.envs.core.Task`; the task environments
+(:class:`~earthworm_gym.envs.straight.StraightEnv`, :class:`~earthworm_gym.envs.turn.TurnEnv`,
+:class:`~earthworm_gym.envs.waypoint.WaypointEnv`) only choose the task. Everything
+common to them (action mapping, robot observation, start state, domain
+randomisation, rendering, pickling) is documented here and in
+:data:`COMMON_DOC`, which the task docstrings include.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from ..params import RobotParams
+from .core import RobotBatch, Task, check_actions, positive, render_fps_for, resolve_params
+from .rendering import RobotRenderer
+
+__all__ = ["COMMON_DOC", "EarthwormEnv", "make_robot_batch"]
+
+#: Shared part of the task environments' docstrings (Markdown, as Gymnasium's).
+COMMON_DOC = r"""
+    ## Action Space
+    `Box(-1, 1, (2n,), float32)` (n = `params.n_segments`, 12 by default), one entry per
+    actuator in the order `(a_1, b_1, ..., a_n, b_n)` (left, right actuator of segment
+    j, from the head). Action `u` commands the target length
+    `l_max - (1 - u) (l_max - l_min) / 2`: -1 fully contracted (`l_min`), +1 relaxed
+    (`l_max`). Targets are held for one control period `dt` and tracked by the
+    time-optimal servo model (speed `v_max`, acceleration `a_max`, shared/MODEL.md
+    section 5), the same model hand-designed gaits go through. Values outside
+    [-1, 1] are clipped (the result is identical to passing the clipped action);
+    NaN or infinite entries, or a wrong shape, raise `ValueError` and leave the state
+    untouched.
+
+    ## Observation Space
+    `Box(low, high, (D,), float32)`; no absolute position unless `include_pose=True`.
+    Bounds are finite only where provable: the actuator model keeps lengths and rates
+    inside their limits up to float64 rounding, which the float32 cast removes.
+    `env.unwrapped.observation_names` lists the columns (n = number of segments).
+
+    | Index | Observation | Range | Unit |
+    |---|---|---|---|
+    | 0 .. 2n-1 | actuator lengths `2 (l_k - l_min) / (l_max - l_min) - 1` (1) | [-1, 1] | - |
+    | 2n .. 4n-1 | actuator rates `(dl_k/dt) / v_max`, same order | [-1, 1] | - |
+    | 4n .. 5n-1 | bend of segment j, `phi_j = theta_j - theta_{j+1}` (2) | [-pi, pi] | rad |
+    | 5n | head plate forward velocity (head frame) / body length | R | body lengths/s |
+    | 5n+1 | head plate leftward velocity (head frame) / body length | R | body lengths/s |
+    | 5n+2 | head yaw rate | R | rad/s |
+    | 5n+3 .. | the task's goal columns (see the task) | | |
+    | next 2 (3) | `sin(2 pi t / T)`, `cos(2 pi t / T)`, t the episode time | [-1, 1] | - |
+    | next 2 (4) | head plate x, y | R | m |
+    | next 2 (4) | sin, cos of the head heading | [-1, 1] | - |
+
+    (1) order `a_1, b_1, ..., a_n, b_n`; -1 fully contracted, +1 relaxed.
+    (2) > 0: the segment bends left (its right actuator is the longer).
+    (3) only with `gait_clock_period=T`. (4) only with `include_pose=True`.
+    The body length is `params.body_length = n l_max` (0.6 m by default).
+
+    ## Rewards (common part)
+    `reward` is the sum of the `reward_*` terms in `info`. Common to every task:
+    `reward_ctrl = -ctrl_cost_weight * mean_k ((u_k - u_k,prev) / 2)^2`, the mean
+    squared change of the commanded targets in strokes (the previous action of an
+    episode's first step counts as +1, relaxed), in [-ctrl_cost_weight, 0]. It charges
+    target changes, not holding a shape: a robot resting relaxed costs nothing.
+
+    `info` (after `reset` and every `step`): `head_x`, `head_y` (m, head plate
+    centre), `head_heading` (rad, unwrapped), `com_x`, `com_y` (m), `com_vx`,
+    `com_vy` (m/s, centre of mass), `yaw_rate` (rad/s, head), plus the task state keys;
+    after `step` also the reward terms and `dissipation` (friction energy of the step, J).
+
+    ## Starting State
+    At rest, every actuator relaxed (`l_max`), head plate at the origin, head heading
+    drawn uniformly in [-pi, pi) (or `start_heading`). With domain randomisation the
+    robot's friction coefficients and plate mass are re-drawn each episode. Draws per
+    episode, in this order, from the environment's `np_random`: xi_tp, xi_tn, xi_n (the
+    randomised ones), the mass factor, the start heading, then the task's goal.
+
+    ## Common Arguments
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `params` | RobotParams, dict, None | `None` | the robot; a dict overrides defaults (1) |
+    | `dt` | float | `0.1` | control period, s (2) |
+    | `model` | str | `"dynamic"` | `"dynamic"` or `"kinematic"` (GAITS.md section 3) |
+    | `start_heading` | float or None | `None` | fixed start heading, rad; None: random |
+    | `randomize_friction` | None, pair, dict | `None` | friction randomisation (3) |
+    | `randomize_mass` | None or pair | `None` | plate mass times U(low, high); J scales too |
+    | `ctrl_cost_weight` | float | `1e-3` | weight of `reward_ctrl` |
+    | `gait_clock_period` | float or None | `None` | add a gait clock of this period, s |
+    | `include_pose` | bool | `False` | add head x, y, sin and cos of the heading |
+    | `render_mode` | str or None | `None` | `"human"` or `"rgb_array"` |
+    | `render_width` | int | `640` | frame width, pixels |
+    | `render_height` | int | `480` | frame height, pixels |
+    | `trail_length` | int | `500` | head positions kept for the drawn trail |
+
+    (1) fields of `RobotParams.default()`. (2) the physics runs `params.substeps(dt)`
+    steps of `dt / n_sub` per control period. (3) `(low, high)`: xi_tp, xi_tn and xi_n
+    each times an independent factor U(low, high); a dict `{"xi_tp": (low, high), ...}`:
+    absolute ranges for the listed coefficients.
+
+    ## Rendering
+    Top-down view (pygame, `RobotRenderer`): plates (head in red), actuators coloured
+    from relaxed (blue) to contracted (orange), the head trail, the task's goal and a
+    10 cm scale bar. `metadata["render_fps"]` is `1 / dt`. `"rgb_array"` works
+    headless (`SDL_VIDEODRIVER=dummy` is set if unset).
+
+    ## Pickling
+    The environment pickles with its full state (the renderer is dropped and rebuilt
+    on the next `render`), so a copy continues bit-identically.
+"""
+
+
+def make_robot_batch(
+    task_class: type[Task],
+    num_robots: int,
+    *,
+    params: RobotParams | Mapping[str, Any] | None = None,
+    dt: float = 0.1,
+    model: str = "dynamic",
+    start_heading: float | None = None,
+    randomize_friction: Any = None,
+    randomize_mass: Any = None,
+    ctrl_cost_weight: float = 1e-3,
+    gait_clock_period: float | None = None,
+    include_pose: bool = False,
+    trail_length: int = 0,
+    task_kwargs: Mapping[str, Any] | None = None,
+) -> RobotBatch:
+    """Build the task and the :class:`RobotBatch` of ``num_robots`` robots doing it."""
+    p = resolve_params(params)
+    dt = positive("dt", dt)
+    task = task_class(num_robots, p, dt, **dict(task_kwargs or {}))
+    return RobotBatch(
+        num_robots, task, p, dt, model=model, start_heading=start_heading,
+        randomize_friction=randomize_friction, randomize_mass=randomize_mass,
+        ctrl_cost_weight=ctrl_cost_weight, gait_clock_period=gait_clock_period,
+        include_pose=include_pose, trail_length=trail_length,
+    )
+
+
+class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
+    """One earthworm-like robot doing the task :attr:`task_class`.
+
+    Use a task subclass (``StraightEnv``, ``TurnEnv``, ``WaypointEnv``); their
+    docstrings document observation, rewards and arguments. Keyword arguments not
+    listed in :data:`COMMON_DOC` go to the task's constructor.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    #: The task class; set by subclasses.
+    task_class: ClassVar[type[Task]]
+
+    def __init__(
+        self,
+        *,
+        params: RobotParams | Mapping[str, Any] | None = None,
+        dt: float = 0.1,
+        model: str = "dynamic",
+        start_heading: float | None = None,
+        randomize_friction: Any = None,
+        randomize_mass: Any = None,
+        ctrl_cost_weight: float = 1e-3,
+        gait_clock_period: float | None = None,
+        include_pose: bool = False,
+        render_mode: str | None = None,
+        render_width: int = 640,
+        render_height: int = 480,
+        trail_length: int = 500,
+        **task_kwargs: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode = {render_mode!r}: must be None or one of "
+                f"{self.metadata['render_modes']}"
+            )
+        self._robots = make_robot_batch(
+            self.task_class, 1, params=params, dt=dt, model=model,
+            start_heading=start_heading, randomize_friction=randomize_friction,
+            randomize_mass=randomize_mass, ctrl_cost_weight=ctrl_cost_weight,
+            gait_clock_period=gait_clock_period, include_pose=include_pose,
+            trail_length=trail_length if render_mode is not None else 0,
+            task_kwargs=task_kwargs,
+        )
+        self.params: RobotParams = self._robots.params
+        self.dt: float = self._robots.dt
+        self.render_mode = render_mode
+        self.render_width = int(render_width)
+        self.render_height = int(render_height)
+        self.metadata = {**type(self).metadata, "render_fps": render_fps_for(self.dt)}
+        self.observation_space = self._robots.observation_space
+        self.action_space = self._robots.action_space
+        self._action_shape = (self._robots.n_actuators,)
+        self._renderer: RobotRenderer | None = None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def task(self) -> Task:
+        """The task (its goal arrays have length 1)."""
+        return self._robots.task
+
+    @property
+    def robots(self) -> RobotBatch:
+        """The underlying one-robot :class:`RobotBatch` (read it, do not modify it)."""
+        return self._robots
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation columns, in order."""
+        return self._robots.observation_names
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options`` may hold task overrides (see the task's docs)."""
+        super().reset(seed=seed)
+        self._robots.rngs[0] = self.np_random
+        obs, info = self._robots.reset(np.zeros(1, dtype=np.int64), options)
+        if self.render_mode == "human":
+            self.render()
+        return obs[0], {k: v.item() for k, v in info.items()}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One control period; see the class docstring for reward and info."""
+        a = check_actions(action, self._action_shape)
+        obs, reward, terminated, info = self._robots.step_checked(a.reshape(1, -1))
+        if self.render_mode == "human":
+            self.render()
+        info_items = {k: v.item() for k, v in info.items()}
+        return obs[0], reward.item(), terminated.item(), False, info_items
+
+    def render(self) -> np.ndarray | None:
+        """A frame (``rgb_array``: ``(render_height, render_width, 3)`` uint8) or None."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                "You can specify the render_mode at initialization, "
+                f'e.g. gym.make("{self.spec.id if self.spec else type(self).__name__}", '
+                'render_mode="rgb_array")'
+            )
+            return None
+        if not self._robots.is_reset.all():
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            p = self.params
+            self._renderer = RobotRenderer(
+                p.plate_radius, p.length_contracted, p.length_relaxed, self.render_mode,
+                width=self.render_width, height=self.render_height,
+                render_fps=self.metadata["render_fps"],
+            )
+        return draw_robot(self._renderer, self._robots, 0, type(self).__name__)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # pygame surfaces do not pickle; rebuilt on demand
+        return state
+
+
+def draw_robot(renderer: RobotRenderer, robots: RobotBatch, i: int, title: str
+               ) -> np.ndarray | None:
+    """Draw robot ``i`` of ``robots`` with its trail and goal."""
+    plate_xy, plate_heading, lengths = robots.frame_arrays(i)
+    t = robots.steps[i] * robots.dt
+    return renderer.draw(
+        plate_xy, plate_heading, lengths, trail=robots.trail_of(i),
+        goal=robots.task.render_goal(robots, i), text=f"{title}   t = {t:.1f} s",
+    )

@@ -1,0 +1,678 @@
+"""Batched robot core shared by the single and the vector environments.
+
+:class:`RobotBatch` owns the plain arrays of ``B`` robots (packed parameter rows,
+body states, actuator plans, last actions, per-robot random generators, step
+counters, head trails) and a :class:`Task` that holds the goals of the same ``B``
+robots. One :meth:`RobotBatch.step` validates the ``(B, 2n)`` actions, maps them to
+actuator targets, advances all robots with one call of the Numba kernel
+:func:`earthworm_gym.physics.dynamics.step_batch`, and assembles observations,
+rewards, terminations and infos with numpy, vectorised over ``B``.
+
+The single environment (:class:`earthworm_gym.envs.base.EarthwormEnv`) is a
+``RobotBatch`` with ``B = 1``; the vector environment
+(:class:`earthworm_gym.envs.vector.EarthwormVectorEnv`) is one with
+``B = num_envs``. Every per-robot computation is elementwise (or a reduction over one
+robot's own row), and the kernels are bit-identical for any batch size, so robot ``i``
+of a batch evolves bit for bit like a single robot with the same seed.
+
+Conventions (shared/MODEL.md section 1): ``n`` segments, ``N = n + 1`` plates, plate 1
+the head; actuator order ``(a_1, b_1, ..., a_n, b_n)`` (left, right of each segment);
+SI units; angles in rad, counter-clockwise positive.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import numba
+import numpy as np
+from gymnasium import spaces
+from gymnasium.error import ResetNeeded
+
+from ..params import P_INERTIA, P_MASS, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
+from ..physics.dynamics import MODELS, observe_batch, step_batch
+from ..simulate import relaxed_state
+
+__all__ = [
+    "ObsColumn",
+    "RobotBatch",
+    "Task",
+    "check_actions",
+    "render_fps_for",
+    "resolve_params",
+    "seeds_for",
+    "wrap_angle",
+]
+
+#: Observation column: (name, low, high). Bounds are finite only where provable.
+ObsColumn = tuple[str, float, float]
+
+_FRICTION_COLUMNS = {"xi_tp": P_XI_TP, "xi_tn": P_XI_TN, "xi_n": P_XI_N}
+
+# ----------------------------------------------------------------------------- helpers
+if hasattr(np, "vecdot"):  # numpy >= 2.0
+    vecdot = np.vecdot
+else:  # pragma: no cover
+
+    def vecdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Row-wise dot product of ``(B, k)`` arrays -> ``(B,)``."""
+        return np.einsum("ij,ij->i", a, b)
+
+
+_PI = np.array(math.pi)
+_TWO_PI = np.array(2.0 * math.pi)
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Angles (rad, any shape) wrapped to ``[-pi, pi)`` (elementwise, so batch-size independent)."""
+    return np.mod(angle + _PI, _TWO_PI) - _PI
+
+
+def const(value: float) -> np.ndarray:
+    """A 0-d float64 array: a constant for per-step ufunc calls (cheaper than a float)."""
+    return np.array(float(value))
+
+
+def resolve_params(params: RobotParams | Mapping[str, Any] | None) -> RobotParams:
+    """``params`` as a validated :class:`RobotParams`.
+
+    ``None`` gives ``RobotParams.default()``; a mapping gives the defaults with those
+    fields overridden (unknown names raise ``ValueError``).
+    """
+    if params is None:
+        return RobotParams.default()
+    if isinstance(params, RobotParams):
+        return params
+    if isinstance(params, Mapping):
+        return RobotParams.default().replace(**dict(params))
+    raise ValueError(
+        f"params must be a RobotParams, a dict of overrides or None, got {type(params).__name__}"
+    )
+
+
+def render_fps_for(dt: float) -> int | float:
+    """``metadata["render_fps"]`` for a control period ``dt`` s: ``1 / dt`` (an int when whole)."""
+    fps = 1.0 / dt
+    return int(round(fps)) if abs(fps - round(fps)) < 1e-9 * max(1.0, fps) else fps
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} = {value!r}: must be a finite real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} = {value!r}: must be finite")
+    return v
+
+
+def positive(name: str, value: Any) -> float:
+    """``value`` as a float > 0, else ``ValueError`` naming ``name``."""
+    v = _finite(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} = {value!r}: must be > 0")
+    return v
+
+
+def non_negative(name: str, value: Any) -> float:
+    """``value`` as a float >= 0, else ``ValueError`` naming ``name``."""
+    v = _finite(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name} = {value!r}: must be >= 0")
+    return v
+
+
+def real_range(name: str, value: Any, *, positive_low: bool = False,
+               lo_bound: float = -math.inf, hi_bound: float = math.inf) -> tuple[float, float]:
+    """``(low, high)`` with ``low <= high`` inside ``[lo_bound, hi_bound]``, else ``ValueError``."""
+    try:
+        lo_raw, hi_raw = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a pair (low, high)") from None
+    lo = _finite(f"{name}[0]", lo_raw)
+    hi = _finite(f"{name}[1]", hi_raw)
+    if lo > hi:
+        raise ValueError(f"{name} = {value!r}: low must be <= high")
+    if positive_low and lo <= 0.0:
+        raise ValueError(f"{name} = {value!r}: low must be > 0")
+    if lo < lo_bound or hi > hi_bound:
+        raise ValueError(f"{name} = {value!r}: must lie inside [{lo_bound}, {hi_bound}]")
+    return lo, hi
+
+
+def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``actions`` as a float64 array of ``shape``; ``ValueError`` on a wrong shape or NaN/inf.
+
+    Nothing is modified: callers validate before touching any state.
+    """
+    try:
+        arr = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"action must be a numeric array of shape {shape}: {err}") from None
+    if arr.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {arr.shape}")
+    # a finite sum means every entry is finite (NaN and inf propagate); the exact check
+    # runs only otherwise (which also covers a sum that overflows)
+    if not math.isfinite(np.add.reduce(arr, axis=None)) and not np.isfinite(arr).all():
+        bad = np.argwhere(~np.isfinite(arr))
+        raise ValueError(
+            f"action contains NaN or infinite values at index {[tuple(map(int, b)) for b in bad]}"
+            " (the environment's state is unchanged)"
+        )
+    return arr
+
+
+def _parse_friction(spec: Any) -> list[tuple[int, float, float, bool]]:
+    """Friction randomisation -> [(phys column, low, high, is_factor)] in draw order."""
+    if spec is None:
+        return []
+    if isinstance(spec, Mapping):
+        unknown = sorted(set(spec) - set(_FRICTION_COLUMNS))
+        if unknown:
+            raise ValueError(f"randomize_friction has unknown key(s) {unknown}; "
+                             f"allowed: {list(_FRICTION_COLUMNS)}")
+        ranges = []
+        for name, col in _FRICTION_COLUMNS.items():
+            if name in spec:
+                lo, hi = real_range(f"randomize_friction[{name!r}]", spec[name], positive_low=True)
+                ranges.append((col, lo, hi, False))
+        return ranges
+    lo, hi = real_range("randomize_friction", spec, positive_low=True)
+    return [(col, lo, hi, True) for col in _FRICTION_COLUMNS.values()]
+
+
+# ----------------------------------------------------------------------------- tasks
+class Task(abc.ABC):
+    """Goals, goal observations, rewards and terminations of ``B`` robots (vectorised over B).
+
+    A task keeps per-robot goal arrays of length ``B``. ``rows`` arguments are either
+    ``slice(None)`` (all robots) or an integer index array; arrays handed in alongside
+    ``rows`` are already restricted to those robots.
+
+    Subclasses set :attr:`obs_columns` (the goal columns appended to the observation),
+    :attr:`reward_terms` (the info keys of their reward terms, in summation order) and
+    implement the abstract methods.
+    """
+
+    obs_columns: ClassVar[tuple[ObsColumn, ...]] = ()
+    reward_terms: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, num_robots: int, params: RobotParams, dt: float) -> None:
+        self.num_robots = int(num_robots)
+        self.params = params
+        self.dt = float(dt)
+        self.body_length = params.body_length
+
+    @abc.abstractmethod
+    def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
+        """New goals for robots ``idx`` (already placed at rest).
+
+        Draws, if any, use ``robots.rngs[i]`` robot by robot in a fixed order.
+        """
+
+    @abc.abstractmethod
+    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
+                cols: Sequence[np.ndarray]) -> None:
+        """Write the goal columns: ``cols[j]`` is the ``(len(rows),)`` float64 view of goal
+        column j (``obs_columns[j]``).
+
+        ``head`` ``(len(rows), 6)``: head x, y (m), heading (rad), forward, lateral velocity
+        (m/s), yaw rate (rad/s), as from ``observe_batch``.
+        """
+
+    @abc.abstractmethod
+    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """After a physics step of all ``B`` robots: reward terms ``{name: (B,)}`` (keys
+        :attr:`reward_terms`, signed so that they add up to the reward; fresh arrays) and
+        ``terminated`` ``(B,)`` bool (fresh). Updates the task's per-robot progress state.
+
+        Read the robots through ``robots.head`` / ``robots.body`` and their views
+        ``robots.com`` ``(B, 2)``, ``robots.head_xy`` ``(B, 2)``, ``robots.heading`` ``(B,)``.
+        """
+
+    @abc.abstractmethod
+    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
+        """Task state for ``info`` after reset and step: ``{name: (len(rows),)}`` arrays
+        (float64, int64 or bool), fresh copies."""
+
+    @abc.abstractmethod
+    def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
+        """The goal of robot ``i`` in :meth:`RobotRenderer.draw`'s ``goal`` format."""
+
+
+# ----------------------------------------------------------------------------- robots
+class RobotBatch:
+    """``B`` robots doing one :class:`Task`, on plain arrays.
+
+    Parameters
+    ----------
+    num_robots : B >= 1.
+    task : the task, built for the same B, params and dt.
+    params : the nominal robot (every robot's parameter row starts from it at reset).
+    dt : control period in s; each step is ``params.substeps(dt)`` physics steps of
+        ``h = dt / n_sub``.
+    model : ``"dynamic"`` or ``"kinematic"`` (``earthworm_gym.physics.MODELS``).
+    start_heading : fixed head heading at reset (rad), or ``None`` to draw it uniformly
+        in ``[-pi, pi)`` each episode.
+    randomize_friction : ``None``; ``(low, high)``: xi_tp, xi_tn and xi_n are each
+        multiplied by an independent factor drawn uniformly in ``[low, high]`` per episode;
+        or a dict ``{"xi_tp": (low, high), ...}`` of absolute ranges (missing keys keep the
+        nominal value).
+    randomize_mass : ``None`` or ``(low, high)``: plate mass multiplied by a factor drawn
+        uniformly in ``[low, high]`` per episode; the plate inertia J is scaled by the same
+        factor (so J = m r^2 / 3 when ``params.plate_inertia`` is None).
+    ctrl_cost_weight : weight of the control cost (see :meth:`step`).
+    gait_clock_period : ``None``, or a period T in s: the observation gets
+        ``sin(2 pi t / T), cos(2 pi t / T)`` with t the episode time.
+    include_pose : add head x, y (m), sin and cos of the head heading to the observation.
+    trail_length : number of past head positions kept per robot for rendering (0: none).
+
+    Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
+    coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the start
+    heading, then the task's goal draws.
+
+    State arrays (row i = robot i): ``phys`` (B, N_PARAMS) parameter rows, ``body`` (B, 6)
+    and ``plan`` (B, 2n, .) kernel states, ``last_action`` (B, 2n) clipped actions of the
+    last step, ``targets`` (B, 2n) m, ``dissipation`` (B,) J of the last step; observables
+    of the current instant ``s``, ``sdot`` (B, 2n), ``beta`` (B, N), ``plate_xy``
+    (B, N, 2), ``head`` (B, 6) (see ``observe_batch``).
+    """
+
+    def __init__(
+        self,
+        num_robots: int,
+        task: Task,
+        params: RobotParams,
+        dt: float,
+        *,
+        model: str = "dynamic",
+        start_heading: float | None = None,
+        randomize_friction: Any = None,
+        randomize_mass: Any = None,
+        ctrl_cost_weight: float = 1e-3,
+        gait_clock_period: float | None = None,
+        include_pose: bool = False,
+        trail_length: int = 0,
+    ) -> None:
+        if isinstance(num_robots, bool) or not isinstance(num_robots, (int, np.integer)) \
+                or num_robots < 1:
+            raise ValueError(f"num_envs = {num_robots!r}: must be an integer >= 1")
+        if model not in MODELS:
+            raise ValueError(f"model = {model!r}: must be one of {sorted(MODELS)}")
+        self.num_robots = B = int(num_robots)
+        self._serial = B == 1
+        if task.num_robots != B:
+            raise ValueError(f"task is built for {task.num_robots} robots, not {B}")
+        self.task = task
+        self.params = params
+        self.dt = positive("dt", dt)
+        self.n_sub = params.substeps(self.dt)
+        self.h = self.dt / self.n_sub
+        self.model = model
+        self._model_id = MODELS[model]
+        self.start_heading = None if start_heading is None else _finite("start_heading",
+                                                                          start_heading)
+        self._friction = _parse_friction(randomize_friction)
+        self._mass = None if randomize_mass is None else real_range(
+            "randomize_mass", randomize_mass, positive_low=True)
+        self.ctrl_cost_weight = non_negative("ctrl_cost_weight", ctrl_cost_weight)
+        self.gait_clock_period = None if gait_clock_period is None else positive(
+            "gait_clock_period", gait_clock_period)
+        self.include_pose = bool(include_pose)
+        if isinstance(trail_length, bool) or not isinstance(trail_length, (int, np.integer)) \
+                or trail_length < 0:
+            raise ValueError(f"trail_length = {trail_length!r}: must be an integer >= 0")
+        self.trail_length = int(trail_length)
+
+        n = params.n_segments
+        self.n_segments = n
+        self.n_actuators = 2 * n
+        self.l_min = params.length_contracted
+        self.l_max = params.length_relaxed
+        # constants of the per-step arithmetic as 0-d arrays (ufuncs take them faster
+        # than Python floats; the arithmetic is the same float64)
+        self._half_stroke = const(0.5 * params.stroke)
+        self._length_scale = const(2.0 / params.stroke)
+        self._length_offset = const(-self.l_min * (2.0 / params.stroke) - 1.0)
+        self._inv_v_max = const(1.0 / params.actuator_speed)
+        self._velocity_scale = np.array([[1.0 / params.body_length, 1.0 / params.body_length, 1.0]])
+        self._one = const(1.0)
+        self._minus_one = const(-1.0)
+        self._l_min = const(self.l_min)
+        self._l_max = const(self.l_max)
+        # reward_ctrl = -w mean_k (change_k / 2)^2 = (change . change) * (-w / (4 * 2n))
+        self._ctrl_factor = const(-self.ctrl_cost_weight / (8.0 * n))
+
+        # state (filled by reset)
+        self.phys_nominal = params.to_array()
+        self.phys = np.tile(self.phys_nominal, (B, 1))
+        body0, plan0 = relaxed_state(params)  # shapes of the kernels' state arrays
+        self.body = np.tile(body0, (B, 1))
+        self.plan = np.tile(plan0, (B, 1, 1))
+        self.last_action = np.ones((B, 2 * n))  # clipped action of the last step; +1 = relaxed
+        self._action = np.ones((B, 2 * n))  # spare buffer, swapped with last_action
+        self.targets = np.full((B, 2 * n), self.l_max)
+        self.dissipation = np.zeros(B)
+        self.smoothed_steps = np.zeros(B, dtype=np.int64)
+        self.rngs: list[np.random.Generator | None] = [None] * B
+        self.is_reset = np.zeros(B, dtype=bool)
+        self._ready = False  # all robots reset at least once
+        # step counting: robot i is steps[i] = global_step - episode_start[i] into its episode
+        self.global_step = 0
+        self.episode_start = np.zeros(B, dtype=np.int64)
+        # observables of the current instant (observe_batch outputs) and views of them
+        self.s = np.zeros((B, 2 * n))
+        self.sdot = np.zeros((B, 2 * n))
+        self.beta = np.zeros((B, n + 1))
+        self.plate_xy = np.zeros((B, n + 1, 2))
+        self.head = np.zeros((B, 6))
+        # head trail ring buffers
+        self.trail = np.zeros((B, self.trail_length, 2))
+        self.trail_count = np.zeros(B, dtype=np.int64)
+        self.trail_next = np.zeros(B, dtype=np.int64)
+        self._all = np.arange(B)
+
+        self.obs_columns = self._make_obs_columns()
+        low = np.array([c[1] for c in self.obs_columns], dtype=np.float32)
+        high = np.array([c[2] for c in self.obs_columns], dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
+        self._obs_buf = np.zeros((B, len(self.obs_columns)))
+        self._make_views()
+
+    # Views alias the arrays they look into; pickling would turn them into copies, so they
+    # are dropped from the pickled state and rebuilt.
+    _VIEWS = ("com", "head_xy", "heading", "_obs_views", "_inputs")
+
+    def _make_views(self) -> None:
+        #: (B, 2) centre of mass (m), (B, 2) head plate centre (m), (B,) head heading (rad)
+        self.com = self.body[:, 0:2]
+        self.head_xy = self.head[:, 0:2]
+        self.heading = self.head[:, 2]
+        self._obs_views = self._views(self._obs_buf)
+        self._inputs = self._input_views(self.s, self.sdot, self.beta, self.head)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._make_views()
+
+    @property
+    def steps(self) -> np.ndarray:
+        """(B,) int64 steps of each robot's current episode (a fresh array)."""
+        return self.global_step - self.episode_start
+
+    # ----------------------------------------------------------------- observation
+    def _make_obs_columns(self) -> tuple[ObsColumn, ...]:
+        n = self.n_segments
+        inf = math.inf
+        cols: list[ObsColumn] = []
+        for kind, (lo, hi) in (("length", (-1.0, 1.0)), ("rate", (-1.0, 1.0))):
+            for j in range(1, n + 1):
+                cols += [(f"{kind}_a{j}", lo, hi), (f"{kind}_b{j}", lo, hi)]
+        cols += [(f"bend_{j}", -math.pi, math.pi) for j in range(1, n + 1)]
+        cols += [("head_forward_velocity", -inf, inf), ("head_lateral_velocity", -inf, inf),
+                 ("yaw_rate", -inf, inf)]
+        cols += list(self.task.obs_columns)
+        if self.gait_clock_period is not None:
+            cols += [("clock_sin", -1.0, 1.0), ("clock_cos", -1.0, 1.0)]
+        if self.include_pose:
+            cols += [("head_x", -inf, inf), ("head_y", -inf, inf), ("heading_sin", -1.0, 1.0),
+                     ("heading_cos", -1.0, 1.0)]
+        return tuple(cols)
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation columns, in order."""
+        return tuple(c[0] for c in self.obs_columns)
+
+    def _views(self, out: np.ndarray) -> dict[str, Any]:
+        """Views of an observation buffer ``(k, D)`` by block."""
+        n2 = self.n_actuators
+        n = self.n_segments
+        k = 5 * n + 3
+        m = len(self.task.obs_columns)
+        views: dict[str, Any] = {
+            "out": out, "lengths": out[:, :n2], "rates": out[:, n2:2 * n2],
+            "bends": out[:, 2 * n2:5 * n], "velocity": out[:, 5 * n:k],
+            "goal": [out[:, k + j] for j in range(m)],
+        }
+        k += m
+        if self.gait_clock_period is not None:
+            views["clock"] = (out[:, k], out[:, k + 1])
+            k += 2
+        if self.include_pose:
+            views["pose"] = (out[:, k:k + 2], out[:, k + 2], out[:, k + 3])
+        return views
+
+    @staticmethod
+    def _input_views(s: np.ndarray, sdot: np.ndarray, beta: np.ndarray, head: np.ndarray
+                     ) -> tuple[np.ndarray, ...]:
+        return (s, sdot, beta[:, :-1], beta[:, 1:], head[:, 3:6], head, head[:, 0:2],
+                head[:, 2])
+
+    def _observation(self, rows: slice | np.ndarray) -> np.ndarray:
+        """Float32 observations ``(len(rows), D)`` of robots ``rows`` (a fresh array).
+
+        ``rows`` is ``slice(None)`` (all robots, preallocated buffers) or an index array.
+        """
+        if isinstance(rows, slice):
+            v = self._obs_views
+            s, sdot, beta_front, beta_rear, velocity, head, head_xy, heading = self._inputs
+        else:
+            v = self._views(np.empty((len(rows), self._obs_buf.shape[1])))
+            s, sdot, beta_front, beta_rear, velocity, head, head_xy, heading = \
+                self._input_views(self.s[rows], self.sdot[rows], self.beta[rows], self.head[rows])
+        # actuator lengths 2 (l - l_min) / stroke - 1 and rates / v_max. The actuator model
+        # keeps l in [l_min, l_max] and |dl/dt| <= v_max up to float64 rounding (~1e-16
+        # relative); the float32 cast rounds such values to the bounds -1 and 1 exactly (it
+        # would take an excess of 6e-8), so the declared bounds hold without a clip.
+        lengths = v["lengths"]
+        np.multiply(s, self._length_scale, out=lengths)
+        np.add(lengths, self._length_offset, out=lengths)
+        np.multiply(sdot, self._inv_v_max, out=v["rates"])
+        # bend angle of segment j: phi_j = theta_j - theta_{j+1} (rad, > 0 bends left)
+        np.subtract(beta_front, beta_rear, out=v["bends"])
+        # head velocity in its own frame (body lengths/s) and yaw rate (rad/s)
+        np.multiply(velocity, self._velocity_scale, out=v["velocity"])
+        self.task.observe(self, rows, head, v["goal"])
+        if self.gait_clock_period is not None:
+            phase = self.steps[rows] * (2.0 * math.pi * self.dt / self.gait_clock_period)
+            np.sin(phase, out=v["clock"][0])
+            np.cos(phase, out=v["clock"][1])
+        if self.include_pose:
+            xy, sin_col, cos_col = v["pose"]
+            xy[...] = head_xy
+            np.sin(heading, out=sin_col)
+            np.cos(heading, out=cos_col)
+        return v["out"].astype(np.float32)
+
+    def _observe(self, rows: slice | np.ndarray) -> None:
+        """Update the observables (s, sdot, beta, plate_xy, head) of robots ``rows``."""
+        if isinstance(rows, slice):
+            observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
+                          self.plate_xy, self.head)
+            return
+        k = len(rows)
+        n = self.n_segments
+        s = np.empty((k, 2 * n))
+        sdot = np.empty((k, 2 * n))
+        beta = np.empty((k, n + 1))
+        plate_xy = np.empty((k, n + 1, 2))
+        head = np.empty((k, 6))
+        observe_batch(self.phys[rows], self.body[rows], self.plan[rows], s, sdot, beta,
+                      plate_xy, head)
+        self.s[rows] = s
+        self.sdot[rows] = sdot
+        self.beta[rows] = beta
+        self.plate_xy[rows] = plate_xy
+        self.head[rows] = head
+
+    def _pose_info(self, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
+        """Pose info ``{key: (len(rows),)}``: rows of two fresh transposed copies."""
+        head = self.head[rows].T.copy()
+        body = self.body[rows].T.copy()
+        return {
+            "head_x": head[0], "head_y": head[1], "head_heading": head[2],
+            "com_x": body[0], "com_y": body[1], "com_vx": body[3], "com_vy": body[4],
+            "yaw_rate": head[5],
+        }
+
+    def _push_trail(self, rows: np.ndarray) -> None:
+        self.trail[rows, self.trail_next[rows]] = self.head[rows, 0:2]
+        self.trail_next[rows] = (self.trail_next[rows] + 1) % self.trail_length
+        self.trail_count[rows] = np.minimum(self.trail_count[rows] + 1, self.trail_length)
+
+    def trail_of(self, i: int) -> np.ndarray:
+        """Past head positions of robot ``i``, oldest first, ``(K, 2)`` m."""
+        k = int(self.trail_count[i])
+        if k == 0:
+            return np.zeros((0, 2))
+        return np.roll(self.trail[i], -int(self.trail_next[i]), axis=0)[self.trail_length - k:]
+
+    # ----------------------------------------------------------------- reset
+    def reset(self, idx: np.ndarray, options: Mapping[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Start a new episode for robots ``idx`` (their ``rngs`` must be set).
+
+        Each robot is placed at rest, every actuator relaxed, head plate at the origin
+        with the start heading; its parameter row is re-drawn (domain randomisation)
+        and the task draws its goal.
+
+        Returns the observations ``(len(idx), D)`` float32 and the reset infos
+        ``{key: (len(idx),)}`` (pose and task state).
+        """
+        idx = np.asarray(idx, dtype=np.int64)
+        for i in idx:
+            rng = self.rngs[i]
+            if rng is None:
+                raise RuntimeError(f"robot {i} has no random generator: seed it before reset")
+            row = self.phys_nominal.copy()
+            for col, lo, hi, is_factor in self._friction:
+                draw = rng.uniform(lo, hi)
+                row[col] = row[col] * draw if is_factor else draw
+            if self._mass is not None:
+                factor = rng.uniform(*self._mass)
+                row[P_MASS] *= factor
+                row[P_INERTIA] *= factor
+            heading = self.start_heading if self.start_heading is not None \
+                else rng.uniform(-math.pi, math.pi)
+            body, plan = relaxed_state(self.params, (0.0, 0.0, heading))
+            self.phys[i] = row
+            self.body[i] = body
+            self.plan[i] = plan
+        self.last_action[idx] = 1.0
+        self.targets[idx] = self.l_max
+        self.episode_start[idx] = self.global_step
+        self.dissipation[idx] = 0.0
+        self.smoothed_steps[idx] = 0
+        self.is_reset[idx] = True
+        self._ready = bool(self.is_reset.all())
+        rows: slice | np.ndarray = slice(None) if len(idx) == self.num_robots and \
+            np.array_equal(idx, self._all) else idx
+        self._observe(rows)
+        self.task.reset(self, idx, options)
+        if self.trail_length:
+            self.trail_count[idx] = 0
+            self.trail_next[idx] = 0
+            self._push_trail(idx)
+        info = self._pose_info(rows)
+        info.update(self.task.state_info(self, rows))
+        return self._observation(rows), info
+
+    # ----------------------------------------------------------------- step
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, np.ndarray]]:
+        """Advance all robots by one control period.
+
+        Parameters
+        ----------
+        actions : ``(B, 2n)`` in ``[-1, 1]``, order ``(a_1, b_1, ..., a_n, b_n)``. Values
+            outside ``[-1, 1]`` are clipped (a clipped action behaves exactly like its
+            clipped value); NaN, inf or a wrong shape raise ``ValueError`` before any
+            state changes. Action ``u`` commands the target length
+            ``l_max - (1 - u) (l_max - l_min) / 2`` (exactly ``l_max`` at +1, at least
+            ``l_min``): -1 fully contracted, +1 relaxed; the actuators follow it under their
+            speed and acceleration limits.
+
+        Returns
+        -------
+        obs : ``(B, D)`` float32. reward : ``(B,)`` float64, the sum of the reward terms
+        in ``info`` (``reward_ctrl = -ctrl_cost_weight * mean_k ((u_k - u_k,prev) / 2)^2``,
+        the mean squared change of the commanded targets in strokes, with the previous
+        action of an episode's first step +1, relaxed, plus the task's terms).
+        terminated : ``(B,)`` bool. info : ``{key: (B,)}`` reward terms, pose,
+        ``dissipation`` (friction energy of the step, J) and task state.
+        """
+        return self.step_checked(check_actions(actions, (self.num_robots, self.n_actuators)))
+
+    def step_checked(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                         dict[str, np.ndarray]]:
+        """:meth:`step` for actions already validated by :func:`check_actions` (float64)."""
+        if not self._ready:
+            raise ResetNeeded("call reset() before step()")
+        a = self._action  # spare buffer; becomes last_action below
+        np.maximum(actions, self._minus_one, out=a)
+        np.minimum(a, self._one, out=a)
+        targets = self.targets
+        np.subtract(self._one, a, out=targets)
+        np.multiply(targets, self._half_stroke, out=targets)
+        np.subtract(self._l_max, targets, out=targets)
+        np.maximum(targets, self._l_min, out=targets)
+        change = a - self.last_action
+        reward_ctrl = vecdot(change, change)
+        np.multiply(reward_ctrl, self._ctrl_factor, out=reward_ctrl)
+        self._action, self.last_action = self.last_action, a
+
+        every = slice(None)
+        # One robot leaves the parallel kernels nothing to share out, and waiting for idle
+        # worker threads costs milliseconds on a loaded machine (e.g. many SubprocVecEnv
+        # workers): run them on this thread only (the mask is thread-local).
+        threads = numba.get_num_threads() if self._serial else 0
+        if threads > 1:
+            numba.set_num_threads(1)
+        try:
+            step_batch(self.phys, self.body, self.plan, targets, self.h, self.n_sub,
+                       self._model_id, self.dissipation, self.smoothed_steps)
+            self._observe(every)
+        finally:
+            if threads > 1:
+                numba.set_num_threads(threads)
+        self.global_step += 1
+        if self.trail_length:
+            self._push_trail(self._all)
+
+        terms, terminated = self.task.step(self)
+        info: dict[str, np.ndarray] = {"reward_ctrl": reward_ctrl}
+        reward = reward_ctrl
+        for name in self.task.reward_terms:
+            reward = reward + terms[name]
+            info[name] = terms[name]
+        info.update(self._pose_info(every))
+        info["dissipation"] = self.dissipation.copy()
+        info.update(self.task.state_info(self, every))
+        return self._observation(every), reward, terminated, info
+
+    # ----------------------------------------------------------------- rendering
+    def frame_arrays(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Plate centres ``(N, 2)`` m, plate headings ``(N,)`` rad and actuator lengths
+        ``(n, 2)`` m of robot ``i`` (copies)."""
+        return (self.plate_xy[i].copy(), self.body[i, 2] + self.beta[i],
+                self.s[i].reshape(self.n_segments, 2).copy())
+
+
+def seeds_for(seed: int | Sequence[int | None] | None, num: int) -> list[int | None]:
+    """Per-robot seeds as ``SyncVectorEnv`` makes them: ``None`` -> all None, an int ``s``
+    -> ``s, s + 1, ...``, a sequence -> itself (length checked)."""
+    if seed is None:
+        return [None] * num
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + i for i in range(num)]
+    seeds = list(seed)
+    if len(seeds) != num:
+        raise ValueError(f"seed list must have length num_envs = {num}, got {len(seeds)}")
+    return seeds

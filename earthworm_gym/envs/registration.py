@@ -1,0 +1,50 @@
+"""Registration of the environments with Gymnasium (done when this module is imported,
+that is on ``import earthworm_gym``).
+
+| id | entry point | vector entry point | max_episode_steps |
+|---|---|---|---|
+| ``earthworm_gym/Straight-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
+| ``earthworm_gym/Turn-v0`` | ``TurnEnv`` | ``TurnVectorEnv`` | 600 (60 s) |
+| ``earthworm_gym/Waypoint-v0`` | ``WaypointEnv`` | ``WaypointVectorEnv`` | 1000 (100 s) |
+
+(seconds at the default dt = 0.1 s.)
+
+``gym.make(id, **kwargs)`` wraps the single environment in ``TimeLimit``;
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)``
+builds the native vector environment, which receives ``max_episode_steps`` (from the
+spec, or from the caller's kwargs) and handles truncation itself.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from . import straight, turn, waypoint
+
+__all__ = ["ENV_IDS", "register_envs"]
+
+_SPECS = {
+    "earthworm_gym/Straight-v0": ("StraightEnv", "StraightVectorEnv", straight.MAX_EPISODE_STEPS),
+    "earthworm_gym/Turn-v0": ("TurnEnv", "TurnVectorEnv", turn.MAX_EPISODE_STEPS),
+    "earthworm_gym/Waypoint-v0": ("WaypointEnv", "WaypointVectorEnv", waypoint.MAX_EPISODE_STEPS),
+}
+
+#: The registered ids.
+ENV_IDS = tuple(_SPECS)
+
+
+def register_envs() -> None:
+    """Register the ids of :data:`ENV_IDS` (idempotent)."""
+    for env_id, (single, vector, steps) in _SPECS.items():
+        if env_id in gym.registry:
+            continue
+        module = single.removesuffix("Env").lower()
+        gym.register(
+            id=env_id,
+            entry_point=f"earthworm_gym.envs.{module}:{single}",
+            vector_entry_point=f"earthworm_gym.envs.vector:{vector}",
+            max_episode_steps=steps,
+        )
+
+
+register_envs()

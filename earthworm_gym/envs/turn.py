@@ -1,0 +1,166 @@
+"""Turn: rotate on the spot (or while crawling) to a target heading."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..params import RobotParams
+from .base import COMMON_DOC, EarthwormEnv
+from .core import RobotBatch, Task, _finite, const, non_negative, real_range, wrap_angle
+
+__all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
+
+#: Registered time limit: 600 steps = 60 s at dt = 0.1 s. The fastest turning discrete
+#: gait we measured ("222000", dynamic model) turns about 3.3 deg/s, so 180 degrees
+#: takes about 55 s; the circular presets turn about 1.2 deg/s.
+MAX_EPISODE_STEPS = 600
+
+
+class TurnTask(Task):
+    """Goal: a target heading (rad, absolute, unwrapped) per robot.
+
+    The heading error is ``e = wrap(target - theta_1)`` in ``[-pi, pi)`` (``theta_1`` the
+    head heading; ``e > 0``: turn left). A robot succeeds when ``|e| <
+    success_tolerance_deg`` for ``hold_steps = max(1, ceil(success_hold_time / dt))``
+    consecutive steps.
+    """
+
+    obs_columns = (
+        ("target_heading_error_sin", -1.0, 1.0),
+        ("target_heading_error_cos", -1.0, 1.0),
+    )
+    reward_terms = ("reward_heading", "reward_success")
+
+    def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
+                 turn_range_deg: tuple[float, float] = (45.0, 180.0),
+                 heading_reward_weight: float = 1.0,
+                 success_tolerance_deg: float = 5.0,
+                 success_hold_time: float = 1.0,
+                 success_bonus: float = 1.0) -> None:
+        super().__init__(num_robots, params, dt)
+        self.turn_range_deg = real_range("turn_range_deg", turn_range_deg, lo_bound=0.0,
+                                         hi_bound=180.0)
+        self.heading_reward_weight = non_negative("heading_reward_weight", heading_reward_weight)
+        self.success_tolerance_deg = _finite("success_tolerance_deg", success_tolerance_deg)
+        if not 0.0 < self.success_tolerance_deg <= 180.0:
+            raise ValueError(
+                f"success_tolerance_deg = {success_tolerance_deg!r}: must be in (0, 180]")
+        self.success_hold_time = non_negative("success_hold_time", success_hold_time)
+        self.success_bonus = non_negative("success_bonus", success_bonus)
+        self._tolerance = math.radians(self.success_tolerance_deg)
+        self.hold_steps = max(1, math.ceil(self.success_hold_time / self.dt - 1e-9))
+        B = self.num_robots
+        self.target = np.zeros(B)
+        self._abs_error = np.zeros(B)  # |e| after the last reset / step
+        self._error = np.zeros(B)
+        self.hold = np.zeros(B, dtype=np.int64)
+        self.success = np.zeros(B, dtype=bool)
+        self._weight = const(self.heading_reward_weight)
+        self._bonus = const(self.success_bonus)
+        self._tolerance_arr = const(self._tolerance)
+        self._hold_steps_arr = np.array(self.hold_steps, dtype=np.int64)
+
+    def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
+        """Target = start heading + s * U(turn_range_deg), s = -1 or +1 with equal odds
+        (draws: the angle, then the sign). ``options={"target_heading": rad}`` sets the
+        absolute target heading instead (no draws)."""
+        given = None if not options or "target_heading" not in options else _finite(
+            "options['target_heading']", options["target_heading"])
+        lo, hi = self.turn_range_deg
+        for i in idx:
+            if given is not None:
+                self.target[i] = given
+                continue
+            rng = robots.rngs[i]
+            angle = math.radians(rng.uniform(lo, hi))
+            sign = -1.0 if rng.random() < 0.5 else 1.0
+            self.target[i] = robots.body[i, 2] + sign * angle
+        self._error[idx] = wrap_angle(self.target[idx] - robots.body[idx, 2])
+        self._abs_error[idx] = np.abs(self._error[idx])
+        self.hold[idx] = 0
+        self.success[idx] = False
+
+    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        self._error = wrap_angle(self.target - robots.heading)
+        abs_error = np.abs(self._error)
+        reward_heading = (self._abs_error - abs_error) * self._weight
+        self._abs_error = abs_error
+        self.hold = (self.hold + 1) * (abs_error < self._tolerance_arr)
+        newly = (self.hold == self._hold_steps_arr) & ~self.success
+        self.success = self.success | newly
+        terms = {"reward_heading": reward_heading, "reward_success": newly * self._bonus}
+        return terms, self.success.copy()
+
+    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
+                cols: Sequence[np.ndarray]) -> None:
+        err = self._error[rows]
+        np.sin(err, out=cols[0])
+        np.cos(err, out=cols[1])
+
+    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
+        return {
+            "heading_error": self._error[rows].copy(),
+            "target_heading": self.target[rows].copy(),
+            "is_success": self.success[rows].copy(),
+        }
+
+    def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
+        return {"heading": float(self.target[i])}
+
+
+class TurnEnv(EarthwormEnv):
+    __doc__ = r"""
+    ## Description
+    Turning of the planar metameric earthworm-like robot (shared/MODEL.md). The robot
+    starts at rest with a random heading and a target heading 45 to 180 degrees to its
+    left or right (drawn each episode); the goal is to bring the head heading to the
+    target and hold it there.
+""" + COMMON_DOC + r"""
+    ## Task Observation (indices 5n+3, 5n+4, i.e. 33, 34 with n = 6)
+
+    | Index | Observation | Range | Unit |
+    |---|---|---|---|
+    | 5n+3 | sin of the heading error `e = wrap(target - theta_1)` (> 0: turn left) | [-1, 1] | - |
+    | 5n+4 | cos of `e` | [-1, 1] | - |
+
+    ## Rewards
+    `reward = reward_heading + reward_success + reward_ctrl`:
+    - `reward_heading = heading_reward_weight * (|e_{t-1}| - |e_t|)`, the reduction of the
+      absolute wrapped heading error in the step (rad), so an episode's sum is about the
+      initial error;
+    - `reward_success = success_bonus` on the step the robot succeeds, else 0;
+    - `reward_ctrl`: see above.
+
+    Task `info` keys: `heading_error` (rad, wrapped to [-pi, pi)), `target_heading`
+    (rad, absolute), `is_success` (bool).
+
+    ## Episode End
+    ### Termination
+    Success: `|e| < success_tolerance_deg` for `success_hold_time` s (that many
+    consecutive steps, at least one).
+    ### Truncation
+    `gym.make("earthworm_gym/Turn-v0")` truncates after 600 steps (60 s at dt = 0.1 s;
+    hand-designed turning gaits turn at 1 to 3.3 deg/s).
+
+    ## Task Arguments
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `turn_range_deg` | (float, float) | `(45, 180)` | target angle from the start heading (1) |
+    | `heading_reward_weight` | float | `1.0` | weight of `reward_heading` |
+    | `success_tolerance_deg` | float | `5.0` | success tolerance on `|e|`, deg |
+    | `success_hold_time` | float | `1.0` | time `|e|` must stay inside it, s |
+    | `success_bonus` | float | `1.0` | reward on success |
+
+    (1) deg, drawn uniformly in the range; the side (left or right) is random.
+
+    Reset `options`: `{"target_heading": rad}` sets the absolute target heading.
+    """
+    task_class = TurnTask
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)

@@ -1,0 +1,205 @@
+"""Waypoint: reach a chain of waypoints with the head plate, one after the other."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..params import RobotParams
+from .base import COMMON_DOC, EarthwormEnv
+from .core import RobotBatch, Task, const, non_negative, positive, real_range, vecdot
+
+__all__ = ["MAX_EPISODE_STEPS", "WaypointEnv", "WaypointTask"]
+
+#: Registered time limit: 1000 steps = 100 s at dt = 0.1 s. Three waypoints 0.3 to 0.6 m
+#: apart are about 1.4 m of path; the rectilinear preset crawls 3.7 cm/s.
+MAX_EPISODE_STEPS = 1000
+
+
+class WaypointTask(Task):
+    """Goal: ``n_waypoints`` points per robot (m, world frame), reached in order.
+
+    Sampling (chained, each ahead of the previous one): starting from the head
+    position ``p_0`` and the start heading ``psi_0``, for k = 1..W:
+    ``psi_k = psi_{k-1} + U(waypoint_angle_range_deg)``,
+    ``p_k = p_{k-1} + U(waypoint_distance_range) (cos psi_k, sin psi_k)`` (draws: the angle,
+    then the distance, waypoint by waypoint). The current waypoint is reached when the
+    head plate centre is within ``reach_radius`` of it (at most one waypoint per step).
+    """
+
+    obs_columns = (
+        ("waypoint_forward", -math.inf, math.inf),
+        ("waypoint_left", -math.inf, math.inf),
+        ("waypoint_distance", 0.0, math.inf),
+    )
+    reward_terms = ("reward_progress", "reward_reach")
+
+    def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
+                 n_waypoints: int = 3,
+                 waypoint_distance_range: tuple[float, float] = (0.3, 0.6),
+                 waypoint_angle_range_deg: tuple[float, float] = (-45.0, 45.0),
+                 reach_radius: float = 0.05,
+                 progress_reward_weight: float = 1.0,
+                 reach_bonus: float = 1.0) -> None:
+        super().__init__(num_robots, params, dt)
+        if isinstance(n_waypoints, bool) or not isinstance(n_waypoints, (int, np.integer)) \
+                or n_waypoints < 1:
+            raise ValueError(f"n_waypoints = {n_waypoints!r}: must be an integer >= 1")
+        self.n_waypoints = W = int(n_waypoints)
+        self.waypoint_distance_range = real_range(
+            "waypoint_distance_range", waypoint_distance_range, positive_low=True)
+        self.waypoint_angle_range_deg = real_range(
+            "waypoint_angle_range_deg", waypoint_angle_range_deg, lo_bound=-180.0, hi_bound=180.0)
+        self.reach_radius = positive("reach_radius", reach_radius)
+        self.progress_reward_weight = non_negative("progress_reward_weight",
+                                                   progress_reward_weight)
+        self.reach_bonus = non_negative("reach_bonus", reach_bonus)
+        B = self.num_robots
+        self.waypoints = np.zeros((B, W, 2))
+        self.reached = np.zeros(B, dtype=np.int64)  # waypoints reached = the current one's index
+        self._rows = np.arange(B)
+        self._current = np.zeros((B, 2))  # current waypoint (the last once all are reached)
+        self._distance = np.zeros(B)  # head to the current waypoint after the last reset / step
+        self._progress_factor = const(self.progress_reward_weight / self.body_length)
+        self._radius = const(self.reach_radius)
+        self._bonus = const(self.reach_bonus)
+        self._count = np.array(W, dtype=np.int64)
+        self._inv_body_length = const(1.0 / self.body_length)
+
+    def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
+        """Sample the waypoints (see the class docstring), or take
+        ``options={"waypoints": (W, 2) array}`` (m, world frame; no draws)."""
+        given = None
+        if options and "waypoints" in options:
+            given = np.asarray(options["waypoints"], dtype=np.float64)
+            if given.shape != (self.n_waypoints, 2) or not np.isfinite(given).all():
+                raise ValueError(
+                    f"options['waypoints'] must be a finite ({self.n_waypoints}, 2) array, "
+                    f"got shape {given.shape}"
+                )
+        (d_lo, d_hi), (a_lo, a_hi) = self.waypoint_distance_range, self.waypoint_angle_range_deg
+        for i in idx:
+            if given is not None:
+                self.waypoints[i] = given
+                continue
+            rng = robots.rngs[i]
+            x, y = float(robots.head[i, 0]), float(robots.head[i, 1])
+            psi = float(robots.head[i, 2])
+            for k in range(self.n_waypoints):
+                psi += math.radians(rng.uniform(a_lo, a_hi))
+                d = rng.uniform(d_lo, d_hi)
+                x += d * math.cos(psi)
+                y += d * math.sin(psi)
+                self.waypoints[i, k, 0] = x
+                self.waypoints[i, k, 1] = y
+        self.reached[idx] = 0
+        self._current[idx] = self.waypoints[idx, 0]
+        self._distance[idx] = self._distance_to(self._current[idx], robots.head_xy[idx])
+
+    @staticmethod
+    def _distance_to(points: np.ndarray, head_xy: np.ndarray) -> np.ndarray:
+        """Distances (m) from the head plate centres ``head_xy`` (k, 2) to ``points`` (k, 2)."""
+        diff = points - head_xy
+        return np.sqrt(vecdot(diff, diff))
+
+    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        distance = self._distance_to(self._current, robots.head_xy)
+        progress = (self._distance - distance) * self._progress_factor
+        hit = (distance <= self._radius) & (self.reached < self._count)
+        if hit.any():  # at most one waypoint per robot and step
+            self.reached = self.reached + hit
+            nxt = np.minimum(self.reached, self._count - 1)
+            self._current = self.waypoints[self._rows, nxt]
+            distance = np.where(hit, self._distance_to(self._current, robots.head_xy), distance)
+        self._distance = distance
+        terms = {"reward_progress": progress, "reward_reach": hit * self._bonus}
+        return terms, self.reached >= self._count
+
+    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
+                cols: Sequence[np.ndarray]) -> None:
+        diff = self._current[rows] - head[:, 0:2]
+        dx, dy = diff[:, 0], diff[:, 1]
+        c, s = np.cos(head[:, 2]), np.sin(head[:, 2])
+        np.multiply(c * dx + s * dy, self._inv_body_length, out=cols[0])
+        np.multiply(c * dy - s * dx, self._inv_body_length, out=cols[1])
+        np.multiply(self._distance[rows], self._inv_body_length, out=cols[2])
+
+    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
+        reached = self.reached[rows].copy()
+        current = self._current[rows].T.copy()
+        return {
+            "waypoints_reached": reached,
+            "distance_to_waypoint": self._distance[rows].copy(),
+            "waypoint_x": current[0],
+            "waypoint_y": current[1],
+            "is_success": reached >= self._count,
+        }
+
+    def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
+        return {"waypoints": self.waypoints[i].copy(), "current": int(self.reached[i]),
+                "radius": self.reach_radius}
+
+
+class WaypointEnv(EarthwormEnv):
+    __doc__ = r"""
+    ## Description
+    Waypoint following with the planar metameric earthworm-like robot (shared/MODEL.md).
+    The robot starts at rest with a random heading; `n_waypoints` points are drawn in a
+    chain ahead of it (each 0.3 to 0.6 m beyond the previous one, within +-45 degrees of
+    the previous leg's direction, by default). The goal is to bring the head plate
+    within `reach_radius` of each in turn.
+""" + COMMON_DOC + r"""
+    ## Task Observation (indices 5n+3 .. 5n+5, i.e. 33 .. 35 with n = 6)
+
+    | Index | Observation | Range | Unit |
+    |---|---|---|---|
+    | 5n+3 | forward component of the vector head -> current waypoint (1) | R | body lengths |
+    | 5n+4 | its leftward component (1) | R | body lengths |
+    | 5n+5 | distance from the head plate to the current waypoint | [0, Inf) | body lengths |
+
+    (1) in the head plate's frame (x forward, y left), divided by the body length.
+    After the last waypoint is reached the "current" one stays the last.
+
+    ## Rewards
+    `reward = reward_progress + reward_reach + reward_ctrl`:
+    - `reward_progress = progress_reward_weight * (d_{t-1} - d_t) / body_length`, the
+      reduction of the head's distance to the current waypoint in the step (body lengths);
+    - `reward_reach = reach_bonus` on the step a waypoint is reached (distance <=
+      `reach_radius`), after which the next waypoint is current;
+    - `reward_ctrl`: see above.
+
+    Task `info` keys: `waypoints_reached` (int), `distance_to_waypoint` (m),
+    `waypoint_x`, `waypoint_y` (m, the current waypoint), `is_success` (bool, all reached).
+
+    ## Episode End
+    ### Termination
+    All waypoints reached.
+    ### Truncation
+    `gym.make("earthworm_gym/Waypoint-v0")` truncates after 1000 steps (100 s at
+    dt = 0.1 s).
+
+    ## Task Arguments
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `n_waypoints` | int | `3` | waypoints per episode |
+    | `waypoint_distance_range` | (float, float) | `(0.3, 0.6)` | leg length, m (1) |
+    | `waypoint_angle_range_deg` | (float, float) | `(-45, 45)` | leg turn, deg (2) |
+    | `reach_radius` | float | `0.05` | reach distance of the head plate centre, m |
+    | `progress_reward_weight` | float | `1.0` | weight of `reward_progress` |
+    | `reach_bonus` | float | `1.0` | reward per waypoint reached |
+
+    (1) distance of each waypoint from the previous one (the first: from the head plate).
+    (2) turn of each leg's direction from the previous leg's (the first: from the start
+    heading).
+
+    Reset `options`: `{"waypoints": (n_waypoints, 2) array}` sets the waypoints (m, world
+    frame) instead of sampling them.
+    """
+    task_class = WaypointTask
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)

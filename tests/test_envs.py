@@ -1,0 +1,572 @@
+"""Tests of the single-robot Gymnasium environments (earthworm_gym/envs)."""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # headless rendering, human mode included
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import earthworm_gym  # noqa: E402  (registers the ids)
+from earthworm_gym import RobotParams  # noqa: E402
+from earthworm_gym.envs import (  # noqa: E402
+    ENV_IDS,
+    StraightEnv,
+    TurnEnv,
+    WaypointEnv,
+)
+from earthworm_gym.envs.core import wrap_angle  # noqa: E402
+from earthworm_gym.params import P_INERTIA, P_MASS, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
+
+CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
+           "earthworm_gym/Waypoint-v0": WaypointEnv}
+PARAMS = RobotParams.default()
+N_ACT = 2 * PARAMS.n_segments
+
+
+def random_actions(n_steps: int, seed: int = 0, low: float = -1.0, high: float = 1.0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(low, high, (n_steps, N_ACT)).astype(np.float32)
+
+
+def rollout(env, actions, seed):
+    """[(obs, reward, terminated, truncated, info)] of reset(seed) then the actions."""
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, False, False, info)]
+    for a in actions:
+        out.append(env.step(a))
+    return out
+
+
+def assert_same_rollouts(r1, r2):
+    for k, (x, y) in enumerate(zip(r1, r2, strict=True)):
+        assert np.array_equal(x[0], y[0]), f"obs differ at step {k}"
+        assert x[1:4] == y[1:4], f"reward/flags differ at step {k}"
+        assert x[4] == y[4], f"info differs at step {k}"
+
+
+def gait_actions(name: str, n_steps: int, dt: float = 0.1) -> np.ndarray:
+    """Actions that command a preset gait's targets (GAITS.md), one row per step."""
+    gait = earthworm_gym.gaits.preset(name, PARAMS)
+    rows = [gait.target_at(k * dt, PARAMS).reshape(-1) for k in range(n_steps)]
+    return 2.0 * (np.array(rows) - PARAMS.length_contracted) / PARAMS.stroke - 1.0
+
+
+# --------------------------------------------------------------------------- registration
+@pytest.mark.parametrize("env_id,steps", [("earthworm_gym/Straight-v0", 300),
+                                          ("earthworm_gym/Turn-v0", 600),
+                                          ("earthworm_gym/Waypoint-v0", 1000)])
+def test_registered(env_id, steps):
+    spec = gym.spec(env_id)
+    assert spec.max_episode_steps == steps
+    assert spec.vector_entry_point is not None
+    env = gym.make(env_id)
+    assert isinstance(env.unwrapped, CLASSES[env_id])
+    assert env.spec.max_episode_steps == steps
+    earthworm_gym.envs.register_envs()  # idempotent
+
+
+# --------------------------------------------------------------------------- checkers
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_check_env_on_make(env_id):
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")
+        check_env(gym.make(env_id).unwrapped)
+        check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
+
+
+@pytest.mark.parametrize("cls", [StraightEnv, TurnEnv, WaypointEnv])
+def test_gymnasium_check_env_on_class(cls):
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*(infinity|spec).*")
+        check_env(cls())
+        check_env(cls(gait_clock_period=3.0, include_pose=True, model="kinematic"))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_check_env(env_id):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # warnings are allowed, errors are not
+        sb3_checker.check_env(gym.make(env_id))
+
+
+# --------------------------------------------------------------------------- spaces
+@pytest.mark.parametrize("cls,extra", [(StraightEnv, 3), (TurnEnv, 2), (WaypointEnv, 3)])
+def test_spaces_and_layout(cls, extra):
+    n = PARAMS.n_segments
+    env = cls()
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2 * n,), np.float32)
+    assert env.observation_space.shape == (5 * n + 3 + extra,)
+    assert env.observation_space.dtype == np.float32
+    names = env.observation_names
+    assert len(names) == env.observation_space.shape[0] and len(set(names)) == len(names)
+    assert names[:2] == ("length_a1", "length_b1") and names[2 * n] == "rate_a1"
+    assert names[4 * n] == "bend_1" and names[5 * n:5 * n + 3] == (
+        "head_forward_velocity", "head_lateral_velocity", "yaw_rate")
+    obs, _ = env.reset(seed=0)
+    # at rest, relaxed: lengths +1, rates 0, no bend, no motion
+    assert np.array_equal(obs[:2 * n], np.ones(2 * n, np.float32))
+    assert np.array_equal(obs[2 * n:5 * n + 3], np.zeros(3 * n + 3, np.float32))
+    assert env.observation_space.contains(obs)
+
+    wide = cls(gait_clock_period=2.0, include_pose=True)
+    assert wide.observation_space.shape == (5 * n + 3 + extra + 6,)
+    assert wide.observation_names[-6:] == ("clock_sin", "clock_cos", "head_x", "head_y",
+                                           "heading_sin", "heading_cos")
+    obs, info = wide.reset(seed=0)
+    assert obs[-6] == 0.0 and obs[-5] == 1.0  # clock at t = 0
+    assert obs[-4] == np.float32(info["head_x"]) and obs[-3] == np.float32(info["head_y"])
+    assert obs[-2] == np.float32(math.sin(info["head_heading"]))
+    for _ in range(5):
+        obs, *_ = wide.step(wide.action_space.sample())
+    phase = 2.0 * math.pi * 0.5 / 2.0  # t = 5 steps * 0.1 s
+    assert obs[-6] == pytest.approx(math.sin(phase), abs=1e-6)
+    assert obs[-5] == pytest.approx(math.cos(phase), abs=1e-6)
+
+
+def test_params_dt_and_model_arguments():
+    env = StraightEnv(params={"n_segments": 4}, dt=0.05)
+    assert env.action_space.shape == (8,)
+    assert env.observation_space.shape == (5 * 4 + 3 + 3,)
+    assert env.robots.n_sub == PARAMS.substeps(0.05)
+    assert env.robots.h == pytest.approx(0.05 / env.robots.n_sub)
+    assert env.robots.h <= PARAMS.physics_dt
+    assert env.metadata["render_fps"] == 20
+    env2 = StraightEnv(params=PARAMS.replace(plate_mass=0.2))
+    assert env2.params.plate_mass == 0.2
+    # the kinematic model moves differently from the dynamic one under the same gait
+    actions = gait_actions("circular_left", 60)
+    finals = []
+    for model in ("dynamic", "kinematic"):
+        env = TurnEnv(model=model, start_heading=0.0)
+        env.reset(seed=0)
+        for a in actions:
+            *_, info = env.step(a)
+        finals.append(info["head_heading"])
+    assert finals[0] > 0.0 and finals[1] > 0.0 and finals[0] != finals[1]
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(dt=0.0), dict(dt=float("nan")), dict(model="explicit"), dict(render_mode="ansi"),
+    dict(params={"no_such_field": 1.0}), dict(randomize_friction=(0.5,)),
+    dict(randomize_friction=(1.2, 0.8)), dict(randomize_friction={"xi_zz": (0.1, 0.2)}),
+    dict(randomize_mass=(0.0, 1.0)), dict(ctrl_cost_weight=-1.0), dict(gait_clock_period=0.0),
+    dict(lateral_cost_weight=-0.1),
+])
+def test_invalid_arguments_raise(kwargs):
+    with pytest.raises(ValueError):
+        StraightEnv(**kwargs)
+
+
+def test_invalid_task_arguments_raise():
+    with pytest.raises(ValueError):
+        TurnEnv(turn_range_deg=(90.0, 270.0))
+    with pytest.raises(ValueError):
+        TurnEnv(success_tolerance_deg=0.0)
+    with pytest.raises(ValueError):
+        WaypointEnv(n_waypoints=0)
+    with pytest.raises(ValueError):
+        WaypointEnv(reach_radius=-0.05)
+    with pytest.raises(TypeError):
+        WaypointEnv(turn_range_deg=(45, 90))  # another task's argument
+
+
+# --------------------------------------------------------------------------- determinism
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_rollout(env_id):
+    actions = random_actions(50, seed=1)
+    kw = dict(randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1))
+    r1 = rollout(gym.make(env_id, **kw), actions, seed=42)
+    r2 = rollout(gym.make(env_id, **kw), actions, seed=42)
+    assert_same_rollouts(r1, r2)
+    r3 = rollout(gym.make(env_id, **kw), actions, seed=43)
+    # other start heading and goal (Straight's reset observation is the same for all seeds:
+    # it holds no absolute pose), other friction and mass, so other rollouts
+    assert r1[0][4]["head_heading"] != r3[0][4]["head_heading"]
+    assert not np.array_equal(r1[-1][0], r3[-1][0]) and r1[-1][1] != r3[-1][1]
+    # a second episode in the same env differs from the first (the generator moves on)
+    env = gym.make(env_id)
+    _, first = env.reset(seed=5)
+    _, second = env.reset()
+    assert first["head_heading"] != second["head_heading"]
+
+
+def test_start_heading_fixed_and_uniform():
+    env = StraightEnv(start_heading=0.7)
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        assert info["head_heading"] == 0.7 and info["goal_direction"] == 0.7
+        assert info["head_x"] == pytest.approx(0.0, abs=1e-15)
+        assert info["head_y"] == pytest.approx(0.0, abs=1e-15)
+    env = StraightEnv()
+    headings = [env.reset(seed=s)[1]["head_heading"] for s in range(200)]
+    assert min(headings) >= -math.pi and max(headings) < math.pi
+    assert min(headings) < -2.5 and max(headings) > 2.5  # spread over the circle
+    # the draw is rng.uniform(-pi, pi) from the env's generator, as documented
+    assert headings[3] == np.random.default_rng(3).uniform(-math.pi, math.pi)
+
+
+def test_domain_randomisation_edits_the_parameter_row():
+    env = StraightEnv(randomize_friction=(0.5, 1.5), randomize_mass=(0.8, 1.25))
+    rows = []
+    for seed in range(20):
+        env.reset(seed=seed)
+        rows.append(env.robots.phys[0].copy())
+    rows = np.array(rows)
+    nominal = PARAMS.to_array()
+    for col in (P_XI_TP, P_XI_TN, P_XI_N):
+        ratio = rows[:, col] / nominal[col]
+        assert ratio.min() >= 0.5 and ratio.max() <= 1.5 and ratio.std() > 0.1
+    mass_ratio = rows[:, P_MASS] / nominal[P_MASS]
+    assert mass_ratio.min() >= 0.8 and mass_ratio.max() <= 1.25 and mass_ratio.std() > 0.05
+    # J = m r^2 / 3 with the drawn mass
+    np.testing.assert_allclose(rows[:, P_INERTIA],
+                               rows[:, P_MASS] * PARAMS.plate_radius**2 / 3.0, rtol=1e-14)
+    # the factors are independent per coefficient
+    assert not np.allclose(rows[:, P_XI_TP] / nominal[P_XI_TP], rows[:, P_XI_N] / nominal[P_XI_N])
+    # explicit ranges: absolute values, unlisted coefficients stay nominal
+    env = StraightEnv(randomize_friction={"xi_tn": (0.3, 0.4)})
+    env.reset(seed=1)
+    row = env.robots.phys[0]
+    assert 0.3 <= row[P_XI_TN] <= 0.4
+    assert row[P_XI_TP] == nominal[P_XI_TP] and row[P_XI_N] == nominal[P_XI_N]
+    # no randomisation: the nominal row
+    env = StraightEnv()
+    env.reset(seed=1)
+    assert np.array_equal(env.robots.phys[0], nominal)
+
+
+# --------------------------------------------------------------------------- actions
+@pytest.mark.parametrize("bad", [
+    np.full(N_ACT, np.nan), np.r_[np.zeros(N_ACT - 1), np.inf], np.r_[-np.inf, np.zeros(N_ACT - 1)],
+    np.zeros(N_ACT - 1), np.zeros((1, N_ACT)), np.zeros(N_ACT + 1), "not an action",
+])
+def test_bad_action_raises_and_leaves_state(bad):
+    actions = random_actions(12, seed=2)
+    env, twin = TurnEnv(), TurnEnv()
+    env.reset(seed=9)
+    twin.reset(seed=9)
+    for a in actions[:6]:
+        env.step(a)
+        twin.step(a)
+    with pytest.raises(ValueError):
+        env.step(bad)
+    for a in actions[6:]:
+        r1, r2 = env.step(a), twin.step(a)
+        assert np.array_equal(r1[0], r2[0]) and r1[1:] == r2[1:]
+
+
+def test_out_of_range_actions_equal_clipped():
+    actions = random_actions(30, seed=3, low=-3.0, high=3.0)
+    assert (np.abs(actions) > 1).any()
+    r1 = rollout(StraightEnv(), actions, seed=4)
+    r2 = rollout(StraightEnv(), np.clip(actions, -1.0, 1.0), seed=4)
+    assert_same_rollouts(r1, r2)
+
+
+def test_action_to_target_mapping():
+    env = StraightEnv()
+    env.reset(seed=0)
+    a = np.linspace(-1.0, 1.0, N_ACT)
+    a[0], a[-1] = -1.0, 1.0
+    env.step(a)
+    targets = env.robots.targets[0]
+    expected = PARAMS.length_contracted + (a + 1.0) / 2.0 * PARAMS.stroke
+    np.testing.assert_allclose(targets, expected, rtol=0, atol=1e-15)
+    assert targets[-1] == PARAMS.length_relaxed  # exactly relaxed
+    assert targets[0] == pytest.approx(PARAMS.length_contracted, abs=1e-16)
+    assert targets.min() >= PARAMS.length_contracted
+    # the actuators follow at most v_max: after one step the contracted one moved v_max dt at most
+    obs, *_ = env.step(a)
+    length = PARAMS.length_contracted + (obs[0] + 1.0) / 2.0 * PARAMS.stroke
+    assert PARAMS.length_relaxed - length <= PARAMS.actuator_speed * 0.2 + 1e-6
+    assert obs[0] < 1.0 and obs[2 * PARAMS.n_segments] < 0.0  # shortening
+
+
+def test_actions_are_not_modified():
+    env = StraightEnv()
+    env.reset(seed=0)
+    a = np.full(N_ACT, 5.0)
+    env.step(a)
+    assert (a == 5.0).all()
+
+
+# --------------------------------------------------------------------------- task semantics
+def test_relaxed_hold_does_not_move():
+    env = StraightEnv()
+    obs0, info0 = env.reset(seed=11)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(np.ones(N_ACT, np.float32))
+        assert reward == 0.0 and info["reward_progress"] == 0.0 and info["reward_ctrl"] == 0.0
+        assert info["dissipation"] == 0.0
+        assert not terminated and not truncated
+        assert np.array_equal(obs, obs0)
+        for key in ("head_x", "head_y", "head_heading", "com_x", "com_y"):
+            assert info[key] == info0[key], key
+        assert info["com_vx"] == info["com_vy"] == info["yaw_rate"] == 0.0
+
+
+def test_straight_progress_and_lateral_rewards_exact():
+    env = StraightEnv(forward_reward_weight=2.0, lateral_cost_weight=0.3, ctrl_cost_weight=0.05)
+    actions = np.vstack([gait_actions("sidewinding", 40), random_actions(20, seed=5)])
+    _, info = env.reset(seed=6)
+    psi = info["head_heading"]
+    u = np.array([math.cos(psi), math.sin(psi)])
+    v = np.array([-u[1], u[0]])
+    start = np.array([info["com_x"], info["com_y"]])
+    prev = start.copy()
+    prev_action = np.ones(N_ACT)
+    bl = PARAMS.body_length
+    total_progress = 0.0
+    for a in actions:
+        obs, reward, terminated, truncated, info = env.step(a)
+        com = np.array([info["com_x"], info["com_y"]])
+        progress = 2.0 * (com - prev) @ u / 0.1 / bl
+        offset = (com - start) @ v
+        ctrl = -0.05 * np.mean(((np.clip(a, -1, 1) - prev_action) / 2.0) ** 2)
+        assert info["reward_progress"] == pytest.approx(progress, rel=1e-9, abs=1e-13)
+        assert info["lateral_offset"] == pytest.approx(offset, rel=1e-9, abs=1e-13)
+        assert info["reward_lateral"] == pytest.approx(-0.3 * abs(offset) / bl, rel=1e-9, abs=1e-13)
+        assert info["reward_ctrl"] == pytest.approx(ctrl, rel=1e-12, abs=1e-16)
+        assert reward == pytest.approx(info["reward_progress"] + info["reward_lateral"]
+                                       + info["reward_ctrl"], rel=1e-12, abs=1e-16)
+        assert obs[-1] == pytest.approx(offset / bl, rel=1e-6, abs=1e-7)
+        err = psi - info["head_heading"]
+        assert obs[-3] == pytest.approx(math.sin(err), abs=1e-6)
+        assert obs[-2] == pytest.approx(math.cos(err), abs=1e-6)
+        assert not terminated and not truncated
+        total_progress += progress
+        prev = com
+        prev_action = np.clip(a, -1, 1)
+    assert info["forward_distance"] == pytest.approx((prev - start) @ u, rel=1e-9)
+    assert total_progress > 0.0  # the gait moves the robot forward
+    assert abs(info["lateral_offset"]) > 1e-3  # sidewinding drifts sideways
+
+
+def test_straight_never_terminates_and_time_limit_truncates():
+    env = gym.make("earthworm_gym/Straight-v0", max_episode_steps=7)
+    env.reset(seed=0)
+    flags = [env.step(env.action_space.sample())[2:4] for _ in range(7)]
+    assert flags[:-1] == [(False, False)] * 6 and flags[-1] == (False, True)
+
+
+def test_turn_heading_reward_exact_and_target_range():
+    env = TurnEnv(heading_reward_weight=1.5)
+    lo, hi = math.radians(45.0), math.radians(180.0)
+    offsets = []
+    for seed in range(40):
+        _, info = env.reset(seed=seed)
+        off = info["target_heading"] - info["head_heading"]
+        offsets.append(off)
+        assert lo - 1e-12 <= abs(off) <= hi + 1e-12
+        assert info["heading_error"] == wrap_angle(np.array(off))
+        assert info["is_success"] is False
+    assert min(offsets) < 0.0 < max(offsets)  # both directions
+
+    _, info = env.reset(seed=3)
+    target = info["target_heading"]
+    prev = abs(wrap_angle(np.array(target - info["head_heading"])))
+    for a in np.vstack([gait_actions("circular_left", 30), random_actions(30, seed=6)]):
+        obs, reward, terminated, _, info = env.step(a)
+        err = float(wrap_angle(np.array(target - info["head_heading"])))
+        assert -math.pi <= err < math.pi
+        assert info["heading_error"] == pytest.approx(err, abs=1e-15)
+        assert info["reward_heading"] == pytest.approx(1.5 * (prev - abs(err)), rel=1e-12,
+                                                        abs=1e-15)
+        assert obs[-2] == pytest.approx(math.sin(err), abs=1e-6)
+        assert obs[-1] == pytest.approx(math.cos(err), abs=1e-6)
+        assert info["reward_success"] == 0.0 and not terminated
+        prev = abs(err)
+
+
+def test_turn_success_after_hold():
+    env = TurnEnv(success_tolerance_deg=5.0, success_hold_time=0.45, success_bonus=3.0)
+    _, info = env.reset(seed=0, options={"target_heading": 0.0})
+    start = info["head_heading"]
+    # aim at the current heading plus 3 degrees: inside the tolerance, the robot at rest
+    _, info = env.reset(seed=0, options={"target_heading": start + math.radians(3.0)})
+    assert env.task.hold_steps == 5
+    rewards, flags = [], []
+    for _ in range(5):
+        _, reward, terminated, _, info = env.step(np.ones(N_ACT))
+        rewards.append(info["reward_success"])
+        flags.append((terminated, info["is_success"]))
+    assert rewards == [0.0, 0.0, 0.0, 0.0, 3.0]
+    assert flags == [(False, False)] * 4 + [(True, True)]
+    assert reward == 3.0
+    # outside the tolerance the hold never completes
+    env.reset(seed=0, options={"target_heading": start + math.radians(6.0)})
+    assert not any(env.step(np.ones(N_ACT))[2] for _ in range(8))
+
+
+def test_waypoint_at_head_is_reached_on_the_first_step():
+    env = WaypointEnv(n_waypoints=3, reach_bonus=2.5)
+    _, info = env.reset(seed=0)
+    head = np.array([info["head_x"], info["head_y"]])
+    far = head + np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]])
+    obs, info = env.reset(seed=0, options={"waypoints": far})
+    assert info["distance_to_waypoint"] == 0.0 and info["waypoints_reached"] == 0
+    obs, reward, terminated, _, info = env.step(np.ones(N_ACT))
+    assert info["reward_reach"] == 2.5 and reward == 2.5
+    assert info["waypoints_reached"] == 1 and not terminated and not info["is_success"]
+    assert (info["waypoint_x"], info["waypoint_y"]) == tuple(far[1])
+    assert info["distance_to_waypoint"] == pytest.approx(5.0, abs=1e-12)
+    # observation: the next waypoint 5 m ahead of... the head, in the head frame
+    heading = info["head_heading"]
+    d = far[1] - head
+    fwd = (math.cos(heading) * d[0] + math.sin(heading) * d[1]) / PARAMS.body_length
+    left = (math.cos(heading) * d[1] - math.sin(heading) * d[0]) / PARAMS.body_length
+    assert obs[-3:] == pytest.approx([fwd, left, 5.0 / PARAMS.body_length], rel=1e-6)
+    # not reached again
+    _, reward, _, _, info = env.step(np.ones(N_ACT))
+    assert info["reward_reach"] == 0.0 and info["waypoints_reached"] == 1 and reward == 0.0
+
+    # all three at the head: one per step, then termination with success
+    env.reset(seed=0, options={"waypoints": np.tile(head, (3, 1))})
+    out = [env.step(np.ones(N_ACT)) for _ in range(3)]
+    assert [o[4]["waypoints_reached"] for o in out] == [1, 2, 3]
+    assert [o[2] for o in out] == [False, False, True]
+    assert out[-1][4]["is_success"] is True
+
+
+def test_waypoint_progress_reward_exact_and_sampling():
+    env = WaypointEnv(progress_reward_weight=0.7, waypoint_distance_range=(0.3, 0.4),
+                      waypoint_angle_range_deg=(-20.0, 20.0))
+    _, info = env.reset(seed=8)
+    wps = env.task.waypoints[0]
+    head = np.array([info["head_x"], info["head_y"]])
+    # chained annulus: each waypoint 0.3-0.4 m beyond the previous, legs turning <= 20 degrees
+    legs = np.diff(np.vstack([head, wps]), axis=0)
+    lengths = np.hypot(legs[:, 0], legs[:, 1])
+    assert ((lengths >= 0.3 - 1e-12) & (lengths <= 0.4 + 1e-12)).all()
+    angles = np.arctan2(legs[:, 1], legs[:, 0])
+    turns = wrap_angle(np.diff(np.r_[info["head_heading"], angles]))
+    assert (np.abs(turns) <= math.radians(20.0) + 1e-9).all()
+    prev = info["distance_to_waypoint"]
+    assert prev == pytest.approx(lengths[0], rel=1e-12)
+    for a in np.vstack([gait_actions("rectilinear", 40), random_actions(20, seed=9)]):
+        _, _, _, _, info = env.step(a)
+        wp = wps[info["waypoints_reached"]]
+        d = math.hypot(wp[0] - info["head_x"], wp[1] - info["head_y"])
+        assert info["distance_to_waypoint"] == pytest.approx(d, rel=1e-12)
+        if info["reward_reach"] == 0.0:
+            assert info["reward_progress"] == pytest.approx(
+                0.7 * (prev - d) / PARAMS.body_length, rel=1e-9, abs=1e-14)
+        prev = d
+
+
+# --------------------------------------------------------------------------- rendering
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_rgb_array_frames(env_id):
+    pytest.importorskip("pygame")
+    env = gym.make(env_id, render_mode="rgb_array", render_width=320, render_height=240)
+    env.reset(seed=0)
+    first = env.render()
+    assert first.shape == (240, 320, 3) and first.dtype == np.uint8
+    for a in gait_actions("rectilinear", 30):
+        env.step(a)
+    later = env.render()
+    assert later.shape == first.shape and later.dtype == np.uint8
+    assert (first != later).any(axis=-1).mean() > 0.01  # the robot moved
+    assert env.metadata["render_fps"] == 10
+    assert len(env.unwrapped.robots.trail_of(0)) == 31  # reset + 30 steps
+    env.close()
+
+
+def test_render_without_mode_warns_and_human_mode_headless():
+    env = StraightEnv()
+    env.reset(seed=0)
+    with pytest.warns(UserWarning):
+        assert env.render() is None
+    pytest.importorskip("pygame")
+    env = StraightEnv(render_mode="human", render_width=160, render_height=120, dt=0.02)
+    assert env.metadata["render_fps"] == 50
+    env.reset(seed=0)
+    assert env.step(np.zeros(N_ACT))[0].shape == env.observation_space.shape
+    assert env.render() is None
+    env.close()
+
+
+def test_record_video_writes_mp4(tmp_path):
+    pytest.importorskip("pygame")
+    pytest.importorskip("moviepy", reason="moviepy is needed by gymnasium's RecordVideo")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("earthworm_gym/Waypoint-v0", render_mode="rgb_array",
+                               render_width=160, render_height=128),
+                      str(tmp_path / "videos"), episode_trigger=lambda e: True,
+                      disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(15):
+        env.step(env.action_space.sample())
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 0
+
+
+# --------------------------------------------------------------------------- pickling, SB3
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_pickle_continues_identically(env_id):
+    actions = random_actions(40, seed=10)
+    env = gym.make(env_id, render_mode="rgb_array", render_width=64, render_height=48,
+                   randomize_mass=(0.9, 1.1))
+    env.reset(seed=12)
+    for a in actions[:15]:
+        env.step(a)
+    env.render()  # a live renderer must not break pickling
+    copy = pickle.loads(pickle.dumps(env))
+    for a in actions[15:]:
+        r1, r2 = env.step(a), copy.step(a)
+        assert np.array_equal(r1[0], r2[0]) and r1[1:] == r2[1:]
+    assert copy.render().shape == (48, 64, 3)
+
+
+def test_sb3_subproc_vec_env():
+    pytest.importorskip("stable_baselines3")
+    import multiprocessing as mp
+
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    # not "fork": the parent has run Numba's parallel kernels, and forking a process that
+    # uses GNU OpenMP (Numba's threading layer here) aborts the child. forkserver is SB3's
+    # default on Linux.
+    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+    # "module:id" makes gym.make import earthworm_gym (and so register the ids) in the child
+    make = lambda: gym.make("earthworm_gym:earthworm_gym/Straight-v0", max_episode_steps=5)  # noqa: E731
+    vec = SubprocVecEnv([make] * 2, start_method=method)
+    try:
+        vec.seed(3)
+        obs = vec.reset()
+        assert obs.shape == (2, 5 * PARAMS.n_segments + 6)
+        for step in range(1, 7):
+            obs, rewards, dones, infos = vec.step(np.stack([vec.action_space.sample()] * 2))
+            assert np.isfinite(obs).all() and np.isfinite(rewards).all()
+            assert dones.tolist() == [step == 5] * 2  # the time limit, then SB3's autoreset
+            if step == 5:
+                assert infos[0]["TimeLimit.truncated"] and "terminal_observation" in infos[0]
+    finally:
+        vec.close()
+
+
+def test_sb3_dummy_vec_env():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    vec = DummyVecEnv([lambda: gym.make("earthworm_gym/Turn-v0", max_episode_steps=3)] * 2)
+    vec.seed(0)
+    obs = vec.reset()
+    for _ in range(3):
+        obs, rewards, dones, infos = vec.step(np.zeros((2, N_ACT), np.float32))
+    assert dones.all() and obs.shape == (2, 5 * PARAMS.n_segments + 5)
+    assert infos[0]["terminal_observation"].shape == (5 * PARAMS.n_segments + 5,)

@@ -1,0 +1,269 @@
+"""Tests of the native vector environments (earthworm_gym/envs/vector.py)."""
+
+from __future__ import annotations
+
+import os
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.wrappers import TimeLimit
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+import earthworm_gym  # noqa: E402, F401  (registers the ids)
+from earthworm_gym.envs import (  # noqa: E402
+    ENV_IDS,
+    EarthwormVectorEnv,
+    StraightEnv,
+    StraightVectorEnv,
+    TurnEnv,
+    TurnVectorEnv,
+    WaypointEnv,
+    WaypointVectorEnv,
+)
+
+SINGLE = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
+          "earthworm_gym/Waypoint-v0": WaypointEnv}
+VECTOR = {"earthworm_gym/Straight-v0": StraightVectorEnv, "earthworm_gym/Turn-v0": TurnVectorEnv,
+          "earthworm_gym/Waypoint-v0": WaypointVectorEnv}
+# task settings under which episodes also *terminate* within a few steps (Turn: a target a
+# fraction of a degree away; Waypoint: waypoints a few cm apart), besides truncating
+QUICK_END = {
+    "earthworm_gym/Straight-v0": {},
+    "earthworm_gym/Turn-v0": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
+    "earthworm_gym/Waypoint-v0": dict(waypoint_distance_range=(0.005, 0.02), reach_radius=0.05),
+}
+N_ACT = 12
+
+
+def make_vec(env_id, num_envs, **kwargs):
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        **kwargs)
+
+
+def assert_infos_equal(a, b, path=""):
+    assert set(a) == set(b), (path, sorted(set(a) ^ set(b)))
+    for key in a:
+        if isinstance(a[key], dict):
+            assert_infos_equal(a[key], b[key], f"{path}{key}/")
+        elif a[key].dtype == object:  # final_obs
+            for x, y in zip(a[key], b[key], strict=True):
+                assert (x is None and y is None) or np.array_equal(x, y), (path, key)
+        else:
+            assert a[key].dtype == b[key].dtype, (path, key, a[key].dtype, b[key].dtype)
+            assert np.array_equal(a[key], b[key]), (path, key, a[key], b[key])
+
+
+# --------------------------------------------------------------------------- construction
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_make_vec_builds_native_vector_env(env_id):
+    vec = make_vec(env_id, 3, dt=0.05, ctrl_cost_weight=0.5)
+    env = vec.unwrapped
+    assert type(env) is VECTOR[env_id] and isinstance(env, EarthwormVectorEnv)
+    assert env.num_envs == 3
+    assert env.max_episode_steps == gym.spec(env_id).max_episode_steps  # from the spec
+    assert env.dt == 0.05 and env.robots.ctrl_cost_weight == 0.5  # kwargs passed through
+    assert env.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    assert env.metadata["render_fps"] == 20
+    single = SINGLE[env_id]()
+    assert env.single_observation_space == single.observation_space
+    assert env.single_action_space == single.action_space
+    assert env.observation_space.shape == (3, *single.observation_space.shape)
+    assert env.action_space.shape == (3, N_ACT)
+    assert make_vec(env_id, 2, max_episode_steps=17).unwrapped.max_episode_steps == 17
+    assert VECTOR[env_id](2).max_episode_steps == gym.spec(env_id).max_episode_steps
+    assert VECTOR[env_id](2, max_episode_steps=None).max_episode_steps is None
+    with pytest.raises(ValueError):
+        VECTOR[env_id](2, render_mode="human")
+    with pytest.raises(ValueError):
+        VECTOR[env_id](0)
+
+
+# --------------------------------------------------------------------------- equivalence
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_vector_equals_single_envs_through_autoresets(env_id):
+    """N = 4 robots equal 4 single envs seeded s..s+3, step for step, across autoresets."""
+    n, limit, seed = 4, 20, 100
+    kw = dict(QUICK_END[env_id], randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1))
+    vec = make_vec(env_id, n, max_episode_steps=limit, **kw)
+    singles = [SINGLE[env_id](**kw) for _ in range(n)]
+    obs, infos = vec.reset(seed=seed)
+    single_obs = []
+    for i, env in enumerate(singles):
+        o, info = env.reset(seed=seed + i)
+        single_obs.append(o)
+        for key, value in info.items():
+            assert infos[key][i] == value and infos[f"_{key}"][i], key
+    assert np.array_equal(obs, np.stack(single_obs))
+    elapsed = np.zeros(n, dtype=int)
+    rng = np.random.default_rng(0)
+    ends = {"terminated": 0, "truncated": 0}
+    for _ in range(45):
+        actions = rng.uniform(-1.1, 1.1, (n, N_ACT))
+        obs, rewards, terminated, truncated, infos = vec.step(actions)
+        for i, env in enumerate(singles):
+            o, r, te, tr, info = env.step(actions[i])
+            elapsed[i] += 1
+            tr = tr or elapsed[i] >= limit
+            assert rewards[i] == r and terminated[i] == te and truncated[i] == tr
+            if te or tr:
+                ends["terminated" if te else "truncated"] += 1
+                assert infos["_final_obs"][i] and np.array_equal(infos["final_obs"][i], o)
+                for key, value in info.items():
+                    assert infos["final_info"][key][i] == value, key
+                o, info = env.reset()
+                elapsed[i] = 0
+            elif "_final_obs" in infos:
+                assert not infos["_final_obs"][i] and infos["final_obs"][i] is None
+            assert np.array_equal(obs[i], o)
+            for key, value in info.items():
+                assert infos[key][i] == value and infos[f"_{key}"][i], key
+    assert sum(ends.values()) >= n  # at least one autoreset per robot on average
+    if env_id == "earthworm_gym/Straight-v0":
+        assert ends["truncated"] >= 2 * n and ends["terminated"] == 0
+    else:
+        assert ends["terminated"] > 0
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_vector_equals_sync_vector_env_exactly(env_id):
+    """Same obs, rewards, flags and infos (keys, masks, dtypes, final_obs/final_info) as
+    SyncVectorEnv(SAME_STEP) over TimeLimit-wrapped single envs."""
+    n, limit = 3, 12
+    kw = QUICK_END[env_id]
+    vec = make_vec(env_id, n, max_episode_steps=limit, **kw)
+    sync = SyncVectorEnv([lambda: TimeLimit(SINGLE[env_id](**kw), limit) for _ in range(n)],
+                         autoreset_mode=AutoresetMode.SAME_STEP)
+    for seed in (5, [9, None, 11]):
+        r_vec, r_sync = vec.reset(seed=seed), sync.reset(seed=seed)
+        if seed == 5:
+            assert np.array_equal(r_vec[0], r_sync[0])
+            assert_infos_equal(r_vec[1], r_sync[1])
+        rng = np.random.default_rng(1)
+        for _ in range(30):
+            actions = rng.uniform(-1, 1, (n, N_ACT))
+            a, b = vec.step(actions), sync.step(actions)
+            if seed == 5:  # with a None seed robot 1 has fresh entropy in each
+                for x, y in zip(a[:4], b[:4], strict=True):
+                    assert np.array_equal(x, y)
+                assert_infos_equal(a[4], b[4])
+    # partial reset with reset_mask resets only those robots, as SyncVectorEnv does
+    mask = np.array([False, True, False])
+    a, b = vec.reset(seed=3, options={"reset_mask": mask}), sync.reset(
+        seed=3, options={"reset_mask": mask.copy()})
+    assert np.array_equal(a[0][1], b[0][1])
+    assert_infos_equal(a[1], b[1])
+
+
+def test_seed_semantics():
+    vec = StraightVectorEnv(3)
+    _, i1 = vec.reset(seed=[4, 5, 6])
+    _, i2 = vec.reset(seed=4)
+    assert np.array_equal(i1["head_heading"], i2["head_heading"])
+    _, i3 = vec.reset()  # generators continue: new headings
+    assert not np.array_equal(i2["head_heading"], i3["head_heading"])
+    single = StraightEnv()
+    assert single.reset(seed=6)[1]["head_heading"] == i2["head_heading"][2]
+    with pytest.raises(ValueError):
+        vec.reset(seed=[1, 2])
+    with pytest.raises(ValueError):
+        vec.reset(options={"reset_mask": np.zeros(3, dtype=bool)})
+    fresh = StraightVectorEnv(2)
+    with pytest.raises(gym.error.ResetNeeded):
+        fresh.step(np.zeros((2, N_ACT)))
+
+
+def test_task_options_on_vector_reset():
+    vec = TurnVectorEnv(2, start_heading=0.5)
+    _, infos = vec.reset(seed=0, options={"target_heading": 1.25})
+    assert infos["target_heading"].tolist() == [1.25, 1.25]
+
+
+# --------------------------------------------------------------------------- actions
+@pytest.mark.parametrize("bad", [
+    np.full((4, N_ACT), np.nan), np.zeros((4, N_ACT - 1)), np.zeros((3, N_ACT)), np.zeros(N_ACT),
+])
+def test_bad_actions_raise_and_leave_state(bad):
+    actions = np.random.default_rng(2).uniform(-1, 1, (10, 4, N_ACT))
+    bad = bad.copy()
+    if bad.shape == (4, N_ACT):
+        bad[2, 5] = np.inf
+    vec, twin = WaypointVectorEnv(4), WaypointVectorEnv(4)
+    vec.reset(seed=1)
+    twin.reset(seed=1)
+    for a in actions[:5]:
+        vec.step(a)
+        twin.step(a)
+    with pytest.raises(ValueError):
+        vec.step(bad)
+    for a in actions[5:]:
+        x, y = vec.step(a), twin.step(a)
+        for u, v in zip(x[:4], y[:4], strict=True):
+            assert np.array_equal(u, v)
+        assert_infos_equal(x[4], y[4])
+
+
+def test_returned_arrays_are_not_reused():
+    vec = StraightVectorEnv(2)
+    obs0, _ = vec.reset(seed=0)
+    obs1, rew1, *_ , info1 = vec.step(np.zeros((2, N_ACT)))
+    keep = (obs0.copy(), obs1.copy(), rew1.copy(), info1["com_x"].copy())
+    vec.step(-np.ones((2, N_ACT)))
+    assert np.array_equal(obs0, keep[0]) and np.array_equal(obs1, keep[1])
+    assert np.array_equal(rew1, keep[2]) and np.array_equal(info1["com_x"], keep[3])
+
+
+# --------------------------------------------------------------------------- soak
+def test_soak_100k_random_steps_finite_and_in_space():
+    """100 robots x 1000 steps of random actions (with domain randomisation, autoresets,
+    optional observation columns): everything finite, observations inside the space."""
+    n, steps = 100, 1000
+    vec = WaypointVectorEnv(n, max_episode_steps=250, randomize_friction=(0.5, 1.5),
+                            randomize_mass=(0.7, 1.3), gait_clock_period=3.0, include_pose=True)
+    space = vec.single_observation_space
+    low, high = space.low, space.high
+    obs, _ = vec.reset(seed=0)
+    rng = np.random.default_rng(0)
+    extreme = np.zeros((n, space.shape[0]), dtype=np.float32)
+    for _ in range(steps):
+        obs, rewards, terminated, truncated, infos = vec.step(rng.uniform(-1, 1, (n, N_ACT)))
+        assert np.isfinite(obs).all() and np.isfinite(rewards).all()
+        assert ((obs >= low) & (obs <= high)).all()
+        # a step that ends every episode has its step-only keys in final_info alone
+        step_info = infos if "dissipation" in infos else infos["final_info"]
+        assert np.isfinite(step_info["dissipation"]).all() and (step_info["dissipation"] >= 0).all()
+        np.maximum(extreme, np.abs(obs), out=extreme)
+    assert vec.observation_space.contains(obs)
+    # the actuator columns used their whole range
+    assert extreme[:, :24].max() == 1.0
+    assert int(vec.robots.global_step) == steps
+
+
+# --------------------------------------------------------------------------- render, pickle
+def test_render_returns_one_frame_per_robot():
+    pytest.importorskip("pygame")
+    vec = TurnVectorEnv(2, render_mode="rgb_array", render_width=96, render_height=64)
+    vec.reset(seed=0)
+    frames = vec.render()
+    assert isinstance(frames, tuple) and len(frames) == 2
+    assert all(f.shape == (64, 96, 3) and f.dtype == np.uint8 for f in frames)
+    assert not np.array_equal(frames[0], frames[1])  # different headings and targets
+    assert StraightVectorEnv(1).render() is None
+    vec.close()
+
+
+def test_vector_env_pickles_and_continues():
+    vec = StraightVectorEnv(3, max_episode_steps=8)
+    vec.reset(seed=2)
+    actions = np.random.default_rng(3).uniform(-1, 1, (20, 3, N_ACT))
+    for a in actions[:5]:
+        vec.step(a)
+    copy = pickle.loads(pickle.dumps(vec))
+    for a in actions[5:]:
+        x, y = vec.step(a), copy.step(a)
+        for u, v in zip(x[:4], y[:4], strict=True):
+            assert np.array_equal(u, v)
+        assert_infos_equal(x[4], y[4])
