@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-STATUS_WARM = 0  # exact: the previous step's active set passed the KKT check
+STATUS_WARM = 0  # exact: the previous step's active set (repaired) passed the KKT check
 STATUS_SMOOTHED = 4  # 1, 2, 3: exact from the first, second or third polish attempt
 
 
@@ -177,7 +177,7 @@ CODE_UNKNOWN = 9.0  # no active set to warm-start from
 
 
 @njit(cache=True, error_model="numpy")
-def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3) -> bool:
+def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) -> bool:
     """Solve F for a guessed active set and check its KKT conditions exactly.
 
     ``code[k]`` says whether row k sticks (u = 0) or slides at its Coulomb bound;
@@ -186,7 +186,9 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3) -> bool
     the point of it nearest (in the scaled metric) to z* minus the sliding pushes.
     The multipliers of a rank-deficient set are not unique: the candidate nearest to
     the reference is checked against the Coulomb bounds (a sufficient test). On
-    success ``lam`` holds the multipliers of the solution and True is returned.
+    success ``lam`` holds the multipliers of the solution and True is returned; on
+    failure ``fix`` (3,) proposes the repair of the worst violation: (row, new code,
+    new reference multiplier), one step of a primal active-set method.
     G, vecs: (3, 3) scratch; v3: (8, 3) scratch (rows 0-4).
     """
     K = A.shape[0]
@@ -256,26 +258,40 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3) -> bool
     zscale = 1e-20
     for i in range(3):
         zscale = max(zscale, abs(z_out[i]), abs(zstar[i]))
+    worst = 0.0  # largest relative violation; fix = (row, new code, new reference lam)
     for k in range(K):
         ck = code[k]
         if ck == CODE_FREE:
             continue
         u = A[k, 0] * z_out[0] + A[k, 1] * z_out[1] + A[k, 2] * z_out[2] + b[k]
-        arow = abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])
-        utol = tol * (arow * zscale + abs(b[k]))
+        uscale = (abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])) * zscale + abs(b[k])
         if ck == CODE_FORWARD:
-            if u < -utol:
-                return False  # a sliding row reversed: wrong active set
+            if u < -tol * uscale and -u / uscale > worst:  # a sliding row reversed
+                worst = -u / uscale
+                fix[0], fix[1], fix[2] = k, CODE_STICK, hi[k]
         elif ck == CODE_BACKWARD:
-            if u > utol:
-                return False
+            if u > tol * uscale and u / uscale > worst:
+                worst = u / uscale
+                fix[0], fix[1], fix[2] = k, CODE_STICK, -lo[k]
         else:
-            if abs(u) > utol:
-                return False  # inconsistent sticking rows
+            if abs(u) > tol * uscale:  # inconsistent sticking rows: let this one slide
+                if abs(u) / uscale > worst:
+                    worst = abs(u) / uscale
+                    if u > 0.0:
+                        fix[0], fix[1], fix[2] = k, CODE_FORWARD, hi[k]
+                    else:
+                        fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
+                continue
             mu = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
-            btol = tol * (hi[k] + lo[k])
-            if mu > hi[k] + btol or mu < -lo[k] - btol:
-                return False  # static friction would exceed its Coulomb bound
+            bound = hi[k] + lo[k]
+            if mu > hi[k] + tol * bound and (mu - hi[k]) / bound > worst:
+                worst = (mu - hi[k]) / bound  # static friction beyond its Coulomb bound
+                fix[0], fix[1], fix[2] = k, CODE_FORWARD, hi[k]
+            elif mu < -lo[k] - tol * bound and (-lo[k] - mu) / bound > worst:
+                worst = (-lo[k] - mu) / bound
+                fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
+    if worst > 0.0:
+        return False
     for k in range(K):  # accepted: keep the multipliers as the next reference
         if code[k] == CODE_STICK:
             lam[k] = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
@@ -300,7 +316,7 @@ def _polish(z_s, zstar, A, b, hi, lo, eps, width, tol, z_out, code, lam, G, vecs
             lam[k] = _dpsi(u, hi[k], lo[k], eps)
         else:
             code[k] = CODE_FORWARD if u > 0.0 else CODE_BACKWARD
-    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3)
+    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, v3[5])
 
 
 @njit(cache=True, error_model="numpy")
@@ -345,7 +361,7 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
     zt = v3[7]
     for i in range(3):
         zt[i] = z[i]
-    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, vecs, v3)
+    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, vecs, v3, v3[5])
 
 
 @njit(cache=True, error_model="numpy")
@@ -367,8 +383,14 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     H, G : (3, 3) and v3 : (8, 3) workspaces.
     """
     if code[0] != CODE_UNKNOWN:
-        if _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, H, v3):
-            return STATUS_WARM
+        # the previous step's active set, repaired one violation at a time
+        fix = v3[5]
+        for _repair in range(6):
+            if _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, H, v3, fix):
+                return STATUS_WARM
+            k = int(fix[0])
+            code[k] = fix[1]
+            lam[k] = fix[2]
     g = v3[5]
     d = v3[6]
     zt = v3[7]
