@@ -16,8 +16,6 @@ import itertools
 import math
 from pathlib import Path
 
-import numpy as np
-
 from . import gaits, metrics
 from .params import RobotParams
 from .simulate import Trajectory, simulate
@@ -80,7 +78,7 @@ def plot_trajectories(trajs: dict, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.4))
-    for ax, (family, _name) in zip(axes, FAMILIES):
+    for ax, (family, _name) in zip(axes, FAMILIES, strict=True):
         for model, style in (("dynamic", "-"), ("kinematic", "--")):
             tr = trajs[(family, model)]
             ax.plot(1e3 * tr.head_xy[:, 0], 1e3 * tr.head_xy[:, 1], style, label=model)

@@ -1,0 +1,374 @@
+"""Train a PPO gait on an earthworm_gym task (stable-baselines3, CPU).
+
+    python -m agents.train configs/ppo_straight.yaml [--total-timesteps N] [--seed S]
+                           [--out DIR] [--resume DIR]
+
+The whole pipeline, top to bottom: read and validate the YAML config (unknown keys
+and bad values fail here, before anything is built), build the native vector
+environment (all robots advance in one Numba call) behind the SB3 adapter, wrap it in
+``VecMonitor`` and ``VecNormalize`` (its gamma set to PPO's), and learn with periodic
+deterministic evaluation that keeps the best model, checkpoints with their
+normalisation statistics, TensorBoard logs and a progress bar. The output folder
+receives ``config.yaml`` (the resolved config), ``final_model.zip`` and
+``final_vecnormalize.pkl``, ``best_model.zip`` and ``best_vecnormalize.pkl``,
+``evaluations.csv`` (timesteps, wall seconds, mean reward, task metric), ``tb/`` and
+``checkpoints/``. ``--resume DIR`` continues the run in DIR from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+import earthworm_gym  # noqa: F401  (registers the environments)
+from earthworm_gym import RobotParams
+from earthworm_gym.envs.registration import ENV_IDS
+from earthworm_gym.envs.sb3 import SB3VecEnvAdapter
+
+#: Config schema: section -> key -> (type, check, default). ``None`` default = required.
+_POS = (lambda v: v > 0, "> 0")
+_NONNEG = (lambda v: v >= 0, ">= 0")
+_UNIT = (lambda v: 0 < v <= 1, "in (0, 1]")
+_ANY = (lambda v: True, "any")
+SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
+    "env": {
+        "id": (str, (lambda v: v in ENV_IDS, f"one of {ENV_IDS}"), None),
+        "num_envs": (int, _POS, 16),
+        "max_episode_steps": ((int, type(None)), (lambda v: v is None or v > 0, "> 0 or null"), None),
+        "kwargs": (dict, _ANY, {}),
+    },
+    "robot": {
+        "config": (str, _ANY, "configs/robot.yaml"),
+        "overrides": (dict, _ANY, {}),
+    },
+    "ppo": {
+        "learning_rate": (float, _POS, 3e-4),
+        "n_steps": (int, _POS, 128),
+        "batch_size": (int, _POS, 256),
+        "n_epochs": (int, _POS, 10),
+        "gamma": (float, _UNIT, 0.99),
+        "gae_lambda": (float, _UNIT, 0.95),
+        "clip_range": (float, _POS, 0.2),
+        "ent_coef": (float, _NONNEG, 0.0),
+        "vf_coef": (float, _POS, 0.5),
+        "max_grad_norm": (float, _POS, 0.5),
+        "target_kl": ((float, type(None)), (lambda v: v is None or v > 0, "> 0 or null"), None),
+        "net_arch": (list, (lambda v: all(isinstance(x, int) and x > 0 for x in v), "list of ints > 0"), [64, 64]),
+        "log_std_init": (float, _ANY, 0.0),
+        "activation": (str, (lambda v: v in ("tanh", "relu"), "tanh or relu"), "tanh"),
+    },
+    "normalize": {
+        "norm_obs": (bool, _ANY, True),
+        "norm_reward": (bool, _ANY, True),
+        "clip_obs": (float, _POS, 10.0),
+    },
+    "train": {
+        "total_timesteps": (int, _POS, None),
+        "seed": (int, _NONNEG, 0),
+        "eval_every": (int, _POS, 20_000),
+        "eval_episodes": (int, _POS, 8),
+        "checkpoint_every": (int, _POS, 100_000),
+        "torch_threads": (int, _POS, 1),
+        "physics_threads": ((int, type(None)), (lambda v: v is None or v > 0, "> 0 or null (all cores)"), None),
+        "progress_bar": (bool, _ANY, True),
+    },
+}
+# required keys with no default
+_REQUIRED = {("env", "id"), ("train", "total_timesteps")}
+
+
+def load_config(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None) -> dict:
+    """Read, complete with defaults and validate a training config.
+
+    Raises ``ValueError`` naming every unknown section or key, every missing required
+    key and every bad value (with the allowed range), before anything is built.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"config file {str(path)!r} does not exist")
+    with path.open() as fh:
+        raw = yaml.safe_load(fh) or {}
+    if not isinstance(raw, dict):
+        raise ValueError(f"config {str(path)!r} must be a mapping of sections {sorted(SCHEMA)}")
+    for sec, vals in (overrides or {}).items():
+        raw.setdefault(sec, {}).update(vals)
+    errors = []
+    cfg: dict[str, dict[str, Any]] = {}
+    for sec in raw:
+        if sec not in SCHEMA:
+            errors.append(f"unknown section {sec!r} (allowed: {sorted(SCHEMA)})")
+    for sec, keys in SCHEMA.items():
+        given = raw.get(sec) or {}
+        if not isinstance(given, dict):
+            errors.append(f"section {sec!r} must be a mapping")
+            continue
+        for key in given:
+            if key not in keys:
+                errors.append(f"unknown key {sec}.{key} (allowed: {sorted(keys)})")
+        cfg[sec] = {}
+        for key, (typ, (check, allowed), default) in keys.items():
+            if key not in given:
+                if (sec, key) in _REQUIRED:
+                    errors.append(f"missing required key {sec}.{key}")
+                cfg[sec][key] = copy.deepcopy(default)
+                continue
+            v = given[key]
+            if typ is float and isinstance(v, int) and not isinstance(v, bool):
+                v = float(v)
+            types = typ if isinstance(typ, tuple) else (typ,)
+            if (isinstance(v, bool) and bool not in types) or not isinstance(v, types):
+                errors.append(f"{sec}.{key} = {v!r}: must be of type "
+                              f"{'/'.join(t.__name__ for t in types)}")
+            elif isinstance(v, float) and not math.isfinite(v):
+                errors.append(f"{sec}.{key} = {v!r}: must be finite")
+            elif not check(v):
+                errors.append(f"{sec}.{key} = {v!r}: must be {allowed}")
+            cfg[sec][key] = v
+    if not errors:
+        try:  # the robot and the environment validate their own arguments
+            robot_params(cfg)
+            make_vec_env(cfg, 1, seed=0).close()
+        except (ValueError, TypeError) as exc:
+            errors.append(f"env/robot: {exc}")
+    if not errors and cfg["ppo"]["batch_size"] > cfg["ppo"]["n_steps"] * cfg["env"]["num_envs"]:
+        errors.append(
+            f"ppo.batch_size = {cfg['ppo']['batch_size']}: must be <= n_steps * num_envs = "
+            f"{cfg['ppo']['n_steps'] * cfg['env']['num_envs']}"
+        )
+    if errors:
+        raise ValueError(f"invalid config {str(path)!r}:\n  " + "\n  ".join(errors))
+    return cfg
+
+
+def robot_params(cfg: dict) -> RobotParams:
+    path = Path(cfg["robot"]["config"])
+    if not path.is_absolute() and not path.is_file():
+        path = Path(__file__).resolve().parent.parent / path
+    return RobotParams.from_yaml(path, **cfg["robot"]["overrides"])
+
+
+def make_vec_env(cfg: dict, num_envs: int, seed: int) -> SB3VecEnvAdapter:
+    """The native vector environment of the config behind the SB3 adapter."""
+    kwargs = dict(cfg["env"]["kwargs"])
+    kwargs["params"] = robot_params(cfg)
+    if cfg["env"]["max_episode_steps"] is not None:
+        kwargs["max_episode_steps"] = cfg["env"]["max_episode_steps"]
+    venv = gym.make_vec(cfg["env"]["id"], num_envs=num_envs,
+                        vectorization_mode="vector_entry_point", **kwargs)
+    adapter = SB3VecEnvAdapter(venv)
+    adapter.seed(seed)
+    return adapter
+
+
+def task_metric(cfg: dict) -> tuple[str, Any]:
+    """(name, function of an episode's list of info dicts) of the task's headline metric."""
+    task = cfg["env"]["id"].split("/")[1].split("-")[0].lower()
+    if task == "straight":
+        dt = float(cfg["env"]["kwargs"].get("dt", 0.1))
+
+        def speed(infos: list[dict]) -> float:  # centre of mass along the goal, mm/s
+            return 1e3 * float(infos[-1]["forward_distance"]) / (len(infos) * dt)
+        return "speed_mm_s", speed
+    return "success_rate", lambda infos: float(bool(infos[-1].get("is_success", False)))
+
+
+def build_ppo(cfg: dict, env, seed: int, out: Path):
+    import torch
+    from stable_baselines3 import PPO
+
+    p = cfg["ppo"]
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p["activation"]]
+    return PPO(
+        "MlpPolicy", env, learning_rate=p["learning_rate"], n_steps=p["n_steps"],
+        batch_size=p["batch_size"], n_epochs=p["n_epochs"], gamma=p["gamma"],
+        gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
+        vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],
+        policy_kwargs={"net_arch": list(p["net_arch"]), "log_std_init": p["log_std_init"],
+                       "activation_fn": act},
+        tensorboard_log=str(out / "tb"), seed=seed, device="cpu", verbose=0,
+    )
+
+
+def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offset: float):
+    """Periodic evaluation (keeps the best model + statistics, logs evaluations.csv) and
+    checkpoints."""
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    metric_name, metric = task_metric(cfg)
+    t = cfg["train"]
+    n_envs = cfg["env"]["num_envs"]
+
+    class TaskEval(BaseCallback):
+        """Deterministic evaluation on a separate vector env every ``eval_every`` steps."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.best = -np.inf
+            self.csv = out / "evaluations.csv"
+            self.next_eval = 0
+
+        def _on_training_start(self) -> None:
+            self.next_eval = self.num_timesteps + t["eval_every"]
+            if not self.csv.exists():
+                with self.csv.open("w", newline="") as fh:
+                    csv.writer(fh).writerow(["timesteps", "wall_s", "mean_reward", metric_name])
+            self.best = _best_so_far(self.csv)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += t["eval_every"]
+                self.evaluate()
+            return True
+
+        def evaluate(self) -> None:
+            sync_envs_normalization(self.training_env, eval_env)
+            rewards, metrics = run_episodes(self.model, eval_env, t["eval_episodes"], metric)
+            mean_r, mean_m = float(np.mean(rewards)), float(np.mean(metrics))
+            wall = wall_offset + time.perf_counter() - start_wall
+            with self.csv.open("a", newline="") as fh:
+                csv.writer(fh).writerow([self.num_timesteps, f"{wall:.1f}", f"{mean_r:.5f}",
+                                         f"{mean_m:.5f}"])
+            self.logger.record("eval/mean_reward", mean_r)
+            self.logger.record(f"eval/{metric_name}", mean_m)
+            if mean_r > self.best:
+                self.best = mean_r
+                self.model.save(out / "best_model.zip")
+                self.training_env.save(str(out / "best_vecnormalize.pkl"))
+
+    ckpt = CheckpointCallback(max(t["checkpoint_every"] // n_envs, 1), str(out / "checkpoints"),
+                              name_prefix="ppo", save_vecnormalize=True)
+    return CallbackList([TaskEval(), ckpt])
+
+
+def _best_so_far(path: Path) -> float:
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return max((float(r["mean_reward"]) for r in rows), default=-np.inf)
+
+
+def run_episodes(model, venv, n_episodes: int, metric) -> tuple[list[float], list[float]]:
+    """Run deterministic episodes on an SB3 vec env until ``n_episodes`` have ended."""
+    obs = venv.reset()
+    n = venv.num_envs
+    ep_rew = np.zeros(n)
+    ep_infos: list[list[dict]] = [[] for _ in range(n)]
+    rewards: list[float] = []
+    metrics: list[float] = []
+    while len(rewards) < n_episodes:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, rew, dones, infos = venv.step(action)
+        ep_rew += venv.get_original_reward() if hasattr(venv, "get_original_reward") else rew
+        for i in range(n):
+            ep_infos[i].append(infos[i])
+            if dones[i]:
+                rewards.append(float(ep_rew[i]))
+                metrics.append(metric(ep_infos[i]))
+                ep_rew[i] = 0.0
+                ep_infos[i] = []
+    return rewards[:n_episodes], metrics[:n_episodes]
+
+
+def train(cfg: dict, out: Path, resume: bool = False) -> Path:
+    """Train as configured, writing everything to ``out``; returns ``out``."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    t = cfg["train"]
+    torch.set_num_threads(t["torch_threads"])
+    if t["physics_threads"] is not None:
+        import numba
+
+        numba.set_num_threads(min(t["physics_threads"], numba.config.NUMBA_NUM_THREADS))
+    out.mkdir(parents=True, exist_ok=True)
+    seed = t["seed"]
+    env = VecMonitor(make_vec_env(cfg, cfg["env"]["num_envs"], seed))
+    eval_env = VecNormalize(VecMonitor(make_vec_env(cfg, min(cfg["env"]["num_envs"], 8),
+                                                    seed + 10_000)),
+                            training=False, norm_reward=False, gamma=cfg["ppo"]["gamma"])
+    wall_offset = 0.0
+    if resume:
+        ckpts = sorted((out / "checkpoints").glob("ppo_*_steps.zip"),
+                       key=lambda p: int(p.stem.split("_")[1]))
+        if not ckpts:
+            raise ValueError(f"--resume {str(out)!r}: no checkpoint in {str(out / 'checkpoints')!r}")
+        last = ckpts[-1]
+        steps = last.stem.split("_")[1]
+        env = VecNormalize.load(str(out / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl"), env)
+        model = PPO.load(last, env=env, device="cpu",
+                         tensorboard_log=str(out / "tb"))
+        wall_offset = _last_wall(out / "evaluations.csv")
+        print(f"resuming from {last} ({steps} steps)")
+    else:
+        n = cfg["normalize"]
+        env = VecNormalize(env, norm_obs=n["norm_obs"], norm_reward=n["norm_reward"],
+                           clip_obs=n["clip_obs"], gamma=cfg["ppo"]["gamma"])
+        model = build_ppo(cfg, env, seed, out)
+        with (out / "config.yaml").open("w") as fh:
+            yaml.safe_dump(cfg, fh, sort_keys=False)
+        (out / "evaluations.csv").unlink(missing_ok=True)
+    start = time.perf_counter()
+    callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
+    model.learn(total_timesteps=t["total_timesteps"] - (model.num_timesteps if resume else 0),
+                callback=callbacks, progress_bar=t["progress_bar"],
+                reset_num_timesteps=not resume, tb_log_name="ppo")
+    model.save(out / "final_model.zip")
+    env.save(str(out / "final_vecnormalize.pkl"))
+    if not (out / "best_model.zip").exists():
+        model.save(out / "best_model.zip")
+        env.save(str(out / "best_vecnormalize.pkl"))
+    print(f"trained {model.num_timesteps} steps in {time.perf_counter() - start:.0f} s -> {out}")
+    env.close()
+    eval_env.close()
+    return out
+
+
+def _last_wall(path: Path) -> float:
+    if not path.exists():
+        return 0.0
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return float(rows[-1]["wall_s"]) if rows else 0.0
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("config", nargs="?", type=Path, help="YAML config (configs/ppo_*.yaml)")
+    ap.add_argument("--total-timesteps", type=int)
+    ap.add_argument("--seed", type=int)
+    ap.add_argument("--out", type=Path, help="output folder (default runs/<config name>_s<seed>)")
+    ap.add_argument("--resume", type=Path, help="continue the run in this folder")
+    args = ap.parse_args(argv)
+    overrides: dict[str, dict[str, Any]] = {"train": {}}
+    if args.total_timesteps is not None:
+        overrides["train"]["total_timesteps"] = args.total_timesteps
+    if args.seed is not None:
+        overrides["train"]["seed"] = args.seed
+    try:
+        if args.resume is not None:
+            cfg = load_config(args.resume / "config.yaml", overrides)
+            out = args.resume
+        else:
+            if args.config is None:
+                ap.error("a config file (or --resume DIR) is required")
+            cfg = load_config(args.config, overrides)
+            out = args.out or Path("runs") / f"{args.config.stem}_s{cfg['train']['seed']}"
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    train(cfg, out, resume=args.resume is not None)
+
+
+if __name__ == "__main__":
+    main()
