@@ -1,0 +1,43 @@
+# PPO on earthworm_gym/Waypoint-v0: reach a chain of waypoints ahead of the robot.
+# python -m agents.train configs/ppo_waypoint.yaml
+env:
+  id: earthworm_gym/Waypoint-v0
+  num_envs: 32            # robots stepped in one Numba call
+  max_episode_steps: 600  # 60 s episodes at dt = 0.1 s
+  kwargs:
+    dt: 0.1
+    gait_clock_period: null
+    ctrl_cost_weight: 0.001
+    n_waypoints: 3
+    reach_radius: 0.05
+    reach_bonus: 1.0
+robot:
+  config: configs/robot.yaml
+  overrides: {}
+ppo:
+  learning_rate: 0.0003
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  log_std_init: -0.5
+  activation: tanh
+normalize:
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+train:
+  total_timesteps: 1000000
+  seed: 0
+  eval_every: 20000
+  eval_episodes: 8
+  checkpoint_every: 100000
+  torch_threads: 1
+  physics_threads: null   # Numba threads for the physics (null: all cores)
+  progress_bar: true

@@ -1,0 +1,101 @@
+"""agents/train.py: config validation and a tiny end-to-end training run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from agents import train  # noqa: E402
+
+
+def write_config(tmp_path: Path, **sections) -> Path:
+    cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight.yaml").read_text())
+    for sec, vals in sections.items():
+        cfg.setdefault(sec, {}).update(vals)
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+@pytest.mark.parametrize("name", ["ppo_straight.yaml", "ppo_turn.yaml", "ppo_waypoint.yaml"])
+def test_committed_configs_are_valid(name):
+    cfg = train.load_config(ROOT / "configs" / name)
+    assert cfg["env"]["id"].startswith("earthworm_gym/")
+    assert cfg["ppo"]["batch_size"] <= cfg["ppo"]["n_steps"] * cfg["env"]["num_envs"]
+
+
+@pytest.mark.parametrize(
+    "sections, match",
+    [
+        ({"ppo": {"learning_rat": 1e-3}}, "unknown key ppo.learning_rat"),
+        ({"ppo": {"gamma": 1.5}}, r"ppo.gamma = 1.5: must be in \(0, 1\]"),
+        ({"ppo": {"n_steps": -4}}, "ppo.n_steps = -4: must be > 0"),
+        ({"train": {"total_timesteps": "many"}}, "train.total_timesteps = 'many': must be of type int"),
+        ({"env": {"id": "earthworm_gym/Swim-v0"}}, "env.id = 'earthworm_gym/Swim-v0': must be one of"),
+        ({"env": {"kwargs": {"dt": -0.1}}}, "dt"),
+        ({"robot": {"overrides": {"xi_tp": -1.0}}}, "xi_tp"),
+        ({"robot": {"overrides": {"plate_size": 1.0}}}, "plate_size"),
+        ({"ppo": {"batch_size": 10**6}}, "ppo.batch_size"),
+        ({"optimizer": {"lr": 1}}, "unknown section 'optimizer'"),
+    ],
+)
+def test_bad_config_fails_before_training_naming_it(tmp_path, sections, match):
+    path = write_config(tmp_path, **sections)
+    with pytest.raises(ValueError, match=match):
+        train.load_config(path)
+
+
+def test_command_line_rejects_bad_config_before_building_anything(tmp_path):
+    path = write_config(tmp_path, ppo={"gamma": 1.5, "learning_rat": 1e-3})
+    out = subprocess.run([sys.executable, "-m", "agents.train", str(path), "--out",
+                          str(tmp_path / "run")], cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 2
+    assert "invalid config" in out.stderr
+    assert "ppo.gamma = 1.5" in out.stderr and "ppo.learning_rat" in out.stderr  # all named
+    assert not (tmp_path / "run").exists()
+
+
+def test_missing_config_file_is_named(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        train.load_config(tmp_path / "nope.yaml")
+
+
+def test_tiny_training_run_writes_everything_and_reloads(tmp_path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    path = write_config(
+        tmp_path,
+        env={"num_envs": 4, "max_episode_steps": 20},
+        ppo={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
+        train={"total_timesteps": 256, "eval_every": 128, "eval_episodes": 4,
+               "checkpoint_every": 128, "progress_bar": False},
+    )
+    cfg = train.load_config(path)
+    out = train.train(cfg, tmp_path / "run")
+    for name in ("final_model.zip", "final_vecnormalize.pkl", "best_model.zip",
+                 "best_vecnormalize.pkl", "config.yaml", "evaluations.csv"):
+        assert (out / name).is_file(), name
+    assert any((out / "tb").rglob("events.out.tfevents*"))
+    assert list((out / "checkpoints").glob("ppo_*_steps.zip"))
+    # the copied config is the resolved one and loads back identically
+    assert train.load_config(out / "config.yaml") == cfg
+    rows = (out / "evaluations.csv").read_text().strip().splitlines()
+    assert rows[0] == "timesteps,wall_s,mean_reward,speed_mm_s" and len(rows) == 3
+    # the saved model and statistics reload and evaluate
+    venv = VecNormalize.load(str(out / "final_vecnormalize.pkl"), train.make_vec_env(cfg, 4, seed=1))
+    venv.training = False
+    venv.norm_reward = False
+    model = PPO.load(out / "final_model.zip", device="cpu")
+    rewards, speeds = train.run_episodes(model, venv, 4, train.task_metric(cfg)[1])
+    assert len(rewards) == 4 and np.all(np.isfinite(rewards)) and np.all(np.isfinite(speeds))
+    np.testing.assert_allclose(venv.obs_rms.mean, VecNormalize.load(
+        str(out / "final_vecnormalize.pkl"), train.make_vec_env(cfg, 1, 0)).obs_rms.mean)
