@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 STATUS_WARM = 0  # exact: the previous step's active set (repaired) passed the KKT check

@@ -1,0 +1,309 @@
+"""agents/evaluate.py: every column for the learned policy and every baseline, JSON == markdown,
+an independent check of a preset's speed, argument errors. Short episodes, no grid search."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import earthworm_gym  # noqa: F401
+from earthworm_gym import RobotParams
+from earthworm_gym.gaits import DiscreteGait, PhaseGait, preset
+from earthworm_gym.policies import targets_to_action
+
+# agents/ is a top-level folder of the repository, not part of the installed package.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from agents import evaluate as ev  # noqa: E402
+
+P = RobotParams.default()
+STEPS = 30  # control steps per episode in these tests
+K = 2  # episodes
+
+
+def _quiet(*args, **kwargs) -> None:
+    pass
+
+
+# ----------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def trained_straight(tmp_path_factory) -> Path:
+    """A PPO trained 256 steps by agents.train on a tiny Straight config with a gait clock."""
+    from agents.train import load_config, train
+
+    d = tmp_path_factory.mktemp("straight_policy")
+    cfg = {
+        "env": {"id": "earthworm_gym/Straight-v0", "num_envs": 2, "max_episode_steps": 16,
+                "kwargs": {"dt": 0.1, "gait_clock_period": 3.0}},
+        "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "net_arch": [8, 8]},
+        "train": {"total_timesteps": 256, "eval_every": 128, "eval_episodes": 2,
+                  "checkpoint_every": 100_000, "progress_bar": False},
+    }
+    (d / "tiny.yaml").write_text(yaml.safe_dump(cfg))
+    out = d / "run"
+    train(load_config(d / "tiny.yaml"), out)
+    assert (out / "best_model.zip").is_file() and (out / "best_vecnormalize.pkl").is_file()
+    return out / "best_model.zip"
+
+
+def _untrained(task: str, folder: Path) -> Path:
+    """An untrained PPO + VecNormalize saved as model.zip / vecnormalize.pkl (no config)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from earthworm_gym.envs.sb3 import SB3VecEnvAdapter
+
+    venv = gym.make_vec(ev.ENV_IDS[task], num_envs=1, vectorization_mode="vector_entry_point")
+    env = VecNormalize(SB3VecEnvAdapter(venv))
+    env.reset()
+    for _ in range(5):  # some statistics
+        env.step(np.zeros((1, 12), dtype=np.float32))
+    model = PPO("MlpPolicy", env, n_steps=8, batch_size=8, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [8]})
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(folder / "model.zip")
+    env.save(str(folder / "vecnormalize.pkl"))
+    env.close()
+    return folder / "model.zip"
+
+
+def _fake_search_cache(out: Path, model: str, dt: float = 0.1) -> None:
+    """Cache files for the straight search so that evaluate does not run the grid."""
+    disc = DiscreteGait("111000", 2, 0.3)
+    phase = PhaseGait(0.8, 0.0, 1.0, 1.0, 0.5, 6)
+    results = {
+        "discrete": {"label": "discrete 111000 nP=2 step=0.3s (T=0.9s)", "family": "discrete",
+                     "speed_mm_s": 77.0, "gait": ev.gait_to_dict(disc)},
+        "phase": {"label": "phase T=0.8s lag=0s", "family": "phase", "speed_mm_s": 145.0,
+                  "gait": ev.gait_to_dict(phase)},
+    }
+    payload = {"kind": "straight", "model": model, "dt_control": dt, "params": P.to_dict(),
+               "results": results}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"gait_search_straight_{model}.json").write_text(json.dumps(payload))
+
+
+@pytest.fixture(scope="module")
+def straight_result(trained_straight, tmp_path_factory) -> tuple[dict, Path]:
+    out = tmp_path_factory.mktemp("eval_straight")
+    _fake_search_cache(out, "dynamic")
+    res = ev.evaluate_task("straight", trained_straight, K, "dynamic", seed=3, out_dir=out,
+                           max_episode_steps=STEPS, log=_quiet, command="test")
+    return res, out
+
+
+# ----------------------------------------------------------------------------- helpers
+def _table(md: str) -> tuple[list[str], list[list[str]]]:
+    lines = [ln for ln in md.splitlines() if ln.startswith("| policy | model | gait")]
+    assert len(lines) == 1
+    start = md.splitlines().index(lines[0])
+    rows = []
+    for ln in md.splitlines()[start + 2:]:
+        if not ln.startswith("|"):
+            break
+        rows.append([c.strip() for c in ln.strip().strip("|").replace("\\|", "/").split("|")])
+    header = [c.strip() for c in lines[0].strip().strip("|").split("|")]
+    return header, rows
+
+
+def _check_columns(res: dict, names: list[str]) -> None:
+    task = res["task"]
+    keys = [k for k, _, _ in ev.METRICS[task]]
+    assert [r["policy"] for r in res["rows"]] == names
+    for r in res["rows"]:
+        for k in keys:
+            assert k in r["mean"] and k in r["std"] and k in r["n_valid"], (r["policy"], k)
+            assert len(r["per_episode"][k]) == r["episodes"] == K
+        assert len(r["steps"]) == K
+
+
+def _check_markdown_matches_json(res: dict, out: Path, stem: str) -> None:
+    md = (out / f"{stem}.md").read_text()
+    data = json.loads((out / f"{stem}.json").read_text())  # strict JSON: no NaN
+    assert data["rows"] == res["rows"]
+    header, rows = _table(md)
+    cols = ev.METRICS[data["task"]]
+    assert header == ["policy", "model", "gait"] + [h for _, h, _ in cols]
+    assert len(rows) == len(data["rows"])
+    for cells, row in zip(rows, data["rows"], strict=True):
+        assert len(cells) == len(header)
+        assert cells[0] == row["policy"] and cells[1] == row["model"]
+        for cell, (key, _, fmt) in zip(cells[3:], cols, strict=True):
+            mean, std = row["mean"][key], row["std"][key]
+            if mean is None:
+                assert cell == "-"
+                continue
+            text = cell.split(" (n=")[0]
+            m, s = text.split(" ± ")
+            assert m == format(mean, fmt) and s == format(std, fmt), (row["policy"], key, cell)
+            assert float(m) == pytest.approx(mean, abs=1.01 * 10 ** -int(fmt[1:-1]) / 2)
+            if row["n_valid"][key] < row["episodes"]:
+                assert cell.endswith(f"(n={row['n_valid'][key]})")
+
+
+# ----------------------------------------------------------------------------- tests
+def test_straight_every_column_learned_and_baselines(straight_result) -> None:
+    res, out = straight_result
+    _check_columns(res, ["learned", "rectilinear", "sidewinding", "search_discrete",
+                         "search_phase"])
+    assert res["seeds"] == [3, 4] and res["max_episode_steps"] == STEPS
+    rows = {r["policy"]: r for r in res["rows"]}
+    # the learned policy got its training observation layout (gait clock) and a period
+    assert res["env_kwargs"]["gait_clock_period"] == 3.0
+    assert rows["learned"]["period_s"] == 3.0
+    assert res["learned"]["vecnormalize"].endswith("best_vecnormalize.pkl")
+    assert res["learned"]["config"].endswith("config.yaml")
+    for r in res["rows"]:
+        assert all(r["n_valid"][k] == K for k in ("speed_mm_s", "speed_bl_per_s")), r["policy"]
+        assert r["period_s"] is not None
+        assert r["n_valid"]["speed_bl_per_period"] == K
+        assert all(n == STEPS for n in r["steps"])
+    # the cached search gaits were rebuilt and used
+    assert rows["search_phase"]["label"].startswith("search: phase T=0.8s")
+    assert rows["rectilinear"]["mean"]["speed_mm_s"] > 10
+    for name in ("markdown", "json", "trajectories", "headline"):
+        assert Path(res["files"][name]).is_file()
+
+
+def test_straight_json_matches_markdown(straight_result) -> None:
+    res, out = straight_result
+    _check_markdown_matches_json(res, out, "straight_dynamic")
+    data = json.loads((out / "straight_dynamic.json").read_text())
+    assert data["command"] == "test" and data["seeds"] == [3, 4]
+
+
+def test_rectilinear_speed_matches_env_infos(straight_result) -> None:
+    res, _ = straight_result
+    row = next(r for r in res["rows"] if r["policy"] == "rectilinear")
+    gait = preset("rectilinear", P)
+    for i, seed in enumerate(res["seeds"]):
+        env = gym.make("earthworm_gym/Straight-v0", max_episode_steps=STEPS)
+        _, info0 = env.reset(seed=seed)
+        energy, truncated, k = 0.0, False, 0
+        while not truncated:
+            action = targets_to_action(gait.target_at(k * 0.1, P), P)
+            _, _, _, truncated, info = env.step(action)
+            energy += info["dissipation"]
+            k += 1
+        env.close()
+        T = STEPS * 0.1
+        speed = 1e3 * info["forward_distance"] / T
+        assert row["per_episode"]["speed_mm_s"][i] == pytest.approx(speed, rel=1e-12)
+        assert row["per_episode"]["speed_bl_per_period"][i] == pytest.approx(
+            speed * 1e-3 * 3.0 / 0.6, rel=1e-12)
+        drift = 100 * abs(info["lateral_offset"]) / info["forward_distance"]
+        assert row["per_episode"]["lateral_drift_pct"][i] == pytest.approx(drift, rel=1e-9,
+                                                                          abs=1e-12)
+        disp = math.hypot(info["com_x"] - info0["com_x"], info["com_y"] - info0["com_y"])
+        cot = energy / (P.total_mass * P.gravity * disp)
+        assert row["per_episode"]["cost_of_transport"][i] == pytest.approx(cot, rel=1e-12)
+
+
+def test_turn_and_waypoint_untrained_policy(tmp_path) -> None:
+    for task, steps, overrides in (
+        ("turn", 20, {"turn_range_deg": (1.0, 2.0), "success_hold_time": 0.5}),
+        ("waypoint", 80, {"waypoint_distance_range": (0.06, 0.08),
+                          "waypoint_angle_range_deg": (0.0, 0.0)}),
+    ):
+        policy = _untrained(task, tmp_path / f"{task}_policy")
+        out = tmp_path / f"eval_{task}"
+        res = ev.evaluate_task(task, policy, K, "dynamic", out_dir=out, search=False,
+                               max_episode_steps=steps, env_overrides=overrides,
+                               check_physics_dt=task == "waypoint", video=task == "turn",
+                               log=_quiet, command="test")
+        names = ["learned"] + (["circular_left"] if task == "turn" else ["presets"])
+        _check_columns(res, names)
+        _check_markdown_matches_json(res, out, f"{task}_dynamic")
+        assert res["learned"]["vecnormalize"].endswith("vecnormalize.pkl")
+        assert res["learned"]["config"] is None
+        base = res["rows"][1]
+        if task == "turn":  # a 1-2 degree target: the controller holds still and succeeds
+            assert base["mean"]["success_rate"] == 1.0
+            assert base["n_valid"]["time_to_goal_s"] == K
+            assert all(t == pytest.approx(0.5) for t in base["per_episode"]["time_to_goal_s"])
+            assert Path(res["files"]["video"]).is_file()
+        else:
+            assert base["mean"]["success_rate"] == 1.0  # straight ahead: rectilinear
+            assert base["n_valid"]["time_per_waypoint_s"] == K
+            assert all(r >= 1.0 - 1e-9 for r in base["per_episode"]["path_ratio"])
+            check = res["physics_dt_check"]
+            assert [(c["policy"], c["model"]) for c in check] == [
+                ("learned", "dynamic"), ("presets", "dynamic")]
+            assert "physics_dt check" in (out / "waypoint_dynamic.md").read_text()
+        assert Path(res["files"]["trajectories"]).is_file()
+
+
+def test_cli_baselines_only_kinematic(tmp_path, capsys) -> None:
+    res = ev.main(["--task", "straight", "--episodes", "1", "--model", "kinematic",
+                   "--no-search", "--max-episode-steps", "10", "--out", str(tmp_path),
+                   "--policy", str(_untrained("straight", tmp_path / "p"))])
+    assert [r["policy"] for r in res["rows"]] == ["learned", "rectilinear", "sidewinding"]
+    assert (tmp_path / "straight_kinematic.md").is_file()
+    printed = capsys.readouterr().out
+    assert "| rectilinear | kinematic |" in printed
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--task", "crawl"], ["--task", "crawl"]),
+    (["--task", "straight", "--episodes", "0"], ["--episodes", "0"]),
+    (["--task", "straight", "--episodes", "two"], ["--episodes", "two"]),
+    (["--task", "straight", "--model", "exact"], ["--model", "exact"]),
+    (["--task", "straight", "--physics-dt-factor", "-1"], ["--physics-dt-factor"]),
+    (["--task", "straight", "--policy", "/nonexistent/policy.zip"],
+     ["/nonexistent/policy.zip", "does not exist"]),
+])
+def test_bad_arguments(argv, words, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        ev.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err, (w, err)
+
+
+def test_bad_arguments_api(tmp_path) -> None:
+    with pytest.raises(ValueError, match="task = 'crawl'"):
+        ev.evaluate_task("crawl")
+    with pytest.raises(ValueError, match="episodes = 0"):
+        ev.evaluate_task("straight", episodes=0)
+    with pytest.raises(ValueError, match="model = 'exact'"):
+        ev.evaluate_task("straight", model="exact")
+    with pytest.raises(ValueError, match="does not exist"):
+        ev.evaluate_task("turn", tmp_path / "missing.zip", log=_quiet)
+
+
+def test_vecnormalize_pairing() -> None:
+    assert ev.vecnormalize_path("a/best_model.zip") == Path("a/best_vecnormalize.pkl")
+    assert ev.vecnormalize_path("a/final_model.zip") == Path("a/final_vecnormalize.pkl")
+    assert ev.vecnormalize_path("a/model.zip") == Path("a/vecnormalize.pkl")
+    assert ev.vecnormalize_path("c/ppo_1000_steps.zip") == Path("c/ppo_vecnormalize_1000_steps.pkl")
+    assert ev.default_policy_path("turn").parts[-3:] == ("pretrained", "turn", "model.zip")
+
+
+def test_gait_roundtrip_and_search_cache(tmp_path, monkeypatch) -> None:
+    from agents import gait_search as gs
+
+    for g in (DiscreteGait("210000", 1, 0.5), PhaseGait(1.2, 0.2, 1.0, 0.25, 0.75, 6)):
+        assert ev.gait_from_dict(json.loads(json.dumps(ev.gait_to_dict(g)))) == g
+    calls = []
+    disc, phase = DiscreteGait("111000", 1, 0.2), PhaseGait(1.2, 0.2)
+
+    def fake_search(params, kind, model, top=None, **kw):
+        calls.append((kind, model, kw["dt_control"]))
+        return [{"label": "d", "family": "discrete", "speed_mm_s": 2.0, "gait": disc},
+                {"label": "p", "family": "phase", "speed_mm_s": 1.0, "gait": phase}]
+
+    monkeypatch.setattr(gs, "search", fake_search)
+    a = ev.searched_gaits("straight", "kinematic", P, 0.1, tmp_path, log=_quiet)
+    b = ev.searched_gaits("straight", "kinematic", P, 0.1, tmp_path, log=_quiet)
+    assert len(calls) == 1 and (tmp_path / "gait_search_straight_kinematic.json").is_file()
+    assert a["discrete"]["gait"] == b["discrete"]["gait"] == disc
+    assert b["phase"]["gait"] == phase
+    ev.searched_gaits("straight", "kinematic", P, 0.2, tmp_path, log=_quiet)  # other dt
+    assert len(calls) == 2
