@@ -37,5 +37,6 @@ train:
   eval_episodes: 8
   checkpoint_every: 100000
   torch_threads: 1
-  physics_threads: null   # Numba threads for the physics (null: all cores)
+  physics_threads: 1      # Numba threads for the physics (null: all cores); 1 is faster when
+                          # the 2 cores are shared with PPO and other jobs, and results do not depend on it
   progress_bar: true

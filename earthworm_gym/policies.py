@@ -62,7 +62,8 @@ class GaitPolicy:
     """
 
     def __init__(self, gait: Gait, params: RobotParams, dt: float) -> None:
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r}: must be a finite number > 0 (s)")
         if gait.n_segments != params.n_segments:
             raise ValueError(f"gait has {gait.n_segments} segments, params.n_segments = "
@@ -74,6 +75,9 @@ class GaitPolicy:
         self._table = None
         if abs(steps - round(steps)) < 1e-9:
             self._table = targets_to_action(gait.targets(params, self.dt, 1.0), params)
+        #: Control steps per gait period (rounded up when the period is not a whole number).
+        self.period_steps = len(self._table) if self._table is not None else max(
+            1, math.ceil(steps - 1e-9))
 
     def actions_at(self, clock: np.ndarray) -> np.ndarray:
         """Actions (N, 2n) for gait clocks (N,) in control steps."""
@@ -93,13 +97,23 @@ class GaitPolicy:
 
 class _SwitchingController:
     """Chooses per env among gait policies from the observation; restarts the gait
-    clock when the choice changes. ``state`` is (2, N): gait clock and current choice."""
+    clock when the choice changes. ``state`` is (2, N): gait clock and current choice.
+
+    A running gait is kept until the end of its period (a proposal to switch to another
+    gait waits for the period boundary); relaxing (:attr:`RELAXED`) is allowed at any
+    step. Switching mid-period restarts a gait before it has moved the robot, and the
+    head's swing within a period would otherwise flip the choice back and forth every few
+    steps (a limit cycle without progress).
+    """
 
     RELAXED = -1
+    NO_GAIT = -2
 
     def __init__(self, policies: Sequence[GaitPolicy], params: RobotParams) -> None:
         self.policies = list(policies)
         self.params = params
+        self._period_steps = np.array([pol.period_steps for pol in self.policies],
+                                      dtype=np.int64)
 
     def choose(self, obs: np.ndarray, current: np.ndarray) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
@@ -111,15 +125,24 @@ class _SwitchingController:
         n = len(obs)
         if state is None:
             st = np.zeros((2, n), dtype=np.int64)
-            st[1] = -2  # no gait yet
+            st[1] = self.NO_GAIT
         else:
-            st = np.array(state, dtype=np.int64).reshape(2, n)
+            st = np.array(state, dtype=np.int64)
+            if st.shape == (2,) and n == 1:
+                st = st.reshape(2, 1)
+            if st.shape != (2, n):
+                raise ValueError(f"state must have shape (2, {n}) (gait clock and choice per "
+                                 f"env), got {st.shape}")
         if episode_start is not None:
             mask = np.asarray(episode_start, dtype=bool).reshape(n)
             st[0, mask] = 0
-            st[1, mask] = -2
-        choice = self.choose(obs, st[1])
-        st[0, choice != st[1]] = 0  # a new gait starts from its beginning
+            st[1, mask] = self.NO_GAIT
+        current = st[1]
+        proposed = self.choose(obs, current)
+        running = current >= 0
+        mid_period = running & (st[0] % self._period_steps[np.where(running, current, 0)] != 0)
+        choice = np.where(mid_period & (proposed != self.RELAXED), current, proposed)
+        st[0, choice != current] = 0  # a new gait starts from its beginning
         st[1] = choice
         act = np.ones((n, 2 * self.params.n_segments), dtype=np.float32)  # relaxed
         for g, pol in enumerate(self.policies):
@@ -130,33 +153,89 @@ class _SwitchingController:
         return (act[0] if single else act), st
 
 
+def _bend_columns(names: Sequence[str], n: int) -> list[int] | None:
+    """Indices of the bend columns ``bend_1 .. bend_n``, or None if absent."""
+    try:
+        return [names.index(f"bend_{j}") for j in range(1, n + 1)]
+    except ValueError:
+        return None
+
+
+def _head_minus_body_heading(obs: np.ndarray, bends: list[int] | None) -> np.ndarray:
+    """``theta_1 - mean_k theta_k`` (rad, (N,)): the head heading minus the mean heading of
+    the plates, from the bends ``phi_j = theta_j - theta_{j+1}``; 0 when relaxed.
+
+    Within a gait period the head swings far more than the body (about 12 degrees against
+    4 for ``circular_left``), and a relaxing robot settles close to the plates' mean
+    heading, so the controllers steer by it.
+    """
+    if bends is None:
+        return np.zeros(len(obs))
+    cum = np.cumsum(obs[:, bends].astype(np.float64), axis=1)  # theta_1 - theta_k, k >= 2
+    return cum.sum(axis=1) / (len(bends) + 1)
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return np.mod(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+def _angle_deg(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(value) and 0.0 < value <= 180.0):
+        raise ValueError(f"{name} = {value!r}: must be a number in (0, 180] (degrees)")
+    return math.radians(value)
+
+
 class TurnController(_SwitchingController):
     """Turn-v0 baseline: turn with the left or the right gait toward the target heading
-    and relax (hold still, anchored by friction) once within ``tolerance_deg``.
+    and relax (hold still, anchored by friction) once within ``tolerance_deg``; resume
+    turning only once the error exceeds ``resume_deg`` (hysteresis; default twice the
+    tolerance), so that the small heading change of relaxing does not restart the gait.
+
+    The error steered by is that of the plates' mean heading (equal to the head's when
+    relaxed, which is what Turn-v0 scores). A gait runs to the end of its period before
+    the other one takes over; relaxing may interrupt it.
 
     ``observation_names``: the environment's column names (``env.unwrapped.observation_names``).
     """
 
     def __init__(self, left: Gait, params: RobotParams, dt: float,
                  observation_names: Sequence[str], right: Gait | None = None,
-                 tolerance_deg: float = 2.0) -> None:
+                 tolerance_deg: float = 2.0, resume_deg: float | None = None) -> None:
         right = left.mirror() if right is None else right
         super().__init__([GaitPolicy(left, params, dt), GaitPolicy(right, params, dt)], params)
         names = list(observation_names)
         self._isin = names.index("target_heading_error_sin")
         self._icos = names.index("target_heading_error_cos")
-        self.tolerance = math.radians(tolerance_deg)
+        self._bends = _bend_columns(names, params.n_segments)
+        self.tolerance = _angle_deg("tolerance_deg", tolerance_deg)
+        self.resume = 2.0 * self.tolerance if resume_deg is None else _angle_deg(
+            "resume_deg", resume_deg)
+        if self.resume < self.tolerance:
+            raise ValueError(f"resume_deg = {resume_deg!r}: must be >= tolerance_deg = "
+                             f"{tolerance_deg!r}")
+
+    def heading_error(self, obs: np.ndarray) -> np.ndarray:
+        """Target heading minus the plates' mean heading (rad, wrapped), (N,)."""
+        err = np.arctan2(obs[:, self._isin], obs[:, self._icos])
+        return _wrap(err + _head_minus_body_heading(obs, self._bends))
 
     def choose(self, obs: np.ndarray, current: np.ndarray) -> np.ndarray:
-        err = np.arctan2(obs[:, self._isin], obs[:, self._icos])
-        choice = np.where(err > 0, 0, 1)
-        return np.where(np.abs(err) < self.tolerance, self.RELAXED, choice)
+        err = self.heading_error(obs)
+        abs_err = np.abs(err)
+        hold = (abs_err < self.tolerance) | ((current == self.RELAXED) & (abs_err <= self.resume))
+        return np.where(hold, self.RELAXED, np.where(err > 0, 0, 1))
 
 
 class WaypointController(_SwitchingController):
     """Waypoint-v0 baseline: the straight gait while the current waypoint lies within
     ``bearing_deg`` of the heading, the left or right turning gait otherwise (with
-    hysteresis: straight again once the bearing is back under half of it)."""
+    hysteresis: straight again once the bearing is back under half of it).
+
+    The bearing is taken from the plates' mean heading (the head swings within a gait
+    period); an episode starts with the straight gait if the bearing allows it. A gait
+    runs to the end of its period before another takes over.
+    """
 
     def __init__(self, straight: Gait, left: Gait, params: RobotParams, dt: float,
                  observation_names: Sequence[str], right: Gait | None = None,
@@ -167,11 +246,18 @@ class WaypointController(_SwitchingController):
         names = list(observation_names)
         self._ifwd = names.index("waypoint_forward")
         self._ileft = names.index("waypoint_left")
-        self.bearing = math.radians(bearing_deg)
+        self._bends = _bend_columns(names, params.n_segments)
+        self.bearing = _angle_deg("bearing_deg", bearing_deg)
+
+    def waypoint_bearing(self, obs: np.ndarray) -> np.ndarray:
+        """Direction of the current waypoint from the plates' mean heading (rad, > 0 left)."""
+        bearing = np.arctan2(obs[:, self._ileft], obs[:, self._ifwd])
+        return _wrap(bearing + _head_minus_body_heading(obs, self._bends))
 
     def choose(self, obs: np.ndarray, current: np.ndarray) -> np.ndarray:
-        bearing = np.arctan2(obs[:, self._ileft], obs[:, self._ifwd])
-        turning = np.where(current == 0, np.abs(bearing) > self.bearing,
+        bearing = self.waypoint_bearing(obs)
+        straight = (current == 0) | (current == self.NO_GAIT)
+        turning = np.where(straight, np.abs(bearing) > self.bearing,
                            np.abs(bearing) > 0.5 * self.bearing)
         return np.where(turning, np.where(bearing > 0, 1, 2), 0)
 

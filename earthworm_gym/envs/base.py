@@ -195,6 +195,8 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self._robots.observation_space
         self.action_space = self._robots.action_space
         self._action_shape = (self._robots.n_actuators,)
+        self._reward_terms = self._robots.task.reward_terms
+        self._every = slice(None)
         self._renderer: RobotRenderer | None = None
 
     # ------------------------------------------------------------------ properties
@@ -227,12 +229,25 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control period; see the class docstring for reward and info."""
-        a = check_actions(action, self._action_shape)
-        obs, reward, terminated, info = self._robots.step_checked(a.reshape(1, -1))
+        robots = self._robots
+        # RobotBatch.step_checked for B = 1 with the info built as Python scalars directly
+        # (the same values, keys and order, without the (1,) arrays and their .item()s)
+        reward_ctrl, terms, terminated = robots.advance(
+            check_actions(action, self._action_shape).reshape(1, -1))
+        reward = reward_ctrl.item()
+        info: dict[str, Any] = {"reward_ctrl": reward}
+        for name in self._reward_terms:
+            term = terms[name].item()
+            reward = reward + term  # float64 addition, as the batch's array sum
+            info[name] = term
+        info.update(robots.pose_scalars(0))
+        info["dissipation"] = robots.dissipation.item()
+        for key, value in robots.task.state_info(robots, self._every).items():
+            info[key] = value.item()
+        obs = robots._observation(self._every)[0]
         if self.render_mode == "human":
             self.render()
-        info_items = {k: v.item() for k, v in info.items()}
-        return obs[0], reward.item(), terminated.item(), False, info_items
+        return obs, reward, terminated.item(), False, info
 
     def render(self) -> np.ndarray | None:
         """A frame (``rgb_array``: ``(render_height, render_width, 3)`` uint8) or None."""

@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import abc
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import numba
+import numba.np.ufunc.parallel as _numba_parallel
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
@@ -69,6 +70,29 @@ _TWO_PI = np.array(2.0 * math.pi)
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """Angles (rad, any shape) wrapped to ``[-pi, pi)`` (elementwise, so batch-size independent)."""
     return np.mod(angle + _PI, _TWO_PI) - _PI
+
+
+_thread_mask: tuple[Callable[[], int], Callable[[int], None]] | None = None
+
+
+def thread_mask_functions() -> tuple[Callable[[], int], Callable[[int], None]]:
+    """``(get, set)`` of this thread's Numba thread count (the mask of the parallel kernels).
+
+    ``numba.get_num_threads`` / ``set_num_threads`` take the pool's launch locks on every
+    call (about 3 us each); once the pool is running they only call two C entry points of
+    the threading layer, which Numba binds as ``numba.np.ufunc.parallel._get_num_threads`` /
+    ``_set_num_threads``. Those are used directly when present (same effect, a tenth of
+    the cost); otherwise the public functions.
+    """
+    global _thread_mask
+    if _thread_mask is None:
+        numba.get_num_threads()  # launches the thread pool, which binds the entry points
+        get = getattr(_numba_parallel, "_get_num_threads", None)
+        set_ = getattr(_numba_parallel, "_set_num_threads", None)
+        if not (callable(get) and callable(set_)):  # pragma: no cover - other Numba versions
+            get, set_ = numba.get_num_threads, numba.set_num_threads
+        _thread_mask = (get, set_)
+    return _thread_mask
 
 
 def const(value: float) -> np.ndarray:
@@ -512,6 +536,23 @@ class RobotBatch:
         self.plate_xy[rows] = plate_xy
         self.head[rows] = head
 
+    def _serial_threads(self) -> int:
+        """With one robot, mask this thread's Numba threads to 1 for the kernel calls that
+        follow; returns the count to restore afterwards (0: nothing to restore).
+
+        One robot leaves the parallel kernels nothing to share out, and waking idle worker
+        threads costs milliseconds on a loaded machine (e.g. many SubprocVecEnv workers):
+        run them on this thread only (the mask is thread-local).
+        """
+        if not self._serial:
+            return 0
+        get_threads, set_threads = thread_mask_functions()
+        threads = get_threads()
+        if threads <= 1:
+            return 0
+        set_threads(1)
+        return threads
+
     def _pose_info(self, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
         """Pose info ``{key: (len(rows),)}``: rows of two fresh transposed copies."""
         head = self.head[rows].T.copy()
@@ -574,7 +615,12 @@ class RobotBatch:
         self._ready = bool(self.is_reset.all())
         rows: slice | np.ndarray = slice(None) if len(idx) == self.num_robots and \
             np.array_equal(idx, self._all) else idx
-        self._observe(rows)
+        threads = self._serial_threads()
+        try:
+            self._observe(rows)
+        finally:
+            if threads:
+                thread_mask_functions()[1](threads)
         self.task.reset(self, idx, options)
         if self.trail_length:
             self.trail_count[idx] = 0
@@ -613,6 +659,28 @@ class RobotBatch:
     def step_checked(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                          dict[str, np.ndarray]]:
         """:meth:`step` for actions already validated by :func:`check_actions` (float64)."""
+        reward_ctrl, terms, terminated = self.advance(actions)
+        every = slice(None)
+        info: dict[str, np.ndarray] = {"reward_ctrl": reward_ctrl}
+        reward = reward_ctrl
+        for name in self.task.reward_terms:
+            term = terms[name]
+            reward = reward + term
+            info[name] = term
+        info.update(self._pose_info(every))
+        info["dissipation"] = self.dissipation.copy()
+        info.update(self.task.state_info(self, every))
+        return self._observation(every), reward, terminated, info
+
+    def advance(self, actions: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray],
+                                                    np.ndarray]:
+        """The state update of :meth:`step_checked` without the observation and the info.
+
+        Maps the validated ``(B, 2n)`` float64 ``actions`` to targets, advances the physics
+        and the task. Returns ``reward_ctrl`` ``(B,)``, the task's reward terms ``{name:
+        (B,)}`` and ``terminated`` ``(B,)`` (fresh arrays); the observables (``s``,
+        ``head``, ...) and the task state are those after the step.
+        """
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
         a = self._action  # spare buffer; becomes last_action below
@@ -628,34 +696,27 @@ class RobotBatch:
         np.multiply(reward_ctrl, self._ctrl_factor, out=reward_ctrl)
         self._action, self.last_action = self.last_action, a
 
-        every = slice(None)
-        # One robot leaves the parallel kernels nothing to share out, and waiting for idle
-        # worker threads costs milliseconds on a loaded machine (e.g. many SubprocVecEnv
-        # workers): run them on this thread only (the mask is thread-local).
-        threads = numba.get_num_threads() if self._serial else 0
-        if threads > 1:
-            numba.set_num_threads(1)
+        threads = self._serial_threads()
         try:
             step_batch(self.phys, self.body, self.plan, targets, self.h, self.n_sub,
                        self._model_id, self.dissipation, self.smoothed_steps)
-            self._observe(every)
+            observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
+                          self.plate_xy, self.head)
         finally:
-            if threads > 1:
-                numba.set_num_threads(threads)
+            if threads:
+                thread_mask_functions()[1](threads)
         self.global_step += 1
         if self.trail_length:
             self._push_trail(self._all)
-
         terms, terminated = self.task.step(self)
-        info: dict[str, np.ndarray] = {"reward_ctrl": reward_ctrl}
-        reward = reward_ctrl
-        for name in self.task.reward_terms:
-            reward = reward + terms[name]
-            info[name] = terms[name]
-        info.update(self._pose_info(every))
-        info["dissipation"] = self.dissipation.copy()
-        info.update(self.task.state_info(self, every))
-        return self._observation(every), reward, terminated, info
+        return reward_ctrl, terms, terminated
+
+    def pose_scalars(self, i: int) -> dict[str, float]:
+        """The pose info of robot ``i`` (keys of the ``info`` pose part) as Python floats."""
+        hx, hy, heading, _, _, yaw_rate = self.head[i].tolist()
+        cx, cy, _, cvx, cvy, _ = self.body[i].tolist()
+        return {"head_x": hx, "head_y": hy, "head_heading": heading, "com_x": cx, "com_y": cy,
+                "com_vx": cvx, "com_vy": cvy, "yaw_rate": yaw_rate}
 
     # ----------------------------------------------------------------- rendering
     def frame_arrays(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

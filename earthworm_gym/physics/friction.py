@@ -254,16 +254,22 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     # KKT conditions of the unsmoothed problem
     # (a floor far below any physical speed, but far above the denormal range, whose
     # arithmetic is a hundred times slower)
+    # Speeds are compared with the problem's own speed scale: |z| and the largest
+    # shape-driven speed |b| (b comes from (q(s+) - q(s)) / h and carries rounding of
+    # order 1e-16 |q| / h, so rows that are geometrically identical differ by that much).
     zscale = 1e-20
     for i in range(3):
         zscale = max(zscale, abs(z_out[i]), abs(zstar[i]))
+    bscale = 0.0
+    for k in range(K):
+        bscale = max(bscale, abs(b[k]))
     worst = 0.0  # largest relative violation; fix = (row, new code, new reference lam)
     for k in range(K):
         ck = code[k]
         if ck == CODE_FREE:
             continue
         u = A[k, 0] * z_out[0] + A[k, 1] * z_out[1] + A[k, 2] * z_out[2] + b[k]
-        uscale = (abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])) * zscale + abs(b[k])
+        uscale = (abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])) * zscale + bscale
         if ck == CODE_FORWARD:
             if u < -tol * uscale and -u / uscale > worst:  # a sliding row reversed
                 worst = -u / uscale
@@ -330,7 +336,7 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
         z[i] = zstar[i]
     for k in range(K):
         lam[k] = 0.0
-    for _sweep in range(20000):
+    for _sweep in range(3000):  # bounded: a rare fallback must not stall a batch
         change = 0.0
         for k in range(K):
             nrm = A[k, 0] * A[k, 0] + A[k, 1] * A[k, 1] + A[k, 2] * A[k, 2]
