@@ -14,9 +14,10 @@ from .core import RobotBatch, Task, _finite, const, non_negative, real_range, wr
 
 __all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
 
-#: Registered time limit: 600 steps = 60 s at dt = 0.1 s. The fastest turning discrete
-#: gait we measured ("222000", dynamic model) turns about 3.3 deg/s, so 180 degrees
-#: takes about 55 s; the circular presets turn about 1.2 deg/s.
+#: Registered time limit: 600 steps = 60 s at dt = 0.1 s: the circular presets turn about
+#: 1.3 deg/s (180 degrees in about 140 s would not fit, 45 degrees does), the fastest
+#: grid-searched hand-designed gait (agents/gait_search.py: "112200", nP = 2, 0.1 s steps)
+#: turns about 28 deg/s once settled.
 MAX_EPISODE_STEPS = 600
 
 
@@ -144,7 +145,8 @@ class TurnEnv(EarthwormEnv):
     consecutive steps, at least one).
     ### Truncation
     `gym.make("earthworm_gym/Turn-v0")` truncates after 600 steps (60 s at dt = 0.1 s;
-    hand-designed turning gaits turn at 1 to 3.3 deg/s).
+    the circular presets turn at about 1.3 deg/s, the fastest grid-searched
+    hand-designed gait at about 28 deg/s).
 
     ## Task Arguments
 

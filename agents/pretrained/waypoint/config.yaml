@@ -1,0 +1,44 @@
+env:
+  id: earthworm_gym/Waypoint-v0
+  num_envs: 32
+  max_episode_steps: 600
+  kwargs:
+    dt: 0.1
+    gait_clock_period: null
+    ctrl_cost_weight: 0.001
+    n_waypoints: 3
+    reach_radius: 0.05
+    reach_bonus: 1.0
+robot:
+  config: configs/robot.yaml
+  overrides: {}
+ppo:
+  learning_rate: 0.0003
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: null
+  net_arch:
+  - 64
+  - 64
+  log_std_init: -0.5
+  activation: tanh
+normalize:
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+train:
+  total_timesteps: 3000000
+  seed: 0
+  eval_every: 20000
+  eval_episodes: 8
+  checkpoint_every: 100000
+  torch_threads: 1
+  physics_threads: 1
+  progress_bar: true

@@ -1,0 +1,75 @@
+"""The shipped pretrained policies: they load, beat the paper's preset, and do not live on
+integration error."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from agents import train  # noqa: E402
+from earthworm_gym import gaits  # noqa: E402
+from earthworm_gym.policies import GaitPolicy  # noqa: E402
+
+PRETRAINED = ROOT / "agents" / "pretrained"
+STEPS = 120  # 12 s: four periods of the learned gait's cycle are long passed
+
+
+def straight_speed(policy, physics_dt_factor: float = 1.0, seeds: int = 2) -> np.ndarray:
+    """Centre-of-mass speed along the goal (mm/s) of ``seeds`` episodes of STEPS steps."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    cfg = train.load_config(PRETRAINED / "straight" / "config.yaml")
+    params = train.robot_params(cfg)
+    cfg["robot"]["overrides"] = {"physics_dt": params.physics_dt / physics_dt_factor}
+    cfg["env"]["max_episode_steps"] = STEPS + 1
+    venv = train.make_vec_env(cfg, seeds, seed=0)
+    if policy == "learned":
+        from stable_baselines3 import PPO
+
+        venv = VecNormalize.load(str(PRETRAINED / "straight" / "vecnormalize.pkl"), venv)
+        venv.training = False
+        venv.norm_reward = False
+        model = PPO.load(PRETRAINED / "straight" / "model.zip", device="cpu")
+        act = lambda obs, state, start: (model.predict(obs, deterministic=True)[0], None)  # noqa: E731
+    else:
+        act = lambda obs, state, start: policy.predict(obs, state, start)  # noqa: E731
+    obs = venv.reset()
+    state, start = None, np.ones(seeds, dtype=bool)
+    for _ in range(STEPS):
+        action, state = act(obs, state, start)
+        obs, _, _, infos = venv.step(action)
+        start = np.zeros(seeds, dtype=bool)
+    venv.close()
+    return np.array([1e3 * info["forward_distance"] / (STEPS * 0.1) for info in infos])
+
+
+@pytest.fixture(scope="module")
+def learned_speed() -> np.ndarray:
+    return straight_speed("learned")
+
+
+@pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
+def test_pretrained_files_are_shipped(task):
+    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "TRAINING.md", "evaluations.csv"):
+        assert (PRETRAINED / task / name).is_file(), name
+    assert train.load_config(PRETRAINED / task / "config.yaml")["env"]["id"].lower().endswith(
+        f"{task}-v0")
+
+
+def test_pretrained_straight_beats_the_rectilinear_preset(learned_speed):
+    cfg = train.load_config(PRETRAINED / "straight" / "config.yaml")
+    params = train.robot_params(cfg)
+    preset = straight_speed(GaitPolicy(gaits.preset("rectilinear", params), params, 0.1))
+    assert np.all(preset > 30.0)  # the preset itself crawls (38 mm/s in steady state)
+    assert np.all(learned_speed > 2.0 * preset)
+
+
+def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
+    quarter = straight_speed("learned", physics_dt_factor=4.0)
+    np.testing.assert_allclose(quarter, learned_speed, rtol=0.02)
