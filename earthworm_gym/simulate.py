@@ -57,18 +57,23 @@ class Trajectory:
 
     def angular_momentum(self) -> np.ndarray:
         """(K,) angular momentum about the centre of mass, ``I(s) w + k(s, sdot)`` (kg m^2/s)."""
-        p = self.params
-        n = p.n_segments
-        out = np.empty(len(self.time))
-        cb, sb, bd = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
-        q = np.empty((n + 1, 2))
-        qd = np.empty((n + 1, 2))
-        for k in range(len(self.time)):
-            head_frame_shape(self.lengths[k].reshape(-1), self.length_rates[k].reshape(-1),
-                             p.plate_radius, cb, sb, bd, q, qd)
-            inertia, km = inertia_and_shape_momentum(q, qd, bd, p.plate_mass, p.inertia)
-            out[k] = inertia * self.angular_velocity[k] + km
-        return out
+        K = len(self.time)
+        inertia, k = inertia_terms(self.params, self.lengths.reshape(K, -1),
+                                   self.length_rates.reshape(K, -1))
+        return inertia * self.angular_velocity + k
+
+
+def inertia_terms(params: RobotParams, s: np.ndarray, sdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``I(s)`` (kg m^2) and ``k(s, sdot)`` (kg m^2/s) for K shapes s, sdot of shape (K, 2n)."""
+    n = params.n_segments
+    cb, sb, bd = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
+    q, qd = np.empty((n + 1, 2)), np.empty((n + 1, 2))
+    inertia = np.empty(len(s))
+    k = np.empty(len(s))
+    for i in range(len(s)):
+        head_frame_shape(s[i], sdot[i], params.plate_radius, cb, sb, bd, q, qd)
+        inertia[i], k[i] = inertia_and_shape_momentum(q, qd, bd, params.plate_mass, params.inertia)
+    return inertia, k
 
 
 def validate_targets(params: RobotParams, targets: np.ndarray, name: str = "targets") -> np.ndarray:
@@ -176,12 +181,8 @@ def simulate(
             advance(plan2, dt_control)
             shape_at(plan2, 0.0, params.actuator_accel, rec_s[t + 1], rec_sd[t + 1])
         # head angular velocity from the recorded angular momentum: w = (L - k) / I
-        for t in range(K):
-            cb, sb, bd = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
-            q, qd = np.empty((n + 1, 2)), np.empty((n + 1, 2))
-            head_frame_shape(rec_s[t], rec_sd[t], params.plate_radius, cb, sb, bd, q, qd)
-            inertia, km = inertia_and_shape_momentum(q, qd, bd, params.plate_mass, params.inertia)
-            rec_body[t, 5] = (rec_y[t, 5] - km) / inertia
+        inertia, km = inertia_terms(params, rec_s, rec_sd)
+        rec_body[:, 5] = (rec_y[:, 5] - km) / inertia
         rec_diss = rec_y[:, 6].copy()
         smoothed = 0
         time = np.arange(K) * dt_control
