@@ -10,19 +10,24 @@ and ``D_k(u) = hi_k max(u, 0) + lo_k max(-u, 0)`` with hi_k, lo_k = h m g xi (J 
 times m/s = J: the friction work of the step). The optimality condition of F is the
 Coulomb law with its set-valued static branch, so sticking plates stick exactly.
 
-Method (the one MODEL.md names as known to work):
-1. semismooth Newton on the Huber-smoothed D (smoothing speed ``eps``), with an
-   exact line search: along a line the derivative of the smoothed F is monotone
-   and piecewise linear, so its root is found by bisection over the kinks and one
-   linear interpolation (Armijo backtracking stalls on such functions);
-2. an active-set polish on the unsmoothed problem: the rows inside the smoothing
-   zone are held at u = 0 exactly, the others slide at their Coulomb bound, and
-   the polished point is accepted only if it satisfies the KKT conditions (sliding
-   rows keep their sign, multipliers of the sticking rows stay within their
-   Coulomb bounds). Sticking sets are often rank-deficient (a straight robot has
-   identical tangential rows); the projection uses a rank-revealing eigen
-   decomposition. If the KKT check fails the smoothed solution is returned
-   (it creeps by at most ``eps``) and the status says so.
+Method. Every candidate is an *active set* (each row sticks, u = 0, or slides at its
+Coulomb bound) solved exactly and accepted only if it passes the KKT conditions of the
+unsmoothed problem (sliding rows keep their sign, the multipliers of the sticking rows
+stay within their Coulomb bounds). Sticking sets are often rank-deficient (a straight
+robot has identical tangential rows); the projection uses a rank-revealing eigen
+decomposition, and speeds are compared at rounding level of the problem's own scale.
+1. Warm start: the previous step's active set, repaired one violation at a time (a
+   primal active-set method); about 99 % of steps end here, with no iteration.
+2. Otherwise, as MODEL.md suggests: semismooth Newton on the Huber-smoothed D
+   (smoothing speed ``eps``) with an exact line search (along a line the derivative of
+   the smoothed F is monotone and piecewise linear: safeguarded Newton on it lands on
+   the root; Armijo backtracking stalls on such functions), then an active-set polish
+   from the rows inside the smoothing zone (and a zone ten times wider).
+3. Rarely (nearly parallel rows, where the smoothed minimiser differs from the exact
+   one by far more than eps): projected Gauss-Seidel on the dual, whose multipliers
+   give the active set.
+If no candidate passes, the smoothed solution is returned (it creeps by at most about
+``eps``) and the status says so; tests assert that this does not happen in the presets.
 """
 
 from __future__ import annotations
