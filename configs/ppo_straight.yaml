@@ -2,7 +2,7 @@
 # python -m agents.train configs/ppo_straight.yaml
 env:
   id: earthworm_gym/Straight-v0
-  num_envs: 32            # robots stepped in one Numba call
+  num_envs: 64            # robots stepped in one Numba call
   max_episode_steps: 200  # 20 s episodes at dt = 0.1 s
   kwargs:
     dt: 0.1
@@ -15,9 +15,9 @@ robot:
 ppo:
   learning_rate: 0.0003
   n_steps: 128
-  batch_size: 1024
+  batch_size: 2048
   n_epochs: 10
-  gamma: 0.99
+  gamma: 0.995
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0

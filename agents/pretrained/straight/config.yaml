@@ -1,6 +1,6 @@
 env:
   id: earthworm_gym/Straight-v0
-  num_envs: 32
+  num_envs: 64
   max_episode_steps: 200
   kwargs:
     dt: 0.1
@@ -13,9 +13,9 @@ robot:
 ppo:
   learning_rate: 0.0003
   n_steps: 128
-  batch_size: 1024
+  batch_size: 2048
   n_epochs: 10
-  gamma: 0.99
+  gamma: 0.995
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
