@@ -47,7 +47,7 @@ _STATE_LENGTHS = {  # digit -> (left is contracted, right is contracted)
 }
 
 
-def _real(name: str, value: Any) -> float:
+def finite_real(name: str, value: Any) -> float:
     """``value`` as a finite float, or ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} = {value!r}: must be a finite real number")
@@ -58,7 +58,7 @@ def _real(name: str, value: Any) -> float:
 
 
 def _positive(name: str, value: Any, unit: str = "") -> float:
-    v = _real(name, value)
+    v = finite_real(name, value)
     if v <= 0.0:
         raise ValueError(f"{name} = {value!r}{unit}: must be a finite number > 0")
     return v
@@ -106,7 +106,7 @@ class Gait(abc.ABC):
         np.ndarray, shape (n, 2), float64
             ``[:, 0]`` left, ``[:, 1]`` right target length in m.
         """
-        t = _real("t", t)
+        t = finite_real("t", t)
         self._check_params(params)
         return self._targets_at(np.array([t]), params)[0]
 
@@ -306,13 +306,13 @@ class PhaseGait(Gait):
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "period", _positive("PhaseGait.period", self.period, " s"))
-        set_(self, "lag", _real("PhaseGait.lag", self.lag))
+        set_(self, "lag", finite_real("PhaseGait.lag", self.lag))
         for name in ("amplitude_left", "amplitude_right"):
-            v = _real(f"PhaseGait.{name}", getattr(self, name))
+            v = finite_real(f"PhaseGait.{name}", getattr(self, name))
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"PhaseGait.{name} = {v!r}: must be in [0, 1]")
             set_(self, name, v)
-        duty = _real("PhaseGait.duty", self.duty)
+        duty = finite_real("PhaseGait.duty", self.duty)
         if not 0.0 < duty < 1.0:
             raise ValueError(f"PhaseGait.duty = {duty!r}: must be in (0, 1)")
         set_(self, "duty", duty)

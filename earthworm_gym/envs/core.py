@@ -33,6 +33,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from ..gaits import finite_real as _finite  # one finite-number check for the package
 from ..params import P_INERTIA, P_MASS, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.dynamics import MODELS, observe_batch, step_batch
 from ..simulate import relaxed_state
@@ -121,15 +122,6 @@ def render_fps_for(dt: float) -> int | float:
     """``metadata["render_fps"]`` for a control period ``dt`` s: ``1 / dt`` (an int when whole)."""
     fps = 1.0 / dt
     return int(round(fps)) if abs(fps - round(fps)) < 1e-9 * max(1.0, fps) else fps
-
-
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} = {value!r}: must be a finite real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} = {value!r}: must be finite")
-    return v
 
 
 def positive(name: str, value: Any) -> float:
