@@ -53,6 +53,7 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
     },
     "ppo": {
         "learning_rate": (float, _POS, 3e-4),
+        "lr_schedule": (str, (lambda v: v in ("constant", "linear"), "constant or linear"), "constant"),
         "n_steps": (int, _POS, 128),
         "batch_size": (int, _POS, 256),
         "n_epochs": (int, _POS, 10),
@@ -188,8 +189,11 @@ def build_ppo(cfg: dict, env, seed: int, out: Path):
 
     p = cfg["ppo"]
     act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p["activation"]]
+    lr0 = p["learning_rate"]
+    # "linear": SB3's progress_remaining runs from 1 to 0 over total_timesteps (rl-zoo's lin_)
+    lr = lr0 if p["lr_schedule"] == "constant" else (lambda remaining: lr0 * remaining)
     return PPO(
-        "MlpPolicy", env, learning_rate=p["learning_rate"], n_steps=p["n_steps"],
+        "MlpPolicy", env, learning_rate=lr, n_steps=p["n_steps"],
         batch_size=p["batch_size"], n_epochs=p["n_epochs"], gamma=p["gamma"],
         gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
         vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],

@@ -45,6 +45,7 @@ def test_committed_configs_are_valid(name):
         ({"robot": {"overrides": {"plate_size": 1.0}}}, "plate_size"),
         ({"ppo": {"batch_size": 10**6}}, "ppo.batch_size"),
         ({"optimizer": {"lr": 1}}, "unknown section 'optimizer'"),
+        ({"ppo": {"lr_schedule": "cosine"}}, "ppo.lr_schedule = 'cosine': must be constant or linear"),
     ],
 )
 def test_bad_config_fails_before_training_naming_it(tmp_path, sections, match):
@@ -61,6 +62,17 @@ def test_command_line_rejects_bad_config_before_building_anything(tmp_path):
     assert "invalid config" in out.stderr
     assert "ppo.gamma = 1.5" in out.stderr and "ppo.learning_rat" in out.stderr  # all named
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("schedule", ["constant", "linear"])
+def test_learning_rate_schedule(tmp_path, schedule):
+    cfg = train.load_config(write_config(tmp_path, env={"num_envs": 2},
+                                         ppo={"lr_schedule": schedule, "learning_rate": 1e-3,
+                                              "batch_size": 64}))
+    model = train.build_ppo(cfg, train.make_vec_env(cfg, 2, seed=0), 0, tmp_path)
+    # SB3 calls the schedule with the fraction of training remaining, 1 -> 0
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3)
+    assert model.lr_schedule(0.25) == pytest.approx(1e-3 if schedule == "constant" else 2.5e-4)
 
 
 def test_missing_config_file_is_named(tmp_path):

@@ -197,65 +197,138 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     """
     K = A.shape[0]
     zf = v3[0]  # z* minus the pushes of the sliding rows
-    Ab = v3[1]
     w = v3[2]
-    vals = v3[3]
     rho = v3[4]
-    for i in range(3):
-        zf[i] = zstar[i]
-        Ab[i] = 0.0
-        w[i] = 0.0
-        for j in range(3):
-            G[i, j] = 0.0
+    # normal matrix G = A_S^T A_S of the sticking rows (6 distinct entries), A_S^T b_S
+    # and zf, accumulated in registers: this loop is the warm start's main cost
+    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
+    ab0 = ab1 = ab2 = 0.0
+    f0 = zstar[0]
+    f1 = zstar[1]
+    f2 = zstar[2]
     nstick = 0
     for k in range(K):
         ck = code[k]
+        a0 = A[k, 0]
+        a1 = A[k, 1]
+        a2 = A[k, 2]
         if ck == CODE_STICK:
             nstick += 1
-            for i in range(3):
-                Ab[i] += A[k, i] * b[k]
-                for j in range(3):
-                    G[i, j] += A[k, i] * A[k, j]
+            bk = b[k]
+            ab0 += a0 * bk
+            ab1 += a1 * bk
+            ab2 += a2 * bk
+            g00 += a0 * a0
+            g01 += a0 * a1
+            g02 += a0 * a2
+            g11 += a1 * a1
+            g12 += a1 * a2
+            g22 += a2 * a2
         elif ck == CODE_FORWARD:
-            for i in range(3):
-                zf[i] -= hi[k] * A[k, i]
+            f0 -= hi[k] * a0
+            f1 -= hi[k] * a1
+            f2 -= hi[k] * a2
         elif ck == CODE_BACKWARD:
-            for i in range(3):
-                zf[i] += lo[k] * A[k, i]
+            f0 += lo[k] * a0
+            f1 += lo[k] * a1
+            f2 += lo[k] * a2
+    zf[0] = f0
+    zf[1] = f1
+    zf[2] = f2
+    for i in range(3):
+        w[i] = 0.0
     if nstick == 0:
         for i in range(3):
             z_out[i] = zf[i]
     else:
-        _eigh3(G, vals, vecs)
-        vmax = max(vals[0], max(vals[1], vals[2]))
-        rank = 0
-        for i in range(3):
-            if vals[i] > 1e-10 * vmax:
-                rank += 1
-        # z = -G^+ A_S^T b_S (min-norm point of the sticking set) + null-space part of zf
-        for i in range(3):
-            z_out[i] = 0.0
-        for e in range(3):
-            if vals[e] > 1e-10 * vmax:
-                coef = -(vecs[0, e] * Ab[0] + vecs[1, e] * Ab[1] + vecs[2, e] * Ab[2]) / vals[e]
-            elif rank < 3:
-                coef = vecs[0, e] * zf[0] + vecs[1, e] * zf[1] + vecs[2, e] * zf[2]
-            else:
-                coef = 0.0
+        # Fast path: a clearly full-rank G by Cholesky. Its pivots are bounded below by
+        # the smallest eigenvalue and lambda_min >= d0 d1 d2 / (3 max G_ii)^2, so pivots
+        # above 2e-3 max G_ii guarantee lambda_min > 1e-10 lambda_max: the eigen
+        # decomposition below would call G full rank too, and z = -G^-1 A_S^T b_S is the
+        # same point. Anything less clear-cut takes the rank-revealing path.
+        gmax = max(g00, max(g11, g22))
+        piv = 2e-3 * gmax
+        l00 = 0.0
+        l10 = l20 = l11 = l21 = l22 = 0.0
+        full = g00 > piv
+        if full:
+            l00 = math.sqrt(g00)
+            l10 = g01 / l00
+            l20 = g02 / l00
+            d1 = g11 - l10 * l10
+            full = d1 > piv
+            if full:
+                l11 = math.sqrt(d1)
+                l21 = (g12 - l20 * l10) / l11
+                d2 = g22 - l20 * l20 - l21 * l21
+                full = d2 > piv
+                if full:
+                    l22 = math.sqrt(d2)
+        if full:
+            # z = G^-1 (-A_S^T b_S)
+            y0 = -ab0 / l00
+            y1 = (-ab1 - l10 * y0) / l11
+            y2 = (-ab2 - l20 * y0 - l21 * y1) / l22
+            z_out[2] = y2 / l22
+            z_out[1] = (y1 - l21 * z_out[2]) / l11
+            z_out[0] = (y0 - l10 * z_out[1] - l20 * z_out[2]) / l00
+            r0 = f0 - z_out[0]
+            r1 = f1 - z_out[1]
+            r2 = f2 - z_out[2]
+            for k in range(K):
+                if code[k] == CODE_STICK:
+                    r0 -= lam[k] * A[k, 0]
+                    r1 -= lam[k] * A[k, 1]
+                    r2 -= lam[k] * A[k, 2]
+            # w = G^-1 rho: the multiplier correction nearest to the reference
+            y0 = r0 / l00
+            y1 = (r1 - l10 * y0) / l11
+            y2 = (r2 - l20 * y0 - l21 * y1) / l22
+            w[2] = y2 / l22
+            w[1] = (y1 - l21 * w[2]) / l11
+            w[0] = (y0 - l10 * w[1] - l20 * w[2]) / l00
+        else:
+            Ab = v3[1]
+            vals = v3[3]
+            Ab[0] = ab0
+            Ab[1] = ab1
+            Ab[2] = ab2
+            G[0, 0] = g00
+            G[0, 1] = G[1, 0] = g01
+            G[0, 2] = G[2, 0] = g02
+            G[1, 1] = g11
+            G[1, 2] = G[2, 1] = g12
+            G[2, 2] = g22
+            _eigh3(G, vals, vecs)
+            vmax = max(vals[0], max(vals[1], vals[2]))
+            rank = 0
             for i in range(3):
-                z_out[i] += coef * vecs[i, e]
-        # multipliers mu_S with A_S^T mu_S = zf - z, nearest to the reference lam_S
-        for i in range(3):
-            rho[i] = zf[i] - z_out[i]
-        for k in range(K):
-            if code[k] == CODE_STICK:
+                if vals[i] > 1e-10 * vmax:
+                    rank += 1
+            # z = -G^+ A_S^T b_S (min-norm point of the sticking set) + null-space part of zf
+            for i in range(3):
+                z_out[i] = 0.0
+            for e in range(3):
+                if vals[e] > 1e-10 * vmax:
+                    coef = -(vecs[0, e] * Ab[0] + vecs[1, e] * Ab[1] + vecs[2, e] * Ab[2]) / vals[e]
+                elif rank < 3:
+                    coef = vecs[0, e] * zf[0] + vecs[1, e] * zf[1] + vecs[2, e] * zf[2]
+                else:
+                    coef = 0.0
                 for i in range(3):
-                    rho[i] -= lam[k] * A[k, i]
-        for e in range(3):
-            if vals[e] > 1e-10 * vmax:
-                coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
-                for i in range(3):
-                    w[i] += coef * vecs[i, e]
+                    z_out[i] += coef * vecs[i, e]
+            # multipliers mu_S with A_S^T mu_S = zf - z, nearest to the reference lam_S
+            for i in range(3):
+                rho[i] = zf[i] - z_out[i]
+            for k in range(K):
+                if code[k] == CODE_STICK:
+                    for i in range(3):
+                        rho[i] -= lam[k] * A[k, i]
+            for e in range(3):
+                if vals[e] > 1e-10 * vmax:
+                    coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
+                    for i in range(3):
+                        w[i] += coef * vecs[i, e]
     # KKT conditions of the unsmoothed problem
     # (a floor far below any physical speed, but far above the denormal range, whose
     # arithmetic is a hundred times slower)
