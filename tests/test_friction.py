@@ -1,0 +1,113 @@
+"""The exact friction solve against an independent dual solution (earthworm_gym/physics/friction.py).
+
+The step problem ``min_z 1/2 |z - z*|^2 + sum_k D_k(A_k z + b_k)`` is strongly convex, so
+its minimiser is unique. Its dual is the box-constrained QP
+``max_{-lo <= lam <= hi} -1/2 |A^T lam|^2 + lam . (A z* + b)`` with ``z = z* - A^T lam``,
+solved here by accelerated projected gradient in numpy: a different algorithm from the
+kernel's active-set method. Problems include the rank-deficient sticking sets of a
+straight robot (identical tangential rows) and warm starts from a neighbouring problem.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from earthworm_gym.physics.friction import CODE_STICK, CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
+
+
+def dual_solution(A, b, hi, lo, zstar, iters=8_000):
+    """z from the dual box QP by FISTA with projection (float64, converged to rounding)."""
+    Q = A @ A.T
+    c = A @ zstar + b
+    step = 1.0 / np.linalg.eigvalsh(Q).max()
+    lam = np.zeros(len(b))
+    y = lam.copy()
+    t = 1.0
+    for _ in range(iters):
+        new = np.clip(y + step * (c - Q @ y), -lo, hi)
+        t_new = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t * t))
+        y = new + (t - 1.0) / t_new * (new - lam)
+        lam, t = new, t_new
+    return zstar - A.T @ lam
+
+
+def objective(z, A, b, hi, lo, zstar):
+    u = A @ z + b
+    return 0.5 * np.sum((z - zstar) ** 2) + np.sum(np.where(u > 0, hi * u, -lo * u))
+
+
+SPEEDS = (3e-5, 1e-4, 3e-4, 1e-2)
+
+
+def random_problem(rng, straight: bool, speed: float):
+    """Rows like the robot's: tangential/normal pairs per plate, scaled; a straight body
+    has identical tangential rows (rank-deficient when they all stick). ``speed`` (m/s)
+    sets the shape-driven speeds against the step's friction capacity (~1e-4 m/s): small
+    speeds make most rows stick, large ones most rows slide."""
+    npl = 7
+    sM, sI = np.sqrt(npl * 0.15), np.sqrt(rng.uniform(0.02, 0.05))
+    A = np.empty((2 * npl, 3))
+    qx = np.linspace(0.3, -0.3, npl) + (0 if straight else rng.normal(0, 0.02, npl))
+    qy = np.zeros(npl) if straight else rng.normal(0, 0.02, npl)
+    ang = np.zeros(npl) if straight else rng.normal(0, 0.2, npl)
+    c, s = np.cos(ang), np.sin(ang)
+    A[0::2] = np.stack([c / sM, s / sM, (qx * s - qy * c) / sI], axis=1)
+    A[1::2] = np.stack([-s / sM, c / sM, (qx * c + qy * s) / sI], axis=1)
+    b = rng.normal(0, speed, 2 * npl)
+    # plates whose offset does not change in the step (b = 0): these can all stick at
+    # once with the body at rest, as anchors do, which makes large sticking sets
+    still = np.repeat(rng.random(npl) < 0.6, 2)
+    b[still] = 0.0
+    W = 0.0025 * 0.15 * 9.81
+    hi = np.tile([W * 0.15, W * 0.5], npl)
+    lo = np.tile([W * 0.6, W * 0.5], npl)
+    zstar = rng.normal(0, speed, 3) * rng.choice([0.01, 1.0])
+    return A, b, hi, lo, zstar
+
+
+def kernel_solve(A, b, hi, lo, zstar, code=None, lam=None):
+    K = len(b)
+    z = np.empty(3)
+    code = np.full(K, CODE_UNKNOWN) if code is None else code.copy()
+    lam = np.zeros(K) if lam is None else lam.copy()
+    status = solve_friction(A, b, hi, lo, zstar, 1e-7, 50, 1e-9, z, code, lam,
+                            np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)))
+    return z, status, code, lam
+
+
+@pytest.mark.parametrize("straight", [False, True])
+@pytest.mark.parametrize("seed", range(8))
+def test_solution_matches_the_dual_and_is_exact(seed, straight):
+    rng = np.random.default_rng(seed)
+    A, b, hi, lo, zstar = random_problem(rng, straight, SPEEDS[seed % len(SPEEDS)])
+    z, status, code, lam = kernel_solve(A, b, hi, lo, zstar)
+    assert status != STATUS_SMOOTHED
+    zd = dual_solution(A, b, hi, lo, zstar)
+    scale = np.abs(zstar).max()
+    np.testing.assert_allclose(z, zd, rtol=0, atol=1e-9 * scale)
+    assert objective(z, A, b, hi, lo, zstar) <= objective(zd, A, b, hi, lo, zstar) + 1e-15
+    # static friction is exact: sticking rows have zero speed to rounding, and their
+    # multipliers lie within the Coulomb bounds
+    stick = code == CODE_STICK
+    u = A @ z + b
+    assert np.all(np.abs(u[stick]) < 1e-12)
+    assert np.all(lam[stick] <= hi[stick] * (1 + 1e-9)) and np.all(lam[stick] >= -lo[stick] * (1 + 1e-9))
+    # and z* - z is the friction impulse A^T lam
+    np.testing.assert_allclose(zstar - z, A.T @ lam, rtol=0, atol=1e-9 * scale)
+
+
+@pytest.mark.parametrize("straight", [False, True])
+def test_warm_start_from_a_neighbouring_problem_gives_the_same_solution(straight):
+    rng = np.random.default_rng(42)
+    A, b, hi, lo, zstar = random_problem(rng, straight, 3e-4)
+    _, _, code, lam = kernel_solve(A, b, hi, lo, zstar)
+    for k in range(8):  # a sequence of slightly different problems, warm-started in turn
+        b2 = b + rng.normal(0, 3e-5, len(b))
+        z2 = zstar + rng.normal(0, 3e-5, 3)
+        warm, status, code, lam = kernel_solve(A, b2, hi, lo, z2, code, lam)
+        cold, _, _, _ = kernel_solve(A, b2, hi, lo, z2)
+        assert status != STATUS_SMOOTHED
+        np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12 * np.abs(z2).max())
+        np.testing.assert_allclose(warm, dual_solution(A, b2, hi, lo, z2), rtol=0,
+                                   atol=1e-9 * np.abs(z2).max())
