@@ -102,7 +102,7 @@ def test_warm_start_from_a_neighbouring_problem_gives_the_same_solution(straight
     rng = np.random.default_rng(42)
     A, b, hi, lo, zstar = random_problem(rng, straight, 3e-4)
     _, _, code, lam = kernel_solve(A, b, hi, lo, zstar)
-    for k in range(8):  # a sequence of slightly different problems, warm-started in turn
+    for _ in range(8):  # a sequence of slightly different problems, warm-started in turn
         b2 = b + rng.normal(0, 3e-5, len(b))
         z2 = zstar + rng.normal(0, 3e-5, 3)
         warm, status, code, lam = kernel_solve(A, b2, hi, lo, z2, code, lam)
