@@ -181,45 +181,6 @@ CODE_UNKNOWN = 9.0  # no active set to warm-start from
 
 
 @njit(cache=True, error_model="numpy")
-def _stick_point_eigen(zf, Ab, G, A, code, lam, z_out, w, vecs, vals, rho) -> None:
-    """Rank-revealing path of :func:`_active_set` (``G`` (3, 3) is overwritten).
-
-    z = -G^+ A_S^T b_S (the min-norm point of the sticking set) plus the null-space part
-    of zf; w = G^+ (zf - z - A_S^T lam_S), the multiplier correction nearest to the
-    reference lam_S (rank-deficient sets have many multipliers).
-    """
-    _eigh3(G, vals, vecs)
-    vmax = max(vals[0], max(vals[1], vals[2]))
-    rank = 0
-    for i in range(3):
-        if vals[i] > 1e-10 * vmax:
-            rank += 1
-    for i in range(3):
-        z_out[i] = 0.0
-        w[i] = 0.0
-    for e in range(3):
-        if vals[e] > 1e-10 * vmax:
-            coef = -(vecs[0, e] * Ab[0] + vecs[1, e] * Ab[1] + vecs[2, e] * Ab[2]) / vals[e]
-        elif rank < 3:
-            coef = vecs[0, e] * zf[0] + vecs[1, e] * zf[1] + vecs[2, e] * zf[2]
-        else:
-            coef = 0.0
-        for i in range(3):
-            z_out[i] += coef * vecs[i, e]
-    for i in range(3):
-        rho[i] = zf[i] - z_out[i]
-    for k in range(A.shape[0]):
-        if code[k] == CODE_STICK:
-            for i in range(3):
-                rho[i] -= lam[k] * A[k, i]
-    for e in range(3):
-        if vals[e] > 1e-10 * vmax:
-            coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
-            for i in range(3):
-                w[i] += coef * vecs[i, e]
-
-
-@njit(cache=True, error_model="numpy")
 def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) -> bool:
     """Solve F for a guessed active set and check its KKT conditions exactly.
 
@@ -233,127 +194,87 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     failure ``fix`` (3,) proposes the repair of the worst violation: (row, new code,
     new reference multiplier), one step of a primal active-set method.
     G, vecs: (3, 3) scratch; v3: (8, 3) scratch (rows 0-4).
-
-    This runs once or more in every physics step, so it works in registers: the normal
-    matrix G = A_S^T A_S of the sticking rows (6 distinct entries), A_S^T b_S and zf.
     """
     K = A.shape[0]
-    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
-    ab0 = ab1 = ab2 = 0.0
-    f0 = zstar[0]  # zf: z* minus the pushes of the sliding rows
-    f1 = zstar[1]
-    f2 = zstar[2]
-    bscale = 0.0
+    zf = v3[0]  # z* minus the pushes of the sliding rows
+    Ab = v3[1]
+    w = v3[2]
+    vals = v3[3]
+    rho = v3[4]
+    for i in range(3):
+        zf[i] = zstar[i]
+        Ab[i] = 0.0
+        w[i] = 0.0
+        for j in range(3):
+            G[i, j] = 0.0
     nstick = 0
     for k in range(K):
         ck = code[k]
-        a0 = A[k, 0]
-        a1 = A[k, 1]
-        a2 = A[k, 2]
-        bk = b[k]
-        bscale = max(bscale, abs(bk))
         if ck == CODE_STICK:
             nstick += 1
-            ab0 += a0 * bk
-            ab1 += a1 * bk
-            ab2 += a2 * bk
-            g00 += a0 * a0
-            g01 += a0 * a1
-            g02 += a0 * a2
-            g11 += a1 * a1
-            g12 += a1 * a2
-            g22 += a2 * a2
+            for i in range(3):
+                Ab[i] += A[k, i] * b[k]
+                for j in range(3):
+                    G[i, j] += A[k, i] * A[k, j]
         elif ck == CODE_FORWARD:
-            f0 -= hi[k] * a0
-            f1 -= hi[k] * a1
-            f2 -= hi[k] * a2
+            for i in range(3):
+                zf[i] -= hi[k] * A[k, i]
         elif ck == CODE_BACKWARD:
-            f0 += lo[k] * a0
-            f1 += lo[k] * a1
-            f2 += lo[k] * a2
-    z0 = f0
-    z1 = f1
-    z2 = f2
-    w0 = w1 = w2 = 0.0
-    if nstick > 0:
-        # Fast path: a clearly full-rank G by Cholesky. Its pivots are bounded below by
-        # the smallest eigenvalue and lambda_min >= d0 d1 d2 / (3 max G_ii)^2, so pivots
-        # above 2e-3 max G_ii guarantee lambda_min > 1e-10 lambda_max: the eigen
-        # decomposition would call G full rank too, and z = -G^-1 A_S^T b_S is the same
-        # point. Anything less clear-cut takes the rank-revealing path.
-        piv = 2e-3 * max(g00, max(g11, g22))
-        l00 = l10 = l20 = l11 = l21 = l22 = 0.0
-        full = g00 > piv
-        if full:
-            l00 = math.sqrt(g00)
-            l10 = g01 / l00
-            l20 = g02 / l00
-            d1 = g11 - l10 * l10
-            full = d1 > piv
-            if full:
-                l11 = math.sqrt(d1)
-                l21 = (g12 - l20 * l10) / l11
-                d2 = g22 - l20 * l20 - l21 * l21
-                full = d2 > piv
-                if full:
-                    l22 = math.sqrt(d2)
-        if full:
-            y0 = -ab0 / l00  # z = G^-1 (-A_S^T b_S)
-            y1 = (-ab1 - l10 * y0) / l11
-            y2 = (-ab2 - l20 * y0 - l21 * y1) / l22
-            z2 = y2 / l22
-            z1 = (y1 - l21 * z2) / l11
-            z0 = (y0 - l10 * z1 - l20 * z2) / l00
-            r0 = f0 - z0
-            r1 = f1 - z1
-            r2 = f2 - z2
-            for k in range(K):
-                if code[k] == CODE_STICK:
-                    r0 -= lam[k] * A[k, 0]
-                    r1 -= lam[k] * A[k, 1]
-                    r2 -= lam[k] * A[k, 2]
-            y0 = r0 / l00  # w = G^-1 rho
-            y1 = (r1 - l10 * y0) / l11
-            y2 = (r2 - l20 * y0 - l21 * y1) / l22
-            w2 = y2 / l22
-            w1 = (y1 - l21 * w2) / l11
-            w0 = (y0 - l10 * w1 - l20 * w2) / l00
-        else:
-            zf = v3[0]
-            Ab = v3[1]
-            w = v3[2]
-            zf[0], zf[1], zf[2] = f0, f1, f2
-            Ab[0], Ab[1], Ab[2] = ab0, ab1, ab2
-            G[0, 0] = g00
-            G[0, 1] = G[1, 0] = g01
-            G[0, 2] = G[2, 0] = g02
-            G[1, 1] = g11
-            G[1, 2] = G[2, 1] = g12
-            G[2, 2] = g22
-            _stick_point_eigen(zf, Ab, G, A, code, lam, z_out, w, vecs, v3[3], v3[4])
-            z0, z1, z2 = z_out[0], z_out[1], z_out[2]
-            w0, w1, w2 = w[0], w[1], w[2]
-    z_out[0] = z0
-    z_out[1] = z1
-    z_out[2] = z2
-    # KKT conditions of the unsmoothed problem. Speeds are compared with the problem's
-    # own speed scale: |z| and the largest shape-driven speed |b| (b comes from
-    # (q(s+) - q(s)) / h and carries rounding of order 1e-16 |q| / h, so rows that are
-    # geometrically identical differ by that much). The floor 1e-20 is far below any
-    # physical speed but far above the denormal range, whose arithmetic is a hundred
-    # times slower.
-    zscale = max(1e-20, max(abs(z0), max(abs(z1), abs(z2))))
-    zscale = max(zscale, max(abs(zstar[0]), max(abs(zstar[1]), abs(zstar[2]))))
+            for i in range(3):
+                zf[i] += lo[k] * A[k, i]
+    if nstick == 0:
+        for i in range(3):
+            z_out[i] = zf[i]
+    else:
+        _eigh3(G, vals, vecs)
+        vmax = max(vals[0], max(vals[1], vals[2]))
+        rank = 0
+        for i in range(3):
+            if vals[i] > 1e-10 * vmax:
+                rank += 1
+        # z = -G^+ A_S^T b_S (min-norm point of the sticking set) + null-space part of zf
+        for i in range(3):
+            z_out[i] = 0.0
+        for e in range(3):
+            if vals[e] > 1e-10 * vmax:
+                coef = -(vecs[0, e] * Ab[0] + vecs[1, e] * Ab[1] + vecs[2, e] * Ab[2]) / vals[e]
+            elif rank < 3:
+                coef = vecs[0, e] * zf[0] + vecs[1, e] * zf[1] + vecs[2, e] * zf[2]
+            else:
+                coef = 0.0
+            for i in range(3):
+                z_out[i] += coef * vecs[i, e]
+        # multipliers mu_S with A_S^T mu_S = zf - z, nearest to the reference lam_S
+        for i in range(3):
+            rho[i] = zf[i] - z_out[i]
+        for k in range(K):
+            if code[k] == CODE_STICK:
+                for i in range(3):
+                    rho[i] -= lam[k] * A[k, i]
+        for e in range(3):
+            if vals[e] > 1e-10 * vmax:
+                coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
+                for i in range(3):
+                    w[i] += coef * vecs[i, e]
+    # KKT conditions of the unsmoothed problem
+    # (a floor far below any physical speed, but far above the denormal range, whose
+    # arithmetic is a hundred times slower)
+    # Speeds are compared with the problem's own speed scale: |z| and the largest
+    # shape-driven speed |b| (b comes from (q(s+) - q(s)) / h and carries rounding of
+    # order 1e-16 |q| / h, so rows that are geometrically identical differ by that much).
+    zscale = 1e-20
+    for i in range(3):
+        zscale = max(zscale, abs(z_out[i]), abs(zstar[i]))
+    bscale = 0.0
+    for k in range(K):
+        bscale = max(bscale, abs(b[k]))
     worst = 0.0  # largest relative violation; fix = (row, new code, new reference lam)
     for k in range(K):
         ck = code[k]
         if ck == CODE_FREE:
             continue
-        a0 = A[k, 0]
-        a1 = A[k, 1]
-        a2 = A[k, 2]
-        u = a0 * z0 + a1 * z1 + a2 * z2 + b[k]
-        uscale = (abs(a0) + abs(a1) + abs(a2)) * zscale + bscale
+        u = A[k, 0] * z_out[0] + A[k, 1] * z_out[1] + A[k, 2] * z_out[2] + b[k]
+        uscale = (abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])) * zscale + bscale
         if ck == CODE_FORWARD:
             if u < -tol * uscale and -u / uscale > worst:  # a sliding row reversed
                 worst = -u / uscale
@@ -371,7 +292,7 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
                     else:
                         fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
                 continue
-            mu = lam[k] + a0 * w0 + a1 * w1 + a2 * w2
+            mu = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
             bound = hi[k] + lo[k]
             if mu > hi[k] + tol * bound and (mu - hi[k]) / bound > worst:
                 worst = (mu - hi[k]) / bound  # static friction beyond its Coulomb bound
@@ -382,12 +303,11 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     if worst > 0.0:
         return False
     for k in range(K):  # accepted: keep the multipliers as the next reference
-        ck = code[k]
-        if ck == CODE_STICK:
-            lam[k] = lam[k] + A[k, 0] * w0 + A[k, 1] * w1 + A[k, 2] * w2
-        elif ck == CODE_FORWARD:
+        if code[k] == CODE_STICK:
+            lam[k] = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
+        elif code[k] == CODE_FORWARD:
             lam[k] = hi[k]
-        elif ck == CODE_BACKWARD:
+        elif code[k] == CODE_BACKWARD:
             lam[k] = -lo[k]
     return True
 
