@@ -14,6 +14,7 @@ robot:
   overrides: {}
 ppo:
   learning_rate: 0.0003
+  lr_schedule: linear     # decays to 0 over total_timesteps (rl-zoo's lin_3e-4)
   n_steps: 128
   batch_size: 2048
   n_epochs: 10
@@ -31,7 +32,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 1000000
+  total_timesteps: 3000000
   seed: 0
   eval_every: 20000
   eval_episodes: 8

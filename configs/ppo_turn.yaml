@@ -8,6 +8,8 @@ env:
     dt: 0.1
     gait_clock_period: null
     ctrl_cost_weight: 0.001
+    randomize_friction: [0.9, 1.1]  # each xi times U(0.9, 1.1) per episode: a policy robust to
+    randomize_mass: [0.9, 1.1]      # small model changes (and to the physics step, see README)
     success_bonus: 1.0
     success_hold_time: 1.0
 robot:
@@ -15,6 +17,7 @@ robot:
   overrides: {}
 ppo:
   learning_rate: 0.0003
+  lr_schedule: linear     # decays to 0 over total_timesteps (rl-zoo's lin_3e-4)
   n_steps: 128
   batch_size: 1024
   n_epochs: 10
@@ -32,7 +35,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 1000000
+  total_timesteps: 2000000
   seed: 0
   eval_every: 20000
   eval_episodes: 8

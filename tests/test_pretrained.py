@@ -62,6 +62,14 @@ def test_pretrained_files_are_shipped(task):
         f"{task}-v0")
 
 
+@pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
+def test_pretrained_policies_come_from_the_committed_configs(task):
+    """The resolved config saved beside each policy is the committed config, key for key
+    (the seed and the step budget included; TRAINING.md gives the command)."""
+    shipped = train.load_config(PRETRAINED / task / "config.yaml")
+    assert shipped == train.load_config(ROOT / "configs" / f"ppo_{task}.yaml")
+
+
 def test_pretrained_straight_beats_the_rectilinear_preset(learned_speed):
     cfg = train.load_config(PRETRAINED / "straight" / "config.yaml")
     params = train.robot_params(cfg)

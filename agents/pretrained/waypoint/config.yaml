@@ -9,11 +9,18 @@ env:
     n_waypoints: 3
     reach_radius: 0.05
     reach_bonus: 1.0
+    randomize_friction:
+    - 0.9
+    - 1.1
+    randomize_mass:
+    - 0.9
+    - 1.1
 robot:
   config: configs/robot.yaml
   overrides: {}
 ppo:
   learning_rate: 0.0003
+  lr_schedule: linear
   n_steps: 128
   batch_size: 1024
   n_epochs: 10
@@ -34,7 +41,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 3000000
+  total_timesteps: 2500000
   seed: 0
   eval_every: 20000
   eval_episodes: 8
