@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from earthworm_gym import RobotParams, gaits
-from earthworm_gym.physics.dynamics import MODELS, step_batch
+from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
 from earthworm_gym.simulate import relaxed_state
 
 
@@ -38,9 +38,10 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
     for _ in range(repeats):
         body = np.tile(body0, (batch, 1))
         plan = np.tile(plan0, (batch, 1, 1))
+        contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad)
+            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad, contact)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)
 

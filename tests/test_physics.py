@@ -191,6 +191,35 @@ def test_static_friction_anchors_exactly():
 
 
 # ----------------------------------------------------------------------------- integrators
+@pytest.mark.parametrize("model", ["dynamic", "kinematic"])
+def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
+    """step_batch, called once per control interval with the friction state carried over,
+    gives exactly the trajectory simulate() computes in one rollout, for every robot of a
+    batch with different targets (the warm start survives the interval boundaries)."""
+    from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+    from earthworm_gym.simulate import relaxed_state
+
+    rng = np.random.default_rng(7)
+    T, B, n = 25, 3, P.n_segments
+    targets = rng.uniform(P.length_contracted, P.length_relaxed, (B, T, n, 2))
+    targets[0] = gaits.preset("circular_left", P).targets(P, 0.1, 3)[:T]
+    n_sub = P.substeps(0.1)
+    body0, plan0 = relaxed_state(P)
+    body, plan = np.tile(body0, (B, 1)), np.tile(plan0, (B, 1, 1))
+    phys = np.tile(P.to_array(), (B, 1))
+    contact = make_contact_state(B, n)
+    diss, bad = np.zeros(B), np.zeros(B, dtype=np.int64)
+    states = np.empty((T, B, 6))
+    for t in range(T):
+        step_batch(phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
+                   0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact)
+        states[t] = body
+    for i in range(B):
+        tr = simulate(P, targets[i], 0.1, model=model, record_every=n_sub)
+        np.testing.assert_array_equal(tr.com_xy[1:], states[:, i, 0:2])
+        np.testing.assert_array_equal(tr.com_velocity[1:], states[:, i, 3:5])
+
+
 @pytest.mark.parametrize("name", ["rectilinear", "circular_left"])
 def test_default_and_explicit_integrators_agree(name):
     g = gaits.preset(name, P)

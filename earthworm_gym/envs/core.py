@@ -35,7 +35,7 @@ from gymnasium.error import ResetNeeded
 
 from ..gaits import finite_real as _finite  # one finite-number check for the package
 from ..params import P_INERTIA, P_MASS, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
-from ..physics.dynamics import MODELS, observe_batch, step_batch
+from ..physics.dynamics import MODELS, make_contact_state, observe_batch, step_batch
 from ..simulate import relaxed_state
 
 __all__ = [
@@ -367,6 +367,8 @@ class RobotBatch:
         body0, plan0 = relaxed_state(params)  # shapes of the kernels' state arrays
         self.body = np.tile(body0, (B, 1))
         self.plan = np.tile(plan0, (B, 1, 1))
+        # friction active set and multipliers of the last physics step (warm start)
+        self.contact = make_contact_state(B, n)
         self.last_action = np.ones((B, 2 * n))  # clipped action of the last step; +1 = relaxed
         self._action = np.ones((B, 2 * n))  # spare buffer, swapped with last_action
         self.targets = np.full((B, 2 * n), self.l_max)
@@ -598,6 +600,7 @@ class RobotBatch:
             self.phys[i] = row
             self.body[i] = body
             self.plan[i] = plan
+        self.contact[idx] = make_contact_state(1, self.n_segments)
         self.last_action[idx] = 1.0
         self.targets[idx] = self.l_max
         self.episode_start[idx] = self.global_step
@@ -691,7 +694,7 @@ class RobotBatch:
         threads = self._serial_threads()
         try:
             step_batch(self.phys, self.body, self.plan, targets, self.h, self.n_sub,
-                       self._model_id, self.dissipation, self.smoothed_steps)
+                       self._model_id, self.dissipation, self.smoothed_steps, self.contact)
             observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
                           self.plate_xy, self.head)
         finally:

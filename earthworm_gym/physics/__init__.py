@@ -15,6 +15,7 @@ from .dynamics import (
     dynamic_step,
     explicit_rollout,
     kinematic_step,
+    make_contact_state,
     make_workspace,
     rollout,
     step_batch,
@@ -22,5 +23,5 @@ from .dynamics import (
 
 __all__ = [
     "BODY_SIZE", "MODELS", "MODEL_DYNAMIC", "MODEL_KINEMATIC", "dynamic_step",
-    "explicit_rollout", "kinematic_step", "make_workspace", "rollout", "step_batch",
+    "explicit_rollout", "kinematic_step", "make_contact_state", "make_workspace", "rollout", "step_batch",
 ]

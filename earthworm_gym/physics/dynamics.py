@@ -22,6 +22,12 @@ Batched entry point: :func:`step_batch` advances B robots by one control interva
 in one call, in parallel over robots (``numba.prange``). Each robot's arithmetic is
 independent of the others and of the thread count, so results are bit-identical
 for any batch size and any number of threads.
+
+Speed: the per-step functions (:func:`dynamic_step`, :func:`kinematic_step`, ``_step``
+and the friction solve) are inlined by Numba (``inline="always"``). A call that passes
+the workspace tuple of 26 arrays across a non-inlined boundary cost about 0.5 us of a
+2 us step; inlined, a dynamic step costs about 1.05 us (``benchmarks/bench_physics.py``),
+at the price of about a minute more compilation on a fresh cache.
 """
 
 from __future__ import annotations
@@ -80,7 +86,7 @@ def make_workspace(n: int):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
     """One semi-implicit momentum step of length h (s) with implicit friction (MODEL.md 6).
 
@@ -205,7 +211,7 @@ def _solve3(N, rhs, out) -> None:
     out[2] = (c02 * rhs[0] + c12 * rhs[1] + c22 * rhs[2]) / det
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def kinematic_step(p, body, plan, h: float, ws) -> float:
     """One midpoint step of the kinematic model (GAITS.md section 3).
 
@@ -287,16 +293,29 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
     return diss
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _step(model: int, p, body, plan, h: float, ws) -> tuple[float, int]:
     if model == MODEL_KINEMATIC:
         return kinematic_step(p, body, plan, h, ws), 0
     return dynamic_step(p, body, plan, h, ws)
 
 
+def make_contact_state(batch: int, n: int) -> np.ndarray:
+    """Friction solver state of ``batch`` robots with ``n`` segments, as after a reset.
+
+    Row layout ``(code_k..., lam_k...)`` over the K = 2 (n + 1) friction rows: the active
+    set and multipliers of the last step, which warm-start the next one
+    (:mod:`.friction`). ``CODE_UNKNOWN`` means none (a robot just placed at rest).
+    """
+    K = 2 * (n + 1)
+    out = np.zeros((batch, 2 * K))
+    out[:, :K] = CODE_UNKNOWN
+    return out
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
-               smoothed_steps) -> None:
+               smoothed_steps, contact) -> None:
     """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
 
     Parameters
@@ -307,11 +326,21 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     dissipation : (B,) out: friction energy of the interval (J).
     smoothed_steps : (B,) out: steps whose friction solve fell back to the smoothed
         solution (diagnostic; 0 almost always).
+    contact : (B, 2K) in/out friction solver state (:func:`make_contact_state`). Carrying
+        it from one call to the next keeps the warm start across control intervals: the
+        trajectory is then bit-identical to one :func:`rollout` over the same targets,
+        and the first step of an interval does not pay for a cold solve.
     """
     B = body.shape[0]
     n = plan.shape[1] // 2
     for bi in prange(B):
         ws = make_workspace(n)
+        code = ws[15]
+        lam = ws[16]
+        K = code.shape[0]
+        for k in range(K):
+            code[k] = contact[bi, k]
+            lam[k] = contact[bi, K + k]
         set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX])
         e = 0.0
         bad = 0
@@ -319,6 +348,9 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
             de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws)
             e += de
             bad += st
+        for k in range(K):
+            contact[bi, k] = code[k]
+            contact[bi, K + k] = lam[k]
         dissipation[bi] = e
         smoothed_steps[bi] = bad
 

@@ -180,7 +180,8 @@ CODE_FREE = 2.0  # a row without friction
 CODE_UNKNOWN = 9.0  # no active set to warm-start from
 
 
-@njit(cache=True, error_model="numpy")
+# inlined (like solve_friction): it runs in every physics step; see physics/dynamics.py
+@njit(cache=True, error_model="numpy", inline="always")
 def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) -> bool:
     """Solve F for a guessed active set and check its KKT conditions exactly.
 
@@ -374,7 +375,7 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
     return _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, vecs, v3, v3[5])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z, code, lam,
                    H, G, v3) -> int:
     """Minimise F(z) (see module docstring). Writes z (3,); returns a status: 0 exact from

@@ -12,6 +12,7 @@ robot:
   overrides: {}
 ppo:
   learning_rate: 0.0003
+  lr_schedule: linear
   n_steps: 128
   batch_size: 2048
   n_epochs: 10
@@ -32,7 +33,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 2000000
+  total_timesteps: 3000000
   seed: 0
   eval_every: 20000
   eval_episodes: 8

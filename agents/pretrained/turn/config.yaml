@@ -6,6 +6,12 @@ env:
     dt: 0.1
     gait_clock_period: null
     ctrl_cost_weight: 0.001
+    randomize_friction:
+    - 0.9
+    - 1.1
+    randomize_mass:
+    - 0.9
+    - 1.1
     success_bonus: 1.0
     success_hold_time: 1.0
 robot:
@@ -13,6 +19,7 @@ robot:
   overrides: {}
 ppo:
   learning_rate: 0.0003
+  lr_schedule: linear
   n_steps: 128
   batch_size: 1024
   n_epochs: 10
