@@ -66,6 +66,10 @@ MODEL_KINEMATIC = 1
 MODELS = {"dynamic": MODEL_DYNAMIC, "kinematic": MODEL_KINEMATIC}
 
 BODY_SIZE = 6
+# positions in the workspace tuple of make_workspace: the friction active set and its
+# multipliers, the part of the workspace that carries over between steps
+WS_CODE = 15
+WS_LAM = 16
 
 
 @njit(cache=True, error_model="numpy")
@@ -335,8 +339,8 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     n = plan.shape[1] // 2
     for bi in prange(B):
         ws = make_workspace(n)
-        code = ws[15]
-        lam = ws[16]
+        code = ws[WS_CODE]
+        lam = ws[WS_LAM]
         K = code.shape[0]
         for k in range(K):
             code[k] = contact[bi, k]
