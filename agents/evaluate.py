@@ -14,7 +14,8 @@ environment's own seeding), the SAME episode length (``--max-episode-steps``, de
 registered limit: 300 / 600 / 1000 steps) and the SAME environment arguments: those of
 the ``config.yaml`` beside the policy (so that the learned policy sees exactly its
 training observation layout, control period and robot), minus the domain randomisation
-(``randomize_friction``, ``randomize_mass``: evaluation is on the nominal robot) and with
+(``randomize_friction``, ``randomize_mass``, ``randomize_actuator_speed``: evaluation is on
+the nominal robot) and with
 ``model`` set to the model evaluated. Observations of the learned policy are normalised
 with the ``VecNormalize`` statistics saved beside it (``best_model.zip`` <->
 ``best_vecnormalize.pkl``, ``final_model.zip`` <-> ``final_vecnormalize.pkl``,
@@ -155,7 +156,8 @@ PHYSICS_DT_TOLERANCE = 0.02
 #: Heading change (deg) below which the turning radius is undefined.
 RADIUS_MIN_HEADING_DEG = 1.0
 #: Environment arguments not carried over from a training config (evaluation is nominal).
-DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "render_mode", "model")
+DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "randomize_actuator_speed",
+                      "render_mode", "model")
 
 #: task -> [(metric key, table header, format)], in table order.
 METRICS: dict[str, list[tuple[str, str, str]]] = {

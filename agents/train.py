@@ -66,6 +66,10 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "target_kl": ((float, type(None)), (lambda v: v is None or v > 0, "> 0 or null"), None),
         "net_arch": (list, (lambda v: all(isinstance(x, int) and x > 0 for x in v), "list of ints > 0"), [64, 64]),
         "log_std_init": (float, _ANY, 0.0),
+        # generalised state-dependent exploration (Raffin et al. 2022): noise that is a
+        # function of the state, resampled every sde_sample_freq steps (-1: per rollout)
+        "use_sde": (bool, _ANY, False),
+        "sde_sample_freq": (int, (lambda v: v == -1 or v > 0, "-1 or > 0"), -1),
         "activation": (str, (lambda v: v in ("tanh", "relu"), "tanh or relu"), "tanh"),
     },
     "normalize": {
@@ -197,6 +201,7 @@ def build_ppo(cfg: dict, env, seed: int, out: Path):
         batch_size=p["batch_size"], n_epochs=p["n_epochs"], gamma=p["gamma"],
         gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
         vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],
+        use_sde=p["use_sde"], sde_sample_freq=p["sde_sample_freq"],
         policy_kwargs={"net_arch": list(p["net_arch"]), "log_std_init": p["log_std_init"],
                        "activation_fn": act},
         tensorboard_log=str(out / "tb"), seed=seed, device="cpu", verbose=0,

@@ -23,7 +23,7 @@ from earthworm_gym.envs import (  # noqa: E402
     WaypointEnv,
 )
 from earthworm_gym.envs.core import wrap_angle  # noqa: E402
-from earthworm_gym.params import P_INERTIA, P_MASS, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
+from earthworm_gym.params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
 
 CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
            "earthworm_gym/Waypoint-v0": WaypointEnv}
@@ -161,7 +161,9 @@ def test_params_dt_and_model_arguments():
     dict(dt=0.0), dict(dt=float("nan")), dict(model="explicit"), dict(render_mode="ansi"),
     dict(params={"no_such_field": 1.0}), dict(randomize_friction=(0.5,)),
     dict(randomize_friction=(1.2, 0.8)), dict(randomize_friction={"xi_zz": (0.1, 0.2)}),
-    dict(randomize_mass=(0.0, 1.0)), dict(ctrl_cost_weight=-1.0), dict(gait_clock_period=0.0),
+    dict(randomize_mass=(0.0, 1.0)), dict(randomize_actuator_speed=(0.0, 1.0)),
+    dict(randomize_actuator_speed=(1.2, 0.8)), dict(randomize_actuator_speed=(0.5, float("inf"))),
+    dict(ctrl_cost_weight=-1.0), dict(gait_clock_period=0.0),
     dict(lateral_cost_weight=-0.1),
 ])
 def test_invalid_arguments_raise(kwargs):
@@ -245,6 +247,39 @@ def test_domain_randomisation_edits_the_parameter_row():
     env = StraightEnv()
     env.reset(seed=1)
     assert np.array_equal(env.robots.phys[0], nominal)
+
+
+def test_actuator_speed_randomisation_slows_the_servos_and_widens_the_rate_bounds():
+    nominal = PARAMS.to_array()
+    env = StraightEnv(randomize_actuator_speed=(0.5, 1.5))
+    factors = []
+    for seed in range(20):
+        env.reset(seed=seed)
+        row = env.robots.phys[0]
+        factors.append(row[P_V_MAX] / nominal[P_V_MAX])
+        others = np.arange(len(row)) != P_V_MAX
+        assert np.array_equal(row[others], nominal[others])  # only v_max is drawn
+    factors = np.array(factors)
+    assert factors.min() >= 0.5 and factors.max() <= 1.5 and factors.std() > 0.15
+    # the draw comes after the (absent) friction and mass draws and before the heading
+    rng = np.random.default_rng(7)
+    factor = rng.uniform(0.5, 1.5)
+    _, info = env.reset(seed=7)
+    assert env.robots.phys[0, P_V_MAX] == nominal[P_V_MAX] * factor
+    assert info["head_heading"] == rng.uniform(-math.pi, math.pi)
+    # the drawn limit is the one the actuators obey: contracting from rest at full command,
+    # the observed rate (nominal v_max = 1) saturates at the drawn factor
+    names = env.observation_names
+    rate = names.index("rate_a1")
+    assert env.observation_space.low[rate] == -1.5 and env.observation_space.high[rate] == 1.5
+    peak = 0.0
+    for _ in range(4):
+        obs, *_ = env.step(-np.ones(N_ACT, dtype=np.float32))
+        assert env.observation_space.contains(obs)
+        peak = max(peak, -float(obs[rate]))
+    assert peak == pytest.approx(factor, rel=1e-6)
+    # slower only: the declared rate bounds stay [-1, 1]
+    assert StraightEnv(randomize_actuator_speed=(0.6, 1.0)).observation_space.high[rate] == 1.0
 
 
 # --------------------------------------------------------------------------- actions

@@ -46,6 +46,8 @@ def test_committed_configs_are_valid(name):
         ({"ppo": {"batch_size": 10**6}}, "ppo.batch_size"),
         ({"optimizer": {"lr": 1}}, "unknown section 'optimizer'"),
         ({"ppo": {"lr_schedule": "cosine"}}, "ppo.lr_schedule = 'cosine': must be constant or linear"),
+        ({"ppo": {"sde_sample_freq": 0}}, "ppo.sde_sample_freq = 0: must be -1 or > 0"),
+        ({"ppo": {"use_sde": 1}}, "ppo.use_sde"),
     ],
 )
 def test_bad_config_fails_before_training_naming_it(tmp_path, sections, match):
@@ -73,6 +75,19 @@ def test_learning_rate_schedule(tmp_path, schedule):
     # SB3 calls the schedule with the fraction of training remaining, 1 -> 0
     assert model.lr_schedule(1.0) == pytest.approx(1e-3)
     assert model.lr_schedule(0.25) == pytest.approx(1e-3 if schedule == "constant" else 2.5e-4)
+
+
+def test_state_dependent_exploration_reaches_ppo(tmp_path):
+    cfg = train.load_config(write_config(tmp_path, env={"num_envs": 2},
+                                         ppo={"use_sde": True, "sde_sample_freq": 4,
+                                              "batch_size": 64}))
+    model = train.build_ppo(cfg, train.make_vec_env(cfg, 2, seed=0), 0, tmp_path)
+    assert model.use_sde and model.sde_sample_freq == 4
+    assert model.policy.use_sde  # the policy samples its noise from the state features
+    default = train.build_ppo(train.load_config(write_config(tmp_path, env={"num_envs": 2},
+                                                             ppo={"batch_size": 64})),
+                              train.make_vec_env(cfg, 2, seed=0), 0, tmp_path)
+    assert not default.use_sde
 
 
 def test_missing_config_file_is_named(tmp_path):

@@ -87,7 +87,8 @@ def test_make_vec_builds_native_vector_env(env_id):
 def test_vector_equals_single_envs_through_autoresets(env_id):
     """N = 4 robots equal 4 single envs seeded s..s+3, step for step, across autoresets."""
     n, limit, seed = 4, 20, 100
-    kw = dict(QUICK_END[env_id], randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1))
+    kw = dict(QUICK_END[env_id], randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1),
+              randomize_actuator_speed=(0.7, 1.2))
     vec = make_vec(env_id, n, max_episode_steps=limit, **kw)
     singles = [SINGLE[env_id](**kw) for _ in range(n)]
     obs, infos = vec.reset(seed=seed)
@@ -222,7 +223,8 @@ def test_soak_100k_random_steps_finite_and_in_space():
     optional observation columns): everything finite, observations inside the space."""
     n, steps = 100, 1000
     vec = WaypointVectorEnv(n, max_episode_steps=250, randomize_friction=(0.5, 1.5),
-                            randomize_mass=(0.7, 1.3), gait_clock_period=3.0, include_pose=True)
+                            randomize_mass=(0.7, 1.3), randomize_actuator_speed=(0.5, 1.5),
+                            gait_clock_period=3.0, include_pose=True)
     space = vec.single_observation_space
     low, high = space.low, space.high
     obs, _ = vec.reset(seed=0)
@@ -237,8 +239,10 @@ def test_soak_100k_random_steps_finite_and_in_space():
         assert np.isfinite(step_info["dissipation"]).all() and (step_info["dissipation"] >= 0).all()
         np.maximum(extreme, np.abs(obs), out=extreme)
     assert vec.observation_space.contains(obs)
-    # the actuator columns used their whole range
-    assert extreme[:, :24].max() == 1.0
+    # the actuator lengths used their whole range; the rates (over the nominal v_max) went
+    # past 1 on robots drawn with faster servos, up to the declared bound 1.5
+    assert extreme[:, :12].max() == 1.0
+    assert 1.0 < extreme[:, 12:24].max() <= 1.5
     assert int(vec.robots.global_step) == steps
 
 

@@ -76,9 +76,9 @@ COMMON_DOC = r"""
     ## Starting State
     At rest, every actuator relaxed (`l_max`), head plate at the origin, head heading
     drawn uniformly in [-pi, pi) (or `start_heading`). With domain randomisation the
-    robot's friction coefficients and plate mass are re-drawn each episode. Draws per
+    robot's friction coefficients, plate mass and actuator speed are re-drawn each episode. Draws per
     episode, in this order, from the environment's `np_random`: xi_tp, xi_tn, xi_n (the
-    randomised ones), the mass factor, the start heading, then the task's goal.
+    randomised ones), the mass factor, the actuator-speed factor, the start heading, then the task's goal.
 
     ## Common Arguments
 
@@ -90,6 +90,7 @@ COMMON_DOC = r"""
     | `start_heading` | float or None | `None` | fixed start heading, rad; None: random |
     | `randomize_friction` | None, pair, dict | `None` | friction randomisation (3) |
     | `randomize_mass` | None or pair | `None` | plate mass times U(low, high); J scales too |
+    | `randomize_actuator_speed` | None or pair | `None` | actuator speed limit v_max times U(low, high) (4) |
     | `ctrl_cost_weight` | float | `1e-3` | weight of `reward_ctrl` |
     | `gait_clock_period` | float or None | `None` | add a gait clock of this period, s |
     | `include_pose` | bool | `False` | add head x, y, sin and cos of the heading |
@@ -101,7 +102,9 @@ COMMON_DOC = r"""
     (1) fields of `RobotParams.default()`. (2) the physics runs `params.substeps(dt)`
     steps of `dt / n_sub` per control period. (3) `(low, high)`: xi_tp, xi_tn and xi_n
     each times an independent factor U(low, high); a dict `{"xi_tp": (low, high), ...}`:
-    absolute ranges for the listed coefficients.
+    absolute ranges for the listed coefficients. (4) one factor for every actuator of the
+    robot (servo speed varies with supply voltage and load); the observed rates stay
+    divided by the nominal v_max, so their bounds become `[-max(1, high), max(1, high)]`.
 
     ## Rendering
     Top-down view (pygame, `RobotRenderer`): plates (head in red), actuators coloured
@@ -125,6 +128,7 @@ def make_robot_batch(
     start_heading: float | None = None,
     randomize_friction: Any = None,
     randomize_mass: Any = None,
+    randomize_actuator_speed: Any = None,
     ctrl_cost_weight: float = 1e-3,
     gait_clock_period: float | None = None,
     include_pose: bool = False,
@@ -138,6 +142,7 @@ def make_robot_batch(
     return RobotBatch(
         num_robots, task, p, dt, model=model, start_heading=start_heading,
         randomize_friction=randomize_friction, randomize_mass=randomize_mass,
+        randomize_actuator_speed=randomize_actuator_speed,
         ctrl_cost_weight=ctrl_cost_weight, gait_clock_period=gait_clock_period,
         include_pose=include_pose, trail_length=trail_length,
     )
@@ -164,6 +169,7 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
         start_heading: float | None = None,
         randomize_friction: Any = None,
         randomize_mass: Any = None,
+        randomize_actuator_speed: Any = None,
         ctrl_cost_weight: float = 1e-3,
         gait_clock_period: float | None = None,
         include_pose: bool = False,
@@ -181,7 +187,8 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
         self._robots = make_robot_batch(
             self.task_class, 1, params=params, dt=dt, model=model,
             start_heading=start_heading, randomize_friction=randomize_friction,
-            randomize_mass=randomize_mass, ctrl_cost_weight=ctrl_cost_weight,
+            randomize_mass=randomize_mass, randomize_actuator_speed=randomize_actuator_speed,
+            ctrl_cost_weight=ctrl_cost_weight,
             gait_clock_period=gait_clock_period, include_pose=include_pose,
             trail_length=trail_length if render_mode is not None else 0,
             task_kwargs=task_kwargs,

@@ -34,7 +34,7 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from ..gaits import finite_real as _finite  # one finite-number check for the package
-from ..params import P_INERTIA, P_MASS, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
+from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.dynamics import MODELS, make_contact_state, observe_batch, step_batch
 from ..simulate import relaxed_state
 
@@ -279,6 +279,10 @@ class RobotBatch:
     randomize_mass : ``None`` or ``(low, high)``: plate mass multiplied by a factor drawn
         uniformly in ``[low, high]`` per episode; the plate inertia J is scaled by the same
         factor (so J = m r^2 / 3 when ``params.plate_inertia`` is None).
+    randomize_actuator_speed : ``None`` or ``(low, high)``: the actuator speed limit v_max
+        of every actuator of the robot multiplied by one factor drawn uniformly in
+        ``[low, high]`` per episode (the acceleration limit stays nominal). Observed rates
+        are still divided by the nominal v_max, so their bounds are ``+-max(1, high)``.
     ctrl_cost_weight : weight of the control cost (see :meth:`step`).
     gait_clock_period : ``None``, or a period T in s: the observation gets
         ``sin(2 pi t / T), cos(2 pi t / T)`` with t the episode time.
@@ -286,8 +290,8 @@ class RobotBatch:
     trail_length : number of past head positions kept per robot for rendering (0: none).
 
     Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
-    coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the start
-    heading, then the task's goal draws.
+    coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the actuator-speed
+    factor, the start heading, then the task's goal draws.
 
     State arrays (row i = robot i): ``phys`` (B, N_PARAMS) parameter rows, ``body`` (B, 6)
     and ``plan`` (B, 2n, .) kernel states, ``last_action`` (B, 2n) clipped actions of the
@@ -307,6 +311,7 @@ class RobotBatch:
         start_heading: float | None = None,
         randomize_friction: Any = None,
         randomize_mass: Any = None,
+        randomize_actuator_speed: Any = None,
         ctrl_cost_weight: float = 1e-3,
         gait_clock_period: float | None = None,
         include_pose: bool = False,
@@ -333,6 +338,8 @@ class RobotBatch:
         self._friction = _parse_friction(randomize_friction)
         self._mass = None if randomize_mass is None else real_range(
             "randomize_mass", randomize_mass, positive_low=True)
+        self._actuator_speed = None if randomize_actuator_speed is None else real_range(
+            "randomize_actuator_speed", randomize_actuator_speed, positive_low=True)
         self.ctrl_cost_weight = non_negative("ctrl_cost_weight", ctrl_cost_weight)
         self.gait_clock_period = None if gait_clock_period is None else positive(
             "gait_clock_period", gait_clock_period)
@@ -429,7 +436,9 @@ class RobotBatch:
         n = self.n_segments
         inf = math.inf
         cols: list[ObsColumn] = []
-        for kind, (lo, hi) in (("length", (-1.0, 1.0)), ("rate", (-1.0, 1.0))):
+        # rates are divided by the nominal v_max: a faster randomised actuator exceeds 1
+        rate = 1.0 if self._actuator_speed is None else max(1.0, self._actuator_speed[1])
+        for kind, (lo, hi) in (("length", (-1.0, 1.0)), ("rate", (-rate, rate))):
             for j in range(1, n + 1):
                 cols += [(f"{kind}_a{j}", lo, hi), (f"{kind}_b{j}", lo, hi)]
         cols += [(f"bend_{j}", -math.pi, math.pi) for j in range(1, n + 1)]
@@ -594,6 +603,8 @@ class RobotBatch:
                 factor = rng.uniform(*self._mass)
                 row[P_MASS] *= factor
                 row[P_INERTIA] *= factor
+            if self._actuator_speed is not None:
+                row[P_V_MAX] *= rng.uniform(*self._actuator_speed)
             heading = self.start_heading if self.start_heading is not None \
                 else rng.uniform(-math.pi, math.pi)
             body, plan = relaxed_state(self.params, (0.0, 0.0, heading))

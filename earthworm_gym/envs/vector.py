@@ -81,6 +81,7 @@ class EarthwormVectorEnv(VectorEnv):
         start_heading: float | None = None,
         randomize_friction: Any = None,
         randomize_mass: Any = None,
+        randomize_actuator_speed: Any = None,
         ctrl_cost_weight: float = 1e-3,
         gait_clock_period: float | None = None,
         include_pose: bool = False,
@@ -106,7 +107,8 @@ class EarthwormVectorEnv(VectorEnv):
         self._robots: RobotBatch = make_robot_batch(
             self.task_class, num_envs, params=params, dt=dt, model=model,
             start_heading=start_heading, randomize_friction=randomize_friction,
-            randomize_mass=randomize_mass, ctrl_cost_weight=ctrl_cost_weight,
+            randomize_mass=randomize_mass, randomize_actuator_speed=randomize_actuator_speed,
+            ctrl_cost_weight=ctrl_cost_weight,
             gait_clock_period=gait_clock_period, include_pose=include_pose,
             trail_length=trail_length if render_mode is not None else 0,
             task_kwargs=task_kwargs,
