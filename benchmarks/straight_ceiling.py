@@ -1,6 +1,7 @@
 """How much faster than the best hand-designed straight gait can any periodic gait go?
 
     python benchmarks/straight_ceiling.py [--cycles 6 7 8 9] [--iterations 3000] [--seed 1]
+    python benchmarks/straight_ceiling.py --feedback
 
 The straight task's bar is "the learned gait is at least as fast as the best grid-searched
 hand-designed gait". This script bounds what any open-loop periodic gait on the 0.1 s
@@ -62,13 +63,52 @@ def local_search(params: RobotParams, start: np.ndarray, iterations: int,
     return best, best_u
 
 
+def feedback_speed_mm_s(params: RobotParams, lo: float, hi: float, seconds: float = 30.0) -> float:
+    """Speed (mm/s) over one episode of the stroke-complete rule with thresholds ``lo``,
+    ``hi`` (fractions of the stroke), centre of mass along the goal / episode time."""
+    import gymnasium as gym
+
+    import earthworm_gym  # noqa: F401  (registers the ids)
+
+    steps = int(round(seconds / DT))
+    env = gym.make("earthworm_gym/Straight-v0", params=params, dt=DT,
+                   max_episode_steps=steps).unwrapped
+    env.reset(seed=0)
+    lmin, stroke = params.length_contracted, params.stroke
+    info = {}
+    for _ in range(steps):
+        # a function of the observation alone (lengths, and the direction of travel that
+        # the observed rates give): no memory
+        s, rate = env.robots.s[0], env.robots.sdot[0].mean()
+        if rate < 0.0:  # contracting: relax once every actuator is within lo of l_min
+            command = 1.0 if s.max() <= lmin + lo * stroke else -1.0
+        elif rate > 0.0:  # relaxing: contract once every actuator is within hi of l_max
+            command = -1.0 if s.min() >= lmin + (1.0 - hi) * stroke else 1.0
+        else:  # at rest: go the other way
+            command = -1.0 if s.mean() > lmin + 0.5 * stroke else 1.0
+        *_, info = env.step(np.full(env.action_space.shape, command, dtype=np.float32))
+    return 1e3 * info["forward_distance"] / (steps * DT)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cycles", type=int, nargs="+", default=[6, 7, 8, 9])
     ap.add_argument("--iterations", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--feedback", action="store_true",
+                    help="the closed-loop stroke-complete rule instead of the search")
     args = ap.parse_args()
     p = RobotParams.default()
+    if args.feedback:
+        fractions = (0.0, 0.05, 0.1, 0.2, 0.3)
+        print(f"dynamic model, dt = {DT} s, one 30 s episode; rows lo, columns hi "
+              "(fractions of the stroke)\n")
+        print("| lo \\ hi | " + " | ".join(f"{h:g}" for h in fractions) + " |")
+        print("|---|" + "---|" * len(fractions))
+        for lo in fractions:
+            row = [f"{feedback_speed_mm_s(p, lo, hi):.2f}" for hi in fractions]
+            print(f"| {lo:g} | " + " | ".join(row) + " |", flush=True)
+        return
     rng = np.random.default_rng(args.seed)
     print(f"dynamic model, dt = {DT} s, {args.iterations} iterations per search, seed {args.seed}\n")
     print("| cycle (s) | square wave (mm/s) | best uniform waveform | best per-segment table | wall s |")
