@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import pickle
@@ -22,6 +23,8 @@ from earthworm_gym.envs import (  # noqa: E402
     TurnEnv,
     WaypointEnv,
 )
+from earthworm_gym.envs import vector as vector_envs  # noqa: E402
+from earthworm_gym.envs.base import EarthwormEnv  # noqa: E402
 from earthworm_gym.envs.core import wrap_angle  # noqa: E402
 from earthworm_gym.params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
 
@@ -605,3 +608,35 @@ def test_sb3_dummy_vec_env():
         obs, rewards, dones, infos = vec.step(np.zeros((2, N_ACT), np.float32))
     assert dones.all() and obs.shape == (2, 5 * PARAMS.n_segments + 5)
     assert infos[0]["terminal_observation"].shape == (5 * PARAMS.n_segments + 5,)
+
+
+# --------------------------------------------------------------------------- documentation
+def _arguments(fn) -> list[str]:
+    ps = inspect.signature(fn).parameters
+    return [n for n, p in ps.items() if n != "self" and p.kind is not p.VAR_KEYWORD]
+
+
+@pytest.mark.parametrize("single, vector", [
+    (StraightEnv, vector_envs.StraightVectorEnv), (TurnEnv, vector_envs.TurnVectorEnv),
+    (WaypointEnv, vector_envs.WaypointVectorEnv),
+])
+def test_every_constructor_argument_is_tabled_and_the_twins_agree(single, vector):
+    """Each environment's docstring names every argument it takes (its own and its task's,
+    as swimmer_v5.py does); the vector twin takes the same ones plus its own, which its
+    base class tables. The keyword lists are spelt out in several signatures on purpose
+    (visible, documented defaults), so this is what keeps them in step."""
+    task_args = [n for n in _arguments(single.task_class.__init__)
+                 if n not in ("num_robots", "params", "dt")]
+    own = _arguments(EarthwormEnv.__init__)  # the task classes pass their keywords on
+    assert [n for n in own + task_args if f"`{n}`" not in single.__doc__] == []
+    vec = _arguments(vector.__init__)
+    extra = [n for n in vec if n not in own]
+    assert extra == ["num_envs", "max_episode_steps"]
+    assert [n for n in own if n not in vec] == []
+    for name in extra + ["render_mode"]:
+        assert f"`{name}`" in vector_envs.EarthwormVectorEnv.__doc__
+    # the same defaults in both (one source of truth for the robot's defaults: the params)
+    s_par = inspect.signature(EarthwormEnv.__init__).parameters
+    v_par = inspect.signature(vector.__init__).parameters
+    differ = [n for n in own if s_par[n].default != v_par[n].default]
+    assert differ == []
