@@ -40,6 +40,19 @@ _POS = (lambda v: v > 0, "> 0")
 _NONNEG = (lambda v: v >= 0, ">= 0")
 _UNIT = (lambda v: 0 < v <= 1, "in (0, 1]")
 _ANY = (lambda v: True, "any")
+
+
+def _layers(v: Any) -> bool:
+    return isinstance(v, list) and all(isinstance(x, int) and not isinstance(x, bool) and x > 0
+                                       for x in v)
+
+
+def _valid_net_arch(v: Any) -> bool:
+    if isinstance(v, dict):
+        return set(v) == {"pi", "vf"} and _layers(v["pi"]) and _layers(v["vf"])
+    return _layers(v)
+
+
 SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
     "env": {
         "id": (str, (lambda v: v in ENV_IDS, f"one of {ENV_IDS}"), None),
@@ -64,7 +77,9 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "vf_coef": (float, _POS, 0.5),
         "max_grad_norm": (float, _POS, 0.5),
         "target_kl": ((float, type(None)), (lambda v: v is None or v > 0, "> 0 or null"), None),
-        "net_arch": (list, (lambda v: all(isinstance(x, int) and x > 0 for x in v), "list of ints > 0"), [64, 64]),
+        # one list for both networks, or {pi: [...], vf: [...]} ([] is a linear map)
+        "net_arch": ((list, dict), (_valid_net_arch, "a list of ints > 0, or {pi: list, vf: list}"),
+                     [64, 64]),
         "log_std_init": (float, _ANY, 0.0),
         # generalised state-dependent exploration (Raffin et al. 2022): noise that is a
         # function of the state, resampled every sde_sample_freq steps (-1: per rollout)
@@ -202,7 +217,8 @@ def build_ppo(cfg: dict, env, seed: int, out: Path):
         gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
         vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],
         use_sde=p["use_sde"], sde_sample_freq=p["sde_sample_freq"],
-        policy_kwargs={"net_arch": list(p["net_arch"]), "log_std_init": p["log_std_init"],
+        policy_kwargs={"net_arch": (dict(p["net_arch"]) if isinstance(p["net_arch"], dict)
+                                    else list(p["net_arch"])), "log_std_init": p["log_std_init"],
                        "activation_fn": act},
         tensorboard_log=str(out / "tb"), seed=seed, device="cpu", verbose=0,
     )

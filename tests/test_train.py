@@ -47,6 +47,8 @@ def test_committed_configs_are_valid(name):
         ({"optimizer": {"lr": 1}}, "unknown section 'optimizer'"),
         ({"ppo": {"lr_schedule": "cosine"}}, "ppo.lr_schedule = 'cosine': must be constant or linear"),
         ({"ppo": {"sde_sample_freq": 0}}, "ppo.sde_sample_freq = 0: must be -1 or > 0"),
+        ({"ppo": {"net_arch": {"pi": [64]}}}, "ppo.net_arch"),
+        ({"ppo": {"net_arch": [64, 0]}}, "ppo.net_arch"),
         ({"ppo": {"use_sde": 1}}, "ppo.use_sde"),
     ],
 )
@@ -88,6 +90,23 @@ def test_state_dependent_exploration_reaches_ppo(tmp_path):
                                                              ppo={"batch_size": 64})),
                               train.make_vec_env(cfg, 2, seed=0), 0, tmp_path)
     assert not default.use_sde
+
+
+def test_separate_actor_and_critic_networks(tmp_path):
+    """``net_arch: {pi: [], vf: [64, 64]}`` gives a linear actor over the (normalised)
+    observation and a 64-64 critic."""
+    import torch
+
+    cfg = train.load_config(write_config(tmp_path, env={"num_envs": 2},
+                                         ppo={"net_arch": {"pi": [], "vf": [64, 64]},
+                                              "batch_size": 64}))
+    model = train.build_ppo(cfg, train.make_vec_env(cfg, 2, seed=0), 0, tmp_path)
+    policy = model.policy
+    obs_dim = model.observation_space.shape[0]
+    assert not any(isinstance(m, torch.nn.Linear) for m in policy.mlp_extractor.policy_net.modules())
+    assert policy.action_net.in_features == obs_dim
+    critic = [m for m in policy.mlp_extractor.value_net.modules() if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in critic] == [(obs_dim, 64), (64, 64)]
 
 
 def test_missing_config_file_is_named(tmp_path):
