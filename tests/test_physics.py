@@ -252,6 +252,22 @@ def test_circular_right_mirrors_circular_left(model):
     np.testing.assert_allclose(right.plate_heading, -left.plate_heading, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("name", ["circular_left", "sidewinding"])
+def test_motion_does_not_depend_on_the_plate_mass(name):
+    """Every plate has the same mass m, Coulomb friction is proportional to m g and the
+    inertia (M = N m, J = m r^2 / 3) to m, so m cancels from the equations of motion: a
+    heavier robot moves the same way, only the friction work scales with m."""
+    targets = gaits.preset(name, P).targets(P, 0.1, 3)
+    light = simulate(P, targets, 0.1)
+    heavy = simulate(P.replace(plate_mass=3.7 * P.plate_mass), targets, 0.1)
+    np.testing.assert_allclose(heavy.plate_xy, light.plate_xy, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(heavy.plate_heading, light.plate_heading, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(heavy.dissipation, 3.7 * light.dissipation, rtol=1e-9, atol=1e-15)
+    # ... and a mass that does not scale the rotational inertia does change the motion
+    other = simulate(P.replace(plate_mass=3.7 * P.plate_mass, plate_inertia=P.inertia), targets, 0.1)
+    assert np.max(np.abs(other.plate_heading - light.plate_heading)) > 1e-6
+
+
 @pytest.mark.parametrize("model", ["dynamic", "kinematic"])
 def test_rectilinear_moves_straight(model):
     tr = simulate(P, gaits.preset("rectilinear", P).targets(P, 0.1, 5), 0.1, model=model)

@@ -89,7 +89,7 @@ COMMON_DOC = r"""
     | `model` | str | `"dynamic"` | `"dynamic"` or `"kinematic"` (GAITS.md section 3) |
     | `start_heading` | float or None | `None` | fixed start heading, rad; None: random |
     | `randomize_friction` | None, pair, dict | `None` | friction randomisation (3) |
-    | `randomize_mass` | None or pair | `None` | plate mass times U(low, high); J scales too |
+    | `randomize_mass` | None or pair | `None` | plate mass times U(low, high); J scales too (5) |
     | `randomize_actuator_speed` | None or pair | `None` | actuator speed limit v_max times U(low, high) (4) |
     | `ctrl_cost_weight` | float | `1e-3` | weight of `reward_ctrl` |
     | `gait_clock_period` | float or None | `None` | add a gait clock of this period, s |
@@ -105,6 +105,8 @@ COMMON_DOC = r"""
     absolute ranges for the listed coefficients. (4) one factor for every actuator of the
     robot (servo speed varies with supply voltage and load); the observed rates stay
     divided by the nominal v_max, so their bounds become `[-max(1, high), max(1, high)]`.
+    (5) friction (m g xi) and inertia (m, J) scale together, so the motion does not change;
+    the friction work (`dissipation`) scales with the factor.
 
     ## Rendering
     Top-down view (pygame, `RobotRenderer`): plates (head in red), actuators coloured

@@ -278,7 +278,9 @@ class RobotBatch:
         nominal value).
     randomize_mass : ``None`` or ``(low, high)``: plate mass multiplied by a factor drawn
         uniformly in ``[low, high]`` per episode; the plate inertia J is scaled by the same
-        factor (so J = m r^2 / 3 when ``params.plate_inertia`` is None).
+        factor (so J = m r^2 / 3 when ``params.plate_inertia`` is None). Friction (m g xi)
+        and inertia then scale together, so the motion is unchanged up to rounding; only
+        the friction work scales (tests/test_physics.py).
     randomize_actuator_speed : ``None`` or ``(low, high)``: the actuator speed limit v_max
         of every actuator of the robot multiplied by one factor drawn uniformly in
         ``[low, high]`` per episode (the acceleration limit stays nominal). Observed rates
