@@ -9,7 +9,8 @@ env:
     gait_clock_period: null
     ctrl_cost_weight: 0.001
     randomize_friction: [0.9, 1.1]  # each xi times U(0.9, 1.1) per episode: a policy robust to
-    randomize_mass: [0.9, 1.1]      # small model changes (and to the physics step, see README)
+    randomize_mass: [0.9, 1.1]      # small model changes (and to the physics step, see README);
+                                    # the mass factor alone leaves the motion unchanged (README)
     success_bonus: 1.0
     success_hold_time: 1.0
 robot:
