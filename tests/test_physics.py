@@ -269,6 +269,27 @@ def test_motion_does_not_depend_on_the_plate_mass(name):
 
 
 @pytest.mark.parametrize("model", ["dynamic", "kinematic"])
+@pytest.mark.parametrize("name", ["circular_left", "sidewinding"])
+def test_scaling_every_length_and_gravity_scales_the_motion(name, model):
+    """Dimensional analysis: with time kept, multiplying every length of the robot (plate
+    radius, actuator limits), the actuator speed and acceleration limits, gravity and the
+    smoothing speed by one factor k multiplies every trajectory by k, leaves the angles
+    alone and multiplies the friction work (m g xi x distance) by k^2. A constant with
+    hidden units in a kernel would break it."""
+    k = 2.5
+    big = P.replace(plate_radius=k * P.plate_radius, length_relaxed=k * P.length_relaxed,
+                    length_contracted=k * P.length_contracted, actuator_speed=k * P.actuator_speed,
+                    actuator_accel=k * P.actuator_accel, gravity=k * P.gravity,
+                    friction_smoothing=k * P.friction_smoothing)
+    small = simulate(P, gaits.preset(name, P).targets(P, 0.1, 3), 0.1, model=model)
+    large = simulate(big, gaits.preset(name, big).targets(big, 0.1, 3), 0.1, model=model)
+    np.testing.assert_allclose(large.plate_xy, k * small.plate_xy, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(large.plate_heading, small.plate_heading, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(large.dissipation, k**2 * small.dissipation, rtol=1e-10, atol=1e-15)
+    assert np.max(np.abs(small.plate_xy[-1] - small.plate_xy[0])) > 0.05  # it did move
+
+
+@pytest.mark.parametrize("model", ["dynamic", "kinematic"])
 def test_rectilinear_moves_straight(model):
     tr = simulate(P, gaits.preset("rectilinear", P).targets(P, 0.1, 5), 0.1, model=model)
     assert np.max(np.abs(tr.plate_xy[..., 1])) < 1e-15
