@@ -217,8 +217,7 @@ def build_ppo(cfg: dict, env, seed: int, out: Path):
         gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
         vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],
         use_sde=p["use_sde"], sde_sample_freq=p["sde_sample_freq"],
-        policy_kwargs={"net_arch": (dict(p["net_arch"]) if isinstance(p["net_arch"], dict)
-                                    else list(p["net_arch"])), "log_std_init": p["log_std_init"],
+        policy_kwargs={"net_arch": copy.deepcopy(p["net_arch"]), "log_std_init": p["log_std_init"],
                        "activation_fn": act},
         tensorboard_log=str(out / "tb"), seed=seed, device="cpu", verbose=0,
     )

@@ -12,8 +12,9 @@ dynamics is random (the start heading does not matter), so one episode per cell 
 Policies: the learned policy (its ``config.yaml`` gives the environment arguments), the
 best grid-searched phase gait and discrete wave of ``agents.evaluate`` (from its search
 cache in ``eval_out/``, or a fresh search of about a minute), and the paper's
-rectilinear preset. A closed-loop policy can adapt its timing to the actuators it feels;
-an open-loop gait cannot.
+rectilinear preset, all with the environment arguments of the learned policy's config, as
+``agents.evaluate`` runs them. An open-loop gait's timing is fixed; a closed-loop policy
+sees its actuators (whether it uses that is what the table shows).
 """
 
 from __future__ import annotations
@@ -68,11 +69,9 @@ def main() -> None:
     searched = ev.searched_gaits("straight", "dynamic", nominal, dt, args.cache,
                                  log=lambda m: print(m, file=sys.stderr))
     names = ev._observation_names("straight", {**env_kwargs, "params": nominal})
-    rows = [("learned (PPO)", learned, env_kwargs)]
-    base_kwargs = {k: v for k, v in env_kwargs.items() if k == "dt"}
-    for b in ev.baseline_policies("straight", nominal, dt, names, searched):
-        if b.name != "sidewinding":
-            rows.append((b.label, b.policy, base_kwargs))
+    rows = [("learned (PPO)", learned)]
+    rows += [(b.label, b.policy) for b in ev.baseline_policies("straight", nominal, dt, names, searched)
+             if b.name != "sidewinding"]
 
     print(f"dynamic model; speed (mm/s) over one {EPISODE_S:g} s Straight episode; policy "
           f"{args.policy}; gaits searched on the nominal robot\n")
@@ -80,8 +79,8 @@ def main() -> None:
         print(f"**{what}** x factor ({', '.join(fields)})\n")
         print("| policy | " + " | ".join(f"x {f:g}" for f in args.factors) + " |")
         print("|---|" + "---|" * len(args.factors))
-        for label, policy, kwargs in rows:
-            cells = [f"{speed_mm_s(policy, kwargs, scaled(nominal, fields, f)):.2f}"
+        for label, policy in rows:
+            cells = [f"{speed_mm_s(policy, env_kwargs, scaled(nominal, fields, f)):.2f}"
                      for f in args.factors]
             print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
         print()
