@@ -111,3 +111,26 @@ def test_warm_start_from_a_neighbouring_problem_gives_the_same_solution(straight
         np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12 * np.abs(z2).max())
         np.testing.assert_allclose(warm, dual_solution(A, b2, hi, lo, z2), rtol=0,
                                    atol=1e-9 * np.abs(z2).max())
+
+
+def test_small_independent_sticking_sets_match_the_dual():
+    """A bent body that sticks on one to three rows of different directions: the kernel
+    solves these directly from their Gram system (``_project_few``) instead of the
+    rank-revealing eigen path; the solution must still be the dual's, exactly static."""
+    rng = np.random.default_rng(7)
+    seen = {1: 0, 2: 0, 3: 0}
+    for speed in (1e-3, 1e-2):
+        for _ in range(24):
+            A, b, hi, lo, zstar = random_problem(rng, False, speed)
+            z, status, code, lam = kernel_solve(A, b, hi, lo, zstar)
+            stick = code == CODE_STICK
+            if int(stick.sum()) not in seen:
+                continue
+            seen[int(stick.sum())] += 1
+            assert status != STATUS_SMOOTHED
+            scale = np.abs(zstar).max()
+            np.testing.assert_allclose(z, dual_solution(A, b, hi, lo, zstar), rtol=0, atol=1e-9 * scale)
+            assert np.all(np.abs((A @ z + b)[stick]) < 1e-12)
+            assert np.all(lam[stick] <= hi[stick] * (1 + 1e-9)) and np.all(lam[stick] >= -lo[stick] * (1 + 1e-9))
+            np.testing.assert_allclose(zstar - z, A.T @ lam, rtol=0, atol=1e-9 * scale)
+    assert min(seen.values()) >= 3, seen

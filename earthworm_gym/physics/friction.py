@@ -180,6 +180,72 @@ CODE_FREE = 2.0  # a row without friction
 CODE_UNKNOWN = 9.0  # no active set to warm-start from
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
+    """Sticking sets of one to three rows of full row rank, solved directly.
+
+    z = zf - A_S^T mu with A_S z + b_S = 0, so mu solves the nstick x nstick Gram system
+    (A_S A_S^T) mu = A_S zf + b_S; mu (3,) receives the multipliers in row order. This is
+    the solution of the rank-revealing path below when the rows are independent (the
+    multipliers are then unique), without its eigen decomposition, which dominates the
+    step when the active set changes often (a bent body sticks on 1-3 rows of different
+    directions). Returns False, writing nothing useful, when the rows are nearly
+    dependent (squared sine of the angle between them under 1e-8): the caller then takes
+    the rank-revealing path.
+    """
+    i0 = -1
+    i1 = -1
+    i2 = -1
+    for k in range(A.shape[0]):
+        if code[k] == CODE_STICK:
+            if i0 < 0:
+                i0 = k
+            elif i1 < 0:
+                i1 = k
+            else:
+                i2 = k
+    g00 = A[i0, 0] * A[i0, 0] + A[i0, 1] * A[i0, 1] + A[i0, 2] * A[i0, 2]
+    r0 = A[i0, 0] * zf[0] + A[i0, 1] * zf[1] + A[i0, 2] * zf[2] + b[i0]
+    if nstick == 1:
+        if g00 == 0.0:
+            return False
+        mu[0] = r0 / g00
+    else:
+        g11 = A[i1, 0] * A[i1, 0] + A[i1, 1] * A[i1, 1] + A[i1, 2] * A[i1, 2]
+        g01 = A[i0, 0] * A[i1, 0] + A[i0, 1] * A[i1, 1] + A[i0, 2] * A[i1, 2]
+        r1 = A[i1, 0] * zf[0] + A[i1, 1] * zf[1] + A[i1, 2] * zf[2] + b[i1]
+        if nstick == 2:
+            det = g00 * g11 - g01 * g01
+            if not det > 1e-8 * g00 * g11:
+                return False
+            mu[0] = (g11 * r0 - g01 * r1) / det
+            mu[1] = (g00 * r1 - g01 * r0) / det
+        else:
+            g22 = A[i2, 0] * A[i2, 0] + A[i2, 1] * A[i2, 1] + A[i2, 2] * A[i2, 2]
+            g02 = A[i0, 0] * A[i2, 0] + A[i0, 1] * A[i2, 1] + A[i0, 2] * A[i2, 2]
+            g12 = A[i1, 0] * A[i2, 0] + A[i1, 1] * A[i2, 1] + A[i1, 2] * A[i2, 2]
+            r2 = A[i2, 0] * zf[0] + A[i2, 1] * zf[1] + A[i2, 2] * zf[2] + b[i2]
+            c00 = g11 * g22 - g12 * g12
+            c01 = g02 * g12 - g01 * g22
+            c02 = g01 * g12 - g02 * g11
+            det = g00 * c00 + g01 * c01 + g02 * c02
+            if not det > 1e-8 * g00 * g11 * g22:
+                return False
+            c11 = g00 * g22 - g02 * g02
+            c12 = g01 * g02 - g00 * g12
+            c22 = g00 * g11 - g01 * g01
+            mu[0] = (c00 * r0 + c01 * r1 + c02 * r2) / det
+            mu[1] = (c01 * r0 + c11 * r1 + c12 * r2) / det
+            mu[2] = (c02 * r0 + c12 * r1 + c22 * r2) / det
+    for i in range(3):
+        z_out[i] = zf[i] - mu[0] * A[i0, i]
+        if nstick > 1:
+            z_out[i] -= mu[1] * A[i1, i]
+        if nstick > 2:
+            z_out[i] -= mu[2] * A[i2, i]
+    return True
+
+
 # inlined (like solve_friction): it runs in every physics step; see physics/dynamics.py
 @njit(cache=True, error_model="numpy", inline="always")
 def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) -> bool:
@@ -223,10 +289,12 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
         elif ck == CODE_BACKWARD:
             for i in range(3):
                 zf[i] += lo[k] * A[k, i]
+    # one to three independent sticking rows: their multipliers (in vals) are unique
+    direct = 0 < nstick <= 3 and _project_few(A, b, code, zf, nstick, z_out, vals)
     if nstick == 0:
         for i in range(3):
             z_out[i] = zf[i]
-    else:
+    elif not direct:
         _eigh3(G, vals, vecs)
         vmax = max(vals[0], max(vals[1], vals[2]))
         rank = 0
@@ -270,10 +338,13 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     for k in range(K):
         bscale = max(bscale, abs(b[k]))
     worst = 0.0  # largest relative violation; fix = (row, new code, new reference lam)
+    j = 0  # sticking rows seen (index into vals on the direct path)
     for k in range(K):
         ck = code[k]
         if ck == CODE_FREE:
             continue
+        if ck == CODE_STICK:
+            j += 1
         u = A[k, 0] * z_out[0] + A[k, 1] * z_out[1] + A[k, 2] * z_out[2] + b[k]
         uscale = (abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])) * zscale + bscale
         if ck == CODE_FORWARD:
@@ -293,7 +364,7 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
                     else:
                         fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
                 continue
-            mu = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
+            mu = vals[j - 1] if direct else lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
             bound = hi[k] + lo[k]
             if mu > hi[k] + tol * bound and (mu - hi[k]) / bound > worst:
                 worst = (mu - hi[k]) / bound  # static friction beyond its Coulomb bound
@@ -303,9 +374,11 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
                 fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
     if worst > 0.0:
         return False
+    j = 0
     for k in range(K):  # accepted: keep the multipliers as the next reference
         if code[k] == CODE_STICK:
-            lam[k] = lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
+            j += 1
+            lam[k] = vals[j - 1] if direct else lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
         elif code[k] == CODE_FORWARD:
             lam[k] = hi[k]
         elif code[k] == CODE_BACKWARD:
