@@ -1,8 +1,11 @@
 """Cost of the batched physics step: robot-steps per second for B robots in one call.
 
-    python benchmarks/bench_physics.py [--gait rectilinear] [--repeats 5]
+    python benchmarks/bench_physics.py [--gait rectilinear | random] [--repeats 5]
 
-Every robot runs the chosen preset gait (a moving robot: the friction solve works);
+Every robot runs the chosen preset gait (a moving robot: the friction solve works), or
+with ``--gait random`` a new uniformly random target for every actuator every 0.1 s
+(seeded; ``--periods`` is then the duration in seconds), the slow case: the plates keep
+changing between sticking and sliding, so the friction active set is repaired more often;
 one call of ``step_batch`` advances all B robots by one control interval of 0.1 s
 (``physics_dt`` substeps each). Reported: microseconds per robot-step (one physics
 step of one robot) and robot-steps per second, single-threaded and on all cores, and
@@ -48,13 +51,18 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--gait", default="rectilinear")
+    ap.add_argument("--gait", default="rectilinear", help="a preset name or 'random'")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--periods", type=float, default=1.0)
     args = ap.parse_args()
     params = RobotParams.default()
-    gait = gaits.preset(args.gait, params)
-    targets = gait.targets(params, 0.1, args.periods)
+    if args.gait == "random":
+        steps = max(2, round(args.periods / 0.1))
+        rng = np.random.default_rng(0)
+        targets = rng.uniform(params.length_contracted, params.length_relaxed,
+                              (steps, 2 * params.n_segments))
+    else:
+        targets = gaits.preset(args.gait, params).targets(params, 0.1, args.periods)
     cores = numba.config.NUMBA_NUM_THREADS
     measure(params, targets[:2], 2, "dynamic", 1, 1)  # compile
     measure(params, targets[:2], 2, "kinematic", 1, 1)

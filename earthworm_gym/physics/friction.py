@@ -16,6 +16,8 @@ unsmoothed problem (sliding rows keep their sign, the multipliers of the stickin
 stay within their Coulomb bounds). Sticking sets are often rank-deficient (a straight
 robot has identical tangential rows); the projection uses a rank-revealing eigen
 decomposition, and speeds are compared at rounding level of the problem's own scale.
+One to three independent sticking rows (the common case of a bent body) skip the eigen
+decomposition: their multipliers are unique and come from the small Gram system.
 1. Warm start: the previous step's active set, repaired one violation at a time (a
    primal active-set method); about 99 % of steps end here, with no iteration.
 2. Otherwise, as MODEL.md suggests: semismooth Newton on the Huber-smoothed D
