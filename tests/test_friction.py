@@ -13,7 +13,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from earthworm_gym.physics.friction import CODE_STICK, CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
+from earthworm_gym.physics.friction import (
+    CODE_BACKWARD,
+    CODE_FORWARD,
+    CODE_STICK,
+    CODE_UNKNOWN,
+    DIRECT_MIN_GRAM,
+    STATUS_SMOOTHED,
+    _active_set,
+    _project_few,
+    solve_friction,
+)
 
 
 def dual_solution(A, b, hi, lo, zstar, iters=8_000):
@@ -113,10 +123,11 @@ def test_warm_start_from_a_neighbouring_problem_gives_the_same_solution(straight
                                    atol=1e-9 * np.abs(z2).max())
 
 
+
 def test_small_independent_sticking_sets_match_the_dual():
-    """A bent body that sticks on one to three rows of different directions: the kernel
-    solves these directly from their Gram system (``_project_few``) instead of the
-    rank-revealing eigen path; the solution must still be the dual's, exactly static."""
+    """A bent body that sticks on one to three rows of different directions (the sets
+    that the kernel solves directly from their Gram system, ``_project_few``): the
+    solution must still be the dual's, exactly static."""
     rng = np.random.default_rng(7)
     seen = {1: 0, 2: 0, 3: 0}
     for speed in (1e-3, 1e-2):
@@ -134,3 +145,95 @@ def test_small_independent_sticking_sets_match_the_dual():
             assert np.all(lam[stick] <= hi[stick] * (1 + 1e-9)) and np.all(lam[stick] >= -lo[stick] * (1 + 1e-9))
             np.testing.assert_allclose(zstar - z, A.T @ lam, rtol=0, atol=1e-9 * scale)
     assert min(seen.values()) >= 3, seen
+
+
+def _rows(rng, spread: float):
+    """The robot's friction rows for plate directions spread by ``spread`` rad: a small
+    spread makes the tangential rows nearly parallel (a nearly straight body)."""
+    npl = 7
+    sM, sI = np.sqrt(npl * 0.15), np.sqrt(rng.uniform(0.02, 0.05))
+    qx = np.linspace(0.3, -0.3, npl) + rng.normal(0, 0.02, npl)
+    qy = rng.normal(0, 0.1 * spread, npl)
+    ang = rng.normal(0, spread, npl)
+    c, s = np.cos(ang), np.sin(ang)
+    A = np.empty((2 * npl, 3))
+    A[0::2] = np.stack([c / sM, s / sM, (qx * s - qy * c) / sI], axis=1)
+    A[1::2] = np.stack([-s / sM, c / sM, (qx * c + qy * s) / sI], axis=1)
+    return A
+
+
+def test_direct_projection_equals_the_least_norm_solution():
+    """``_project_few`` against numpy: z = zf - A_S^T mu with (A_S A_S^T) mu = A_S zf + b_S,
+    and it declines (returns False) sets whose normalised Gram determinant is at most
+    DIRECT_MIN_GRAM, including exactly dependent rows."""
+    rng = np.random.default_rng(3)
+    declined = accepted = 0
+    for trial in range(300):
+        A = _rows(rng, rng.choice([1e-3, 1e-2, 0.2]))
+        b = rng.normal(0, 1e-3, len(A))
+        zf = rng.normal(0, 1e-2, 3)
+        S = np.sort(rng.choice(len(A), rng.integers(1, 4), replace=False))
+        if trial % 10 == 0 and len(S) > 1:
+            A[S[1]] = A[S[0]]  # exactly dependent
+        code = np.full(len(A), CODE_FORWARD)
+        code[S] = CODE_STICK
+        z, mu = np.full(3, np.nan), np.full(3, np.nan)
+        ok = _project_few(A, b, code, zf, len(S), z, mu)
+        G = A[S] @ A[S].T
+        normalised = np.linalg.det(G) / np.prod(np.diag(G))
+        if len(S) > 1 and normalised <= DIRECT_MIN_GRAM:
+            assert not ok
+            declined += 1
+            continue
+        assert ok
+        accepted += 1
+        mu_ref = np.linalg.solve(G, A[S] @ zf + b[S])
+        z_ref = zf - A[S].T @ mu_ref
+        np.testing.assert_allclose(mu[: len(S)], mu_ref, rtol=1e-9, atol=1e-14)
+        # the cofactor solve loses up to -log10(DIRECT_MIN_GRAM) = 4 digits
+        np.testing.assert_allclose(z, z_ref, rtol=0, atol=1e-11 * max(np.abs(zf).max(), np.abs(z_ref).max()))
+        assert np.all(np.abs(A[S] @ z + b[S]) < 1e-13)
+    assert declined >= 20 and accepted >= 100, (declined, accepted)
+
+
+def test_a_known_active_set_is_accepted_at_any_conditioning():
+    """Problems built around a known solution (z, one to three sticking tangential rows
+    with multipliers inside their bounds, the other rows sliding): ``_active_set`` must
+    accept that set and return z, whether the sticking rows are well separated or nearly
+    parallel (normalised Gram determinants down to 1e-9), i.e. on the direct path and on
+    the rank-revealing one. A direct path that took nearly dependent sets (a threshold of
+    1e-8) rejected about a third of the 3-row sets near 1e-8."""
+    rng = np.random.default_rng(11)
+    W = 0.0025 * 0.15 * 9.81
+    conditioning = []
+    for _ in range(1500):
+        A = _rows(rng, rng.choice([3e-3, 1e-2, 3e-2, 0.2]))
+        K = len(A)
+        hi = np.tile([W * 0.15, W * 0.5], K // 2)
+        lo = np.tile([W * 0.6, W * 0.5], K // 2)
+        zs = rng.choice([1e-4, 1e-6])
+        S = rng.choice(np.arange(0, K, 2), rng.integers(1, 4), replace=False)
+        G = A[S] @ A[S].T
+        normalised = np.linalg.det(G) / np.prod(np.diag(G))
+        if normalised <= 1e-9:  # numerically dependent: the multipliers are not determined
+            continue
+        code = rng.choice([CODE_FORWARD, CODE_BACKWARD], K)
+        code[S] = CODE_STICK
+        z_true = rng.normal(0, zs, 3)
+        lam = np.where(code == CODE_FORWARD, hi, -lo)
+        lam[S] = rng.uniform(-0.9 * lo[S], 0.9 * hi[S])
+        margin = np.abs(rng.normal(0, zs, K)) + 1e-3 * zs
+        b = -(A @ z_true) + np.where(code == CODE_FORWARD, margin, -margin)
+        b[S] = -(A[S] @ z_true)
+        zstar = z_true + A.T @ lam
+        z, v3 = np.empty(3), np.empty((8, 3))
+        ok = _active_set(zstar, A, b, hi, lo, code.copy(), rng.uniform(-lo, hi), 1e-9, z,
+                         np.empty((3, 3)), np.empty((3, 3)), v3, v3[5])
+        assert ok, v3[5]
+        np.testing.assert_allclose(z, z_true, rtol=0, atol=1e-7 * max(np.abs(z_true).max(), np.abs(zstar).max()))
+        if len(S) > 1:
+            conditioning.append(normalised)
+    conditioning = np.array(conditioning)
+    # both paths were exercised, and the sets that once failed
+    assert np.sum(conditioning > DIRECT_MIN_GRAM) >= 200
+    assert np.sum((conditioning > 1e-8) & (conditioning < 1e-6)) >= 50

@@ -181,6 +181,12 @@ CODE_BACKWARD = -1.0  # sliding with u < 0: pushed by +lo
 CODE_FREE = 2.0  # a row without friction
 CODE_UNKNOWN = 9.0  # no active set to warm-start from
 
+#: Smallest normalised Gram determinant of 2 or 3 sticking rows solved directly
+#: (:func:`_project_few`). At 1e-8 the direct solve rejected correct sets that the
+#: rank-revealing path accepts (about a third of the 3-row sets in [1e-8, 1e-7)); from
+#: 1e-6 up none were found. 1e-4 keeps a margin.
+DIRECT_MIN_GRAM = 1e-4
+
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
@@ -192,8 +198,11 @@ def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
     multipliers are then unique), without its eigen decomposition, which dominates the
     step when the active set changes often (a bent body sticks on 1-3 rows of different
     directions). Returns False, writing nothing useful, when the rows are nearly
-    dependent (squared sine of the angle between them under 1e-8): the caller then takes
-    the rank-revealing path.
+    dependent: the normalised Gram determinant det(G) / prod(G_ii) (the squared sine of
+    the angle between two rows; for three, the squared volume spanned by their unit
+    vectors) is at most DIRECT_MIN_GRAM. The cofactor solve loses about -log10 of it in
+    digits while its z must pass the KKT check's 1e-9 relative speed tolerance, so nearly
+    dependent sets go to the rank-revealing path, which takes z from b and stays accurate.
     """
     i0 = -1
     i1 = -1
@@ -218,7 +227,7 @@ def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
         r1 = A[i1, 0] * zf[0] + A[i1, 1] * zf[1] + A[i1, 2] * zf[2] + b[i1]
         if nstick == 2:
             det = g00 * g11 - g01 * g01
-            if not det > 1e-8 * g00 * g11:
+            if not det > DIRECT_MIN_GRAM * g00 * g11:
                 return False
             mu[0] = (g11 * r0 - g01 * r1) / det
             mu[1] = (g00 * r1 - g01 * r0) / det
@@ -231,7 +240,7 @@ def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
             c01 = g02 * g12 - g01 * g22
             c02 = g01 * g12 - g02 * g11
             det = g00 * c00 + g01 * c01 + g02 * c02
-            if not det > 1e-8 * g00 * g11 * g22:
+            if not det > DIRECT_MIN_GRAM * g00 * g11 * g22:
                 return False
             c11 = g00 * g22 - g02 * g02
             c12 = g01 * g02 - g00 * g12
