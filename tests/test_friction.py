@@ -48,6 +48,24 @@ def objective(z, A, b, hi, lo, zstar):
 
 
 SPEEDS = (3e-5, 1e-4, 3e-4, 1e-2)
+STEP_WEIGHT = 0.0025 * 0.15 * 9.81  # h m g (N s) of the default robot
+
+
+def plate_rows(qx, qy, ang, sI):
+    """The robot's scaled friction rows for plate offsets (qx, qy) and directions ang
+    (N,): tangential row 2i and normal row 2i + 1, as physics/dynamics.py builds them."""
+    sM = np.sqrt(len(qx) * 0.15)
+    c, s = np.cos(ang), np.sin(ang)
+    A = np.empty((2 * len(qx), 3))
+    A[0::2] = np.stack([c / sM, s / sM, (qx * s - qy * c) / sI], axis=1)
+    A[1::2] = np.stack([-s / sM, c / sM, (qx * c + qy * s) / sI], axis=1)
+    return A
+
+
+def coulomb_bounds(npl):
+    """hi, lo (2 npl,): the step's friction work per unit speed of each row (J s/m)."""
+    return (np.tile([STEP_WEIGHT * 0.15, STEP_WEIGHT * 0.5], npl),
+            np.tile([STEP_WEIGHT * 0.6, STEP_WEIGHT * 0.5], npl))
 
 
 def random_problem(rng, straight: bool, speed: float):
@@ -56,22 +74,17 @@ def random_problem(rng, straight: bool, speed: float):
     sets the shape-driven speeds against the step's friction capacity (~1e-4 m/s): small
     speeds make most rows stick, large ones most rows slide."""
     npl = 7
-    sM, sI = np.sqrt(npl * 0.15), np.sqrt(rng.uniform(0.02, 0.05))
-    A = np.empty((2 * npl, 3))
+    sI = np.sqrt(rng.uniform(0.02, 0.05))
     qx = np.linspace(0.3, -0.3, npl) + (0 if straight else rng.normal(0, 0.02, npl))
     qy = np.zeros(npl) if straight else rng.normal(0, 0.02, npl)
     ang = np.zeros(npl) if straight else rng.normal(0, 0.2, npl)
-    c, s = np.cos(ang), np.sin(ang)
-    A[0::2] = np.stack([c / sM, s / sM, (qx * s - qy * c) / sI], axis=1)
-    A[1::2] = np.stack([-s / sM, c / sM, (qx * c + qy * s) / sI], axis=1)
+    A = plate_rows(qx, qy, ang, sI)
     b = rng.normal(0, speed, 2 * npl)
     # plates whose offset does not change in the step (b = 0): these can all stick at
     # once with the body at rest, as anchors do, which makes large sticking sets
     still = np.repeat(rng.random(npl) < 0.6, 2)
     b[still] = 0.0
-    W = 0.0025 * 0.15 * 9.81
-    hi = np.tile([W * 0.15, W * 0.5], npl)
-    lo = np.tile([W * 0.6, W * 0.5], npl)
+    hi, lo = coulomb_bounds(npl)
     zstar = rng.normal(0, speed, 3) * rng.choice([0.01, 1.0])
     return A, b, hi, lo, zstar
 
@@ -151,15 +164,9 @@ def _rows(rng, spread: float):
     """The robot's friction rows for plate directions spread by ``spread`` rad: a small
     spread makes the tangential rows nearly parallel (a nearly straight body)."""
     npl = 7
-    sM, sI = np.sqrt(npl * 0.15), np.sqrt(rng.uniform(0.02, 0.05))
+    sI = np.sqrt(rng.uniform(0.02, 0.05))
     qx = np.linspace(0.3, -0.3, npl) + rng.normal(0, 0.02, npl)
-    qy = rng.normal(0, 0.1 * spread, npl)
-    ang = rng.normal(0, spread, npl)
-    c, s = np.cos(ang), np.sin(ang)
-    A = np.empty((2 * npl, 3))
-    A[0::2] = np.stack([c / sM, s / sM, (qx * s - qy * c) / sI], axis=1)
-    A[1::2] = np.stack([-s / sM, c / sM, (qx * c + qy * s) / sI], axis=1)
-    return A
+    return plate_rows(qx, rng.normal(0, 0.1 * spread, npl), rng.normal(0, spread, npl), sI)
 
 
 def test_direct_projection_equals_the_least_norm_solution():
@@ -204,13 +211,11 @@ def test_a_known_active_set_is_accepted_at_any_conditioning():
     the rank-revealing one. A direct path that took nearly dependent sets (a threshold of
     1e-8) rejected about a third of the 3-row sets near 1e-8."""
     rng = np.random.default_rng(11)
-    W = 0.0025 * 0.15 * 9.81
     conditioning = []
     for _ in range(1500):
         A = _rows(rng, rng.choice([3e-3, 1e-2, 3e-2, 0.2]))
         K = len(A)
-        hi = np.tile([W * 0.15, W * 0.5], K // 2)
-        lo = np.tile([W * 0.6, W * 0.5], K // 2)
+        hi, lo = coulomb_bounds(K // 2)
         zs = rng.choice([1e-4, 1e-6])
         S = rng.choice(np.arange(0, K, 2), rng.integers(1, 4), replace=False)
         G = A[S] @ A[S].T
