@@ -36,6 +36,9 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
     phys = np.tile(params.to_array(), (batch, 1))
     diss = np.zeros(batch)
     bad = np.zeros(batch, dtype=np.int64)
+    n = params.n_segments  # observables, written at the end of every call
+    obs = (np.empty((batch, 2 * n)), np.empty((batch, 2 * n)), np.empty((batch, n + 1)),
+           np.empty((batch, n + 1, 2)), np.empty((batch, 6)))
     tg = np.ascontiguousarray(np.repeat(targets.reshape(len(targets), 1, -1), batch, axis=1))
     best = np.inf
     for _ in range(repeats):
@@ -44,7 +47,7 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
         contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad, contact)
+            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad, contact, *obs)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)
 

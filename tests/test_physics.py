@@ -209,15 +209,22 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     phys = np.tile(P.to_array(), (B, 1))
     contact = make_contact_state(B, n)
     diss, bad = np.zeros(B), np.zeros(B, dtype=np.int64)
+    s, sdot, beta = np.empty((B, 2 * n)), np.empty((B, 2 * n)), np.empty((B, n + 1))
+    plate_xy, head = np.empty((B, n + 1, 2)), np.empty((B, 6))
     states = np.empty((T, B, 6))
+    plates = np.empty((T, B, n + 1, 2))
     for t in range(T):
         step_batch(phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
-                   0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact)
+                   0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact,
+                   s, sdot, beta, plate_xy, head)
         states[t] = body
+        plates[t] = plate_xy
     for i in range(B):
         tr = simulate(P, targets[i], 0.1, model=model, record_every=n_sub)
         np.testing.assert_array_equal(tr.com_xy[1:], states[:, i, 0:2])
         np.testing.assert_array_equal(tr.com_velocity[1:], states[:, i, 3:5])
+        # the observables step_batch writes are those of the recorded states
+        np.testing.assert_array_equal(tr.plate_xy[1:], plates[:, i])
 
 
 @pytest.mark.parametrize("name", ["rectilinear", "circular_left"])

@@ -35,6 +35,7 @@ from gymnasium.error import ResetNeeded
 
 from ..gaits import finite_real as _finite  # one finite-number check for the package
 from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
+from ..physics.actuator import command_targets
 from ..physics.dynamics import MODELS, make_contact_state, observe_batch, step_batch
 from ..simulate import relaxed_state
 
@@ -358,15 +359,10 @@ class RobotBatch:
         self.l_max = params.length_relaxed
         # constants of the per-step arithmetic as 0-d arrays (ufuncs take them faster
         # than Python floats; the arithmetic is the same float64)
-        self._half_stroke = const(0.5 * params.stroke)
         self._length_scale = const(2.0 / params.stroke)
         self._length_offset = const(-self.l_min * (2.0 / params.stroke) - 1.0)
         self._inv_v_max = const(1.0 / params.actuator_speed)
         self._velocity_scale = np.array([[1.0 / params.body_length, 1.0 / params.body_length, 1.0]])
-        self._one = const(1.0)
-        self._minus_one = const(-1.0)
-        self._l_min = const(self.l_min)
-        self._l_max = const(self.l_max)
         # reward_ctrl = -w mean_k (change_k / 2)^2 = (change . change) * (-w / (4 * 2n))
         self._ctrl_factor = const(-self.ctrl_cost_weight / (8.0 * n))
 
@@ -692,24 +688,18 @@ class RobotBatch:
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
         a = self._action  # spare buffer; becomes last_action below
-        np.maximum(actions, self._minus_one, out=a)
-        np.minimum(a, self._one, out=a)
-        targets = self.targets
-        np.subtract(self._one, a, out=targets)
-        np.multiply(targets, self._half_stroke, out=targets)
-        np.subtract(self._l_max, targets, out=targets)
-        np.maximum(targets, self._l_min, out=targets)
-        change = a - self.last_action
-        reward_ctrl = vecdot(change, change)
+        reward_ctrl = np.empty(self.num_robots)
+        # clip, map to target lengths and sum the squared command changes, in one call
+        command_targets(actions, self.last_action, a, self.targets, reward_ctrl,
+                        self.l_min, self.l_max)
         np.multiply(reward_ctrl, self._ctrl_factor, out=reward_ctrl)
         self._action, self.last_action = self.last_action, a
 
         threads = self._serial_threads()
-        try:
-            step_batch(self.phys, self.body, self.plan, targets, self.h, self.n_sub,
-                       self._model_id, self.dissipation, self.smoothed_steps, self.contact)
-            observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
-                          self.plate_xy, self.head)
+        try:  # the physics, then the observables (s, sdot, beta, plate_xy, head), one call
+            step_batch(self.phys, self.body, self.plan, self.targets, self.h, self.n_sub,
+                       self._model_id, self.dissipation, self.smoothed_steps, self.contact,
+                       self.s, self.sdot, self.beta, self.plate_xy, self.head)
         finally:
             if threads:
                 thread_mask_functions()[1](threads)

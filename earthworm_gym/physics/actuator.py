@@ -138,3 +138,34 @@ def advance(plan, dt: float) -> None:
     """Move every plan's clock forward by ``dt`` s."""
     for k in range(plan.shape[0]):
         plan[k, PLAN_TAU] += dt
+
+
+@njit(cache=True, error_model="numpy")
+def command_targets(actions, last_action, clipped, targets, change_sq, l_min: float,
+                    l_max: float) -> None:
+    """Actuator targets of B robots from normalised commands (one call per control step).
+
+    Parameters
+    ----------
+    actions : (B, 2n) finite commands; -1 fully contracted, +1 relaxed.
+    last_action : (B, 2n) the clipped commands of the previous step.
+    clipped : (B, 2n) out: ``actions`` clipped to [-1, 1].
+    targets : (B, 2n) out: ``l_max - (1 - u) (l_max - l_min) / 2`` (m) of the clipped
+        command ``u``, at least ``l_min`` (exactly ``l_max`` at +1).
+    change_sq : (B,) out: ``sum_k (u_k - last_k)^2``, for the control cost.
+    """
+    half_stroke = 0.5 * (l_max - l_min)
+    for b in range(actions.shape[0]):
+        acc = 0.0
+        for k in range(actions.shape[1]):
+            u = actions[b, k]
+            if u < -1.0:
+                u = -1.0
+            elif u > 1.0:
+                u = 1.0
+            clipped[b, k] = u
+            t = l_max - (1.0 - u) * half_stroke
+            targets[b, k] = t if t > l_min else l_min
+            d = u - last_action[b, k]
+            acc += d * d
+        change_sq[b] = acc

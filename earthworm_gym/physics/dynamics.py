@@ -319,7 +319,7 @@ def make_contact_state(batch: int, n: int) -> np.ndarray:
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
-               smoothed_steps, contact) -> None:
+               smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
     """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
 
     Parameters
@@ -334,6 +334,9 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
         it from one call to the next keeps the warm start across control intervals: the
         trajectory is then bit-identical to one :func:`rollout` over the same targets,
         and the first step of an interval does not pay for a cold solve.
+    s, sdot, beta, plate_xy, head : out: the observables at the end of the interval, as
+        :func:`observe_batch` writes them (computed in the same call: a second parallel
+        kernel call per control step cost the single environment about 5 us).
     """
     B = body.shape[0]
     n = plan.shape[1] // 2
@@ -357,6 +360,8 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
             contact[bi, K + k] = lam[k]
         dissipation[bi] = e
         smoothed_steps[bi] = bad
+        _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
+                       head[bi])
 
 
 @njit(cache=True, error_model="numpy")
@@ -512,6 +517,34 @@ def records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading) -> None:
             plate_heading[kk, i] = th + beta[i]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _observe_robot(p, body, plan, s, sdot, beta, plate_xy, head) -> None:
+    """:func:`observe_batch` for one robot (rows of its arrays)."""
+    npl = plan.shape[0] // 2 + 1
+    cb = np.empty(npl)
+    sb = np.empty(npl)
+    bd = np.empty(npl)
+    q = np.empty((npl, 2))
+    qd = np.empty((npl, 2))
+    shape_at(plan, 0.0, p[P_A_MAX], s, sdot)
+    head_frame_shape(s, sdot, p[P_RADIUS], cb, sb, bd, q, qd)
+    plate_angles(s, p[P_RADIUS], beta)
+    th = body[2]
+    c = math.cos(th)
+    sn = math.sin(th)
+    for i in range(npl):
+        plate_xy[i, 0] = body[0] + c * q[i, 0] - sn * q[i, 1]
+        plate_xy[i, 1] = body[1] + sn * q[i, 0] + c * q[i, 1]
+    w = body[5]
+    # head velocity in the head frame: R^T v_c + w q_1^perp + q_dot_1
+    head[0] = plate_xy[0, 0]
+    head[1] = plate_xy[0, 1]
+    head[2] = th
+    head[3] = c * body[3] + sn * body[4] - w * q[0, 1] + qd[0, 0]
+    head[4] = -sn * body[3] + c * body[4] + w * q[0, 0] + qd[0, 1]
+    head[5] = w + bd[0]
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     """Observable kinematics of B robots at the plans' current instant.
@@ -521,29 +554,6 @@ def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     head (B, 6): head x, y (m), heading (rad), and the head plate's velocity in its
     own frame: forward, lateral (m/s) and yaw rate (rad/s).
     """
-    B = body.shape[0]
-    n = plan.shape[1] // 2
-    npl = n + 1
-    for bi in prange(B):
-        cb = np.empty(npl)
-        sb = np.empty(npl)
-        bd = np.empty(npl)
-        q = np.empty((npl, 2))
-        qd = np.empty((npl, 2))
-        shape_at(plan[bi], 0.0, phys[bi, P_A_MAX], s[bi], sdot[bi])
-        head_frame_shape(s[bi], sdot[bi], phys[bi, P_RADIUS], cb, sb, bd, q, qd)
-        plate_angles(s[bi], phys[bi, P_RADIUS], beta[bi])
-        th = body[bi, 2]
-        c = math.cos(th)
-        sn = math.sin(th)
-        for i in range(npl):
-            plate_xy[bi, i, 0] = body[bi, 0] + c * q[i, 0] - sn * q[i, 1]
-            plate_xy[bi, i, 1] = body[bi, 1] + sn * q[i, 0] + c * q[i, 1]
-        w = body[bi, 5]
-        # head velocity in the head frame: R^T v_c + w q_1^perp + q_dot_1
-        head[bi, 0] = plate_xy[bi, 0, 0]
-        head[bi, 1] = plate_xy[bi, 0, 1]
-        head[bi, 2] = th
-        head[bi, 3] = c * body[bi, 3] + sn * body[bi, 4] - w * q[0, 1] + qd[0, 0]
-        head[bi, 4] = -sn * body[bi, 3] + c * body[bi, 4] + w * q[0, 0] + qd[0, 1]
-        head[bi, 5] = w + bd[0]
+    for bi in prange(body.shape[0]):
+        _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
+                       head[bi])
