@@ -48,7 +48,8 @@ episode time (steps * dt, s), ``L_b = params.body_length`` (m).
 * straight: ``speed_mm_s`` = 1000 * forward_distance(end) / T (forward_distance: centre
   of mass past the start line along the initial heading, m); ``speed_bl_per_period`` =
   speed * period / L_b for gaits with a period (the learned policy: its
-  ``gait_clock_period``, if any; else undefined); ``speed_bl_per_s`` = speed / L_b;
+  ``gait_clock_period``, if any; else the cycle of its actions, :func:`action_cycle`,
+  per episode, undefined when they do not repeat); ``speed_bl_per_s`` = speed / L_b;
   ``lateral_drift_pct`` = 100 * |lateral_offset(end)| / forward_distance(end)
   (undefined unless the robot moved forward); ``cost_of_transport`` = sum of the steps'
   ``dissipation`` (J) / (total weight m_total g (N) * net displacement of the centre of
@@ -533,7 +534,8 @@ class Rollout:
     ``data[key]`` (L + 1, K) float64: row 0 the reset info, row t the info after step t
     (the episode's last step from ``final_info``), NaN after the episode's end; keys of
     :data:`_RECORDED` that the task has (``dissipation`` row 0 is 0);
-    ``waypoints`` (K, W, 2) m or ``None``; ``seeds`` (K,).
+    ``waypoints`` (K, W, 2) m or ``None``; ``seeds`` (K,); ``actions`` (L, K, 2n) the
+    policy's actions of step t + 1 in row t (NaN after the episode's end).
     """
 
     steps: np.ndarray
@@ -541,6 +543,7 @@ class Rollout:
     data: dict[str, np.ndarray]
     seeds: list[int]
     waypoints: np.ndarray | None = None
+    actions: np.ndarray | None = None
 
     def last(self, key: str) -> np.ndarray:
         """(K,) value of ``key`` after each episode's last step."""
@@ -572,6 +575,7 @@ def run_episodes(policy: Policy, task: str, env_kwargs: Mapping[str, Any], episo
         waypoints = task_obj.waypoints.copy() if hasattr(task_obj, "waypoints") else None
         steps = np.zeros(K, dtype=np.int64)
         active = np.ones(K, dtype=bool)
+        actions = np.full((L, K, env.single_action_space.shape[0]), np.nan)
         state = None
         episode_start = np.ones(K, dtype=bool)
         t = 0
@@ -579,6 +583,7 @@ def run_episodes(policy: Policy, task: str, env_kwargs: Mapping[str, Any], episo
             if t >= L:  # pragma: no cover  (the env truncates at L)
                 raise RuntimeError("the environment did not truncate at max_episode_steps")
             action, state = policy.predict(obs, state, episode_start, deterministic=True)
+            actions[t, active] = np.asarray(action, dtype=np.float64)[active]
             obs, _, terminated, truncated, info = env.step(action)
             t += 1
             done = terminated | truncated
@@ -594,7 +599,34 @@ def run_episodes(policy: Policy, task: str, env_kwargs: Mapping[str, Any], episo
             episode_start = done
     finally:
         env.close()
-    return Rollout(steps, dt, data, [int(seed) + i for i in range(K)], waypoints)
+    return Rollout(steps, dt, data, [int(seed) + i for i in range(K)], waypoints, actions)
+
+
+def action_cycle(actions: np.ndarray, dt: float, min_correlation: float = 0.95) -> float:
+    """The cycle (s) of a closed-loop gait from one episode's actions ``(T, 2n)``.
+
+    The smallest lag (control steps, at most a third of the window) at which the
+    normalised autocorrelation ``r`` of the mean-free actions over the episode's second
+    half (past the start transient) has a local maximum of at least ``min_correlation``,
+    times ``dt``. A deterministic policy that has settled into a limit cycle repeats its
+    actions exactly (``r = 1`` at its cycle); a slowly drifting, aperiodic signal has
+    ``r`` near 1 at small lags but falling, which the local maximum excludes. NaN when no
+    lag qualifies (no periodic gait), or the actions do not vary.
+    """
+    a = np.asarray(actions, dtype=np.float64)
+    a = a[~np.isnan(a).any(axis=1)]
+    a = a[len(a) // 2:]
+    a = a - a.mean(axis=0)
+    m = len(a)
+    energy = float(np.sum(a * a))
+    if m < 6 or energy <= 0.0:
+        return math.nan
+    r = np.array([1.0] + [float(np.sum(a[:-lag] * a[lag:])) / energy * m / (m - lag)
+                          for lag in range(1, m // 3 + 2)])
+    for lag in range(1, m // 3 + 1):
+        if r[lag] >= min_correlation and r[lag] >= r[lag - 1] and r[lag] >= r[lag + 1]:
+            return round(lag * dt, 12)
+    return math.nan
 
 
 def _radius(xy: np.ndarray, dt: float) -> float:
@@ -604,11 +636,12 @@ def _radius(xy: np.ndarray, dt: float) -> float:
 
 
 def episode_metrics(task: str, rollout: Rollout, params: RobotParams,
-                    period: float | None = None) -> dict[str, np.ndarray]:
+                    period: float | np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per-episode metrics ``{key: (K,) float64}`` of :data:`METRICS` ``[task]`` plus
     ``episode_time_s`` (see the module docstring for the definitions and units).
 
-    ``period``: the gait period (s) for ``speed_bl_per_period`` (``None``: NaN).
+    ``period``: the gait period (s) for ``speed_bl_per_period``, one for all episodes or
+    ``(K,)`` per episode (``None``: NaN).
     """
     _check_task(task)
     d, n, dt = rollout.data, rollout.steps, rollout.dt
@@ -621,8 +654,8 @@ def episode_metrics(task: str, rollout: Rollout, params: RobotParams,
         fd, lat = rollout.last("forward_distance"), rollout.last("lateral_offset")
         speed = fd / T
         out["speed_mm_s"] = 1e3 * speed
-        out["speed_bl_per_period"] = (speed * period / L_b if period is not None
-                                      else np.full(K, np.nan))
+        out["speed_bl_per_period"] = (speed * np.asarray(period, dtype=np.float64) / L_b
+                                      if period is not None else np.full(K, np.nan))
         out["speed_bl_per_s"] = speed / L_b
         with np.errstate(divide="ignore", invalid="ignore"):
             out["lateral_drift_pct"] = np.where(fd > 0, 100.0 * np.abs(lat) / fd, np.nan)
@@ -1027,10 +1060,18 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
             for b in policies[m]:
                 t0 = time.perf_counter()
                 ro = run_episodes(b.policy, task, kw, episodes, seed, max_episode_steps)
-                per = episode_metrics(task, ro, kw["params"], b.period)
+                period: float | np.ndarray | None = b.period
+                if period is None and b.name == "learned" and task == "straight":
+                    # a closed-loop gait's cycle, measured from its actions per episode
+                    period = np.array([action_cycle(ro.actions[:, i], ro.dt)
+                                       for i in range(episodes)])
+                per = episode_metrics(task, ro, kw["params"], period)
                 s = summarize(per)
+                period_s = (float(np.nanmean(period)) if isinstance(period, np.ndarray)
+                            and not np.isnan(period).all() else
+                            None if isinstance(period, np.ndarray) else period)
                 rows.append({"policy": b.name, "model": m, "label": b.label,
-                             "period_s": b.period, "episodes": episodes, **s,
+                             "period_s": period_s, "episodes": episodes, **s,
                              "per_episode": {k: v.tolist() for k, v in per.items()},
                              "steps": ro.steps.tolist(),
                              "runtime_s": time.perf_counter() - t0})

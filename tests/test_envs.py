@@ -82,8 +82,10 @@ def test_gymnasium_check_env_on_make(env_id):
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")
+        warnings.filterwarnings("ignore", message=".*(wrapped|unwrapped).*")
         check_env(gym.make(env_id).unwrapped)
         check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
+        check_env(gym.make(env_id))  # through the wrapper stack gym.make adds
 
 
 @pytest.mark.parametrize("cls", [StraightEnv, TurnEnv, WaypointEnv])
@@ -102,6 +104,7 @@ def test_sb3_check_env(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # warnings are allowed, errors are not
         sb3_checker.check_env(gym.make(env_id))
+        sb3_checker.check_env(CLASSES[env_id]())  # and the class itself
 
 
 # --------------------------------------------------------------------------- spaces

@@ -278,6 +278,23 @@ def test_bad_arguments_api(tmp_path) -> None:
         ev.evaluate_task("turn", tmp_path / "missing.zip", log=_quiet)
 
 
+def test_action_cycle_of_closed_loop_gaits() -> None:
+    """The cycle of a repeating action sequence is its period (not a multiple), whatever
+    its start transient and shape; aperiodic, drifting or constant actions have none."""
+    rng = np.random.default_rng(3)
+    for period in (2, 5, 6, 8, 11):
+        cycle = rng.uniform(-1.0, 1.0, (period, 12))
+        seq = np.vstack([rng.uniform(-1, 1, (40, 12)), np.tile(cycle, (300 // period, 1))])
+        assert ev.action_cycle(seq, 0.1) == pytest.approx(0.1 * period, abs=1e-12)
+    square = np.repeat(np.tile([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0], 50)[:, None], 12, axis=1)
+    assert ev.action_cycle(square, 0.1) == pytest.approx(0.6, abs=1e-12)
+    square[-20:] = np.nan  # steps after the episode's end
+    assert ev.action_cycle(square, 0.05) == pytest.approx(0.3, abs=1e-12)
+    assert math.isnan(ev.action_cycle(rng.uniform(-1, 1, (300, 12)), 0.1))
+    assert math.isnan(ev.action_cycle(np.cumsum(rng.normal(size=(300, 12)), axis=0), 0.1))
+    assert math.isnan(ev.action_cycle(np.ones((300, 12)), 0.1))
+
+
 def test_vecnormalize_pairing() -> None:
     assert ev.vecnormalize_path("a/best_model.zip") == Path("a/best_vecnormalize.pkl")
     assert ev.vecnormalize_path("a/final_model.zip") == Path("a/final_vecnormalize.pkl")
