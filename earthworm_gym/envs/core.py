@@ -4,7 +4,8 @@
 body states, actuator plans, last actions, per-robot random generators, step
 counters, head trails) and a :class:`Task` that holds the goals of the same ``B``
 robots. One :meth:`RobotBatch.step` validates the ``(B, 2n)`` actions, maps them to
-actuator targets, advances all robots with one call of the Numba kernel
+actuator targets (one call of :func:`earthworm_gym.physics.actuator.command_targets`),
+advances all robots and evaluates their observables with one call of the Numba kernel
 :func:`earthworm_gym.physics.dynamics.step_batch`, and assembles observations,
 rewards, terminations and infos with numpy, vectorised over ``B``.
 

@@ -19,7 +19,8 @@ equations of motion are Newton-Euler for the whole robot -- linear momentum
 ``d/dt (I(s) w + k(s, sdot)) = sum rho_i x F_i`` -- which is what (8)-(13) stand for.
 
 Batched entry point: :func:`step_batch` advances B robots by one control interval
-in one call, in parallel over robots (``numba.prange``). Each robot's arithmetic is
+and writes their observables (:func:`observe_batch`'s outputs) in one call, in
+parallel over robots (``numba.prange``). Each robot's arithmetic is
 independent of the others and of the thread count, so results are bit-identical
 for any batch size and any number of threads.
 
