@@ -86,11 +86,24 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "use_sde": (bool, _ANY, False),
         "sde_sample_freq": (int, (lambda v: v == -1 or v > 0, "-1 or > 0"), -1),
         "activation": (str, (lambda v: v in ("tanh", "relu"), "tanh or relu"), "tanh"),
+        # exploration noise coloured in time, power spectral density ~ f^-noise_beta (0: SB3's
+        # white noise; 1: pink; agents/colored_noise.py), in sequences of noise_steps steps
+        "noise_beta": (float, (lambda v: 0.0 <= v <= 3.0, "in [0, 3]"), 0.0),
+        "noise_steps": (int, (lambda v: v >= 4, ">= 4"), 1000),
     },
     "normalize": {
         "norm_obs": (bool, _ANY, True),
         "norm_reward": (bool, _ANY, True),
         "clip_obs": (float, _POS, 10.0),
+    },
+    # optional second stage in the same run: from the first stage's best model and its
+    # normalisation statistics, with its own learning rate and exploration noise
+    "finetune": {
+        "total_timesteps": (int, _NONNEG, 0),  # 0: no second stage
+        "learning_rate": (float, _POS, 1e-4),
+        "lr_schedule": (str, (lambda v: v in ("constant", "linear"), "constant or linear"),
+                        "constant"),
+        "noise_beta": (float, (lambda v: 0.0 <= v <= 3.0, "in [0, 3]"), 0.0),
     },
     "train": {
         "total_timesteps": (int, _POS, None),
@@ -165,6 +178,12 @@ def load_config(path: str | Path, overrides: dict[str, dict[str, Any]] | None = 
             f"ppo.batch_size = {cfg['ppo']['batch_size']}: must be <= n_steps * num_envs = "
             f"{cfg['ppo']['n_steps'] * cfg['env']['num_envs']}"
         )
+    if not errors and cfg["finetune"]["noise_beta"] > 0.0 and cfg["ppo"]["noise_beta"] == 0.0:
+        errors.append(f"finetune.noise_beta = {cfg['finetune']['noise_beta']!r}: needs coloured "
+                      "noise in the first stage (ppo.noise_beta > 0)")
+    if not errors and cfg["ppo"]["noise_beta"] > 0.0 and cfg["ppo"]["use_sde"]:
+        errors.append(f"ppo.noise_beta = {cfg['ppo']['noise_beta']!r} with ppo.use_sde = true: "
+                      "coloured noise replaces the white noise, not gSDE's (set noise_beta 0)")
     if errors:
         raise ValueError(f"invalid config {str(path)!r}:\n  " + "\n  ".join(errors))
     return cfg
@@ -211,14 +230,21 @@ def build_ppo(cfg: dict, env, seed: int, out: Path):
     lr0 = p["learning_rate"]
     # "linear": SB3's progress_remaining runs from 1 to 0 over total_timesteps (rl-zoo's lin_)
     lr = lr0 if p["lr_schedule"] == "constant" else (lambda remaining: lr0 * remaining)
+    policy: Any = "MlpPolicy"
+    policy_kwargs = {"net_arch": copy.deepcopy(p["net_arch"]), "log_std_init": p["log_std_init"],
+                     "activation_fn": act}
+    if p["noise_beta"] > 0.0:
+        from agents.colored_noise import ColoredNoisePolicy
+
+        policy = ColoredNoisePolicy
+        policy_kwargs.update(noise_beta=p["noise_beta"], noise_steps=p["noise_steps"],
+                             noise_seed=seed)
     return PPO(
-        "MlpPolicy", env, learning_rate=lr, n_steps=p["n_steps"],
+        policy, env, learning_rate=lr, n_steps=p["n_steps"],
         batch_size=p["batch_size"], n_epochs=p["n_epochs"], gamma=p["gamma"],
         gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
         vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],
-        use_sde=p["use_sde"], sde_sample_freq=p["sde_sample_freq"],
-        policy_kwargs={"net_arch": copy.deepcopy(p["net_arch"]), "log_std_init": p["log_std_init"],
-                       "activation_fn": act},
+        use_sde=p["use_sde"], sde_sample_freq=p["sde_sample_freq"], policy_kwargs=policy_kwargs,
         tensorboard_log=str(out / "tb"), seed=seed, device="cpu", verbose=0,
     )
 
@@ -303,8 +329,44 @@ def run_episodes(model, venv, n_episodes: int, metric) -> tuple[list[float], lis
     return rewards[:n_episodes], metrics[:n_episodes]
 
 
+def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path | None = None):
+    """The second stage's PPO: the first stage's best model (or ``source``, a checkpoint
+    of the second stage) with the ``finetune`` section's learning rate and noise.
+
+    Everything else -- weights, learned log-std, optimiser state, the other PPO
+    hyperparameters -- carries over; the random generators are re-seeded from ``seed``.
+    """
+    from stable_baselines3 import PPO
+
+    f = cfg["finetune"]
+    lr0 = f["learning_rate"]
+    # SB3's progress_remaining runs over the whole run (both stages): "linear" decays from
+    # lr0 at the start of this stage to 0 at its end
+    share = (cfg["train"]["total_timesteps"] + f["total_timesteps"]) / max(f["total_timesteps"], 1)
+    lr = lr0 if f["lr_schedule"] == "constant" else (
+        lambda remaining: lr0 * min(1.0, remaining * share))
+    model = PPO.load(source or out / "best_model.zip", env=env, device="cpu",
+                     custom_objects={"learning_rate": lr}, tensorboard_log=str(out / "tb"))
+    if hasattr(model.policy, "noise_beta"):  # a coloured-noise policy: its new colour
+        model.policy.noise_beta = f["noise_beta"]
+        model.policy._block = None
+        model.policy_kwargs["noise_beta"] = f["noise_beta"]  # what a saved model rebuilds
+    elif f["noise_beta"] > 0.0:
+        raise ValueError(f"finetune.noise_beta = {f['noise_beta']!r}: the first stage must "
+                         "use coloured noise (ppo.noise_beta > 0) for the second to change it")
+    model.set_random_seed(seed)
+    return model
+
+
 def train(cfg: dict, out: Path, resume: bool = False) -> Path:
-    """Train as configured, writing everything to ``out``; returns ``out``."""
+    """Train as configured, writing everything to ``out``; returns ``out``.
+
+    With ``finetune.total_timesteps > 0`` a second stage follows the first in the same
+    folder: it starts from the first stage's ``best_model.zip`` and
+    ``best_vecnormalize.pkl`` and trains ``finetune.total_timesteps`` more steps with
+    the ``finetune`` learning rate and noise; step counts, evaluations, checkpoints and
+    the best model continue across the stages.
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
@@ -322,6 +384,7 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
                                                     seed + 10_000)),
                             training=False, norm_reward=False, gamma=cfg["ppo"]["gamma"])
     wall_offset = 0.0
+    last = None  # the checkpoint resumed from
     if resume:
         ckpts = sorted((out / "checkpoints").glob("ppo_*_steps.zip"),
                        key=lambda p: int(p.stem.split("_")[1]))
@@ -343,10 +406,33 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
             yaml.safe_dump(cfg, fh, sort_keys=False)
         (out / "evaluations.csv").unlink(missing_ok=True)
     start = time.perf_counter()
-    callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
-    model.learn(total_timesteps=t["total_timesteps"] - (model.num_timesteps if resume else 0),
-                callback=callbacks, progress_bar=t["progress_bar"],
-                reset_num_timesteps=not resume, tb_log_name="ppo")
+    stage1 = t["total_timesteps"]
+    total = stage1 + cfg["finetune"]["total_timesteps"]
+    # a resumed checkpoint past the first stage's steps is one of the second stage
+    in_stage2 = resume and model.num_timesteps > stage1
+    if not in_stage2 and model.num_timesteps < stage1:
+        callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
+        model.learn(total_timesteps=stage1 - (model.num_timesteps if resume else 0),
+                    callback=callbacks, progress_bar=t["progress_bar"],
+                    reset_num_timesteps=not resume, tb_log_name="ppo")
+    if model.num_timesteps < total:
+        if in_stage2:
+            model = _finetune_model(cfg, out, env, seed + 1, source=last)
+        else:  # switch: the first stage's best model and statistics
+            if not (out / "best_model.zip").exists():
+                model.save(out / "best_model.zip")
+                env.save(str(out / "best_vecnormalize.pkl"))
+            steps_done = model.num_timesteps
+            env = VecNormalize.load(str(out / "best_vecnormalize.pkl"), env.venv)
+            model = _finetune_model(cfg, out, env, seed + 1)
+            model.num_timesteps = steps_done  # the step count runs on across the stages
+        print(f"fine-tuning from {model.num_timesteps} steps: learning rate "
+              f"{cfg['finetune']['learning_rate']:g} ({cfg['finetune']['lr_schedule']}), "
+              f"noise beta {cfg['finetune']['noise_beta']:g}")
+        callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
+        model.learn(total_timesteps=total - model.num_timesteps, callback=callbacks,
+                    progress_bar=t["progress_bar"], reset_num_timesteps=False,
+                    tb_log_name="ppo")
     model.save(out / "final_model.zip")
     env.save(str(out / "final_vecnormalize.pkl"))
     if not (out / "best_model.zip").exists():

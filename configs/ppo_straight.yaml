@@ -27,13 +27,23 @@ ppo:
   net_arch: [64, 64]
   log_std_init: -0.5
   activation: tanh
+  # exploration noise coloured in time (agents/colored_noise.py): pink noise, power ~ 1/f,
+  # explores holding an actuator target over several steps, which white noise at 0.1 s
+  # does not (agents/pretrained/straight/TRAINING.md); sequences of 1000 steps (100 s)
+  noise_beta: 1.0
+  noise_steps: 1000
+finetune:                 # second stage, from the first stage's best model
+  total_timesteps: 3000000
+  learning_rate: 0.0001
+  lr_schedule: linear     # from 1e-4 to 0 over this stage
+  noise_beta: 0.0         # white noise again, for the fine detail of the gait
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
 train:
   total_timesteps: 3000000
-  seed: 0
+  seed: 1
   eval_every: 20000
   eval_episodes: 8
   checkpoint_every: 100000

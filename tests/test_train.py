@@ -18,6 +18,7 @@ from agents import train  # noqa: E402
 
 def write_config(tmp_path: Path, **sections) -> Path:
     cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight.yaml").read_text())
+    cfg["finetune"]["total_timesteps"] = 0  # tiny runs: the first stage only
     for sec, vals in sections.items():
         cfg.setdefault(sec, {}).update(vals)
     path = tmp_path / "cfg.yaml"
@@ -82,7 +83,7 @@ def test_learning_rate_schedule(tmp_path, schedule):
 def test_state_dependent_exploration_reaches_ppo(tmp_path):
     cfg = train.load_config(write_config(tmp_path, env={"num_envs": 2},
                                          ppo={"use_sde": True, "sde_sample_freq": 4,
-                                              "batch_size": 64}))
+                                              "batch_size": 64, "noise_beta": 0.0}))
     model = train.build_ppo(cfg, train.make_vec_env(cfg, 2, seed=0), 0, tmp_path)
     assert model.use_sde and model.sde_sample_freq == 4
     assert model.policy.use_sde  # the policy samples its noise from the state features

@@ -27,14 +27,23 @@ ppo:
   - 64
   - 64
   log_std_init: -0.5
+  use_sde: false
+  sde_sample_freq: -1
   activation: tanh
+  noise_beta: 1.0
+  noise_steps: 1000
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
+finetune:
+  total_timesteps: 3000000
+  learning_rate: 0.0001
+  lr_schedule: linear
+  noise_beta: 0.0
 train:
   total_timesteps: 3000000
-  seed: 0
+  seed: 1
   eval_every: 20000
   eval_episodes: 8
   checkpoint_every: 100000
