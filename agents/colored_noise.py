@@ -81,6 +81,13 @@ class ColoredNoisePolicy(ActorCriticPolicy):
         self._block: np.ndarray | None = None  # (n_envs, action_dim, noise_steps)
         self._t = 0
 
+    def reseed_noise(self, steps: int) -> None:
+        """Restart the noise generator from ``(noise_seed, steps)``: a run resumed at
+        ``steps`` does not replay the noise its start used (it is still not bit-identical
+        to an uninterrupted run, whose generator states a checkpoint does not keep)."""
+        self._rng = np.random.default_rng([self.noise_seed, int(steps)])
+        self._block = None
+
     def next_noise(self, n_envs: int) -> th.Tensor:
         """The next ``(n_envs, action_dim)`` noise column (float32)."""
         dim = int(np.prod(self.action_space.shape))

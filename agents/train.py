@@ -13,6 +13,15 @@ receives ``config.yaml`` (the resolved config), ``final_model.zip`` and
 ``final_vecnormalize.pkl``, ``best_model.zip`` and ``best_vecnormalize.pkl``,
 ``evaluations.csv`` (timesteps, wall seconds, mean reward, task metric), ``tb/`` and
 ``checkpoints/``. ``--resume DIR`` continues the run in DIR from its last checkpoint.
+
+A ``finetune`` section with ``total_timesteps > 0`` adds a second stage to the run: from
+the first stage's best model and statistics (copied to ``stage1_best_model.zip`` and
+``stage1_best_vecnormalize.pkl``; ``stage2_start.json`` records the step of the switch),
+with the section's learning rate and exploration-noise colour (``ppo.noise_beta``,
+:mod:`agents.colored_noise`). Steps, evaluations and checkpoints run on across the
+stages, and ``--resume`` finds the stage from the marker. A resumed run continues
+correctly but is not bit-identical to an uninterrupted one: a checkpoint does not keep
+the random generators' states.
 """
 
 from __future__ import annotations
@@ -20,7 +29,9 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
+import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -116,6 +127,8 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "progress_bar": (bool, _ANY, True),
     },
 }
+#: marker file of a run's second stage: {"steps": the step count when it started}
+STAGE2_MARKER = "stage2_start.json"
 # required keys with no default
 _REQUIRED = {("env", "id"), ("train", "total_timesteps")}
 
@@ -408,24 +421,42 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
     start = time.perf_counter()
     stage1 = t["total_timesteps"]
     total = stage1 + cfg["finetune"]["total_timesteps"]
-    # a resumed checkpoint past the first stage's steps is one of the second stage
-    in_stage2 = resume and model.num_timesteps > stage1
-    if not in_stage2 and model.num_timesteps < stage1:
+    # The switch to the second stage writes STAGE2_MARKER (its first step) beside copies
+    # of the first stage's best model and statistics, so that a resume knows the stage
+    # whatever the step count (a stage-1 rollout can end past stage1) and restarts the
+    # second stage from the same model even if its evaluations replaced best_model.zip.
+    marker = out / STAGE2_MARKER
+    stage2_start = json.loads(marker.read_text())["steps"] if resume and marker.is_file() else None
+    if resume:
+        _trim_evaluations(out / "evaluations.csv", model.num_timesteps)
+        if hasattr(model.policy, "reseed_noise"):  # do not replay the run's first noise
+            model.policy.reseed_noise(model.num_timesteps)
+    if stage2_start is None and model.num_timesteps < stage1:
         callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
         model.learn(total_timesteps=stage1 - (model.num_timesteps if resume else 0),
                     callback=callbacks, progress_bar=t["progress_bar"],
                     reset_num_timesteps=not resume, tb_log_name="ppo")
     if model.num_timesteps < total:
-        if in_stage2:
-            model = _finetune_model(cfg, out, env, seed + 1, source=last)
-        else:  # switch: the first stage's best model and statistics
-            if not (out / "best_model.zip").exists():
-                model.save(out / "best_model.zip")
-                env.save(str(out / "best_vecnormalize.pkl"))
-            steps_done = model.num_timesteps
-            env = VecNormalize.load(str(out / "best_vecnormalize.pkl"), env.venv)
-            model = _finetune_model(cfg, out, env, seed + 1)
-            model.num_timesteps = steps_done  # the step count runs on across the stages
+        if stage2_start is not None and model.num_timesteps > stage2_start:
+            model = _finetune_model(cfg, out, env, seed + 1, source=last)  # a stage-2 checkpoint
+            if hasattr(model.policy, "reseed_noise"):
+                model.policy.reseed_noise(model.num_timesteps)
+        else:  # switch: from the first stage's best model and statistics
+            if stage2_start is None:
+                if not (out / "best_model.zip").exists():
+                    model.save(out / "best_model.zip")
+                    env.save(str(out / "best_vecnormalize.pkl"))
+                shutil.copyfile(out / "best_model.zip", out / "stage1_best_model.zip")
+                shutil.copyfile(out / "best_vecnormalize.pkl", out / "stage1_best_vecnormalize.pkl")
+                stage2_start = model.num_timesteps
+                marker.write_text(json.dumps({"steps": stage2_start}))
+            else:  # resumed before the second stage's first checkpoint: start it again
+                _trim_evaluations(out / "evaluations.csv", stage2_start)
+                shutil.copyfile(out / "stage1_best_model.zip", out / "best_model.zip")
+                shutil.copyfile(out / "stage1_best_vecnormalize.pkl", out / "best_vecnormalize.pkl")
+            env = VecNormalize.load(str(out / "stage1_best_vecnormalize.pkl"), env.venv)
+            model = _finetune_model(cfg, out, env, seed + 1, source=out / "stage1_best_model.zip")
+            model.num_timesteps = stage2_start  # the step count runs on across the stages
         print(f"fine-tuning from {model.num_timesteps} steps: learning rate "
               f"{cfg['finetune']['learning_rate']:g} ({cfg['finetune']['lr_schedule']}), "
               f"noise beta {cfg['finetune']['noise_beta']:g}")
@@ -442,6 +473,15 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
     env.close()
     eval_env.close()
     return out
+
+
+def _trim_evaluations(path: Path, steps: int) -> None:
+    """Drop the evaluation rows logged after ``steps`` (a resume re-runs those steps)."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    kept = lines[:1] + [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= steps]
+    path.write_text("".join(kept))
 
 
 def _last_wall(path: Path) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -142,3 +143,40 @@ def test_finetune_settings_are_validated(tmp_path, ppo, finetune, match):
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(ValueError, match=match):
         train.load_config(path)
+
+
+def _two_stage_config(tmp_path: Path) -> dict:
+    cfg = _config(tmp_path, noise_beta=1.0, noise_steps=64, n_epochs=1)
+    cfg["env"]["max_episode_steps"] = 20
+    cfg["train"].update(total_timesteps=192, eval_every=96, eval_episodes=3,
+                        checkpoint_every=96, progress_bar=False)
+    cfg["finetune"].update(total_timesteps=192, learning_rate=2e-5, lr_schedule="linear",
+                           noise_beta=0.0)
+    return cfg
+
+
+@pytest.mark.parametrize("lost", [[384], [288, 384]])
+def test_resume_into_and_within_the_second_stage(tmp_path, lost):
+    """A run that stopped in its second stage resumes there: from its last stage-2
+    checkpoint, or, if it stopped before the first one, from the first stage's best model
+    again (not from a best_model.zip that stage-2 evaluations replaced); the evaluation
+    log stays one row per evaluation step and the run ends at the full step count with
+    the second stage's settings. The linear rate runs from lr0 down over that stage."""
+    from stable_baselines3 import PPO
+
+    cfg = _two_stage_config(tmp_path)
+    out = train.train(cfg, tmp_path / "run")
+    assert json.loads((out / train.STAGE2_MARKER).read_text()) == {"steps": 192}
+    final = PPO.load(out / "final_model.zip", device="cpu")
+    total = 384
+    assert final.lr_schedule(1.0 - 192 / total) == pytest.approx(2e-5)  # the stage's start
+    assert final.lr_schedule(1.0 - 288 / total) == pytest.approx(1e-5)  # half way
+    for steps in lost:  # as if the run had stopped before these checkpoints
+        (out / "checkpoints" / f"ppo_{steps}_steps.zip").unlink()
+        (out / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl").unlink()
+    (out / "final_model.zip").unlink()
+    train.train(train.load_config(out / "config.yaml"), out, resume=True)
+    resumed = PPO.load(out / "final_model.zip", device="cpu")
+    assert resumed.num_timesteps == total and resumed.policy.noise_beta == 0.0
+    steps = [int(r.split(",")[0]) for r in (out / "evaluations.csv").read_text().split()[1:]]
+    assert steps == [96, 192, 288, 384]
