@@ -33,7 +33,7 @@ ppo:
   noise_beta: 1.0
   noise_steps: 1000
 finetune:                 # second stage, from the first stage's best model
-  total_timesteps: 3000000
+  total_timesteps: 6000000
   learning_rate: 0.0001
   lr_schedule: linear     # from 1e-4 to 0 over this stage
   noise_beta: 0.0         # white noise again, for the fine detail of the gait

@@ -37,7 +37,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 finetune:
-  total_timesteps: 3000000
+  total_timesteps: 6000000
   learning_rate: 0.0001
   lr_schedule: linear
   noise_beta: 0.0
