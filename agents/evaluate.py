@@ -1061,15 +1061,14 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
                 t0 = time.perf_counter()
                 ro = run_episodes(b.policy, task, kw, episodes, seed, max_episode_steps)
                 period: float | np.ndarray | None = b.period
+                period_s = b.period
                 if period is None and b.name == "learned" and task == "straight":
                     # a closed-loop gait's cycle, measured from its actions per episode
                     period = np.array([action_cycle(ro.actions[:, i], ro.dt)
                                        for i in range(episodes)])
+                    period_s = None if np.isnan(period).all() else float(np.nanmean(period))
                 per = episode_metrics(task, ro, kw["params"], period)
                 s = summarize(per)
-                period_s = (float(np.nanmean(period)) if isinstance(period, np.ndarray)
-                            and not np.isnan(period).all() else
-                            None if isinstance(period, np.ndarray) else period)
                 rows.append({"policy": b.name, "model": m, "label": b.label,
                              "period_s": period_s, "episodes": episodes, **s,
                              "per_episode": {k: v.tolist() for k, v in per.items()},

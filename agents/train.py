@@ -342,8 +342,8 @@ def run_episodes(model, venv, n_episodes: int, metric) -> tuple[list[float], lis
     return rewards[:n_episodes], metrics[:n_episodes]
 
 
-def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path | None = None):
-    """The second stage's PPO: the first stage's best model (or ``source``, a checkpoint
+def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path):
+    """The second stage's PPO: ``source`` (the first stage's best model, or a checkpoint
     of the second stage) with the ``finetune`` section's learning rate and noise.
 
     Everything else -- weights, learned log-std, optimiser state, the other PPO
@@ -358,15 +358,13 @@ def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path | None = 
     share = (cfg["train"]["total_timesteps"] + f["total_timesteps"]) / max(f["total_timesteps"], 1)
     lr = lr0 if f["lr_schedule"] == "constant" else (
         lambda remaining: lr0 * min(1.0, remaining * share))
-    model = PPO.load(source or out / "best_model.zip", env=env, device="cpu",
+    model = PPO.load(source, env=env, device="cpu",
                      custom_objects={"learning_rate": lr}, tensorboard_log=str(out / "tb"))
     if hasattr(model.policy, "noise_beta"):  # a coloured-noise policy: its new colour
         model.policy.noise_beta = f["noise_beta"]
         model.policy._block = None
         model.policy_kwargs["noise_beta"] = f["noise_beta"]  # what a saved model rebuilds
-    elif f["noise_beta"] > 0.0:
-        raise ValueError(f"finetune.noise_beta = {f['noise_beta']!r}: the first stage must "
-                         "use coloured noise (ppo.noise_beta > 0) for the second to change it")
+    # (finetune.noise_beta > 0 with a white first stage is refused by load_config)
     model.set_random_seed(seed)
     return model
 
