@@ -288,3 +288,56 @@ def test_ppo_learns_through_vec_monitor() -> None:
                  "advantages"):
         assert np.all(np.isfinite(getattr(buf, name))), name
     env.close()
+
+
+def _reference_unbatch(infos: dict, i: int, n: int) -> dict:
+    """Env ``i``'s entries, element by element (the adapter splits column by column)."""
+    out = {}
+    for key, value in infos.items():
+        if key.startswith("_") and key[1:] in infos:
+            continue
+        mask = infos.get(f"_{key}")
+        if mask is not None and not mask[i]:
+            continue
+        if isinstance(value, dict):
+            out[key] = _reference_unbatch(value, i, n)
+        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n:
+            out[key] = value[i].item() if value.ndim == 1 else value[i].copy()
+        elif isinstance(value, (list, tuple)) and len(value) == n:
+            out[key] = value[i]
+        else:
+            out[key] = value
+    return out
+
+
+def test_unbatch_infos_equals_element_by_element_split() -> None:
+    from earthworm_gym.envs.sb3 import _unbatch_infos
+
+    n = 5
+    rng = np.random.default_rng(3)
+    mask = np.array([True, False, True, False, False])
+    infos = {
+        "r_forward": rng.normal(size=n),  # float64
+        "x_head": rng.normal(size=n).astype(np.float32),
+        "is_success": rng.random(n) < 0.5,
+        "step": np.arange(n, dtype=np.int64),
+        "plate_xy": rng.normal(size=(n, 7, 2)),  # rows, copied
+        "label": ["a", "b", "c", "d", "e"],
+        "dt": 0.1,  # not per env: shared
+        "fell": np.array([1.0, 0.0, 2.0, 0.0, 0.0]), "_fell": mask,
+        "episode": {"r": rng.normal(size=n), "_r": mask, "l": np.full(n, 7)}, "_episode": mask,
+    }
+    split = _unbatch_infos(infos, n)
+    for i in range(n):
+        ref = _reference_unbatch(infos, i, n)
+        assert list(split[i]) == list(ref)  # same keys in the same order
+        for key, value in ref.items():
+            got = split[i][key]
+            assert type(got) is type(value), key
+            if isinstance(value, np.ndarray):
+                np.testing.assert_array_equal(got, value)
+                assert not np.shares_memory(got, infos[key])
+            else:
+                assert got == value, key
+    assert "fell" in split[0] and "fell" not in split[1]
+    assert split[2]["episode"] == {"r": infos["episode"]["r"][2], "l": 7}

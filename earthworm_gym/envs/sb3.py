@@ -141,7 +141,7 @@ class SB3VecEnvAdapter(VecEnv):
         if len(groups) == 1:
             opts = groups[0][0]
             obs, infos = self.venv.reset(seed=seed_arg, options=deepcopy(opts) or None)
-            self.reset_infos = [_unbatch_info(infos, i, n) for i in range(n)]
+            self.reset_infos = _unbatch_infos(infos, n)
         else:
             # Per-env options differ: reset all envs with the options of the largest group
             # (a partial reset needs every env reset once), then re-reset the other groups
@@ -149,14 +149,15 @@ class SB3VecEnvAdapter(VecEnv):
             # makes the seeded result identical to resetting each env once.
             groups.sort(key=lambda g: -int(g[1].sum()))
             obs, infos = self.venv.reset(seed=seed_arg, options=deepcopy(groups[0][0]) or None)
-            self.reset_infos = [_unbatch_info(infos, i, n) for i in range(n)]
+            self.reset_infos = _unbatch_infos(infos, n)
             for opts, mask in groups[1:]:
                 group_obs, infos = self.venv.reset(
                     seed=seed_arg, options={**deepcopy(opts), "reset_mask": mask}
                 )
                 obs = _merge_obs(obs, group_obs, mask)
-                for i in np.flatnonzero(mask):
-                    self.reset_infos[int(i)] = _unbatch_info(infos, int(i), n)
+                group_infos = _unbatch_infos(infos, n)
+                for i in np.flatnonzero(mask).tolist():
+                    self.reset_infos[i] = group_infos[i]
         # Seeds and options are only used once.
         self._reset_seeds()
         self._reset_options()
@@ -183,32 +184,32 @@ class SB3VecEnvAdapter(VecEnv):
         rewards = np.asarray(rewards, dtype=np.float32).reshape(n).copy()
 
         top = {k: v for k, v in infos.items() if k not in _FINAL_KEYS}
-        final_obs = infos.get("final_obs")
-        final_obs_mask = infos.get("_final_obs")
-        final_info = infos.get("final_info", {})
-        final_info_mask = infos.get("_final_info")
-        out: list[dict[str, Any]] = []
-        for i in range(n):
-            if dones[i]:
+        out = _unbatch_infos(top, n)
+        if dones.any():
+            final_obs = infos.get("final_obs")
+            final_obs_mask = infos.get("_final_obs")
+            final_info = infos.get("final_info", {})
+            final_info_mask = infos.get("_final_info")
+            finals = _unbatch_infos(final_info, n)
+            for i in np.flatnonzero(dones).tolist():
                 if final_obs is None or (final_obs_mask is not None and not final_obs_mask[i]):
                     raise RuntimeError(
                         f"SB3VecEnvAdapter: sub-env {i} is done but the vector env's infos "
                         f"have no 'final_obs' for it; is it really a SAME_STEP autoreset env?"
                     )
-                if final_info_mask is None or final_info_mask[i]:
-                    info = _unbatch_info(final_info, i, n)
-                else:
-                    info = {}
-                top_i = _unbatch_info(top, i, n)
+                # env i's step info is its final info; what the vector env reports for it
+                # at top level belongs to the reset (SB3 keeps it in ``reset_infos``)
+                info = finals[i] if final_info_mask is None or final_info_mask[i] else {}
+                top_i = out[i]
                 for key in _TOP_LEVEL_EPISODE_KEYS:
                     if key in top_i and key not in info:
                         info[key] = top_i.pop(key)
                 self.reset_infos[i] = top_i
                 info["terminal_observation"] = final_obs[i]
-            else:
-                info = _unbatch_info(top, i, n)
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            out.append(info)
+                out[i] = info
+        timelimit = (truncated & ~terminated).tolist()
+        for info, cut in zip(out, timelimit, strict=True):
+            info["TimeLimit.truncated"] = cut
         return _copy_obs(obs), rewards, dones, out
 
     def close(self) -> None:
@@ -364,23 +365,33 @@ class SB3VecEnvAdapter(VecEnv):
 
 
 # ---------------------------------------------------------------------- helpers
-def _unbatch_info(infos: dict[str, Any], i: int, n: int) -> dict[str, Any]:
-    """Env ``i``'s entries of a Gymnasium vector info dict (``key`` + ``_key`` mask)."""
-    out: dict[str, Any] = {}
+def _unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
+    """Split a Gymnasium vector info dict (``key`` + ``_key`` mask) into ``n`` per-env dicts.
+
+    Column by column (one ``tolist`` per numeric array) rather than env by env: with a
+    few dozen reward and pose terms and 64 robots, the per-element version cost as much
+    as the physics in a PPO rollout. Per-env entries are Python scalars for 1-D numeric
+    arrays and copied rows for wider ones; a value that is not per-env is shared.
+    """
+    out: list[dict[str, Any]] = [{} for _ in range(n)]
     for key, value in infos.items():
         if key.startswith("_") and key[1:] in infos:
             continue  # a mask
-        mask = infos.get(f"_{key}")
-        if mask is not None and not bool(np.asarray(mask)[i]):
-            continue
         if isinstance(value, dict):
-            out[key] = _unbatch_info(value, i, n)
-        elif (isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n) or (
-            isinstance(value, (list, tuple)) and len(value) == n
-        ):
-            out[key] = _scalar(value[i])
+            column: list[Any] | None = _unbatch_infos(value, n)
+        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n:
+            if value.ndim == 1 and value.dtype.kind in "biufc":
+                column = value.tolist()  # Python scalars, as ``value[i].item()``
+            else:
+                column = [_scalar(v) for v in value]
+        elif isinstance(value, (list, tuple)) and len(value) == n:
+            column = [_scalar(v) for v in value]
         else:
-            out[key] = value
+            column = None  # one value for every env
+        mask = infos.get(f"_{key}")
+        rows = range(n) if mask is None else np.flatnonzero(np.asarray(mask)).tolist()
+        for i in rows:
+            out[i][key] = value if column is None else column[i]
     return out
 
 
