@@ -4,11 +4,10 @@
 
 ``earthworm_gym.physics.friction.solve_friction`` is exact when one of its candidate active
 sets passes the KKT check: the previous step's set, repaired one violation at a time; a
-polish of the semismooth-Newton solution (smoothing speed ``friction_smoothing``); the
-same with a finer smoothing; projected Gauss-Seidel on the dual. When none passes it
-returns the last Gauss-Seidel iterate, and the robot batch counts the step in
-``smoothed_steps``. Such a step costs the whole chain, Gauss-Seidel's 3000 sweeps above
-all.
+polish of the semismooth-Newton solution (smoothing speed ``friction_smoothing``);
+projected Gauss-Seidel on the dual. When none passes it returns the last Gauss-Seidel
+iterate, and the robot batch counts the step in ``smoothed_steps``. Such a step costs the
+whole chain, Gauss-Seidel's 3000 sweeps above all.
 
 This script drives the Straight-v0 vector environment (``--robots`` robots, ``--steps``
 control steps, one Numba thread) with the paper's presets, random actions, and *held
@@ -18,15 +17,20 @@ share of physics steps that fell back and the time per robot-step relative to th
 rectilinear preset in the same run (this machine is shared: the ratio, not the time,
 is the figure).
 
-Measured (2-core machine, 8 robots x 200 steps, a training on the other core): no drive
-falls back (0.00 %); held postures cost 1.71 (noise 1e-7), 1.57 (1e-5) and 2.25 (1e-3)
-times the rectilinear preset's step, random actions 1.28. Before the finer smoothing
-(stage 3) held postures fell back in 1.54 % (noise 1e-7: 1.5e-9 m target changes, each
-re-planned, give shape rates of 1e-8 m/s, below the 1e-7 m/s smoothing, where the polish
-misreads the active set and the one-violation repair cycles), 0.03 % and 0.18 % of
-physics steps, at 7.3, 1.6 and 2.7 times the preset's cost. The first evaluations of a
+Measured (2-core machine, 8 robots x 200 steps, a training on the other core): the
+presets and random actions never fall back (0.00 %); held postures do in 1.54 % of
+physics steps at noise 1e-7 (1.5e-9 m target changes, each re-planned, give shape rates
+of 1e-8 m/s, below the 1e-7 m/s smoothing: the polish misreads the active set and the
+one-violation repair cycles), 0.03 % at 1e-5 and 0.18 % at 1e-3, at 7.3, 1.6 and 2.7
+times the preset's cost per step. The iterate returned is within 2.4e-7 m/s of the exact
+solution, so the motion is right; the cost is the problem. The first evaluations of a
 PPO run on Straight (a deterministic policy that has not learned to crawl yet) are such
-postures.
+postures. A finer second smoothing (1e-12 m/s) before Gauss-Seidel resolves every one
+of them exactly at 1.7 times the preset's cost, leaving every evaluation table
+bit-identical (branch ``friction-fine-smoothing``); it is not on main because it changes
+PPO's trajectory from the first held postures on, and the committed Straight config then
+trains to 141.7 mm/s instead of the shipped 146.5 (seed 1; the spread over seeds is
+wider than that), so landing it needs the policies retrained over several seeds.
 """
 
 from __future__ import annotations
