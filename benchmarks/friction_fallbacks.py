@@ -17,11 +17,11 @@ share of physics steps that fell back and the time per robot-step relative to th
 rectilinear preset in the same run (this machine is shared: the ratio, not the time,
 is the figure).
 
-Measured (2-core machine, 8 robots x 200 steps, a training on the other core): the
+Measured (2-core machine, quiet, 8 robots x 200 steps): the
 presets and random actions never fall back (0.00 %); held postures do in 1.54 % of
 physics steps at noise 1e-7 (1.5e-9 m target changes, each re-planned, give shape rates
 of 1e-8 m/s, below the 1e-7 m/s smoothing: the polish misreads the active set and the
-one-violation repair cycles), 0.03 % at 1e-5 and 0.18 % at 1e-3, at 7.3, 1.6 and 2.7
+one-violation repair cycles), 0.03 % at 1e-5 and 0.18 % at 1e-3, at 7.4, 1.6 and 2.7
 times the preset's cost per step. The iterate returned is within 2.4e-7 m/s of the exact
 solution, so the motion is right; the cost is the problem. The first evaluations of a
 PPO run on Straight (a deterministic policy that has not learned to crawl yet) are such
