@@ -34,11 +34,20 @@ ppo:
   - 64
   - 64
   log_std_init: -0.5
+  use_sde: false
+  sde_sample_freq: -1
   activation: tanh
+  noise_beta: 0.0
+  noise_steps: 1000
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
+finetune:
+  total_timesteps: 0
+  learning_rate: 0.0001
+  lr_schedule: constant
+  noise_beta: 0.0
 train:
   total_timesteps: 2000000
   seed: 0
