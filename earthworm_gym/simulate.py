@@ -35,7 +35,7 @@ class Trajectory:
     lengths : (K, n, 2) actuator lengths (left, right), m.
     length_rates : (K, n, 2) m/s.
     dissipation : (K,) cumulative friction energy, J.
-    smoothed_steps : friction solves that fell back to the smoothed solution (diagnostic).
+    smoothed_steps : friction solves that ended on an inexact solution, the solver's last resort (diagnostic).
     """
 
     params: RobotParams

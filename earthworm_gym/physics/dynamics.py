@@ -329,8 +329,9 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     body : (B, 6) in/out robot states. plan : (B, 2n, 4) in/out actuator plans.
     targets : (B, 2n) actuator targets (m) held over the interval.
     dissipation : (B,) out: friction energy of the interval (J).
-    smoothed_steps : (B,) out: steps whose friction solve fell back to the smoothed
-        solution (diagnostic; 0 almost always).
+    smoothed_steps : (B,) out: steps whose friction solve ended on an inexact solution,
+        its last resort (diagnostic; 0 except in held postures,
+        benchmarks/friction_fallbacks.py).
     contact : (B, 2K) in/out friction solver state (:func:`make_contact_state`). Carrying
         it from one call to the next keeps the warm start across control intervals: the
         trajectory is then bit-identical to one :func:`rollout` over the same targets,
@@ -372,7 +373,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
 
     Records (including the initial state) go to rec_body (K, 6), rec_s and rec_sd (K, 2n)
     actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J). Returns the number of steps
-    whose friction solve fell back to the smoothed solution.
+    whose friction solve ended on an inexact solution (its last resort).
     """
     n = plan.shape[0] // 2
     ws = make_workspace(n)

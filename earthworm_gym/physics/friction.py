@@ -28,8 +28,10 @@ decomposition: their multipliers are unique and come from the small Gram system.
 3. Rarely (nearly parallel rows, where the smoothed minimiser differs from the exact
    one by far more than eps): projected Gauss-Seidel on the dual, whose multipliers
    give the active set.
-If no candidate passes, the smoothed solution is returned (it creeps by at most about
-``eps``) and the status says so; tests assert that this does not happen in the presets.
+If no candidate passes, the last Gauss-Seidel iterate is returned (in the held postures
+of ``benchmarks/friction_fallbacks.py``, the one case known to get there, within 2.4e-7
+m/s of the exact solution) and the status says so; tests assert that this does not
+happen in the presets.
 """
 
 from __future__ import annotations
