@@ -81,6 +81,12 @@ class ColoredNoisePolicy(ActorCriticPolicy):
         self._block: np.ndarray | None = None  # (n_envs, action_dim, noise_steps)
         self._t = 0
 
+    def set_noise_beta(self, beta: float) -> None:
+        """Switch to spectral exponent ``beta`` (checked); the next column starts a new block."""
+        powerlaw_noise(beta, 1, 4, np.random.default_rng(0))  # checks the range
+        self.noise_beta = float(beta)
+        self._block = None
+
     def reseed_noise(self, steps: int) -> None:
         """Restart the noise generator from ``(noise_seed, steps)``: a run resumed at
         ``steps`` does not replay the noise its start used (it is still not bit-identical

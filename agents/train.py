@@ -51,6 +51,7 @@ _POS = (lambda v: v > 0, "> 0")
 _NONNEG = (lambda v: v >= 0, ">= 0")
 _UNIT = (lambda v: 0 < v <= 1, "in (0, 1]")
 _ANY = (lambda v: True, "any")
+_NOISE_BETA = (lambda v: 0.0 <= v <= 3.0, "in [0, 3]")  # agents.colored_noise.BETA_RANGE
 
 
 def _layers(v: Any) -> bool:
@@ -99,7 +100,7 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "activation": (str, (lambda v: v in ("tanh", "relu"), "tanh or relu"), "tanh"),
         # exploration noise coloured in time, power spectral density ~ f^-noise_beta (0: SB3's
         # white noise; 1: pink; agents/colored_noise.py), in sequences of noise_steps steps
-        "noise_beta": (float, (lambda v: 0.0 <= v <= 3.0, "in [0, 3]"), 0.0),
+        "noise_beta": (float, _NOISE_BETA, 0.0),
         "noise_steps": (int, (lambda v: v >= 4, ">= 4"), 1000),
     },
     "normalize": {
@@ -114,7 +115,7 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "learning_rate": (float, _POS, 1e-4),
         "lr_schedule": (str, (lambda v: v in ("constant", "linear"), "constant or linear"),
                         "constant"),
-        "noise_beta": (float, (lambda v: 0.0 <= v <= 3.0, "in [0, 3]"), 0.0),
+        "noise_beta": (float, _NOISE_BETA, 0.0),
     },
     "train": {
         "total_timesteps": (int, _POS, None),
@@ -360,9 +361,8 @@ def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path):
         lambda remaining: lr0 * min(1.0, remaining * share))
     model = PPO.load(source, env=env, device="cpu",
                      custom_objects={"learning_rate": lr}, tensorboard_log=str(out / "tb"))
-    if hasattr(model.policy, "noise_beta"):  # a coloured-noise policy: its new colour
-        model.policy.noise_beta = f["noise_beta"]
-        model.policy._block = None
+    if hasattr(model.policy, "set_noise_beta"):  # a coloured-noise policy: its new colour
+        model.policy.set_noise_beta(f["noise_beta"])
         model.policy_kwargs["noise_beta"] = f["noise_beta"]  # what a saved model rebuilds
     # (finetune.noise_beta > 0 with a white first stage is refused by load_config)
     model.set_random_seed(seed)
