@@ -7,7 +7,9 @@ The whole pipeline, top to bottom: read and validate the YAML config (unknown ke
 and bad values fail here, before anything is built), build the native vector
 environment (all robots advance in one Numba call) behind the SB3 adapter, wrap it in
 ``VecMonitor`` and ``VecNormalize`` (its gamma set to PPO's), and learn with periodic
-deterministic evaluation that keeps the best model, checkpoints with their
+deterministic evaluation that keeps the best model (``train.eval_episodes`` episodes on
+``min(num_envs, eval_episodes)`` robots seeded from ``seed + 10000``, the same number
+per robot, so that short episodes are not favoured), checkpoints with their
 normalisation statistics, TensorBoard logs and a progress bar. The output folder
 receives ``config.yaml`` (the resolved config), ``final_model.zip`` and
 ``final_vecnormalize.pkl``, ``best_model.zip`` and ``best_vecnormalize.pkl``,
@@ -122,6 +124,11 @@ SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
         "seed": (int, _NONNEG, 0),
         "eval_every": (int, _POS, 20_000),
         "eval_episodes": (int, _POS, 8),
+        # what "best" means for best_model.zip: "reward", the evaluations' mean undiscounted
+        # return; "task", the headline metric: speed on Straight, on Turn and Waypoint the
+        # success rate and then the shorter mean episode (the return does not see speed
+        # there: every successful episode collects the same progress and bonuses)
+        "best_by": (str, (lambda v: v in ("reward", "task"), "reward or task"), "reward"),
         "checkpoint_every": (int, _POS, 100_000),
         "torch_threads": (int, _POS, 1),
         "physics_threads": ((int, type(None)), (lambda v: v is None or v > 0, "> 0 or null (all cores)"), None),
@@ -272,13 +279,15 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
     metric_name, metric = task_metric(cfg)
     t = cfg["train"]
     n_envs = cfg["env"]["num_envs"]
+    dt = float(cfg["env"]["kwargs"].get("dt", 0.1))
+    score = _best_score(cfg)
 
     class TaskEval(BaseCallback):
         """Deterministic evaluation on a separate vector env every ``eval_every`` steps."""
 
         def __init__(self) -> None:
             super().__init__()
-            self.best = -np.inf
+            self.best: tuple[float, ...] = (-np.inf,)
             self.csv = out / "evaluations.csv"
             self.next_eval = 0
 
@@ -286,8 +295,9 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
             self.next_eval = self.num_timesteps + t["eval_every"]
             if not self.csv.exists():
                 with self.csv.open("w", newline="") as fh:
-                    csv.writer(fh).writerow(["timesteps", "wall_s", "mean_reward", metric_name])
-            self.best = _best_so_far(self.csv)
+                    csv.writer(fh).writerow(["timesteps", "wall_s", "mean_reward", metric_name,
+                                             "mean_episode_s"])
+            self.best = _best_so_far(self.csv, score)
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -297,16 +307,20 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
 
         def evaluate(self) -> None:
             sync_envs_normalization(self.training_env, eval_env)
-            rewards, metrics = run_episodes(self.model, eval_env, t["eval_episodes"], metric)
+            rewards, metrics, steps = run_episodes(self.model, eval_env, t["eval_episodes"],
+                                                   metric)
             mean_r, mean_m = float(np.mean(rewards)), float(np.mean(metrics))
+            mean_s = float(np.mean(steps)) * dt
             wall = wall_offset + time.perf_counter() - start_wall
             with self.csv.open("a", newline="") as fh:
                 csv.writer(fh).writerow([self.num_timesteps, f"{wall:.1f}", f"{mean_r:.5f}",
-                                         f"{mean_m:.5f}"])
+                                         f"{mean_m:.5f}", f"{mean_s:.2f}"])
             self.logger.record("eval/mean_reward", mean_r)
             self.logger.record(f"eval/{metric_name}", mean_m)
-            if mean_r > self.best:
-                self.best = mean_r
+            self.logger.record("eval/mean_episode_s", mean_s)
+            current = score({"mean_reward": mean_r, metric_name: mean_m, "mean_episode_s": mean_s})
+            if current > self.best:
+                self.best = current
                 self.model.save(out / "best_model.zip")
                 self.training_env.save(str(out / "best_vecnormalize.pkl"))
 
@@ -315,32 +329,64 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
     return CallbackList([TaskEval(), ckpt])
 
 
-def _best_so_far(path: Path) -> float:
+def _best_score(cfg: dict):
+    """The ordering of ``train.best_by``: a function of an evaluation's means (a mapping
+    with evaluations.csv's column names; numbers or the logged strings) to a tuple,
+    larger is better."""
+    if cfg["train"]["best_by"] == "reward":
+        return lambda row: (float(row["mean_reward"]),)
+    name = task_metric(cfg)[0]
+    if name == "speed_mm_s":
+        return lambda row: (float(row[name]),)
+    # success first, then the shorter episodes (a success ends its episode; a log written
+    # before the column existed ranks its rows by success alone)
+    return lambda row: (float(row[name]), -float(row.get("mean_episode_s", "inf")))
+
+
+def _best_so_far(path: Path, score) -> tuple[float, ...]:
     with path.open() as fh:
         rows = list(csv.DictReader(fh))
-    return max((float(r["mean_reward"]) for r in rows), default=-np.inf)
+    return max((score(r) for r in rows), default=(-np.inf,))
 
 
-def run_episodes(model, venv, n_episodes: int, metric) -> tuple[list[float], list[float]]:
-    """Run deterministic episodes on an SB3 vec env until ``n_episodes`` have ended."""
+def run_episodes(model, venv, n_episodes: int, metric
+                 ) -> tuple[list[float], list[float], list[int]]:
+    """Run ``n_episodes`` deterministic episodes on an SB3 vec env of n robots.
+
+    Robot i contributes exactly ``(n_episodes + i) // n`` episodes (SB3's
+    ``evaluate_policy`` rule), its first ones after the reset. Taking the first
+    ``n_episodes`` episodes to end from any robot instead would favour short episodes:
+    on Turn and Waypoint, where success ends an episode early, a robot that succeeds
+    quickly would contribute a second success before a failing robot's episode ends.
+    Returns (undiscounted original rewards, ``metric`` values, lengths in steps), robot
+    by robot.
+    """
     obs = venv.reset()
     n = venv.num_envs
+    targets = np.array([(n_episodes + i) // n for i in range(n)])
+    counts = np.zeros(n, dtype=np.int64)
     ep_rew = np.zeros(n)
     ep_infos: list[list[dict]] = [[] for _ in range(n)]
-    rewards: list[float] = []
-    metrics: list[float] = []
-    while len(rewards) < n_episodes:
+    rewards: list[list[float]] = [[] for _ in range(n)]
+    metrics: list[list[float]] = [[] for _ in range(n)]
+    lengths: list[list[int]] = [[] for _ in range(n)]
+    while (counts < targets).any():
         action, _ = model.predict(obs, deterministic=True)
         obs, rew, dones, infos = venv.step(action)
         ep_rew += venv.get_original_reward() if hasattr(venv, "get_original_reward") else rew
         for i in range(n):
+            if counts[i] >= targets[i]:  # this robot's episodes are all recorded
+                continue
             ep_infos[i].append(infos[i])
             if dones[i]:
-                rewards.append(float(ep_rew[i]))
-                metrics.append(metric(ep_infos[i]))
+                rewards[i].append(float(ep_rew[i]))
+                metrics[i].append(metric(ep_infos[i]))
+                lengths[i].append(len(ep_infos[i]))
+                counts[i] += 1
                 ep_rew[i] = 0.0
                 ep_infos[i] = []
-    return rewards[:n_episodes], metrics[:n_episodes]
+    return ([r for row in rewards for r in row], [m for row in metrics for m in row],
+            [L for row in lengths for L in row])
 
 
 def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path):
@@ -391,8 +437,9 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     seed = t["seed"]
     env = VecMonitor(make_vec_env(cfg, cfg["env"]["num_envs"], seed))
-    eval_env = VecNormalize(VecMonitor(make_vec_env(cfg, min(cfg["env"]["num_envs"], 8),
-                                                    seed + 10_000)),
+    # one episode per evaluation robot up to num_envs robots (batched), more per robot beyond
+    n_eval = min(cfg["env"]["num_envs"], t["eval_episodes"])
+    eval_env = VecNormalize(VecMonitor(make_vec_env(cfg, n_eval, seed + 10_000)),
                             training=False, norm_reward=False, gamma=cfg["ppo"]["gamma"])
     wall_offset = 0.0
     last = None  # the checkpoint resumed from

@@ -38,8 +38,9 @@ normalize:
 train:
   total_timesteps: 2000000
   seed: 0
-  eval_every: 20000
-  eval_episodes: 8
+  eval_every: 40000
+  eval_episodes: 32       # one episode on each of 32 robots (seeds from seed + 10000)
+  best_by: task           # best_model.zip: highest success rate, then shortest episodes
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1      # Numba threads for the physics (null: all cores); 1 is faster when

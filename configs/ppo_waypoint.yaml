@@ -38,9 +38,10 @@ normalize:
   clip_obs: 10.0
 train:
   total_timesteps: 2500000
-  seed: 0
-  eval_every: 20000
-  eval_episodes: 8
+  seed: 1
+  eval_every: 40000
+  eval_episodes: 32       # one episode on each of 32 robots (seeds from seed + 10000)
+  best_by: task           # best_model.zip: highest success rate, then shortest episodes
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1      # Numba threads for the physics (null: all cores); 1 is faster when

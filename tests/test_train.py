@@ -115,6 +115,63 @@ def test_missing_config_file_is_named(tmp_path):
         train.load_config(tmp_path / "nope.yaml")
 
 
+class _EpisodeLengthsVecEnv:
+    """A stand-in SB3 vec env: robot i's episodes last ``lengths[i]`` steps, and every
+    step of an episode rewards its robot's index (so an episode's return names it)."""
+
+    def __init__(self, lengths):
+        self.lengths = np.asarray(lengths)
+        self.num_envs = len(lengths)
+        self.t = np.zeros(self.num_envs, dtype=np.int64)
+
+    def reset(self):
+        self.t[:] = 0
+        return np.zeros((self.num_envs, 1))
+
+    def step(self, action):
+        self.t += 1
+        dones = self.t >= self.lengths
+        infos = [{"length": int(self.t[i])} for i in range(self.num_envs)]
+        self.t[dones] = 0
+        return np.zeros((self.num_envs, 1)), np.arange(self.num_envs, dtype=float), dones, infos
+
+
+class _ZeroModel:
+    def predict(self, obs, deterministic=True):
+        return np.zeros((len(obs), 1)), None
+
+
+@pytest.mark.parametrize("n_episodes, per_robot", [(3, [1, 1, 1]), (7, [2, 2, 3]), (2, [0, 1, 1])])
+def test_training_evaluation_is_not_biased_to_short_episodes(n_episodes, per_robot):
+    # robot 0 ends its episodes every 2 steps, robot 2 every 9: the first n_episodes to
+    # end would all be robot 0's; SB3's evaluate_policy rule gives (n + i) // 3 per robot
+    venv = _EpisodeLengthsVecEnv([2, 5, 9])
+    rewards, lengths, steps = train.run_episodes(_ZeroModel(), venv, n_episodes,
+                                                 lambda infos: infos[-1]["length"])
+    expected_rewards = [float(i * L) for i, L in enumerate([2, 5, 9]) for _ in range(per_robot[i])]
+    expected_lengths = [L for i, L in enumerate([2, 5, 9]) for _ in range(per_robot[i])]
+    assert rewards == expected_rewards
+    assert lengths == expected_lengths and steps == expected_lengths
+
+
+@pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
+def test_best_model_ordering(task):
+    cfg = train.load_config(ROOT / "configs" / f"ppo_{task}.yaml")
+    metric = train.task_metric(cfg)[0]
+    a = {"mean_reward": "5.0", metric: "0.9", "mean_episode_s": "20.00"}
+    b = {"mean_reward": "4.0", metric: "1.0", "mean_episode_s": "30.00"}  # higher metric
+    c = {"mean_reward": "4.0", metric: "1.0", "mean_episode_s": "25.00"}  # and shorter
+    by_reward = train._best_score({**cfg, "train": {**cfg["train"], "best_by": "reward"}})
+    by_task = train._best_score({**cfg, "train": {**cfg["train"], "best_by": "task"}})
+    assert max([a, b, c], key=by_reward) is a
+    if task == "straight":  # speed alone: b and c tie, the first stays best
+        assert by_task(b) == by_task(c) > by_task(a)
+    else:  # success first, then the shorter episodes
+        assert by_task(c) > by_task(b) > by_task(a)
+    # floats (the in-run means) order as the logged strings do
+    assert by_task({k: float(v) for k, v in c.items()}) == by_task(c)
+
+
 def test_tiny_training_run_writes_everything_and_reloads(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -136,13 +193,15 @@ def test_tiny_training_run_writes_everything_and_reloads(tmp_path):
     # the copied config is the resolved one and loads back identically
     assert train.load_config(out / "config.yaml") == cfg
     rows = (out / "evaluations.csv").read_text().strip().splitlines()
-    assert rows[0] == "timesteps,wall_s,mean_reward,speed_mm_s" and len(rows) == 3
+    assert rows[0] == "timesteps,wall_s,mean_reward,speed_mm_s,mean_episode_s" and len(rows) == 3
+    assert all(r.split(",")[-1] == "2.00" for r in rows[1:])  # 20 steps of 0.1 s
     # the saved model and statistics reload and evaluate
     venv = VecNormalize.load(str(out / "final_vecnormalize.pkl"), train.make_vec_env(cfg, 4, seed=1))
     venv.training = False
     venv.norm_reward = False
     model = PPO.load(out / "final_model.zip", device="cpu")
-    rewards, speeds = train.run_episodes(model, venv, 4, train.task_metric(cfg)[1])
+    rewards, speeds, steps = train.run_episodes(model, venv, 4, train.task_metric(cfg)[1])
     assert len(rewards) == 4 and np.all(np.isfinite(rewards)) and np.all(np.isfinite(speeds))
+    assert steps == [20] * 4  # Straight never terminates: every episode is truncated
     np.testing.assert_allclose(venv.obs_rms.mean, VecNormalize.load(
         str(out / "final_vecnormalize.pkl"), train.make_vec_env(cfg, 1, 0)).obs_rms.mean)

@@ -51,8 +51,9 @@ finetune:
 train:
   total_timesteps: 2000000
   seed: 0
-  eval_every: 20000
-  eval_episodes: 8
+  eval_every: 40000
+  eval_episodes: 32
+  best_by: task
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1
