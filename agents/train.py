@@ -13,7 +13,8 @@ per robot, so that short episodes are not favoured), checkpoints with their
 normalisation statistics, TensorBoard logs and a progress bar. The output folder
 receives ``config.yaml`` (the resolved config), ``final_model.zip`` and
 ``final_vecnormalize.pkl``, ``best_model.zip`` and ``best_vecnormalize.pkl``,
-``evaluations.csv`` (timesteps, wall seconds, mean reward, task metric), ``tb/`` and
+``evaluations.csv`` (timesteps, wall seconds, mean reward, task metric, mean episode
+length in s), ``tb/`` and
 ``checkpoints/``. ``--resume DIR`` continues the run in DIR from its last checkpoint.
 
 A ``finetune`` section with ``total_timesteps > 0`` adds a second stage to the run: from
@@ -293,10 +294,15 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
 
         def _on_training_start(self) -> None:
             self.next_eval = self.num_timesteps + t["eval_every"]
+            header = ["timesteps", "wall_s", "mean_reward", metric_name, "mean_episode_s"]
             if not self.csv.exists():
                 with self.csv.open("w", newline="") as fh:
-                    csv.writer(fh).writerow(["timesteps", "wall_s", "mean_reward", metric_name,
-                                             "mean_episode_s"])
+                    csv.writer(fh).writerow(header)
+            with self.csv.open(newline="") as fh:
+                found = next(csv.reader(fh), [])
+            if found != header:  # a run begun by an older train.py, or another task's log
+                raise ValueError(f"{self.csv}: columns {found}, expected {header}; resume "
+                                 "runs with the train.py version that began them")
             self.best = _best_so_far(self.csv, score)
 
         def _on_step(self) -> bool:

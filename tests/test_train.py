@@ -172,6 +172,35 @@ def test_best_model_ordering(task):
     assert by_task({k: float(v) for k, v in c.items()}) == by_task(c)
 
 
+def test_best_so_far_reads_the_log_with_the_configured_ordering(tmp_path):
+    cfg = train.load_config(ROOT / "configs" / "ppo_waypoint.yaml")
+    log = tmp_path / "evaluations.csv"
+    log.write_text("timesteps,wall_s,mean_reward,success_rate,mean_episode_s\n"
+                   "40000,10.0,5.2,0.9375,20.00\n"
+                   "80000,20.0,5.1,1.0,18.00\n"
+                   "120000,30.0,5.0,1.0,16.50\n")
+    assert train._best_so_far(log, train._best_score(cfg)) == (1.0, -16.5)
+    by_reward = {**cfg, "train": {**cfg["train"], "best_by": "reward"}}
+    assert train._best_so_far(log, train._best_score(by_reward)) == (5.2,)
+
+
+def test_resume_refuses_a_log_with_other_columns(tmp_path):
+    path = write_config(
+        tmp_path, env={"num_envs": 4, "max_episode_steps": 20},
+        ppo={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
+        train={"total_timesteps": 256, "eval_every": 128, "eval_episodes": 4,
+               "checkpoint_every": 128, "progress_bar": False},
+    )
+    cfg = train.load_config(path)
+    out = train.train(cfg, tmp_path / "run")
+    log = out / "evaluations.csv"
+    rows = log.read_text().splitlines()
+    log.write_text("\n".join(["timesteps,wall_s,mean_reward,speed_mm_s"] + rows[1:]) + "\n")
+    more = train.load_config(path, {"train": {"total_timesteps": 384}})
+    with pytest.raises(ValueError, match="evaluations.csv: columns"):
+        train.train(more, out, resume=True)
+
+
 def test_tiny_training_run_writes_everything_and_reloads(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
