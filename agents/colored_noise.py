@@ -33,6 +33,12 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 BETA_RANGE = (0.0, 3.0)
 
 
+def check_beta(beta: float) -> None:
+    """Raise ``ValueError`` unless ``beta`` is in :data:`BETA_RANGE`."""
+    if not BETA_RANGE[0] <= beta <= BETA_RANGE[1]:
+        raise ValueError(f"noise beta = {beta!r}: must be in [{BETA_RANGE[0]}, {BETA_RANGE[1]}]")
+
+
 def powerlaw_noise(beta: float, n_sequences: int, steps: int, rng: np.random.Generator) -> np.ndarray:
     """``(n_sequences, steps)`` Gaussian sequences with power spectral density ~ f^-beta.
 
@@ -43,8 +49,7 @@ def powerlaw_noise(beta: float, n_sequences: int, steps: int, rng: np.random.Gen
     scaled to zero mean and unit variance exactly, so that a sequence's samples have
     the marginal N(0, 1) on average over the sequence.
     """
-    if not BETA_RANGE[0] <= beta <= BETA_RANGE[1]:
-        raise ValueError(f"noise beta = {beta!r}: must be in [{BETA_RANGE[0]}, {BETA_RANGE[1]}]")
+    check_beta(beta)
     if steps < 4 or n_sequences < 1:
         raise ValueError(f"need n_sequences >= 1 and steps >= 4, got {n_sequences}, {steps}")
     f = np.fft.rfftfreq(steps)
@@ -83,7 +88,7 @@ class ColoredNoisePolicy(ActorCriticPolicy):
 
     def set_noise_beta(self, beta: float) -> None:
         """Switch to spectral exponent ``beta`` (checked); the next column starts a new block."""
-        powerlaw_noise(beta, 1, 4, np.random.default_rng(0))  # checks the range
+        check_beta(beta)
         self.noise_beta = float(beta)
         self._block = None
 

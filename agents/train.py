@@ -231,11 +231,16 @@ def make_vec_env(cfg: dict, num_envs: int, seed: int) -> SB3VecEnvAdapter:
     return adapter
 
 
+def _control_dt(cfg: dict) -> float:
+    """The environment's control period (s): ``env.kwargs.dt``, else its default 0.1 s."""
+    return float(cfg["env"]["kwargs"].get("dt", 0.1))
+
+
 def task_metric(cfg: dict) -> tuple[str, Any]:
     """(name, function of an episode's list of info dicts) of the task's headline metric."""
     task = cfg["env"]["id"].split("/")[1].split("-")[0].lower()
     if task == "straight":
-        dt = float(cfg["env"]["kwargs"].get("dt", 0.1))
+        dt = _control_dt(cfg)
 
         def speed(infos: list[dict]) -> float:  # centre of mass along the goal, mm/s
             return 1e3 * float(infos[-1]["forward_distance"]) / (len(infos) * dt)
@@ -280,7 +285,7 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
     metric_name, metric = task_metric(cfg)
     t = cfg["train"]
     n_envs = cfg["env"]["num_envs"]
-    dt = float(cfg["env"]["kwargs"].get("dt", 0.1))
+    dt = _control_dt(cfg)
     score = _best_score(cfg)
 
     class TaskEval(BaseCallback):
@@ -298,12 +303,7 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
             if not self.csv.exists():
                 with self.csv.open("w", newline="") as fh:
                     csv.writer(fh).writerow(header)
-            with self.csv.open(newline="") as fh:
-                found = next(csv.reader(fh), [])
-            if found != header:  # a run begun by an older train.py, or another task's log
-                raise ValueError(f"{self.csv}: columns {found}, expected {header}; resume "
-                                 "runs with the train.py version that began them")
-            self.best = _best_so_far(self.csv, score)
+            self.best = _best_so_far(self.csv, header, score)
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -344,14 +344,18 @@ def _best_score(cfg: dict):
     name = task_metric(cfg)[0]
     if name == "speed_mm_s":
         return lambda row: (float(row[name]),)
-    # success first, then the shorter episodes (a success ends its episode; a log written
-    # before the column existed ranks its rows by success alone)
-    return lambda row: (float(row[name]), -float(row.get("mean_episode_s", "inf")))
+    # success first, then the shorter episodes (a success ends its episode)
+    return lambda row: (float(row[name]), -float(row["mean_episode_s"]))
 
 
-def _best_so_far(path: Path, score) -> tuple[float, ...]:
-    with path.open() as fh:
-        rows = list(csv.DictReader(fh))
+def _best_so_far(path: Path, header: list[str], score) -> tuple[float, ...]:
+    """The best ``score`` of the rows logged in ``path``, whose columns must be ``header``."""
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        rows = list(reader)
+    if reader.fieldnames != header:  # a run begun by an older train.py, or another task's log
+        raise ValueError(f"{path}: columns {reader.fieldnames}, expected {header}; resume "
+                         "runs with the train.py version that began them")
     return max((score(r) for r in rows), default=(-np.inf,))
 
 

@@ -179,9 +179,10 @@ def test_best_so_far_reads_the_log_with_the_configured_ordering(tmp_path):
                    "40000,10.0,5.2,0.9375,20.00\n"
                    "80000,20.0,5.1,1.0,18.00\n"
                    "120000,30.0,5.0,1.0,16.50\n")
-    assert train._best_so_far(log, train._best_score(cfg)) == (1.0, -16.5)
+    header = ["timesteps", "wall_s", "mean_reward", "success_rate", "mean_episode_s"]
+    assert train._best_so_far(log, header, train._best_score(cfg)) == (1.0, -16.5)
     by_reward = {**cfg, "train": {**cfg["train"], "best_by": "reward"}}
-    assert train._best_so_far(log, train._best_score(by_reward)) == (5.2,)
+    assert train._best_so_far(log, header, train._best_score(by_reward)) == (5.2,)
 
 
 def test_resume_refuses_a_log_with_other_columns(tmp_path):
