@@ -22,6 +22,10 @@ import yaml
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_ROBOT_YAML = CONFIG_DIR / "robot.yaml"
 
+#: Largest number of segments the kernels take: they keep their scratch arrays on the
+#: stack, with room for this many (earthworm_gym/physics/stack.py). Not a physical limit.
+MAX_SEGMENTS = 64
+
 # Layout of the packed per-robot parameter row handed to the Numba kernels.
 P_MASS = 0
 P_RADIUS = 1
@@ -95,8 +99,9 @@ class RobotParams:
             if float(v) != int(v):
                 raise ValueError(f"RobotParams.{name} = {v!r}: must be an integer")
             object.__setattr__(self, name, int(v))
-        if self.n_segments < 1:
-            raise ValueError(f"RobotParams.n_segments = {self.n_segments}: must be >= 1")
+        if not 1 <= self.n_segments <= MAX_SEGMENTS:
+            raise ValueError(f"RobotParams.n_segments = {self.n_segments}: must be in "
+                             f"[1, {MAX_SEGMENTS}]")
         if self.solver_max_iter < 1:
             raise ValueError(f"RobotParams.solver_max_iter = {self.solver_max_iter}: must be >= 1")
         for name in (

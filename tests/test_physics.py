@@ -227,6 +227,62 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
         np.testing.assert_array_equal(tr.plate_xy[1:], plates[:, i])
 
 
+@pytest.mark.parametrize("model", ["dynamic", "kinematic"])
+def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
+    """The kernels keep their scratch arrays on the stack (physics/stack.py) so that the
+    compiler can tell them apart; that must change no bit. Reference: the public per-step
+    functions called one by one from Python with make_workspace's heap arrays (not
+    inlined into any kernel), on random targets, with a robot of 3 segments (a shape the
+    6-segment tests do not cover) and one of 6."""
+    from earthworm_gym.physics.actuator import set_targets
+    from earthworm_gym.physics.dynamics import MODELS, dynamic_step, kinematic_step, make_workspace, rollout
+    from earthworm_gym.simulate import relaxed_state
+
+    rng = np.random.default_rng(11)
+    for params in (P.replace(n_segments=3), P):
+        n, T = params.n_segments, 12
+        n_sub = params.substeps(0.1)
+        h = 0.1 / n_sub
+        targets = rng.uniform(params.length_contracted, params.length_relaxed, (T, 2 * n))
+        p = params.to_array()
+        body, plan = relaxed_state(params, (0.0, 0.0, 0.4))
+        ws = make_workspace(n)
+        ref = np.empty((T, 6))
+        for t in range(T):
+            set_targets(plan, targets[t], params.actuator_speed, params.actuator_accel)
+            for _ in range(n_sub):
+                if model == "dynamic":
+                    dynamic_step(p, body, plan, h, ws)
+                else:
+                    kinematic_step(p, body, plan, h, ws)
+            ref[t] = body
+        body, plan = relaxed_state(params, (0.0, 0.0, 0.4))
+        rec = np.empty((T + 1, 6))
+        rec_s, rec_sd, rec_diss = np.empty((T + 1, 2 * n)), np.empty((T + 1, 2 * n)), np.empty(T + 1)
+        rollout(p, body, plan, targets, h, n_sub, MODELS[model], n_sub, rec, rec_s, rec_sd,
+                rec_diss)
+        np.testing.assert_array_equal(rec[1:], ref)
+        assert np.abs(ref[-1, :2]).max() > 1e-3  # it moved: the comparison is not of rest states
+
+
+def test_more_segments_than_the_kernels_hold_raise():
+    from earthworm_gym.params import MAX_SEGMENTS
+    from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+
+    assert P.replace(n_segments=MAX_SEGMENTS).n_segments == MAX_SEGMENTS
+    with pytest.raises(ValueError, match=f"n_segments = {MAX_SEGMENTS + 1}: must be in "
+                                         rf"\[1, {MAX_SEGMENTS}\]"):
+        P.replace(n_segments=MAX_SEGMENTS + 1)
+    # the kernels check the arrays they are given: no write beyond the stack workspace
+    B, n = 1, MAX_SEGMENTS + 1
+    with pytest.raises(ValueError, match="MAX_SEGMENTS"):
+        step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)), np.zeros((B, 2 * n, 12)),
+                   np.zeros((B, 2 * n)), 0.0025, 1, MODELS["dynamic"], np.zeros(B),
+                   np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),
+                   np.empty((B, 2 * n)), np.empty((B, n + 1)), np.empty((B, n + 1, 2)),
+                   np.empty((B, 6)))
+
+
 @pytest.mark.parametrize("name", ["rectilinear", "circular_left"])
 def test_default_and_explicit_integrators_agree(name):
     g = gaits.preset(name, P)

@@ -27,8 +27,14 @@ for any batch size and any number of threads.
 Speed: the per-step functions (:func:`dynamic_step`, :func:`kinematic_step`, ``_step``
 and the friction solve) are inlined by Numba (``inline="always"``). A call that passes
 the workspace tuple of 26 arrays across a non-inlined boundary cost about 0.5 us of a
-2 us step; inlined, a dynamic step costs about 1.05 us (``benchmarks/bench_physics.py``),
-at the price of about a minute more compilation on a fresh cache.
+2 us step; inlined, a dynamic step cost about 1.05 us, at the price of about a minute
+more compilation on a fresh cache. The kernels take that workspace from their own stack
+(:func:`stack_workspace`, :mod:`.stack`) rather than the heap: the compiler can then
+prove the scratch arrays distinct and keeps the step's values in registers, which made
+the dynamic step 1.7 times faster for the rectilinear gait (0.63 us) and 1.5 times for
+random targets, the kinematic step 2.5 times, with bit-identical results
+(``benchmarks/bench_physics.py``). :func:`make_workspace` (heap) remains for calling
+the per-step functions directly.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..params import (
+    MAX_SEGMENTS,
     P_A_MAX,
     P_GRAVITY,
     P_INERTIA,
@@ -61,6 +68,7 @@ from ..params import (
 from .actuator import PLAN_TARGET, advance, set_targets, shape_at
 from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
 from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
+from .stack import stack_matrix, stack_vector
 
 MODEL_DYNAMIC = 0
 MODEL_KINEMATIC = 1
@@ -75,7 +83,9 @@ WS_LAM = 16
 
 @njit(cache=True, error_model="numpy")
 def make_workspace(n: int):
-    """Scratch arrays for one robot with n segments (allocated once per call, reused per step)."""
+    """Scratch arrays for one robot with n segments, on the heap: for calling
+    :func:`dynamic_step` or :func:`kinematic_step` directly (the kernels use
+    :func:`stack_workspace`, the same arrays on their stack)."""
     npl = n + 1
     K = 2 * npl
     return (
@@ -89,6 +99,45 @@ def make_workspace(n: int):
         np.zeros(3),  # cache: (valid, I, k) at the start of the step
         np.empty(npl), np.empty(npl), np.empty((npl, 2)),  # cb0 sb0 q0 at the start of the step
     )
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def stack_workspace(n: int):
+    """:func:`make_workspace` on the calling kernel's stack (:mod:`.stack`): the same
+    arrays, shapes and initial values. For kernels only (inlined into them); n must be at
+    most MAX_SEGMENTS (:func:`check_segments`). Provably distinct scratch arrays let the
+    compiler keep the step's values in registers: bit-identical results, about two thirds
+    of the heap workspace's step time (README "Speed")."""
+    npl = n + 1
+    K = 2 * npl
+    code = stack_vector((K,))
+    lam = stack_vector((K,))
+    for k in range(K):
+        code[k] = CODE_UNKNOWN
+        lam[k] = 0.0
+    cache = stack_vector((3,))
+    for i in range(3):
+        cache[i] = 0.0
+    return (
+        stack_vector((2 * n,)), stack_vector((2 * n,)), stack_vector((2 * n,)),
+        stack_vector((2 * n,)),  # s0 sd0 s1 sd1
+        stack_vector((2 * n,)), stack_vector((2 * n,)),  # sm sdm
+        stack_vector((npl,)), stack_vector((npl,)), stack_vector((npl,)),  # cb sb bd
+        stack_matrix((npl, 2)), stack_matrix((npl, 2)),  # q qd
+        stack_matrix((K, 3)), stack_vector((K,)), stack_vector((K,)), stack_vector((K,)),
+        code, lam, stack_vector((3,)), stack_vector((3,)),  # code lam zstar z
+        stack_matrix((3, 3)), stack_matrix((3, 3)), stack_matrix((8, 3)),
+        cache,
+        stack_vector((npl,)), stack_vector((npl,)), stack_matrix((npl, 2)),  # cb0 sb0 q0
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def check_segments(n: int) -> None:
+    """Refuse robots with more segments than the kernels' stack workspace holds."""
+    if n < 1 or n > MAX_SEGMENTS:
+        raise ValueError("n_segments (from the plan's 2n rows) must be in [1, MAX_SEGMENTS]"
+                         " (earthworm_gym.params.MAX_SEGMENTS)")
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -342,8 +391,9 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     """
     B = body.shape[0]
     n = plan.shape[1] // 2
+    check_segments(n)
     for bi in prange(B):
-        ws = make_workspace(n)
+        ws = stack_workspace(n)
         code = ws[WS_CODE]
         lam = ws[WS_LAM]
         K = code.shape[0]
@@ -376,7 +426,8 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     whose friction solve ended on an inexact solution (its last resort).
     """
     n = plan.shape[0] // 2
-    ws = make_workspace(n)
+    check_segments(n)
+    ws = stack_workspace(n)
     s = np.empty(2 * n)
     sd = np.empty(2 * n)
     vmax = p[P_V_MAX]
@@ -464,7 +515,8 @@ def explicit_rollout(p, y, plan, targets, h: float, n_sub: int, eps: float, reco
     only to cross-check :func:`dynamic_step`.
     """
     n = plan.shape[0] // 2
-    ws = make_workspace(n)
+    check_segments(n)
+    ws = stack_workspace(n)
     k1 = np.empty(7)
     k2 = np.empty(7)
     k3 = np.empty(7)
@@ -523,11 +575,11 @@ def records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading) -> None:
 def _observe_robot(p, body, plan, s, sdot, beta, plate_xy, head) -> None:
     """:func:`observe_batch` for one robot (rows of its arrays)."""
     npl = plan.shape[0] // 2 + 1
-    cb = np.empty(npl)
-    sb = np.empty(npl)
-    bd = np.empty(npl)
-    q = np.empty((npl, 2))
-    qd = np.empty((npl, 2))
+    cb = stack_vector((npl,))
+    sb = stack_vector((npl,))
+    bd = stack_vector((npl,))
+    q = stack_matrix((npl, 2))
+    qd = stack_matrix((npl, 2))
     shape_at(plan, 0.0, p[P_A_MAX], s, sdot)
     head_frame_shape(s, sdot, p[P_RADIUS], cb, sb, bd, q, qd)
     plate_angles(s, p[P_RADIUS], beta)
@@ -556,6 +608,7 @@ def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     head (B, 6): head x, y (m), heading (rad), and the head plate's velocity in its
     own frame: forward, lateral (m/s) and yaw rate (rad/s).
     """
+    check_segments(plan.shape[1] // 2)
     for bi in prange(body.shape[0]):
         _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
                        head[bi])
