@@ -259,6 +259,49 @@ def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
     return True
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out) -> None:
+    """Sticking sets of any rank: z and the multiplier correction w by eigen decomposition.
+
+    z = -G^+ A_S^T b_S (the min-norm point of the sticking set) plus the null-space part
+    of zf, with G = A_S^T A_S (overwritten) and Ab = A_S^T b_S given; w = G^+ rho with
+    rho = zf - z - A_S^T lam_S, so the multipliers nearest the reference lam_S are
+    lam_k + A_k . w. vals, rho (3,) scratch. Inlined: a call passing these arrays cost the
+    rectilinear gait's step 10 % (its straight body takes this path in most steps).
+    """
+    K = A.shape[0]
+    _eigh3(G, vals, vecs)
+    vmax = max(vals[0], max(vals[1], vals[2]))
+    rank = 0
+    for i in range(3):
+        if vals[i] > 1e-10 * vmax:
+            rank += 1
+    for i in range(3):
+        z_out[i] = 0.0
+        w[i] = 0.0
+    for e in range(3):
+        if vals[e] > 1e-10 * vmax:
+            coef = -(vecs[0, e] * Ab[0] + vecs[1, e] * Ab[1] + vecs[2, e] * Ab[2]) / vals[e]
+        elif rank < 3:
+            coef = vecs[0, e] * zf[0] + vecs[1, e] * zf[1] + vecs[2, e] * zf[2]
+        else:
+            coef = 0.0
+        for i in range(3):
+            z_out[i] += coef * vecs[i, e]
+    # multipliers mu_S with A_S^T mu_S = zf - z, nearest to the reference lam_S
+    for i in range(3):
+        rho[i] = zf[i] - z_out[i]
+    for k in range(K):
+        if code[k] == CODE_STICK:
+            for i in range(3):
+                rho[i] -= lam[k] * A[k, i]
+    for e in range(3):
+        if vals[e] > 1e-10 * vmax:
+            coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
+            for i in range(3):
+                w[i] += coef * vecs[i, e]
+
+
 # inlined (like solve_friction): it runs in every physics step; see physics/dynamics.py
 @njit(cache=True, error_model="numpy", inline="always")
 def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) -> bool:
@@ -275,126 +318,155 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     new reference multiplier), one step of a primal active-set method.
     G, vecs: (3, 3) scratch; v3: (8, 3) scratch (rows 0-4).
     """
+    # Scalars rather than rows of the scratch array v3 for what the row loops accumulate:
+    # they stay in registers (4-6 % of a physics step, benchmarks/bench_physics.py). The
+    # arithmetic, and its order, is that of the array form, so results are bit-identical
+    # (G is symmetric: its products commute exactly).
     K = A.shape[0]
-    zf = v3[0]  # z* minus the pushes of the sliding rows
+    zf = v3[0]  # z* minus the pushes of the sliding rows (written for the callees)
     Ab = v3[1]
     w = v3[2]
     vals = v3[3]
     rho = v3[4]
-    for i in range(3):
-        zf[i] = zstar[i]
-        Ab[i] = 0.0
-        w[i] = 0.0
-        for j in range(3):
-            G[i, j] = 0.0
+    zf0 = zstar[0]
+    zf1 = zstar[1]
+    zf2 = zstar[2]
+    ab0 = ab1 = ab2 = 0.0
+    g00 = g01 = g02 = g11 = g12 = g22 = 0.0
     nstick = 0
     for k in range(K):
         ck = code[k]
+        a0 = A[k, 0]
+        a1 = A[k, 1]
+        a2 = A[k, 2]
         if ck == CODE_STICK:
             nstick += 1
-            for i in range(3):
-                Ab[i] += A[k, i] * b[k]
-                for j in range(3):
-                    G[i, j] += A[k, i] * A[k, j]
+            bk = b[k]
+            ab0 += a0 * bk
+            ab1 += a1 * bk
+            ab2 += a2 * bk
+            g00 += a0 * a0
+            g01 += a0 * a1
+            g02 += a0 * a2
+            g11 += a1 * a1
+            g12 += a1 * a2
+            g22 += a2 * a2
         elif ck == CODE_FORWARD:
-            for i in range(3):
-                zf[i] -= hi[k] * A[k, i]
+            hk = hi[k]
+            zf0 -= hk * a0
+            zf1 -= hk * a1
+            zf2 -= hk * a2
         elif ck == CODE_BACKWARD:
-            for i in range(3):
-                zf[i] += lo[k] * A[k, i]
+            lk = lo[k]
+            zf0 += lk * a0
+            zf1 += lk * a1
+            zf2 += lk * a2
+    zf[0] = zf0
+    zf[1] = zf1
+    zf[2] = zf2
+    w0 = w1 = w2 = 0.0
     # one to three independent sticking rows: their multipliers (in vals) are unique
     direct = 0 < nstick <= 3 and _project_few(A, b, code, zf, nstick, z_out, vals)
     if nstick == 0:
-        for i in range(3):
-            z_out[i] = zf[i]
-    elif not direct:
-        _eigh3(G, vals, vecs)
-        vmax = max(vals[0], max(vals[1], vals[2]))
-        rank = 0
-        for i in range(3):
-            if vals[i] > 1e-10 * vmax:
-                rank += 1
-        # z = -G^+ A_S^T b_S (min-norm point of the sticking set) + null-space part of zf
-        for i in range(3):
-            z_out[i] = 0.0
-        for e in range(3):
-            if vals[e] > 1e-10 * vmax:
-                coef = -(vecs[0, e] * Ab[0] + vecs[1, e] * Ab[1] + vecs[2, e] * Ab[2]) / vals[e]
-            elif rank < 3:
-                coef = vecs[0, e] * zf[0] + vecs[1, e] * zf[1] + vecs[2, e] * zf[2]
-            else:
-                coef = 0.0
-            for i in range(3):
-                z_out[i] += coef * vecs[i, e]
-        # multipliers mu_S with A_S^T mu_S = zf - z, nearest to the reference lam_S
-        for i in range(3):
-            rho[i] = zf[i] - z_out[i]
-        for k in range(K):
-            if code[k] == CODE_STICK:
-                for i in range(3):
-                    rho[i] -= lam[k] * A[k, i]
-        for e in range(3):
-            if vals[e] > 1e-10 * vmax:
-                coef = (vecs[0, e] * rho[0] + vecs[1, e] * rho[1] + vecs[2, e] * rho[2]) / vals[e]
-                for i in range(3):
-                    w[i] += coef * vecs[i, e]
+        z0 = zf0
+        z1 = zf1
+        z2 = zf2
+    elif direct:
+        z0 = z_out[0]
+        z1 = z_out[1]
+        z2 = z_out[2]
+    else:
+        G[0, 0] = g00
+        G[0, 1] = g01
+        G[0, 2] = g02
+        G[1, 0] = g01
+        G[1, 1] = g11
+        G[1, 2] = g12
+        G[2, 0] = g02
+        G[2, 1] = g12
+        G[2, 2] = g22
+        Ab[0] = ab0
+        Ab[1] = ab1
+        Ab[2] = ab2
+        _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out)
+        z0 = z_out[0]
+        z1 = z_out[1]
+        z2 = z_out[2]
+        w0 = w[0]
+        w1 = w[1]
+        w2 = w[2]
+    z_out[0] = z0
+    z_out[1] = z1
+    z_out[2] = z2
     # KKT conditions of the unsmoothed problem
     # (a floor far below any physical speed, but far above the denormal range, whose
     # arithmetic is a hundred times slower)
     # Speeds are compared with the problem's own speed scale: |z| and the largest
     # shape-driven speed |b| (b comes from (q(s+) - q(s)) / h and carries rounding of
     # order 1e-16 |q| / h, so rows that are geometrically identical differ by that much).
-    zscale = 1e-20
-    for i in range(3):
-        zscale = max(zscale, abs(z_out[i]), abs(zstar[i]))
+    zscale = max(1e-20, abs(z0), abs(zstar[0]))
+    zscale = max(zscale, abs(z1), abs(zstar[1]))
+    zscale = max(zscale, abs(z2), abs(zstar[2]))
     bscale = 0.0
     for k in range(K):
         bscale = max(bscale, abs(b[k]))
     worst = 0.0  # largest relative violation; fix = (row, new code, new reference lam)
+    fix_row = -1
+    fix_code = 0.0
+    fix_lam = 0.0
     j = 0  # sticking rows seen (index into vals on the direct path)
     for k in range(K):
         ck = code[k]
         if ck == CODE_FREE:
             continue
-        if ck == CODE_STICK:
-            j += 1
-        u = A[k, 0] * z_out[0] + A[k, 1] * z_out[1] + A[k, 2] * z_out[2] + b[k]
-        uscale = (abs(A[k, 0]) + abs(A[k, 1]) + abs(A[k, 2])) * zscale + bscale
+        a0 = A[k, 0]
+        a1 = A[k, 1]
+        a2 = A[k, 2]
+        u = a0 * z0 + a1 * z1 + a2 * z2 + b[k]
+        uscale = (abs(a0) + abs(a1) + abs(a2)) * zscale + bscale
         if ck == CODE_FORWARD:
             if u < -tol * uscale and -u / uscale > worst:  # a sliding row reversed
                 worst = -u / uscale
-                fix[0], fix[1], fix[2] = k, CODE_STICK, hi[k]
+                fix_row, fix_code, fix_lam = k, CODE_STICK, hi[k]
         elif ck == CODE_BACKWARD:
             if u > tol * uscale and u / uscale > worst:
                 worst = u / uscale
-                fix[0], fix[1], fix[2] = k, CODE_STICK, -lo[k]
+                fix_row, fix_code, fix_lam = k, CODE_STICK, -lo[k]
         else:
+            if ck == CODE_STICK:
+                j += 1
             if abs(u) > tol * uscale:  # inconsistent sticking rows: let this one slide
                 if abs(u) / uscale > worst:
                     worst = abs(u) / uscale
                     if u > 0.0:
-                        fix[0], fix[1], fix[2] = k, CODE_FORWARD, hi[k]
+                        fix_row, fix_code, fix_lam = k, CODE_FORWARD, hi[k]
                     else:
-                        fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
+                        fix_row, fix_code, fix_lam = k, CODE_BACKWARD, -lo[k]
                 continue
-            mu = vals[j - 1] if direct else lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
-            bound = hi[k] + lo[k]
-            if mu > hi[k] + tol * bound and (mu - hi[k]) / bound > worst:
-                worst = (mu - hi[k]) / bound  # static friction beyond its Coulomb bound
-                fix[0], fix[1], fix[2] = k, CODE_FORWARD, hi[k]
-            elif mu < -lo[k] - tol * bound and (-lo[k] - mu) / bound > worst:
-                worst = (-lo[k] - mu) / bound
-                fix[0], fix[1], fix[2] = k, CODE_BACKWARD, -lo[k]
+            mu = vals[j - 1] if direct else lam[k] + a0 * w0 + a1 * w1 + a2 * w2
+            hk = hi[k]
+            lk = lo[k]
+            bound = hk + lk
+            if mu > hk + tol * bound and (mu - hk) / bound > worst:
+                worst = (mu - hk) / bound  # static friction beyond its Coulomb bound
+                fix_row, fix_code, fix_lam = k, CODE_FORWARD, hk
+            elif mu < -lk - tol * bound and (-lk - mu) / bound > worst:
+                worst = (-lk - mu) / bound
+                fix_row, fix_code, fix_lam = k, CODE_BACKWARD, -lk
     if worst > 0.0:
+        fix[0] = fix_row
+        fix[1] = fix_code
+        fix[2] = fix_lam
         return False
     j = 0
     for k in range(K):  # accepted: keep the multipliers as the next reference
-        if code[k] == CODE_STICK:
+        ck = code[k]
+        if ck == CODE_STICK:
             j += 1
-            lam[k] = vals[j - 1] if direct else lam[k] + A[k, 0] * w[0] + A[k, 1] * w[1] + A[k, 2] * w[2]
-        elif code[k] == CODE_FORWARD:
+            lam[k] = vals[j - 1] if direct else lam[k] + A[k, 0] * w0 + A[k, 1] * w1 + A[k, 2] * w2
+        elif ck == CODE_FORWARD:
             lam[k] = hi[k]
-        elif code[k] == CODE_BACKWARD:
+        elif ck == CODE_BACKWARD:
             lam[k] = -lo[k]
     return True
 
