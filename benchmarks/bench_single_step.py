@@ -5,7 +5,7 @@
 One ``gym.make("earthworm_gym/Straight-v0")`` episode stream with a new uniform random
 action every step (the slow case for the friction solver, as in ``bench_env.py``),
 then, replaying the same targets from the same start, the physics call alone: one
-``step_batch`` per control step with B = 1 on this thread, exactly what ``env.step``
+``step_serial`` per control step with B = 1 on this thread, exactly what ``env.step``
 calls. The difference is the Python side (action check, the action-to-target call,
 the task's numpy on (1,) arrays, the observation, the info dict of Python floats, the
 ``gym.make`` wrappers). Swimmer-v5 (``gym.make``, random actions) is timed in the
@@ -22,8 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 import earthworm_gym  # noqa: F401  (registers the ids)
-from earthworm_gym.envs.core import thread_mask_functions
-from earthworm_gym.physics.dynamics import step_batch
+from earthworm_gym.physics.dynamics import step_serial
 
 
 def env_step_us(actions: np.ndarray, seed: int) -> tuple[float, np.ndarray]:
@@ -46,24 +45,17 @@ def env_step_us(actions: np.ndarray, seed: int) -> tuple[float, np.ndarray]:
 
 
 def kernel_us(targets: np.ndarray, seed: int) -> float:
-    """Mean us per ``step_batch`` call (B = 1, one thread) replaying ``targets``."""
+    """Mean us per ``step_serial`` call (B = 1, this thread) replaying ``targets``."""
     env = gym.make("earthworm_gym/Straight-v0").unwrapped
     env.reset(seed=seed)
     r = env._robots
     arrays = (r.phys, r.body, r.plan)
     outs = (r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta, r.plate_xy, r.head)
     tg = np.ascontiguousarray(targets.reshape(len(targets), 1, -1))
-    get_threads, set_threads = thread_mask_functions()
-    threads = get_threads()
-    set_threads(1)
-    try:
-        t0 = time.perf_counter()
-        for t in range(len(tg)):
-            step_batch(*arrays, tg[t], r.h, r.n_sub, r._model_id, *outs)
-        elapsed = time.perf_counter() - t0
-    finally:
-        set_threads(threads)
-    return 1e6 * elapsed / len(tg)
+    t0 = time.perf_counter()
+    for t in range(len(tg)):
+        step_serial(*arrays, tg[t], r.h, r.n_sub, r._model_id, *outs)
+    return 1e6 * (time.perf_counter() - t0) / len(tg)
 
 
 def swimmer_us(steps: int, seed: int) -> float | None:
@@ -104,7 +96,7 @@ def main(argv: list[str] | None = None) -> None:
         if sw is not None:
             best_swim = min(best_swim, sw)
     print(f"Straight-v0 env.step (gym.make, random actions): {best_env:.1f} us")
-    print(f"  physics call step_batch (B = 1, one thread):   {best_kernel:.1f} us")
+    print(f"  physics call step_serial (B = 1):             {best_kernel:.1f} us")
     print(f"  Python side (the difference):                  {best_env - best_kernel:.1f} us")
     if np.isfinite(best_swim):
         print(f"Swimmer-v5 env.step (gym.make, random actions):  {best_swim:.1f} us")

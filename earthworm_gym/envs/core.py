@@ -6,7 +6,8 @@ counters, head trails) and a :class:`Task` that holds the goals of the same ``B`
 robots. One :meth:`RobotBatch.step` validates the ``(B, 2n)`` actions, maps them to
 actuator targets (one call of :func:`earthworm_gym.physics.actuator.command_targets`),
 advances all robots and evaluates their observables with one call of the Numba kernel
-:func:`earthworm_gym.physics.dynamics.step_batch`, and assembles observations,
+:func:`earthworm_gym.physics.dynamics.step_batch` (for one robot its serial twin
+``step_serial``, which skips the parallel launch), and assembles observations,
 rewards, terminations and infos with numpy, vectorised over ``B``.
 
 The single environment (:class:`earthworm_gym.envs.base.EarthwormEnv`) is a
@@ -37,7 +38,13 @@ from gymnasium.error import ResetNeeded
 from ..gaits import finite_real as _finite  # one finite-number check for the package
 from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.actuator import command_targets
-from ..physics.dynamics import MODELS, make_contact_state, observe_batch, step_batch
+from ..physics.dynamics import (
+    MODELS,
+    make_contact_state,
+    observe_batch,
+    step_batch,
+    step_serial,
+)
 from ..simulate import relaxed_state
 
 __all__ = [
@@ -696,14 +703,12 @@ class RobotBatch:
         np.multiply(reward_ctrl, self._ctrl_factor, out=reward_ctrl)
         self._action, self.last_action = self.last_action, a
 
-        threads = self._serial_threads()
-        try:  # the physics, then the observables (s, sdot, beta, plate_xy, head), one call
-            step_batch(self.phys, self.body, self.plan, self.targets, self.h, self.n_sub,
-                       self._model_id, self.dissipation, self.smoothed_steps, self.contact,
-                       self.s, self.sdot, self.beta, self.plate_xy, self.head)
-        finally:
-            if threads:
-                thread_mask_functions()[1](threads)
+        # the physics, then the observables (s, sdot, beta, plate_xy, head), in one call:
+        # one robot on this thread (no parallel launch, bit-identical), a batch in parallel
+        kernel = step_serial if self._serial else step_batch
+        kernel(self.phys, self.body, self.plan, self.targets, self.h, self.n_sub,
+               self._model_id, self.dissipation, self.smoothed_steps, self.contact,
+               self.s, self.sdot, self.beta, self.plate_xy, self.head)
         self.global_step += 1
         if self.trail_length:
             self._push_trail(self._all)

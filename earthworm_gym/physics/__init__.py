@@ -19,9 +19,11 @@ from .dynamics import (
     make_workspace,
     rollout,
     step_batch,
+    step_serial,
 )
 
 __all__ = [
     "BODY_SIZE", "MODELS", "MODEL_DYNAMIC", "MODEL_KINEMATIC", "dynamic_step",
     "explicit_rollout", "kinematic_step", "make_contact_state", "make_workspace", "rollout", "step_batch",
+    "step_serial",
 ]

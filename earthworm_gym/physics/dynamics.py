@@ -389,31 +389,50 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
         :func:`observe_batch` writes them (computed in the same call: a second parallel
         kernel call per control step cost the single environment about 5 us).
     """
-    B = body.shape[0]
-    n = plan.shape[1] // 2
-    check_segments(n)
-    for bi in prange(B):
-        ws = stack_workspace(n)
-        code = ws[WS_CODE]
-        lam = ws[WS_LAM]
-        K = code.shape[0]
-        for k in range(K):
-            code[k] = contact[bi, k]
-            lam[k] = contact[bi, K + k]
-        set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX])
-        e = 0.0
-        bad = 0
-        for _ in range(n_sub):
-            de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws)
-            e += de
-            bad += st
-        for k in range(K):
-            contact[bi, k] = code[k]
-            contact[bi, K + k] = lam[k]
-        dissipation[bi] = e
-        smoothed_steps[bi] = bad
-        _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
-                       head[bi])
+    check_segments(plan.shape[1] // 2)
+    for bi in prange(body.shape[0]):
+        _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
+                       smoothed_steps, contact, s, sdot, beta, plate_xy, head)
+
+
+@njit(cache=True, error_model="numpy")
+def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
+                smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
+    """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
+    bit-identical results, without the parallel launch. For one robot (the single
+    environment) it saves the launch and the thread-mask calls around it, about 4 us
+    of a control step (``benchmarks/bench_single_step.py``)."""
+    check_segments(plan.shape[1] // 2)
+    for bi in range(body.shape[0]):
+        _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
+                       smoothed_steps, contact, s, sdot, beta, plate_xy, head)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, model: int,
+                   dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
+    """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables."""
+    ws = stack_workspace(plan.shape[1] // 2)
+    code = ws[WS_CODE]
+    lam = ws[WS_LAM]
+    K = code.shape[0]
+    for k in range(K):
+        code[k] = contact[bi, k]
+        lam[k] = contact[bi, K + k]
+    set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX])
+    e = 0.0
+    bad = 0
+    for _ in range(n_sub):
+        de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws)
+        e += de
+        bad += st
+    for k in range(K):
+        contact[bi, k] = code[k]
+        contact[bi, K + k] = lam[k]
+    dissipation[bi] = e
+    smoothed_steps[bi] = bad
+    _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
+                   head[bi])
 
 
 @njit(cache=True, error_model="numpy")
