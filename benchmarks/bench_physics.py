@@ -4,8 +4,10 @@
 
 Every robot runs the chosen preset gait (a moving robot: the friction solve works), or
 with ``--gait random`` a new uniformly random target for every actuator every 0.1 s
-(seeded; ``--periods`` is then the duration in seconds), the slow case: the plates keep
-changing between sticking and sliding, so the friction active set is repaired more often;
+(seeded; ``--periods`` is then the duration in seconds); robot i of a batch starts 7 i
+control steps into the same table (cyclically), so robots differ. Random targets are
+the slow case: the plates keep changing between sticking and sliding, so the friction
+active set is repaired more often;
 one call of ``step_batch`` advances all B robots by one control interval of 0.1 s
 (``physics_dt`` substeps each). Reported: microseconds per robot-step (one physics
 step of one robot) and robot-steps per second, single-threaded and on all cores, and
@@ -39,7 +41,13 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
     n = params.n_segments  # observables, written at the end of every call
     obs = (np.empty((batch, 2 * n)), np.empty((batch, 2 * n)), np.empty((batch, n + 1)),
            np.empty((batch, n + 1, 2)), np.empty((batch, 6)))
-    tg = np.ascontiguousarray(np.repeat(targets.reshape(len(targets), 1, -1), batch, axis=1))
+    # robot i starts 7 i control steps into the table (cyclically): robots in different
+    # phases, as in a vector environment; identical robots would let the branch
+    # predictor learn one robot's pattern from the others and flatter the batch figures
+    T = len(targets)
+    flat = targets.reshape(T, -1)
+    tg = np.ascontiguousarray(np.stack([np.roll(flat, -7 * i, axis=0) for i in range(batch)],
+                                       axis=1))
     best = np.inf
     for _ in range(repeats):
         body = np.tile(body0, (batch, 1))

@@ -31,9 +31,9 @@ the workspace tuple of 26 arrays across a non-inlined boundary cost about 0.5 us
 more compilation on a fresh cache. The kernels take that workspace from their own stack
 (:func:`stack_workspace`, :mod:`.stack`) rather than the heap: the compiler can then
 prove the scratch arrays distinct and keeps the step's values in registers, which made
-the dynamic step 1.7 times faster for the rectilinear gait (0.63 us) and 1.5 times for
-random targets, the kinematic step 2.5 times, with bit-identical results
-(``benchmarks/bench_physics.py``). :func:`make_workspace` (heap) remains for calling
+the dynamic step 1.8 times faster for the rectilinear gait (0.63 us) and 1.4 times for
+random targets (1.03 us), the kinematic step 2.2-2.6 times, with bit-identical results
+(``benchmarks/bench_physics.py``, B = 1024, one core). :func:`make_workspace` (heap) remains for calling
 the per-step functions directly.
 """
 
@@ -106,8 +106,8 @@ def stack_workspace(n: int):
     """:func:`make_workspace` on the calling kernel's stack (:mod:`.stack`): the same
     arrays, shapes and initial values. For kernels only (inlined into them); n must be at
     most MAX_SEGMENTS (:func:`check_segments`). Provably distinct scratch arrays let the
-    compiler keep the step's values in registers: bit-identical results, about two thirds
-    of the heap workspace's step time (README "Speed")."""
+    compiler keep the step's values in registers: bit-identical results, 55-70 % of the
+    heap workspace's step time (README "Speed")."""
     npl = n + 1
     K = 2 * npl
     code = stack_vector((K,))
