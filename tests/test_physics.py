@@ -275,7 +275,7 @@ def test_more_segments_than_the_kernels_hold_raise():
         P.replace(n_segments=MAX_SEGMENTS + 1)
     # the kernels check the arrays they are given: no write beyond the stack workspace
     B, n = 1, MAX_SEGMENTS + 1
-    with pytest.raises(ValueError, match="MAX_SEGMENTS"):
+    with pytest.raises(ValueError, match=rf"\[1, {MAX_SEGMENTS}\] \(earthworm_gym.params.MAX_SEGMENTS"):
         step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)), np.zeros((B, 2 * n, 12)),
                    np.zeros((B, 2 * n)), 0.0025, 1, MODELS["dynamic"], np.zeros(B),
                    np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),

@@ -33,8 +33,8 @@ more compilation on a fresh cache. The kernels take that workspace from their ow
 prove the scratch arrays distinct and keeps the step's values in registers, which made
 the dynamic step 1.8 times faster for the rectilinear gait (0.63 us) and 1.4 times for
 random targets (1.03 us), the kinematic step 2.2-2.6 times, with bit-identical results
-(``benchmarks/bench_physics.py``, B = 1024, one core). :func:`make_workspace` (heap) remains for calling
-the per-step functions directly.
+(``benchmarks/bench_physics.py``, B = 1024, one core). :func:`make_workspace` (heap)
+remains for calling the per-step functions directly.
 """
 
 from __future__ import annotations
@@ -132,12 +132,16 @@ def stack_workspace(n: int):
     )
 
 
+# a constant string: Numba raises only compile-time messages
+_SEGMENTS_ERROR = (f"n_segments (from the plan's 2n rows) must be in [1, {MAX_SEGMENTS}] "
+                   "(earthworm_gym.params.MAX_SEGMENTS, the kernels' stack room)")
+
+
 @njit(cache=True, error_model="numpy")
 def check_segments(n: int) -> None:
     """Refuse robots with more segments than the kernels' stack workspace holds."""
     if n < 1 or n > MAX_SEGMENTS:
-        raise ValueError("n_segments (from the plan's 2n rows) must be in [1, MAX_SEGMENTS]"
-                         " (earthworm_gym.params.MAX_SEGMENTS)")
+        raise ValueError(_SEGMENTS_ERROR)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -375,7 +379,7 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     Parameters
     ----------
     phys : (B, N_PARAMS) packed parameters, one row per robot (domain randomisation).
-    body : (B, 6) in/out robot states. plan : (B, 2n, 4) in/out actuator plans.
+    body : (B, 6) in/out robot states. plan : (B, 2n, 12) in/out actuator plans.
     targets : (B, 2n) actuator targets (m) held over the interval.
     dissipation : (B,) out: friction energy of the interval (J).
     smoothed_steps : (B,) out: steps whose friction solve ended on an inexact solution,
@@ -400,8 +404,8 @@ def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dis
                 smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
-    environment) it saves the launch and the thread-mask calls around it, about 4 us
-    of a control step (``benchmarks/bench_single_step.py``)."""
+    environment) it saves the launch and the thread-mask calls around it: Straight-v0's
+    random-action step went from 110.3 to 99.4 us (``benchmarks/bench_single_step.py``)."""
     check_segments(plan.shape[1] // 2)
     for bi in range(body.shape[0]):
         _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,

@@ -368,14 +368,10 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     # one to three independent sticking rows: their multipliers (in vals) are unique
     direct = 0 < nstick <= 3 and _project_few(A, b, code, zf, nstick, z_out, vals)
     if nstick == 0:
-        z0 = zf0
-        z1 = zf1
-        z2 = zf2
-    elif direct:
-        z0 = z_out[0]
-        z1 = z_out[1]
-        z2 = z_out[2]
-    else:
+        z_out[0] = zf0
+        z_out[1] = zf1
+        z_out[2] = zf2
+    elif not direct:
         G[0, 0] = g00
         G[0, 1] = g01
         G[0, 2] = g02
@@ -389,15 +385,12 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
         Ab[1] = ab1
         Ab[2] = ab2
         _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out)
-        z0 = z_out[0]
-        z1 = z_out[1]
-        z2 = z_out[2]
         w0 = w[0]
         w1 = w[1]
         w2 = w[2]
-    z_out[0] = z0
-    z_out[1] = z1
-    z_out[2] = z2
+    z0 = z_out[0]
+    z1 = z_out[1]
+    z2 = z_out[2]
     # KKT conditions of the unsmoothed problem
     # (a floor far below any physical speed, but far above the denormal range, whose
     # arithmetic is a hundred times slower)
