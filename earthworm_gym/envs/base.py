@@ -18,7 +18,15 @@ import gymnasium as gym
 import numpy as np
 
 from ..params import RobotParams
-from .core import RobotBatch, Task, check_actions, positive, render_fps_for, resolve_params
+from .core import (
+    RobotBatch,
+    Task,
+    check_actions,
+    nonfinite_action_error,
+    positive,
+    render_fps_for,
+    resolve_params,
+)
 from .rendering import RobotRenderer
 
 __all__ = ["COMMON_DOC", "EarthwormEnv", "make_robot_batch"]
@@ -204,8 +212,10 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = self._robots.observation_space
         self.action_space = self._robots.action_space
         self._action_shape = (self._robots.n_actuators,)
-        self._reward_terms = self._robots.task.reward_terms
-        self._every = slice(None)
+        # step buffers: the action as float64 (1, 2n), the info and reward rows
+        self._action_row = np.ones((1, self._robots.n_actuators))
+        self._info_row = np.zeros((1, len(self._robots.info_keys)))
+        self._reward_row = np.zeros(1)
         self._renderer: RobotRenderer | None = None
 
     # ------------------------------------------------------------------ properties
@@ -239,24 +249,22 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control period; see the class docstring for reward and info."""
         robots = self._robots
-        # RobotBatch.step_checked for B = 1 with the info built as Python scalars directly
-        # (the same values, keys and order, without the (1,) arrays and their .item()s)
-        reward_ctrl, terms, terminated = robots.advance(
-            check_actions(action, self._action_shape).reshape(1, -1))
-        reward = reward_ctrl.item()
-        info: dict[str, Any] = {"reward_ctrl": reward}
-        for name in self._reward_terms:
-            term = terms[name].item()
-            reward = reward + term  # float64 addition, as the batch's array sum
-            info[name] = term
-        info.update(robots.pose_scalars(0))
-        info["dissipation"] = robots.dissipation.item()
-        for key, value in robots.task.state_info(robots, self._every).items():
-            info[key] = value.item()
-        obs = robots._observation(self._every)[0]
+        # RobotBatch.step for B = 1, into preallocated rows, with the info built as Python
+        # scalars directly. A float array of the right shape is copied into the action
+        # row as is (the same float64 values as check_actions gives, without its copy)
+        if type(action) is np.ndarray and action.shape == self._action_shape \
+                and action.dtype.kind == "f":
+            actions = self._action_row
+            actions[0] = action
+        else:
+            actions = check_actions(action, self._action_shape).reshape(1, -1)
+        if not robots.advance(actions):
+            raise nonfinite_action_error(np.asarray(action, dtype=np.float64))
+        obs, info, reward = robots._assemble(robots._all, self._info_row, self._reward_row)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated.item(), False, info
+        return (obs[0], reward.item(), robots._terminated.item(), False,
+                robots.info_scalars(info[0]))
 
     def render(self) -> np.ndarray | None:
         """A frame (``rgb_array``: ``(render_height, render_width, 3)`` uint8) or None."""

@@ -46,12 +46,15 @@ from ..physics.dynamics import (
     step_serial,
 )
 from ..simulate import relaxed_state
+from .kernels import INFO_POSE, assemble
 
 __all__ = [
+    "InfoColumn",
     "ObsColumn",
     "RobotBatch",
     "Task",
     "check_actions",
+    "nonfinite_action_error",
     "render_fps_for",
     "resolve_params",
     "seeds_for",
@@ -168,9 +171,11 @@ def real_range(name: str, value: Any, *, positive_low: bool = False,
 
 
 def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``actions`` as a float64 array of ``shape``; ``ValueError`` on a wrong shape or NaN/inf.
+    """``actions`` as a float64 array of ``shape``; ``ValueError`` on a wrong shape.
 
-    Nothing is modified: callers validate before touching any state.
+    NaN and infinite entries are caught by :meth:`RobotBatch.advance` (in the kernel that
+    maps actions to targets, before it writes anything), which then changes nothing and
+    the caller raises :func:`nonfinite_action_error`.
     """
     try:
         arr = np.asarray(actions, dtype=np.float64)
@@ -178,15 +183,16 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"action must be a numeric array of shape {shape}: {err}") from None
     if arr.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {arr.shape}")
-    # a finite sum means every entry is finite (NaN and inf propagate); the exact check
-    # runs only otherwise (which also covers a sum that overflows)
-    if not math.isfinite(np.add.reduce(arr, axis=None)) and not np.isfinite(arr).all():
-        bad = np.argwhere(~np.isfinite(arr))
-        raise ValueError(
-            f"action contains NaN or infinite values at index {[tuple(map(int, b)) for b in bad]}"
-            " (the environment's state is unchanged)"
-        )
     return arr
+
+
+def nonfinite_action_error(actions: np.ndarray) -> ValueError:
+    """The error for an action array with NaN or infinite entries (naming their indices)."""
+    bad = np.argwhere(~np.isfinite(actions))
+    return ValueError(
+        f"action contains NaN or infinite values at index {[tuple(map(int, b)) for b in bad]}"
+        " (the environment's state is unchanged)"
+    )
 
 
 def _parse_friction(spec: Any) -> list[tuple[int, float, float, bool]]:
@@ -209,58 +215,59 @@ def _parse_friction(spec: Any) -> list[tuple[int, float, float, bool]]:
 
 
 # ----------------------------------------------------------------------------- tasks
+#: Info value of a task: (key, Python type of its value: float, int or bool).
+InfoColumn = tuple[str, type]
+
+
 class Task(abc.ABC):
-    """Goals, goal observations, rewards and terminations of ``B`` robots (vectorised over B).
+    """Goals, goal observations, rewards and terminations of ``B`` robots.
 
-    A task keeps per-robot goal arrays of length ``B``. ``rows`` arguments are either
-    ``slice(None)`` (all robots) or an integer index array; arrays handed in alongside
-    ``rows`` are already restricted to those robots.
+    A task keeps per-robot goal arrays of length ``B`` and advances them with a Numba
+    kernel of its own (one call per step for the whole batch). Besides its goal state
+    it keeps two output arrays that the environment reads after :meth:`reset` and
+    :meth:`step`:
 
-    Subclasses set :attr:`obs_columns` (the goal columns appended to the observation),
-    :attr:`reward_terms` (the info keys of their reward terms, in summation order) and
-    implement the abstract methods.
+    * :attr:`goal_obs` ``(B, m)`` float64, the goal columns of the observation
+      (:attr:`obs_columns`, in order);
+    * :attr:`info_values` ``(B, K)`` float64, the task's info values
+      (:attr:`info_columns`, in order; ints and bools stored exactly as floats).
+
+    Subclasses set :attr:`obs_columns`, :attr:`reward_terms` (the info keys of their
+    reward terms, in summation order) and :attr:`info_columns`, and implement the
+    abstract methods.
     """
 
     obs_columns: ClassVar[tuple[ObsColumn, ...]] = ()
     reward_terms: ClassVar[tuple[str, ...]] = ()
+    info_columns: ClassVar[tuple[InfoColumn, ...]] = ()
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float) -> None:
-        self.num_robots = int(num_robots)
+        self.num_robots = B = int(num_robots)
         self.params = params
         self.dt = float(dt)
         self.body_length = params.body_length
+        self.goal_obs = np.zeros((B, len(self.obs_columns)))
+        self.info_values = np.zeros((B, len(self.info_columns)))
 
     @abc.abstractmethod
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
-        """New goals for robots ``idx`` (already placed at rest).
+        """New goals for robots ``idx`` (already placed at rest, their observables
+        current), and their rows of :attr:`goal_obs` and :attr:`info_values`.
 
         Draws, if any, use ``robots.rngs[i]`` robot by robot in a fixed order.
         """
 
     @abc.abstractmethod
-    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
-                cols: Sequence[np.ndarray]) -> None:
-        """Write the goal columns: ``cols[j]`` is the ``(len(rows),)`` float64 view of goal
-        column j (``obs_columns[j]``).
+    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
+        """After a physics step of all ``B`` robots: write the reward terms ``terms``
+        ``(B, T)`` (columns :attr:`reward_terms`, signed so that they add up to the
+        reward) and ``terminated`` ``(B,)`` bool, update the task's per-robot state, and
+        :attr:`goal_obs` and :attr:`info_values`.
 
-        ``head`` ``(len(rows), 6)``: head x, y (m), heading (rad), forward, lateral velocity
-        (m/s), yaw rate (rad/s), as from ``observe_batch``.
+        Read the robots through ``robots.head`` ``(B, 6)`` (head x, y (m), heading (rad),
+        forward, lateral velocity (m/s), yaw rate (rad/s)) and ``robots.body`` ``(B, 6)``
+        (centre of mass x, y (m), heading (rad), vx, vy (m/s), yaw rate (rad/s)).
         """
-
-    @abc.abstractmethod
-    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """After a physics step of all ``B`` robots: reward terms ``{name: (B,)}`` (keys
-        :attr:`reward_terms`, signed so that they add up to the reward; fresh arrays) and
-        ``terminated`` ``(B,)`` bool (fresh). Updates the task's per-robot progress state.
-
-        Read the robots through ``robots.head`` / ``robots.body`` and their views
-        ``robots.com`` ``(B, 2)``, ``robots.head_xy`` ``(B, 2)``, ``robots.heading`` ``(B,)``.
-        """
-
-    @abc.abstractmethod
-    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
-        """Task state for ``info`` after reset and step: ``{name: (len(rows),)}`` arrays
-        (float64, int64 or bool), fresh copies."""
 
     @abc.abstractmethod
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
@@ -365,14 +372,16 @@ class RobotBatch:
         self.n_actuators = 2 * n
         self.l_min = params.length_contracted
         self.l_max = params.length_relaxed
-        # constants of the per-step arithmetic as 0-d arrays (ufuncs take them faster
-        # than Python floats; the arithmetic is the same float64)
-        self._length_scale = const(2.0 / params.stroke)
-        self._length_offset = const(-self.l_min * (2.0 / params.stroke) - 1.0)
-        self._inv_v_max = const(1.0 / params.actuator_speed)
-        self._velocity_scale = np.array([[1.0 / params.body_length, 1.0 / params.body_length, 1.0]])
+        # scales of the observation and the control cost (kernels.assemble): length
+        # 2 (l - l_min) / stroke - 1, rate / v_max, velocity / body length, and
         # reward_ctrl = -w mean_k (change_k / 2)^2 = (change . change) * (-w / (4 * 2n))
-        self._ctrl_factor = const(-self.ctrl_cost_weight / (8.0 * n))
+        self._scales = np.array([
+            2.0 / params.stroke, -self.l_min * (2.0 / params.stroke) - 1.0,
+            1.0 / params.actuator_speed, 1.0 / params.body_length,
+            -self.ctrl_cost_weight / (8.0 * n),
+        ])
+        self._clock_factor = 0.0 if self.gait_clock_period is None else \
+            2.0 * math.pi * self.dt / self.gait_clock_period
 
         # state (filled by reset)
         self.phys_nominal = params.to_array()
@@ -386,6 +395,9 @@ class RobotBatch:
         self._action = np.ones((B, 2 * n))  # spare buffer, swapped with last_action
         self.targets = np.full((B, 2 * n), self.l_max)
         self.dissipation = np.zeros(B)
+        self._change_sq = np.zeros(B)  # squared command change of the last step
+        self._terms = np.zeros((B, len(task.reward_terms)))  # the task's reward terms
+        self._terminated = np.zeros(B, dtype=bool)
         self.smoothed_steps = np.zeros(B, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * B
         self.is_reset = np.zeros(B, dtype=bool)
@@ -410,20 +422,29 @@ class RobotBatch:
         high = np.array([c[2] for c in self.obs_columns], dtype=np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
-        self._obs_buf = np.zeros((B, len(self.obs_columns)))
+        self._obs_dim = len(self.obs_columns)
+        # info keys in order (kernels.assemble's columns) and those of a reset's info
+        # (pose and task state); ints and bools are converted from the float64 row
+        task_keys = [name for name, _ in task.info_columns]
+        self.info_keys: tuple[str, ...] = (
+            ("reward_ctrl", *task.reward_terms, *INFO_POSE, "dissipation", *task_keys))
+        first_task = len(self.info_keys) - len(task_keys)
+        self._reset_columns = np.array(
+            [self.info_keys.index(k) for k in INFO_POSE] + list(range(first_task,
+                                                                      len(self.info_keys))))
+        self._typed_info = tuple((name, kind) for name, kind in task.info_columns
+                                 if kind is not float)
         self._make_views()
 
     # Views alias the arrays they look into; pickling would turn them into copies, so they
     # are dropped from the pickled state and rebuilt.
-    _VIEWS = ("com", "head_xy", "heading", "_obs_views", "_inputs")
+    _VIEWS = ("com", "head_xy", "heading")
 
     def _make_views(self) -> None:
         #: (B, 2) centre of mass (m), (B, 2) head plate centre (m), (B,) head heading (rad)
         self.com = self.body[:, 0:2]
         self.head_xy = self.head[:, 0:2]
         self.heading = self.head[:, 2]
-        self._obs_views = self._views(self._obs_buf)
-        self._inputs = self._input_views(self.s, self.sdot, self.beta, self.head)
 
     def __getstate__(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
@@ -463,66 +484,44 @@ class RobotBatch:
         """Names of the observation columns, in order."""
         return tuple(c[0] for c in self.obs_columns)
 
-    def _views(self, out: np.ndarray) -> dict[str, Any]:
-        """Views of an observation buffer ``(k, D)`` by block."""
-        n2 = self.n_actuators
-        n = self.n_segments
-        k = 5 * n + 3
-        m = len(self.task.obs_columns)
-        views: dict[str, Any] = {
-            "out": out, "lengths": out[:, :n2], "rates": out[:, n2:2 * n2],
-            "bends": out[:, 2 * n2:5 * n], "velocity": out[:, 5 * n:k],
-            "goal": [out[:, k + j] for j in range(m)],
-        }
-        k += m
-        if self.gait_clock_period is not None:
-            views["clock"] = (out[:, k], out[:, k + 1])
-            k += 2
-        if self.include_pose:
-            views["pose"] = (out[:, k:k + 2], out[:, k + 2], out[:, k + 3])
-        return views
+    def _assemble(self, rows: np.ndarray, info: np.ndarray | None = None,
+                  reward: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observations ``(k, D)`` float32, info rows ``(k, len(info_keys))`` float64 and
+        rewards ``(k,)`` of robots ``rows`` (``(k,)`` int64), in one call of
+        :func:`earthworm_gym.envs.kernels.assemble`. The observations are a fresh array;
+        ``info`` and ``reward`` are written into when given, else fresh. After a reset only
+        the observation and the pose and task columns of the info are meaningful."""
+        k = len(rows)
+        obs = np.empty((k, self._obs_dim), dtype=np.float32)
+        if info is None:
+            info = np.empty((k, len(self.info_keys)))
+        if reward is None:
+            reward = np.empty(k)
+        task = self.task
+        assemble(rows, self.s, self.sdot, self.beta, self.head, self.body, self.dissipation,
+                 self._change_sq, self.global_step, self.episode_start, self._terms,
+                 task.goal_obs, task.info_values, self._scales, self._clock_factor,
+                 self.gait_clock_period is not None, self.include_pose, obs, info, reward)
+        return obs, info, reward
 
-    @staticmethod
-    def _input_views(s: np.ndarray, sdot: np.ndarray, beta: np.ndarray, head: np.ndarray
-                     ) -> tuple[np.ndarray, ...]:
-        return (s, sdot, beta[:, :-1], beta[:, 1:], head[:, 3:6], head, head[:, 0:2],
-                head[:, 2])
+    def _info_arrays(self, info: np.ndarray, columns: np.ndarray | None = None
+                     ) -> dict[str, np.ndarray]:
+        """Info rows ``(k, len(info_keys))`` as ``{key: (k,)}`` fresh arrays (the task's
+        int and bool values converted), for the keys of ``columns`` (default: all)."""
+        cols = info.T.copy() if columns is None else info[:, columns].T.copy()
+        keys = self.info_keys if columns is None else [self.info_keys[j] for j in columns]
+        out = dict(zip(keys, cols, strict=False))  # same lengths by construction
+        for name, kind in self._typed_info:
+            out[name] = out[name].astype(np.int64 if kind is int else np.bool_)
+        return out
 
-    def _observation(self, rows: slice | np.ndarray) -> np.ndarray:
-        """Float32 observations ``(len(rows), D)`` of robots ``rows`` (a fresh array).
-
-        ``rows`` is ``slice(None)`` (all robots, preallocated buffers) or an index array.
-        """
-        if isinstance(rows, slice):
-            v = self._obs_views
-            s, sdot, beta_front, beta_rear, velocity, head, head_xy, heading = self._inputs
-        else:
-            v = self._views(np.empty((len(rows), self._obs_buf.shape[1])))
-            s, sdot, beta_front, beta_rear, velocity, head, head_xy, heading = \
-                self._input_views(self.s[rows], self.sdot[rows], self.beta[rows], self.head[rows])
-        # actuator lengths 2 (l - l_min) / stroke - 1 and rates / v_max. The actuator model
-        # keeps l in [l_min, l_max] and |dl/dt| <= v_max up to float64 rounding (~1e-16
-        # relative); the float32 cast rounds such values to the bounds -1 and 1 exactly (it
-        # would take an excess of 6e-8), so the declared bounds hold without a clip.
-        lengths = v["lengths"]
-        np.multiply(s, self._length_scale, out=lengths)
-        np.add(lengths, self._length_offset, out=lengths)
-        np.multiply(sdot, self._inv_v_max, out=v["rates"])
-        # bend angle of segment j: phi_j = theta_j - theta_{j+1} (rad, > 0 bends left)
-        np.subtract(beta_front, beta_rear, out=v["bends"])
-        # head velocity in its own frame (body lengths/s) and yaw rate (rad/s)
-        np.multiply(velocity, self._velocity_scale, out=v["velocity"])
-        self.task.observe(self, rows, head, v["goal"])
-        if self.gait_clock_period is not None:
-            phase = self.steps[rows] * (2.0 * math.pi * self.dt / self.gait_clock_period)
-            np.sin(phase, out=v["clock"][0])
-            np.cos(phase, out=v["clock"][1])
-        if self.include_pose:
-            xy, sin_col, cos_col = v["pose"]
-            xy[...] = head_xy
-            np.sin(heading, out=sin_col)
-            np.cos(heading, out=cos_col)
-        return v["out"].astype(np.float32)
+    def info_scalars(self, info_row: np.ndarray) -> dict[str, Any]:
+        """One robot's info row ``(len(info_keys),)`` as ``{key: Python scalar}``."""
+        out = dict(zip(self.info_keys, info_row.tolist(), strict=False))  # same lengths by construction
+        for name, kind in self._typed_info:
+            out[name] = kind(out[name])
+        return out
 
     def _observe(self, rows: slice | np.ndarray) -> None:
         """Update the observables (s, sdot, beta, plate_xy, head) of robots ``rows``."""
@@ -561,16 +560,6 @@ class RobotBatch:
             return 0
         set_threads(1)
         return threads
-
-    def _pose_info(self, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
-        """Pose info ``{key: (len(rows),)}``: rows of two fresh transposed copies."""
-        head = self.head[rows].T.copy()
-        body = self.body[rows].T.copy()
-        return {
-            "head_x": head[0], "head_y": head[1], "head_heading": head[2],
-            "com_x": body[0], "com_y": body[1], "com_vx": body[3], "com_vy": body[4],
-            "yaw_rate": head[5],
-        }
 
     def _push_trail(self, rows: np.ndarray) -> None:
         self.trail[rows, self.trail_next[rows]] = self.head[rows, 0:2]
@@ -638,9 +627,8 @@ class RobotBatch:
             self.trail_count[idx] = 0
             self.trail_next[idx] = 0
             self._push_trail(idx)
-        info = self._pose_info(rows)
-        info.update(self.task.state_info(self, rows))
-        return self._observation(rows), info
+        obs, info, _ = self._assemble(idx)
+        return obs, self._info_arrays(info, self._reset_columns)
 
     # ----------------------------------------------------------------- step
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -666,41 +654,28 @@ class RobotBatch:
         terminated : ``(B,)`` bool. info : ``{key: (B,)}`` reward terms, pose,
         ``dissipation`` (friction energy of the step, J) and task state.
         """
-        return self.step_checked(check_actions(actions, (self.num_robots, self.n_actuators)))
+        actions = check_actions(actions, (self.num_robots, self.n_actuators))
+        if not self.advance(actions):
+            raise nonfinite_action_error(actions)
+        obs, info, reward = self._assemble(self._all)
+        return obs, reward, self._terminated.copy(), self._info_arrays(info)
 
-    def step_checked(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                         dict[str, np.ndarray]]:
-        """:meth:`step` for actions already validated by :func:`check_actions` (float64)."""
-        reward_ctrl, terms, terminated = self.advance(actions)
-        every = slice(None)
-        info: dict[str, np.ndarray] = {"reward_ctrl": reward_ctrl}
-        reward = reward_ctrl
-        for name in self.task.reward_terms:
-            term = terms[name]
-            reward = reward + term
-            info[name] = term
-        info.update(self._pose_info(every))
-        info["dissipation"] = self.dissipation.copy()
-        info.update(self.task.state_info(self, every))
-        return self._observation(every), reward, terminated, info
+    def advance(self, actions: np.ndarray) -> bool:
+        """The state update of :meth:`step`: maps the ``(B, 2n)`` float64 ``actions`` (as
+        from :func:`check_actions`) to targets, advances the physics and the task.
 
-    def advance(self, actions: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray],
-                                                    np.ndarray]:
-        """The state update of :meth:`step_checked` without the observation and the info.
-
-        Maps the validated ``(B, 2n)`` float64 ``actions`` to targets, advances the physics
-        and the task. Returns ``reward_ctrl`` ``(B,)``, the task's reward terms ``{name:
-        (B,)}`` and ``terminated`` ``(B,)`` (fresh arrays); the observables (``s``,
-        ``head``, ...) and the task state are those after the step.
+        Returns False, changing nothing, if an action is NaN or infinite. Afterwards the
+        observables (``s``, ``head``, ...), the task state and the step's reward terms
+        and terminations (read by :meth:`_assemble`) are those after the step.
         """
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
         a = self._action  # spare buffer; becomes last_action below
-        reward_ctrl = np.empty(self.num_robots)
         # clip, map to target lengths and sum the squared command changes, in one call
-        command_targets(actions, self.last_action, a, self.targets, reward_ctrl,
-                        self.l_min, self.l_max)
-        np.multiply(reward_ctrl, self._ctrl_factor, out=reward_ctrl)
+        # that first checks every action is finite (and then writes nothing if not)
+        if not command_targets(actions, self.last_action, a, self.targets, self._change_sq,
+                               self.l_min, self.l_max):
+            return False
         self._action, self.last_action = self.last_action, a
 
         # the physics, then the observables (s, sdot, beta, plate_xy, head), in one call:
@@ -712,15 +687,8 @@ class RobotBatch:
         self.global_step += 1
         if self.trail_length:
             self._push_trail(self._all)
-        terms, terminated = self.task.step(self)
-        return reward_ctrl, terms, terminated
-
-    def pose_scalars(self, i: int) -> dict[str, float]:
-        """The pose info of robot ``i`` (keys of the ``info`` pose part) as Python floats."""
-        hx, hy, heading, _, _, yaw_rate = self.head[i].tolist()
-        cx, cy, _, cvx, cvy, _ = self.body[i].tolist()
-        return {"head_x": hx, "head_y": hy, "head_heading": heading, "com_x": cx, "com_y": cy,
-                "com_vx": cvx, "com_vy": cvy, "yaw_rate": yaw_rate}
+        self.task.step(self, self._terms, self._terminated)
+        return True
 
     # ----------------------------------------------------------------- rendering
     def frame_arrays(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -3,19 +3,64 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, const, non_negative, vecdot
+from .core import RobotBatch, Task, non_negative
 
 __all__ = ["MAX_EPISODE_STEPS", "StraightEnv", "StraightTask"]
 
 #: Registered time limit: 300 steps = 30 s at dt = 0.1 s (10 periods of the 3 s preset gaits).
 MAX_EPISODE_STEPS = 300
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _goal_and_info(i, head, direction, distance, offset, inv_body_length, goal, info) -> None:
+    """Goal columns and info values of robot i (see ``StraightTask.obs_columns``)."""
+    err = direction[i] - head[i, 2]
+    goal[i, 0] = math.sin(err)
+    goal[i, 1] = math.cos(err)
+    goal[i, 2] = offset[i] * inv_body_length
+    info[i, 0] = offset[i]
+    info[i, 1] = distance[i]
+    info[i, 2] = direction[i]
+
+
+@njit(cache=True, error_model="numpy")
+def straight_step(body, head, origin, axes, direction, distance, offset, weights, terms,
+                  terminated, goal, info) -> None:
+    """One step of B robots' Straight task (arrays as the attributes of ``StraightTask``).
+
+    ``weights`` (3,): progress factor ``forward_reward_weight / (dt body_length)``
+    (1/(m s)), lateral factor ``-lateral_cost_weight / body_length`` (1/m),
+    ``1 / body_length`` (1/m). Writes ``terms`` (B, 2): progress, lateral; ``terminated``
+    (B,) False; the goal columns ``goal`` (B, 3) and info values ``info`` (B, 3).
+    """
+    for i in range(body.shape[0]):
+        rel_x = body[i, 0] - origin[i, 0]
+        rel_y = body[i, 1] - origin[i, 1]
+        along = axes[i, 0, 0] * rel_x + axes[i, 0, 1] * rel_y  # along u: past the start line
+        left = axes[i, 1, 0] * rel_x + axes[i, 1, 1] * rel_y  # along v: off the goal axis
+        # displacement of the centre of mass along u in the step = change of its distance
+        terms[i, 0] = (along - distance[i]) * weights[0]
+        terms[i, 1] = abs(left) * weights[1]
+        distance[i] = along
+        offset[i] = left
+        terminated[i] = False
+        _goal_and_info(i, head, direction, distance, offset, weights[2], goal, info)
+
+
+@njit(cache=True, error_model="numpy")
+def straight_refresh(rows, head, direction, distance, offset, inv_body_length, goal,
+                     info) -> None:
+    """Goal columns and info values of robots ``rows`` (after a reset)."""
+    for i in rows:
+        _goal_and_info(i, head, direction, distance, offset, inv_body_length, goal, info)
 
 
 class StraightTask(Task):
@@ -24,7 +69,8 @@ class StraightTask(Task):
     Per robot: ``origin`` (2,) the centre of mass at reset (m), ``direction`` the goal
     direction ``psi`` (rad), and ``axes`` its unit vectors forward ``u = (cos psi, sin psi)``
     and left ``v = (-sin psi, cos psi)``. The *goal axis* is the line through ``origin`` along
-    ``u``; the *start line* (drawn when rendering) crosses it at ``origin``.
+    ``u``; the *start line* (drawn when rendering) crosses it at ``origin``. The step is
+    the Numba kernel :func:`straight_step`.
     """
 
     obs_columns = (
@@ -33,6 +79,8 @@ class StraightTask(Task):
         ("lateral_offset", -math.inf, math.inf),
     )
     reward_terms = ("reward_progress", "reward_lateral")
+    info_columns = (("lateral_offset", float), ("forward_distance", float),
+                    ("goal_direction", float))
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  forward_reward_weight: float = 1.0, lateral_cost_weight: float = 0.1) -> None:
@@ -46,9 +94,11 @@ class StraightTask(Task):
         self.axes = np.zeros((B, 2, 2))
         self._distance = np.zeros(B)  # centre of mass past the start line, along u (m)
         self._offset = np.zeros(B)  # centre of mass left of the goal axis, along v (m)
-        self._progress_factor = const(self.forward_reward_weight / (self.dt * self.body_length))
-        self._lateral_factor = const(-self.lateral_cost_weight / self.body_length)
-        self._inv_body_length = const(1.0 / self.body_length)
+        self._weights = np.array([
+            self.forward_reward_weight / (self.dt * self.body_length),
+            -self.lateral_cost_weight / self.body_length,
+            1.0 / self.body_length,
+        ])
 
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         psi = robots.body[idx, 2]
@@ -61,34 +111,13 @@ class StraightTask(Task):
         self.axes[idx, 1, 1] = c
         self._distance[idx] = 0.0
         self._offset[idx] = 0.0
+        straight_refresh(idx, robots.head, self.direction, self._distance, self._offset,
+                         self._weights[2], self.goal_obs, self.info_values)
 
-    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        rel = robots.com - self.origin
-        proj = vecdot(self.axes, rel[:, None, :])  # (B, 2): along u, along v
-        distance = proj[:, 0]
-        # displacement of the centre of mass along u in the step = change of its distance
-        progress = (distance - self._distance) * self._progress_factor
-        self._distance = distance
-        self._offset = proj[:, 1]
-        terms = {
-            "reward_progress": progress,
-            "reward_lateral": np.abs(self._offset) * self._lateral_factor,
-        }
-        return terms, np.zeros(self.num_robots, dtype=bool)
-
-    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
-                cols: Sequence[np.ndarray]) -> None:
-        err = self.direction[rows] - head[:, 2]
-        np.sin(err, out=cols[0])
-        np.cos(err, out=cols[1])
-        np.multiply(self._offset[rows], self._inv_body_length, out=cols[2])
-
-    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
-        return {
-            "lateral_offset": self._offset[rows].copy(),
-            "forward_distance": self._distance[rows].copy(),
-            "goal_direction": self.direction[rows].copy(),
-        }
+    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
+        straight_step(robots.body, robots.head, self.origin, self.axes, self.direction,
+                      self._distance, self._offset, self._weights, terms, terminated,
+                      self.goal_obs, self.info_values)
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         return {"line": (self.origin[i].copy(), float(self.direction[i]))}

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, _finite, const, non_negative, real_range, wrap_angle
+from .core import RobotBatch, Task, _finite, non_negative, real_range, wrap_angle
 
 __all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
 
@@ -21,13 +22,55 @@ __all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
 MAX_EPISODE_STEPS = 600
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _goal_and_info(i, target, error, success, goal, info) -> None:
+    """Goal columns and info values of robot i (see ``TurnTask.obs_columns``)."""
+    goal[i, 0] = math.sin(error[i])
+    goal[i, 1] = math.cos(error[i])
+    info[i, 0] = error[i]
+    info[i, 1] = target[i]
+    info[i, 2] = 1.0 if success[i] else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def turn_step(head, target, error, abs_error, hold, success, constants, hold_steps: int,
+              terms, terminated, goal, info) -> None:
+    """One step of B robots' Turn task (arrays as the attributes of ``TurnTask``).
+
+    ``constants`` (3,): ``heading_reward_weight`` (1/rad), the success tolerance (rad),
+    ``success_bonus``. Writes ``terms`` (B, 2): heading, success; ``terminated`` (B,) (the
+    robot has succeeded); the goal columns ``goal`` (B, 2) and info values ``info`` (B, 3).
+    """
+    weight, tolerance, bonus = constants[0], constants[1], constants[2]
+    for i in range(head.shape[0]):
+        # heading error wrapped to [-pi, pi) as core.wrap_angle (numpy's float mod)
+        err = np.mod(target[i] - head[i, 2] + math.pi, 2.0 * math.pi) - math.pi
+        a = abs(err)
+        terms[i, 0] = (abs_error[i] - a) * weight
+        abs_error[i] = a
+        error[i] = err
+        hold[i] = hold[i] + 1 if a < tolerance else 0
+        newly = hold[i] == hold_steps and not success[i]
+        success[i] = success[i] or newly
+        terms[i, 1] = (1.0 if newly else 0.0) * bonus
+        terminated[i] = success[i]
+        _goal_and_info(i, target, error, success, goal, info)
+
+
+@njit(cache=True, error_model="numpy")
+def turn_refresh(rows, target, error, success, goal, info) -> None:
+    """Goal columns and info values of robots ``rows`` (after a reset)."""
+    for i in rows:
+        _goal_and_info(i, target, error, success, goal, info)
+
+
 class TurnTask(Task):
     """Goal: a target heading (rad, absolute, unwrapped) per robot.
 
     The heading error is ``e = wrap(target - theta_1)`` in ``[-pi, pi)`` (``theta_1`` the
     head heading; ``e > 0``: turn left). A robot succeeds when ``|e| <
     success_tolerance_deg`` for ``hold_steps = max(1, ceil(success_hold_time / dt))``
-    consecutive steps.
+    consecutive steps. The step is the Numba kernel :func:`turn_step`.
     """
 
     obs_columns = (
@@ -35,6 +78,7 @@ class TurnTask(Task):
         ("target_heading_error_cos", -1.0, 1.0),
     )
     reward_terms = ("reward_heading", "reward_success")
+    info_columns = (("heading_error", float), ("target_heading", float), ("is_success", bool))
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  turn_range_deg: tuple[float, float] = (45.0, 180.0),
@@ -60,10 +104,8 @@ class TurnTask(Task):
         self._error = np.zeros(B)
         self.hold = np.zeros(B, dtype=np.int64)
         self.success = np.zeros(B, dtype=bool)
-        self._weight = const(self.heading_reward_weight)
-        self._bonus = const(self.success_bonus)
-        self._tolerance_arr = const(self._tolerance)
-        self._hold_steps_arr = np.array(self.hold_steps, dtype=np.int64)
+        self._constants = np.array([self.heading_reward_weight, self._tolerance,
+                                    self.success_bonus])
 
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """Target = start heading + s * U(turn_range_deg), s = -1 or +1 with equal odds
@@ -84,30 +126,13 @@ class TurnTask(Task):
         self._abs_error[idx] = np.abs(self._error[idx])
         self.hold[idx] = 0
         self.success[idx] = False
+        turn_refresh(idx, self.target, self._error, self.success, self.goal_obs,
+                     self.info_values)
 
-    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        self._error = wrap_angle(self.target - robots.heading)
-        abs_error = np.abs(self._error)
-        reward_heading = (self._abs_error - abs_error) * self._weight
-        self._abs_error = abs_error
-        self.hold = (self.hold + 1) * (abs_error < self._tolerance_arr)
-        newly = (self.hold == self._hold_steps_arr) & ~self.success
-        self.success = self.success | newly
-        terms = {"reward_heading": reward_heading, "reward_success": newly * self._bonus}
-        return terms, self.success.copy()
-
-    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
-                cols: Sequence[np.ndarray]) -> None:
-        err = self._error[rows]
-        np.sin(err, out=cols[0])
-        np.cos(err, out=cols[1])
-
-    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
-        return {
-            "heading_error": self._error[rows].copy(),
-            "target_heading": self.target[rows].copy(),
-            "is_success": self.success[rows].copy(),
-        }
+    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
+        turn_step(robots.head, self.target, self._error, self._abs_error, self.hold,
+                  self.success, self._constants, self.hold_steps, terms, terminated,
+                  self.goal_obs, self.info_values)
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         return {"heading": float(self.target[i])}

@@ -3,20 +3,85 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, const, non_negative, positive, real_range, vecdot
+from .core import RobotBatch, Task, non_negative, positive, real_range, vecdot
 
 __all__ = ["MAX_EPISODE_STEPS", "WaypointEnv", "WaypointTask"]
 
 #: Registered time limit: 1000 steps = 100 s at dt = 0.1 s. Three waypoints 0.3 to 0.6 m
 #: apart are about 1.4 m of path; the rectilinear preset crawls 3.7 cm/s.
 MAX_EPISODE_STEPS = 1000
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _goal_and_info(i, head, current, distance, reached, count: int, inv_body_length, goal,
+                   info) -> None:
+    """Goal columns and info values of robot i (see ``WaypointTask.obs_columns``)."""
+    dx = current[i, 0] - head[i, 0]
+    dy = current[i, 1] - head[i, 1]
+    c = math.cos(head[i, 2])
+    s = math.sin(head[i, 2])
+    goal[i, 0] = (c * dx + s * dy) * inv_body_length
+    goal[i, 1] = (c * dy - s * dx) * inv_body_length
+    goal[i, 2] = distance[i] * inv_body_length
+    info[i, 0] = reached[i]
+    info[i, 1] = distance[i]
+    info[i, 2] = current[i, 0]
+    info[i, 3] = current[i, 1]
+    info[i, 4] = 1.0 if reached[i] >= count else 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _distance_to(i, point, head) -> float:
+    """Distance (m) from robot i's head plate centre to ``point[i]`` (2,)."""
+    dx = point[i, 0] - head[i, 0]
+    dy = point[i, 1] - head[i, 1]
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True, error_model="numpy")
+def waypoint_step(head, waypoints, reached, current, distance, constants, terms, terminated,
+                  goal, info) -> None:
+    """One step of B robots' Waypoint task (arrays as the attributes of ``WaypointTask``).
+
+    ``constants`` (4,): progress factor ``progress_reward_weight / body_length`` (1/m),
+    ``reach_radius`` (m), ``reach_bonus``, ``1 / body_length`` (1/m). At most one waypoint
+    is reached per robot and step. Writes ``terms`` (B, 2): progress, reach;
+    ``terminated`` (B,) (all reached); the goal columns ``goal`` (B, 3) and info values
+    ``info`` (B, 5).
+    """
+    factor, radius, bonus, inv_body_length = constants[0], constants[1], constants[2], \
+        constants[3]
+    count = waypoints.shape[1]
+    for i in range(head.shape[0]):
+        d = _distance_to(i, current, head)
+        terms[i, 0] = (distance[i] - d) * factor
+        hit = d <= radius and reached[i] < count
+        if hit:
+            reached[i] += 1
+            nxt = min(reached[i], count - 1)
+            current[i, 0] = waypoints[i, nxt, 0]
+            current[i, 1] = waypoints[i, nxt, 1]
+            d = _distance_to(i, current, head)
+        distance[i] = d
+        terms[i, 1] = (1.0 if hit else 0.0) * bonus
+        terminated[i] = reached[i] >= count
+        _goal_and_info(i, head, current, distance, reached, count, inv_body_length, goal, info)
+
+
+@njit(cache=True, error_model="numpy")
+def waypoint_refresh(rows, head, current, distance, reached, count: int, inv_body_length,
+                     goal, info) -> None:
+    """Goal columns and info values of robots ``rows`` (after a reset)."""
+    for i in rows:
+        _goal_and_info(i, head, current, distance, reached, count, inv_body_length, goal, info)
 
 
 class WaypointTask(Task):
@@ -28,6 +93,7 @@ class WaypointTask(Task):
     ``p_k = p_{k-1} + U(waypoint_distance_range) (cos psi_k, sin psi_k)`` (draws: the angle,
     then the distance, waypoint by waypoint). The current waypoint is reached when the
     head plate centre is within ``reach_radius`` of it (at most one waypoint per step).
+    The step is the Numba kernel :func:`waypoint_step`.
     """
 
     obs_columns = (
@@ -36,6 +102,8 @@ class WaypointTask(Task):
         ("waypoint_distance", 0.0, math.inf),
     )
     reward_terms = ("reward_progress", "reward_reach")
+    info_columns = (("waypoints_reached", int), ("distance_to_waypoint", float),
+                    ("waypoint_x", float), ("waypoint_y", float), ("is_success", bool))
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  n_waypoints: int = 3,
@@ -60,14 +128,10 @@ class WaypointTask(Task):
         B = self.num_robots
         self.waypoints = np.zeros((B, W, 2))
         self.reached = np.zeros(B, dtype=np.int64)  # waypoints reached = the current one's index
-        self._rows = np.arange(B)
         self._current = np.zeros((B, 2))  # current waypoint (the last once all are reached)
         self._distance = np.zeros(B)  # head to the current waypoint after the last reset / step
-        self._progress_factor = const(self.progress_reward_weight / self.body_length)
-        self._radius = const(self.reach_radius)
-        self._bonus = const(self.reach_bonus)
-        self._count = np.array(W, dtype=np.int64)
-        self._inv_body_length = const(1.0 / self.body_length)
+        self._constants = np.array([self.progress_reward_weight / self.body_length,
+                                    self.reach_radius, self.reach_bonus, 1.0 / self.body_length])
 
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """Sample the waypoints (see the class docstring), or take
@@ -97,46 +161,14 @@ class WaypointTask(Task):
                 self.waypoints[i, k, 1] = y
         self.reached[idx] = 0
         self._current[idx] = self.waypoints[idx, 0]
-        self._distance[idx] = self._distance_to(self._current[idx], robots.head_xy[idx])
+        diff = self._current[idx] - robots.head_xy[idx]
+        self._distance[idx] = np.sqrt(vecdot(diff, diff))
+        waypoint_refresh(idx, robots.head, self._current, self._distance, self.reached,
+                         self.n_waypoints, self._constants[3], self.goal_obs, self.info_values)
 
-    @staticmethod
-    def _distance_to(points: np.ndarray, head_xy: np.ndarray) -> np.ndarray:
-        """Distances (m) from the head plate centres ``head_xy`` (k, 2) to ``points`` (k, 2)."""
-        diff = points - head_xy
-        return np.sqrt(vecdot(diff, diff))
-
-    def step(self, robots: RobotBatch) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        distance = self._distance_to(self._current, robots.head_xy)
-        progress = (self._distance - distance) * self._progress_factor
-        hit = (distance <= self._radius) & (self.reached < self._count)
-        if hit.any():  # at most one waypoint per robot and step
-            self.reached = self.reached + hit
-            nxt = np.minimum(self.reached, self._count - 1)
-            self._current = self.waypoints[self._rows, nxt]
-            distance = np.where(hit, self._distance_to(self._current, robots.head_xy), distance)
-        self._distance = distance
-        terms = {"reward_progress": progress, "reward_reach": hit * self._bonus}
-        return terms, self.reached >= self._count
-
-    def observe(self, robots: RobotBatch, rows: slice | np.ndarray, head: np.ndarray,
-                cols: Sequence[np.ndarray]) -> None:
-        diff = self._current[rows] - head[:, 0:2]
-        dx, dy = diff[:, 0], diff[:, 1]
-        c, s = np.cos(head[:, 2]), np.sin(head[:, 2])
-        np.multiply(c * dx + s * dy, self._inv_body_length, out=cols[0])
-        np.multiply(c * dy - s * dx, self._inv_body_length, out=cols[1])
-        np.multiply(self._distance[rows], self._inv_body_length, out=cols[2])
-
-    def state_info(self, robots: RobotBatch, rows: slice | np.ndarray) -> dict[str, np.ndarray]:
-        reached = self.reached[rows].copy()
-        current = self._current[rows].T.copy()
-        return {
-            "waypoints_reached": reached,
-            "distance_to_waypoint": self._distance[rows].copy(),
-            "waypoint_x": current[0],
-            "waypoint_y": current[1],
-            "is_success": reached >= self._count,
-        }
+    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
+        waypoint_step(robots.head, self.waypoints, self.reached, self._current, self._distance,
+                      self._constants, terms, terminated, self.goal_obs, self.info_values)
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         return {"waypoints": self.waypoints[i].copy(), "current": int(self.reached[i]),

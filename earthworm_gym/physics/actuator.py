@@ -142,18 +142,25 @@ def advance(plan, dt: float) -> None:
 
 @njit(cache=True, error_model="numpy")
 def command_targets(actions, last_action, clipped, targets, change_sq, l_min: float,
-                    l_max: float) -> None:
+                    l_max: float) -> bool:
     """Actuator targets of B robots from normalised commands (one call per control step).
 
     Parameters
     ----------
-    actions : (B, 2n) finite commands; -1 fully contracted, +1 relaxed.
+    actions : (B, 2n) commands; -1 fully contracted, +1 relaxed.
     last_action : (B, 2n) the clipped commands of the previous step.
     clipped : (B, 2n) out: ``actions`` clipped to [-1, 1].
     targets : (B, 2n) out: ``l_max - (1 - u) (l_max - l_min) / 2`` (m) of the clipped
         command ``u``, at least ``l_min`` (exactly ``l_max`` at +1).
     change_sq : (B,) out: ``sum_k (u_k - last_k)^2``, for the control cost.
+
+    Returns False, having written nothing, if any command is NaN or infinite (the
+    caller raises; checking here saves the environments a numpy pass per step).
     """
+    for b in range(actions.shape[0]):
+        for k in range(actions.shape[1]):
+            if not math.isfinite(actions[b, k]):
+                return False
     half_stroke = 0.5 * (l_max - l_min)
     for b in range(actions.shape[0]):
         acc = 0.0
@@ -169,3 +176,4 @@ def command_targets(actions, last_action, clipped, targets, change_sq, l_min: fl
             d = u - last_action[b, k]
             acc += d * d
         change_sq[b] = acc
+    return True
