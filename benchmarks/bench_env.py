@@ -1,6 +1,7 @@
 """Environment throughput: earthworm_gym/Straight-v0 against Gymnasium's MuJoCo Swimmer-v5.
 
     python benchmarks/bench_env.py [--rounds 3] [--seconds 1] [--sizes 1 16 256 1024] [--threads T]
+                                   [--model dynamic|kinematic]
 
 Swimmer-v5 needs MuJoCo: ``pip install "earthworm-gym[bench]"`` (or ``pip install
 mujoco``); without it only our environments are measured.
@@ -36,7 +37,8 @@ always runs its kernels on the calling thread) is numba's default (all cores) un
 ``--threads`` is given. When other processes keep the cores busy, every parallel call
 waits for descheduled worker threads (milliseconds per call), which can make the vector
 environment slower on all cores than on one: the printed load average tells, and
-``--threads 1`` measures the single-core throughput. The default run takes 1 to 2
+``--threads 1`` measures the single-core throughput. ``--model kinematic`` measures our
+environments on the kinematic model (GAITS.md section 3) instead of the dynamic default. The default run takes 1 to 2
 minutes on 2 cores (N = 1024 Swimmer-sync alone takes a few seconds to build).
 """
 
@@ -93,15 +95,17 @@ class Case:
         return max(1, self.num_envs)
 
 
-def make_case(case: Case, seed: int) -> None:
+def make_case(case: Case, seed: int, model: str) -> None:
     """Build the environment and its action table (not timed)."""
     rng = np.random.default_rng(seed)
+    kwargs = {"model": model} if case.env_id == OURS else {}
     if case.vector:
         mode = "vector_entry_point" if case.env_id == OURS else "sync"
-        env = gym.make_vec(case.env_id, num_envs=case.num_envs, vectorization_mode=mode)
+        env = gym.make_vec(case.env_id, num_envs=case.num_envs, vectorization_mode=mode,
+                           **kwargs)
         space = env.single_action_space
     else:
-        env = gym.make(case.env_id)
+        env = gym.make(case.env_id, **kwargs)
         space = env.action_space
     env.reset(seed=seed)
     shape = space.shape
@@ -181,6 +185,8 @@ def main(argv: list[str] | None = None) -> None:
                     help="numba threads (default: numba's, i.e. all cores)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-swimmer", action="store_true", help="skip Swimmer-v5")
+    ap.add_argument("--model", choices=["dynamic", "kinematic"], default="dynamic",
+                    help="our environments' model (default: dynamic)")
     args = ap.parse_args(argv)
     if args.rounds < 1 or args.seconds <= 0 or any(n < 1 for n in args.sizes):
         ap.error("--rounds and --sizes must be >= 1, --seconds > 0")
@@ -201,7 +207,7 @@ def main(argv: list[str] | None = None) -> None:
     load0 = _load()
     t_start = time.perf_counter()
     for case in cases:
-        make_case(case, args.seed)
+        make_case(case, args.seed, args.model)
     for case in cases:
         # N = 1024 Swimmer-sync takes about 0.2 s per vector step here: fewer steps
         seconds = args.seconds * (0.6 if case.env_id == SWIMMER and case.batch >= 1024 else 1)
@@ -228,7 +234,7 @@ def main(argv: list[str] | None = None) -> None:
           f"{numba.get_num_threads()}; python {platform.python_version()}, numpy "
           f"{np.__version__}, numba {numba.__version__}, gymnasium {gym.__version__}"
           + (f", mujoco {__import__('mujoco').__version__}" if swimmer else ""))
-    print(f"best of {args.rounds} interleaved rounds, ~{args.seconds:g} s per measurement; "
+    print(f"our model: {args.model}; best of {args.rounds} interleaved rounds, ~{args.seconds:g} s per measurement; "
           f"total {total:.0f} s; load average at start {load0}, at end {_load()}\n")
     header = ["setting", "num_envs", f"{OURS} random", f"{OURS} gait"]
     if swimmer:

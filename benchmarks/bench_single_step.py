@@ -6,9 +6,10 @@ One ``gym.make("earthworm_gym/Straight-v0")`` episode stream with a new uniform 
 action every step (the slow case for the friction solver, as in ``bench_env.py``),
 then, replaying the same targets from the same start, the physics call alone: one
 ``step_serial`` per control step with B = 1 on this thread, exactly what ``env.step``
-calls. The difference is the Python side (action check, the action-to-target call,
-the task's numpy on (1,) arrays, the observation, the info dict of Python floats, the
-``gym.make`` wrappers). Swimmer-v5 (``gym.make``, random actions) is timed in the
+calls. The difference is the Python side (the action's shape check, the three other
+Numba calls of a step: action-to-target, the task's step kernel and ``kernels.assemble``
+for observation, reward and info row; the info dict of Python scalars, the ``gym.make``
+wrappers). Swimmer-v5 (``gym.make``, random actions) is timed in the
 same rounds when MuJoCo is installed. Rounds alternate the three measurements; the best
 round of each is printed (the machine may be shared). Nothing is asserted.
 """

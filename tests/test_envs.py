@@ -141,6 +141,55 @@ def test_spaces_and_layout(cls, extra):
     assert obs[-5] == pytest.approx(math.cos(phase), abs=1e-6)
 
 
+@pytest.mark.parametrize("cls", [StraightEnv, TurnEnv, WaypointEnv])
+def test_observation_kernel_equals_numpy_from_the_observables(cls):
+    """kernels.assemble against the observation table computed with numpy, bit for bit
+    (float64 arithmetic, then the float32 cast), from the robot's observables."""
+    n = PARAMS.n_segments
+    env = cls(gait_clock_period=1.7, include_pose=True, randomize_actuator_speed=(0.7, 1.4))
+    obs, _ = env.reset(seed=3)
+    r = env.robots
+    for t, a in enumerate(random_actions(25, seed=8)):
+        obs, *_ = env.step(a)
+        head = r.head[0]
+        expected = np.concatenate([
+            (r.s[0] - PARAMS.length_contracted) * (2.0 / PARAMS.stroke) - 1.0,
+            r.sdot[0] / PARAMS.actuator_speed,  # nominal v_max, even when randomised
+            r.beta[0, :-1] - r.beta[0, 1:],
+            head[3:5] / PARAMS.body_length, head[5:6],
+            env.task.goal_obs[0],
+            [math.sin((t + 1) * (2.0 * math.pi * 0.1 / 1.7)),  # steps * rad per step
+             math.cos((t + 1) * (2.0 * math.pi * 0.1 / 1.7))],
+            head[0:2], [math.sin(head[2]), math.cos(head[2])],
+        ])
+        assert expected.shape == obs.shape == (5 * n + 3 + len(env.task.obs_columns) + 6,)
+        # the length column is computed as s * (2 / stroke) + offset in the kernel: equal
+        # to the float32 rounding, the rest exactly
+        assert np.allclose(obs[:2 * n], expected[:2 * n].astype(np.float32), rtol=0, atol=6e-8)
+        assert np.array_equal(obs[2 * n:5 * n + 3], expected[2 * n:5 * n + 3].astype(np.float32))
+        assert np.array_equal(obs[-6:], expected[-6:].astype(np.float32))
+
+
+def test_info_value_types():
+    """The task's int and bool info values are Python int and bool in the single
+    environment, int64 and bool arrays in the vector one; the rest floats."""
+    for cls in (StraightEnv, TurnEnv, WaypointEnv):
+        env = cls()
+        _, info0 = env.reset(seed=0)
+        *_, info = env.step(random_actions(1)[0])
+        assert set(info0) < set(info)
+        for key, value in info.items():
+            want = {"is_success": bool, "waypoints_reached": int}.get(key, float)
+            assert type(value) is want, (cls.__name__, key, type(value))
+            if key in info0:
+                assert type(info0[key]) is want
+    venv = vector_envs.WaypointVectorEnv(num_envs=3)
+    venv.reset(seed=0)
+    *_, infos = venv.step(np.zeros((3, N_ACT), np.float32))
+    assert infos["is_success"].dtype == np.bool_ and infos["waypoints_reached"].dtype == np.int64
+    assert infos["distance_to_waypoint"].dtype == np.float64
+
+
 def test_params_dt_and_model_arguments():
     env = StraightEnv(params={"n_segments": 4}, dt=0.05)
     assert env.action_space.shape == (8,)

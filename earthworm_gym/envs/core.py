@@ -3,12 +3,14 @@
 :class:`RobotBatch` owns the plain arrays of ``B`` robots (packed parameter rows,
 body states, actuator plans, last actions, per-robot random generators, step
 counters, head trails) and a :class:`Task` that holds the goals of the same ``B``
-robots. One :meth:`RobotBatch.step` validates the ``(B, 2n)`` actions, maps them to
-actuator targets (one call of :func:`earthworm_gym.physics.actuator.command_targets`),
-advances all robots and evaluates their observables with one call of the Numba kernel
+robots. One :meth:`RobotBatch.step` is four Numba calls for the whole batch:
+:func:`earthworm_gym.physics.actuator.command_targets` (actions to actuator targets,
+after checking they are finite), the physics kernel
 :func:`earthworm_gym.physics.dynamics.step_batch` (for one robot its serial twin
-``step_serial``, which skips the parallel launch), and assembles observations,
-rewards, terminations and infos with numpy, vectorised over ``B``.
+``step_serial``, which skips the parallel launch), the task's step kernel (reward terms,
+terminations, goal columns, task info) and :func:`earthworm_gym.envs.kernels.assemble`
+(observations, rewards, info rows). Python only checks the action's shape and turns the
+info rows into the dicts Gymnasium expects.
 
 The single environment (:class:`earthworm_gym.envs.base.EarthwormEnv`) is a
 ``RobotBatch`` with ``B = 1``; the vector environment
@@ -108,9 +110,19 @@ def thread_mask_functions() -> tuple[Callable[[], int], Callable[[int], None]]:
     return _thread_mask
 
 
-def const(value: float) -> np.ndarray:
-    """A 0-d float64 array: a constant for per-step ufunc calls (cheaper than a float)."""
-    return np.array(float(value))
+def dict_display(keys: Sequence[str], kinds: Mapping[str, type]) -> Callable[[list], dict]:
+    """A function ``values -> {keys[j]: values[j]}`` (``kinds[key](values[j])`` for the
+    keys in ``kinds``), written as one dict display: the single environment builds its
+    info dict with it each step, about twice as fast as ``dict(zip(keys, values))``.
+    Generated with ``eval`` as ``collections.namedtuple`` does; the keys are reprs of
+    the environment's own strings."""
+    items = []
+    for j, key in enumerate(keys):
+        if not isinstance(key, str) or not key.isidentifier():
+            raise ValueError(f"info key {key!r} must be an identifier")
+        value = f"v[{j}]" if key not in kinds else f"{kinds[key].__name__}(v[{j}])"
+        items.append(f"{key!r}: {value}")
+    return eval(f"lambda v: {{{', '.join(items)}}}", {"int": int, "bool": bool, "float": float})
 
 
 def resolve_params(params: RobotParams | Mapping[str, Any] | None) -> RobotParams:
@@ -423,6 +435,13 @@ class RobotBatch:
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
         self._obs_dim = len(self.obs_columns)
+        # kernels.assemble writes this layout without bounds checks: keep it in step
+        expected_dim = (5 * n + 3 + len(task.obs_columns) + 2 * (gait_clock_period is not None)
+                        + 4 * self.include_pose)
+        if self._obs_dim != expected_dim or task.goal_obs.shape != (B, len(task.obs_columns)) \
+                or task.info_values.shape != (B, len(task.info_columns)):
+            raise RuntimeError("observation or task output layout out of step with "
+                               "kernels.assemble")
         # info keys in order (kernels.assemble's columns) and those of a reset's info
         # (pose and task state); ints and bools are converted from the float64 row
         task_keys = [name for name, _ in task.info_columns]
@@ -438,13 +457,15 @@ class RobotBatch:
 
     # Views alias the arrays they look into; pickling would turn them into copies, so they
     # are dropped from the pickled state and rebuilt.
-    _VIEWS = ("com", "head_xy", "heading")
+    # The info builder is generated code (a function), which does not pickle either.
+    _VIEWS = ("com", "head_xy", "heading", "_info_display")
 
     def _make_views(self) -> None:
         #: (B, 2) centre of mass (m), (B, 2) head plate centre (m), (B,) head heading (rad)
         self.com = self.body[:, 0:2]
         self.head_xy = self.head[:, 0:2]
         self.heading = self.head[:, 2]
+        self._info_display = dict_display(self.info_keys, dict(self._typed_info))
 
     def __getstate__(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
@@ -518,10 +539,7 @@ class RobotBatch:
 
     def info_scalars(self, info_row: np.ndarray) -> dict[str, Any]:
         """One robot's info row ``(len(info_keys),)`` as ``{key: Python scalar}``."""
-        out = dict(zip(self.info_keys, info_row.tolist(), strict=False))  # same lengths by construction
-        for name, kind in self._typed_info:
-            out[name] = kind(out[name])
-        return out
+        return self._info_display(info_row.tolist())
 
     def _observe(self, rows: slice | np.ndarray) -> None:
         """Update the observables (s, sdot, beta, plate_xy, head) of robots ``rows``."""

@@ -1,7 +1,8 @@
 """Native vector environments: ``num_envs`` robots in one :class:`RobotBatch`.
 
-:class:`EarthwormVectorEnv` steps all robots with one parallel Numba call and
-computes observations, rewards and terminations with numpy over the batch. It is
+:class:`EarthwormVectorEnv` steps all robots with one parallel Numba call of the physics
+and computes observations, rewards and terminations with two more Numba calls over the
+batch (the task's step kernel and ``kernels.assemble``, see :mod:`.core`). It is
 equivalent, bit for bit, to ``SyncVectorEnv`` over ``num_envs`` single environments
 wrapped in ``TimeLimit(max_episode_steps)`` with ``autoreset_mode=SAME_STEP`` (see
 ``tests/test_vector_env.py``):
@@ -128,6 +129,7 @@ class EarthwormVectorEnv(VectorEnv):
         self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]),
                              dtype=np.float32)
         self._renderer: RobotRenderer | None = None
+        self._mask_keys = tuple(f"_{key}" for key in self._robots.info_keys)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -223,10 +225,12 @@ class EarthwormVectorEnv(VectorEnv):
                     infos[key] = value
                     infos[f"_{key}"] = alive
         else:
-            every = np.ones(self.num_envs, dtype=bool)
-            for key, value in info.items():
+            # every key valid for every robot: the masks are the rows of one fresh array
+            masks = np.ones((len(info), self.num_envs), dtype=bool)
+            for (key, value), mask_key, mask in zip(info.items(), self._mask_keys, masks,
+                                                    strict=True):
                 infos[key] = value
-                infos[f"_{key}"] = every.copy()
+                infos[mask_key] = mask
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, infos
 

@@ -404,8 +404,8 @@ def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dis
                 smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
-    environment) it saves the launch and the thread-mask calls around it: Straight-v0's
-    random-action step went from 110.3 to 99.4 us (``benchmarks/bench_single_step.py``)."""
+    environment) it saves the launch and the thread-mask calls around it, about 10 us of
+    Straight-v0's random-action step (``benchmarks/bench_single_step.py``)."""
     check_segments(plan.shape[1] // 2)
     for bi in range(body.shape[0]):
         _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
