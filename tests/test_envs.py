@@ -141,6 +141,23 @@ def test_spaces_and_layout(cls, extra):
     assert obs[-5] == pytest.approx(math.cos(phase), abs=1e-6)
 
 
+def goal_columns(env, head):
+    """The task's goal columns from their definitions (class docstrings), with numpy."""
+    task, bl = env.task, PARAMS.body_length
+    if isinstance(env, StraightEnv):
+        psi = task.direction[0]
+        rel = env.robots.body[0, 0:2] - task.origin[0]
+        offset = rel @ np.array([-math.sin(psi), math.cos(psi)])
+        return [math.sin(psi - head[2]), math.cos(psi - head[2]), offset / bl]
+    if isinstance(env, TurnEnv):
+        err = float(wrap_angle(np.array(task.target[0] - head[2])))
+        return [math.sin(err), math.cos(err)]
+    point = task.waypoints[0, min(task.reached[0], task.n_waypoints - 1)]
+    dx, dy = point - head[0:2]
+    c, s = math.cos(head[2]), math.sin(head[2])
+    return [(c * dx + s * dy) / bl, (c * dy - s * dx) / bl, math.hypot(dx, dy) / bl]
+
+
 @pytest.mark.parametrize("cls", [StraightEnv, TurnEnv, WaypointEnv])
 def test_observation_kernel_equals_numpy_from_the_observables(cls):
     """kernels.assemble against the observation table computed with numpy, bit for bit
@@ -157,7 +174,7 @@ def test_observation_kernel_equals_numpy_from_the_observables(cls):
             r.sdot[0] / PARAMS.actuator_speed,  # nominal v_max, even when randomised
             r.beta[0, :-1] - r.beta[0, 1:],
             head[3:5] / PARAMS.body_length, head[5:6],
-            env.task.goal_obs[0],
+            goal_columns(env, head),
             [math.sin((t + 1) * (2.0 * math.pi * 0.1 / 1.7)),  # steps * rad per step
              math.cos((t + 1) * (2.0 * math.pi * 0.1 / 1.7))],
             head[0:2], [math.sin(head[2]), math.cos(head[2])],
@@ -168,6 +185,8 @@ def test_observation_kernel_equals_numpy_from_the_observables(cls):
         assert np.allclose(obs[:2 * n], expected[:2 * n].astype(np.float32), rtol=0, atol=6e-8)
         assert np.array_equal(obs[2 * n:5 * n + 3], expected[2 * n:5 * n + 3].astype(np.float32))
         assert np.array_equal(obs[-6:], expected[-6:].astype(np.float32))
+        goal = slice(5 * n + 3, -6)
+        assert np.allclose(obs[goal], expected[goal].astype(np.float32), rtol=1e-6, atol=1e-7)
 
 
 def test_info_value_types():
@@ -355,6 +374,21 @@ def test_bad_action_raises_and_leaves_state(bad):
     for a in actions[6:]:
         r1, r2 = env.step(a), twin.step(a)
         assert np.array_equal(r1[0], r2[0]) and r1[1:] == r2[1:]
+
+
+def test_nonfinite_action_error_names_the_indices():
+    env = StraightEnv()
+    env.reset(seed=0)
+    bad = np.zeros(N_ACT, np.float32)
+    bad[3], bad[7] = np.nan, -np.inf
+    with pytest.raises(ValueError, match=r"NaN or infinite values at index \[\(3,\), \(7,\)\]"):
+        env.step(bad)
+    with pytest.raises(ValueError, match=r"index \[\(3,\), \(7,\)\]"):
+        env.step(bad.tolist())  # the list path too
+    venv = vector_envs.StraightVectorEnv(num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match=r"index \[\(1, 3\), \(1, 7\)\]"):
+        venv.step(np.vstack([np.zeros(N_ACT, np.float32), bad]))
 
 
 def test_out_of_range_actions_equal_clipped():

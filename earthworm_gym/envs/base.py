@@ -22,7 +22,6 @@ from .core import (
     RobotBatch,
     Task,
     check_actions,
-    nonfinite_action_error,
     positive,
     render_fps_for,
     resolve_params,
@@ -258,8 +257,7 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
             actions[0] = action
         else:
             actions = check_actions(action, self._action_shape).reshape(1, -1)
-        if not robots.advance(actions):
-            raise nonfinite_action_error(np.asarray(action, dtype=np.float64))
+        robots.advance(actions, self._action_shape)
         obs, info, reward = robots._assemble(robots._all, self._info_row, self._reward_row)
         if self.render_mode == "human":
             self.render()

@@ -114,12 +114,14 @@ def dict_display(keys: Sequence[str], kinds: Mapping[str, type]) -> Callable[[li
     """A function ``values -> {keys[j]: values[j]}`` (``kinds[key](values[j])`` for the
     keys in ``kinds``), written as one dict display: the single environment builds its
     info dict with it each step, about twice as fast as ``dict(zip(keys, values))``.
-    Generated with ``eval`` as ``collections.namedtuple`` does; the keys are reprs of
-    the environment's own strings."""
+    Generated with ``eval`` as ``collections.namedtuple`` does: the keys enter as their
+    reprs, the kinds must be ``int``, ``bool`` or ``float`` (checked)."""
+    if not all(isinstance(key, str) for key in keys) or len(set(keys)) != len(keys):
+        raise ValueError(f"info keys must be distinct strings, got {list(keys)}")
+    if not set(kinds.values()) <= {int, bool, float}:
+        raise ValueError(f"info value kinds must be int, bool or float, got {kinds}")
     items = []
     for j, key in enumerate(keys):
-        if not isinstance(key, str) or not key.isidentifier():
-            raise ValueError(f"info key {key!r} must be an identifier")
         value = f"v[{j}]" if key not in kinds else f"{kinds[key].__name__}(v[{j}])"
         items.append(f"{key!r}: {value}")
     return eval(f"lambda v: {{{', '.join(items)}}}", {"int": int, "bool": bool, "float": float})
@@ -186,8 +188,8 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``actions`` as a float64 array of ``shape``; ``ValueError`` on a wrong shape.
 
     NaN and infinite entries are caught by :meth:`RobotBatch.advance` (in the kernel that
-    maps actions to targets, before it writes anything), which then changes nothing and
-    the caller raises :func:`nonfinite_action_error`.
+    maps actions to targets, before it writes anything), which raises
+    :func:`nonfinite_action_error` and changes nothing.
     """
     try:
         arr = np.asarray(actions, dtype=np.float64)
@@ -435,13 +437,6 @@ class RobotBatch:
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
         self._obs_dim = len(self.obs_columns)
-        # kernels.assemble writes this layout without bounds checks: keep it in step
-        expected_dim = (5 * n + 3 + len(task.obs_columns) + 2 * (gait_clock_period is not None)
-                        + 4 * self.include_pose)
-        if self._obs_dim != expected_dim or task.goal_obs.shape != (B, len(task.obs_columns)) \
-                or task.info_values.shape != (B, len(task.info_columns)):
-            raise RuntimeError("observation or task output layout out of step with "
-                               "kernels.assemble")
         # info keys in order (kernels.assemble's columns) and those of a reset's info
         # (pose and task state); ints and bools are converted from the float64 row
         task_keys = [name for name, _ in task.info_columns]
@@ -673,18 +668,19 @@ class RobotBatch:
         ``dissipation`` (friction energy of the step, J) and task state.
         """
         actions = check_actions(actions, (self.num_robots, self.n_actuators))
-        if not self.advance(actions):
-            raise nonfinite_action_error(actions)
+        self.advance(actions)
         obs, info, reward = self._assemble(self._all)
         return obs, reward, self._terminated.copy(), self._info_arrays(info)
 
-    def advance(self, actions: np.ndarray) -> bool:
+    def advance(self, actions: np.ndarray, shown_shape: tuple[int, ...] | None = None) -> None:
         """The state update of :meth:`step`: maps the ``(B, 2n)`` float64 ``actions`` (as
         from :func:`check_actions`) to targets, advances the physics and the task.
 
-        Returns False, changing nothing, if an action is NaN or infinite. Afterwards the
-        observables (``s``, ``head``, ...), the task state and the step's reward terms
-        and terminations (read by :meth:`_assemble`) are those after the step.
+        An action that is NaN or infinite raises ``ValueError`` (its indices given in
+        ``shown_shape``, the shape the caller was given; default ``actions.shape``) and
+        changes nothing. Afterwards the observables (``s``, ``head``, ...), the task state
+        and the step's reward terms and terminations (read by :meth:`_assemble`) are those
+        after the step.
         """
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
@@ -693,7 +689,7 @@ class RobotBatch:
         # that first checks every action is finite (and then writes nothing if not)
         if not command_targets(actions, self.last_action, a, self.targets, self._change_sq,
                                self.l_min, self.l_max):
-            return False
+            raise nonfinite_action_error(actions.reshape(shown_shape or actions.shape))
         self._action, self.last_action = self.last_action, a
 
         # the physics, then the observables (s, sdot, beta, plate_xy, head), in one call:
@@ -706,7 +702,6 @@ class RobotBatch:
         if self.trail_length:
             self._push_trail(self._all)
         self.task.step(self, self._terms, self._terminated)
-        return True
 
     # ----------------------------------------------------------------- rendering
     def frame_arrays(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

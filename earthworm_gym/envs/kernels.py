@@ -4,11 +4,12 @@ After the physics kernel (``earthworm_gym.physics.dynamics.step_batch``) and the
 own kernel (which writes its reward terms, goal columns and state info, see
 :class:`earthworm_gym.envs.core.Task`), :func:`assemble` writes in one call what an
 environment returns: the float32 observations, the rewards and the info values of the
-robots ``rows``. It does for one robot what numpy would do with a dozen small calls on
-(1,)-shaped arrays, each of which costs more than the arithmetic (about 20 us a step in
-the single environment); the arithmetic and its order are those of the numpy it
-replaced, so the values are the same bit for bit. No Gymnasium here, no Python objects:
-plain arrays and scalars.
+robots ``rows``. It does for one robot what the numpy it replaced did with a dozen
+small calls on (1,)-shaped arrays, each of which cost more than the arithmetic (about
+20 us of the single environment's step, now 5 us). The arithmetic and its order are
+those of that numpy, so the values are the same bit for bit (where numpy's float64 sin
+and cos are libm's, as on this project's machines; numpy uses SVML on AVX-512 hosts).
+No Gymnasium here, no Python objects: plain arrays and scalars.
 
 Layouts (n segments, N = n + 1 plates, T task reward terms, m goal columns, K task info
 values):
@@ -16,7 +17,7 @@ values):
 * observation (D,): actuator lengths (2n), rates (2n), bends (n), head velocity (3),
   goal (m), then the gait clock (2, if any) and the pose (4, if any); the table is in
   :data:`earthworm_gym.envs.base.COMMON_DOC`;
-* info (INFO_FIXED + T + K,): ``reward_ctrl``, the T task terms, the pose (head x, y,
+* info (10 + T + K,): ``reward_ctrl``, the T task terms, the pose (head x, y,
   heading, centre-of-mass x, y, vx, vy, head yaw rate), ``dissipation``, the K task values.
 """
 
@@ -64,6 +65,17 @@ def assemble(rows, s, sdot, beta, head, body, dissipation, change_sq, global_ste
     n = n2 // 2
     n_terms = terms.shape[1]
     m = goal.shape[1]
+    # the layout is written without bounds checks: check it (a few integer compares)
+    B = s.shape[0]
+    k = rows.shape[0]
+    if (obs.shape[1] != 5 * n + 3 + m + 2 * has_clock + 4 * has_pose
+            or info.shape[1] != 10 + n_terms + task_info.shape[1]
+            or obs.shape[0] != k or info.shape[0] != k or reward.shape[0] != k
+            or terms.shape[0] != B or goal.shape[0] != B or task_info.shape[0] != B):
+        raise ValueError("assemble: array shapes do not match the observation / info layout")
+    for r in range(k):
+        if rows[r] < 0 or rows[r] >= B:
+            raise ValueError("assemble: robot index out of range")
     for r in range(rows.shape[0]):
         i = rows[r]
         # observation: computed in float64, then rounded to float32 (as numpy's astype).

@@ -41,6 +41,8 @@ def straight_step(body, head, origin, axes, direction, distance, offset, weights
     ``1 / body_length`` (1/m). Writes ``terms`` (B, 2): progress, lateral; ``terminated``
     (B,) False; the goal columns ``goal`` (B, 3) and info values ``info`` (B, 3).
     """
+    if terms.shape[1] != 2 or goal.shape[1] != 3 or info.shape[1] != 3:
+        raise ValueError("straight_step: terms (B, 2), goal (B, 3) and info (B, 3) expected")
     for i in range(body.shape[0]):
         rel_x = body[i, 0] - origin[i, 0]
         rel_y = body[i, 1] - origin[i, 1]
@@ -59,6 +61,8 @@ def straight_step(body, head, origin, axes, direction, distance, offset, weights
 def straight_refresh(rows, head, direction, distance, offset, inv_body_length, goal,
                      info) -> None:
     """Goal columns and info values of robots ``rows`` (after a reset)."""
+    if goal.shape[1] != 3 or info.shape[1] != 3:
+        raise ValueError("straight_refresh: goal (B, 3) and info (B, 3) expected")
     for i in rows:
         _goal_and_info(i, head, direction, distance, offset, inv_body_length, goal, info)
 

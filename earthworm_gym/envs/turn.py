@@ -41,6 +41,8 @@ def turn_step(head, target, error, abs_error, hold, success, constants, hold_ste
     ``success_bonus``. Writes ``terms`` (B, 2): heading, success; ``terminated`` (B,) (the
     robot has succeeded); the goal columns ``goal`` (B, 2) and info values ``info`` (B, 3).
     """
+    if terms.shape[1] != 2 or goal.shape[1] != 2 or info.shape[1] != 3:
+        raise ValueError("turn_step: terms (B, 2), goal (B, 2) and info (B, 3) expected")
     weight, tolerance, bonus = constants[0], constants[1], constants[2]
     for i in range(head.shape[0]):
         # heading error wrapped to [-pi, pi) as core.wrap_angle (numpy's float mod)
@@ -60,6 +62,8 @@ def turn_step(head, target, error, abs_error, hold, success, constants, hold_ste
 @njit(cache=True, error_model="numpy")
 def turn_refresh(rows, target, error, success, goal, info) -> None:
     """Goal columns and info values of robots ``rows`` (after a reset)."""
+    if goal.shape[1] != 2 or info.shape[1] != 3:
+        raise ValueError("turn_refresh: goal (B, 2) and info (B, 3) expected")
     for i in rows:
         _goal_and_info(i, target, error, success, goal, info)
 

@@ -1,8 +1,8 @@
 """Native vector environments: ``num_envs`` robots in one :class:`RobotBatch`.
 
 :class:`EarthwormVectorEnv` steps all robots with one parallel Numba call of the physics
-and computes observations, rewards and terminations with two more Numba calls over the
-batch (the task's step kernel and ``kernels.assemble``, see :mod:`.core`). It is
+and three serial ones over the batch (actions to targets, the task's step kernel and
+``kernels.assemble`` for observations, rewards and infos; see :mod:`.core`). It is
 equivalent, bit for bit, to ``SyncVectorEnv`` over ``num_envs`` single environments
 wrapped in ``TimeLimit(max_episode_steps)`` with ``autoreset_mode=SAME_STEP`` (see
 ``tests/test_vector_env.py``):

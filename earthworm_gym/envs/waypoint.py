@@ -57,6 +57,8 @@ def waypoint_step(head, waypoints, reached, current, distance, constants, terms,
     ``terminated`` (B,) (all reached); the goal columns ``goal`` (B, 3) and info values
     ``info`` (B, 5).
     """
+    if terms.shape[1] != 2 or goal.shape[1] != 3 or info.shape[1] != 5:
+        raise ValueError("waypoint_step: terms (B, 2), goal (B, 3) and info (B, 5) expected")
     factor, radius, bonus, inv_body_length = constants[0], constants[1], constants[2], \
         constants[3]
     count = waypoints.shape[1]
@@ -80,6 +82,8 @@ def waypoint_step(head, waypoints, reached, current, distance, constants, terms,
 def waypoint_refresh(rows, head, current, distance, reached, count: int, inv_body_length,
                      goal, info) -> None:
     """Goal columns and info values of robots ``rows`` (after a reset)."""
+    if goal.shape[1] != 3 or info.shape[1] != 5:
+        raise ValueError("waypoint_refresh: goal (B, 3) and info (B, 5) expected")
     for i in rows:
         _goal_and_info(i, head, current, distance, reached, count, inv_body_length, goal, info)
 
