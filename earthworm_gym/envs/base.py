@@ -18,14 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..params import RobotParams
-from .core import (
-    RobotBatch,
-    Task,
-    check_actions,
-    positive,
-    render_fps_for,
-    resolve_params,
-)
+from .core import RobotBatch, Task, check_actions, positive, render_fps_for, resolve_params
 from .rendering import RobotRenderer
 
 __all__ = ["COMMON_DOC", "EarthwormEnv", "make_robot_batch"]

@@ -69,14 +69,6 @@ ObsColumn = tuple[str, float, float]
 _FRICTION_COLUMNS = {"xi_tp": P_XI_TP, "xi_tn": P_XI_TN, "xi_n": P_XI_N}
 
 # ----------------------------------------------------------------------------- helpers
-if hasattr(np, "vecdot"):  # numpy >= 2.0
-    vecdot = np.vecdot
-else:  # pragma: no cover
-
-    def vecdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Row-wise dot product of ``(B, k)`` arrays -> ``(B,)``."""
-        return np.einsum("ij,ij->i", a, b)
-
 
 _PI = np.array(math.pi)
 _TWO_PI = np.array(2.0 * math.pi)

@@ -129,7 +129,6 @@ class EarthwormVectorEnv(VectorEnv):
         self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]),
                              dtype=np.float32)
         self._renderer: RobotRenderer | None = None
-        self._mask_keys = tuple(f"_{key}" for key in self._robots.info_keys)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -225,12 +224,10 @@ class EarthwormVectorEnv(VectorEnv):
                     infos[key] = value
                     infos[f"_{key}"] = alive
         else:
-            # every key valid for every robot: the masks are the rows of one fresh array
-            masks = np.ones((len(info), self.num_envs), dtype=bool)
-            for (key, value), mask_key, mask in zip(info.items(), self._mask_keys, masks,
-                                                    strict=True):
+            every = np.ones(self.num_envs, dtype=bool)
+            for key, value in info.items():
                 infos[key] = value
-                infos[mask_key] = mask
+                infos[f"_{key}"] = every.copy()
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, infos
 

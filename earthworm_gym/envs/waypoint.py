@@ -11,7 +11,7 @@ from numba import njit
 
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, non_negative, positive, real_range, vecdot
+from .core import RobotBatch, Task, non_negative, positive, real_range
 
 __all__ = ["MAX_EPISODE_STEPS", "WaypointEnv", "WaypointTask"]
 
@@ -81,10 +81,12 @@ def waypoint_step(head, waypoints, reached, current, distance, constants, terms,
 @njit(cache=True, error_model="numpy")
 def waypoint_refresh(rows, head, current, distance, reached, count: int, inv_body_length,
                      goal, info) -> None:
-    """Goal columns and info values of robots ``rows`` (after a reset)."""
+    """After a reset of robots ``rows``: their distance to the current waypoint, goal
+    columns and info values."""
     if goal.shape[1] != 3 or info.shape[1] != 5:
         raise ValueError("waypoint_refresh: goal (B, 3) and info (B, 5) expected")
     for i in rows:
+        distance[i] = _distance_to(i, current, head)
         _goal_and_info(i, head, current, distance, reached, count, inv_body_length, goal, info)
 
 
@@ -165,8 +167,6 @@ class WaypointTask(Task):
                 self.waypoints[i, k, 1] = y
         self.reached[idx] = 0
         self._current[idx] = self.waypoints[idx, 0]
-        diff = self._current[idx] - robots.head_xy[idx]
-        self._distance[idx] = np.sqrt(vecdot(diff, diff))
         waypoint_refresh(idx, robots.head, self._current, self._distance, self.reached,
                          self.n_waypoints, self._constants[3], self.goal_obs, self.info_values)
 
