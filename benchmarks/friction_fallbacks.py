@@ -18,7 +18,8 @@ rectilinear preset in the same run (this machine is shared: the ratio, not the t
 is the figure).
 
 Measured (2-core machine, quiet, 8 robots x 200 steps): the
-presets and random actions never fall back (0.00 %); held postures do in 1.54 % of
+presets and random actions never fall back (0.00 %; random actions do, in 19 of 1,024,000
+physics steps of 256 robots, ``benchmarks/vector_bound.py --statuses``); held postures do in 1.54 % of
 physics steps at noise 1e-7 (1.5e-9 m target changes, each re-planned, give shape rates
 of 1e-8 m/s, below the 1e-7 m/s smoothing: the polish misreads the active set and the
 one-violation repair cycles), 0.03 % at 1e-5 and 0.18 % at 1e-3, at 7.4, 1.6 and 2.7

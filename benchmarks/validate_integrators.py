@@ -1,11 +1,13 @@
 """Accuracy of the default integrator: step convergence and the RK4 cross-check.
 
-    python benchmarks/validate_integrators.py [--periods 5]
+    python benchmarks/validate_integrators.py [--periods 5] [--physics-dt H] [--skip-explicit]
 
 For every preset: the head displacement after ``--periods`` periods at the default
 physics step h, at h/2 and h/4 (relative change), and the same for the explicit RK4
 validation integrator with tanh(u / eps) friction at eps = 1e-4 and 5e-5 m/s. Also the
-share of steps whose friction solve fell back to the smoothed solution.
+share of steps whose friction solve fell back to the smoothed solution. ``--physics-dt H``
+starts from H s instead of ``configs/robot.yaml``'s step (``--physics-dt 0.01``: 10, 5
+and 2.5 ms).
 """
 
 from __future__ import annotations
@@ -22,9 +24,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--periods", type=int, default=5)
     ap.add_argument("--skip-explicit", action="store_true")
+    ap.add_argument("--physics-dt", type=float, default=None, metavar="H",
+                    help="largest physics step, s (default: configs/robot.yaml's)")
     args = ap.parse_args()
     p = RobotParams.default()
-    print(f"default physics_dt = {p.physics_dt * 1e3:g} ms, {args.periods} periods\n")
+    if args.physics_dt is not None:
+        p = p.replace(physics_dt=args.physics_dt)  # validated: in (0, 0.1]
+    print(f"physics_dt = {p.physics_dt * 1e3:g} ms, {args.periods} periods\n")
     print("| preset | h (ms) | head displacement (mm) | vs h/2: change | per-period change "
           "| heading (deg) | smoothed steps |")
     print("|---|---|---|---|---|---|---|")
