@@ -11,7 +11,7 @@ from numba import njit
 
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, _finite, non_negative, real_range, wrap_angle
+from .core import RobotBatch, Task, _finite, non_negative, real_range
 
 __all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
 
@@ -20,6 +20,12 @@ __all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
 #: grid-searched hand-designed gait (agents/gait_search.py: "112200", nP = 2, 0.1 s steps)
 #: turns about 28 deg/s once settled.
 MAX_EPISODE_STEPS = 600
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _heading_error(target: float, heading: float) -> float:
+    """``target - heading`` (rad) wrapped to [-pi, pi) as core.wrap_angle (numpy's float mod)."""
+    return np.mod(target - heading + math.pi, 2.0 * math.pi) - math.pi
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -45,8 +51,7 @@ def turn_step(head, target, error, abs_error, hold, success, constants, hold_ste
         raise ValueError("turn_step: terms (B, 2), goal (B, 2) and info (B, 3) expected")
     weight, tolerance, bonus = constants[0], constants[1], constants[2]
     for i in range(head.shape[0]):
-        # heading error wrapped to [-pi, pi) as core.wrap_angle (numpy's float mod)
-        err = np.mod(target[i] - head[i, 2] + math.pi, 2.0 * math.pi) - math.pi
+        err = _heading_error(target[i], head[i, 2])
         a = abs(err)
         terms[i, 0] = (abs_error[i] - a) * weight
         abs_error[i] = a
@@ -60,11 +65,14 @@ def turn_step(head, target, error, abs_error, hold, success, constants, hold_ste
 
 
 @njit(cache=True, error_model="numpy")
-def turn_refresh(rows, target, error, success, goal, info) -> None:
-    """Goal columns and info values of robots ``rows`` (after a reset)."""
+def turn_refresh(rows, head, target, error, abs_error, success, goal, info) -> None:
+    """After a reset of robots ``rows``: their heading errors, goal columns and info
+    values (``head`` as in :func:`turn_step`)."""
     if goal.shape[1] != 2 or info.shape[1] != 3:
         raise ValueError("turn_refresh: goal (B, 2) and info (B, 3) expected")
     for i in rows:
+        error[i] = _heading_error(target[i], head[i, 2])
+        abs_error[i] = abs(error[i])
         _goal_and_info(i, target, error, success, goal, info)
 
 
@@ -126,12 +134,10 @@ class TurnTask(Task):
             angle = math.radians(rng.uniform(lo, hi))
             sign = -1.0 if rng.random() < 0.5 else 1.0
             self.target[i] = robots.body[i, 2] + sign * angle
-        self._error[idx] = wrap_angle(self.target[idx] - robots.body[idx, 2])
-        self._abs_error[idx] = np.abs(self._error[idx])
         self.hold[idx] = 0
         self.success[idx] = False
-        turn_refresh(idx, self.target, self._error, self.success, self.goal_obs,
-                     self.info_values)
+        turn_refresh(idx, robots.head, self.target, self._error, self._abs_error, self.success,
+                     self.goal_obs, self.info_values)
 
     def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
         turn_step(robots.head, self.target, self._error, self._abs_error, self.hold,
