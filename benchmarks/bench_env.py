@@ -40,7 +40,7 @@ environment slower on all cores than on one: the printed load average tells, and
 ``--threads 1`` measures the single-core throughput. ``--model kinematic`` measures our
 environments on the kinematic model (GAITS.md section 3) instead of the dynamic default.
 ``--physics-dt H`` runs our environments with the physics step H s instead of
-``configs/robot.yaml``'s (``params={"physics_dt": H}``): the speed side of the
+``configs/robot.yaml``'s: the speed side of the
 accuracy trade-off that ``benchmarks/validate_integrators.py`` measures. The default run
 takes 1 to 2 minutes on 2 cores (N = 1024 Swimmer-sync alone takes a few seconds to build).
 """
@@ -99,14 +99,10 @@ class Case:
         return max(1, self.num_envs)
 
 
-def make_case(case: Case, seed: int, model: str, physics_dt: float | None = None) -> None:
+def make_case(case: Case, seed: int, model: str, params: RobotParams) -> None:
     """Build the environment and its action table (not timed)."""
     rng = np.random.default_rng(seed)
-    kwargs: dict = {}
-    if case.env_id == OURS:
-        kwargs["model"] = model
-        if physics_dt is not None:
-            kwargs["params"] = {"physics_dt": physics_dt}
+    kwargs = {"model": model, "params": params} if case.env_id == OURS else {}
     if case.vector:
         mode = "vector_entry_point" if case.env_id == OURS else "sync"
         env = gym.make_vec(case.env_id, num_envs=case.num_envs, vectorization_mode=mode,
@@ -198,8 +194,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--physics-dt", type=float, default=None, metavar="H",
                     help="our environments' physics step, s (default: configs/robot.yaml's)")
     args = ap.parse_args(argv)
-    if args.physics_dt is not None and not 0.0 < args.physics_dt <= 0.1:
-        ap.error(f"--physics-dt = {args.physics_dt!r} s: must be in (0, 0.1]")
+    params = RobotParams.default()
+    if args.physics_dt is not None:
+        try:
+            params = params.replace(physics_dt=args.physics_dt)  # validated: in (0, 0.1]
+        except ValueError as err:
+            ap.error(f"--physics-dt: {err}")
     if args.rounds < 1 or args.seconds <= 0 or any(n < 1 for n in args.sizes):
         ap.error("--rounds and --sizes must be >= 1, --seconds > 0")
     if args.threads is not None:
@@ -219,7 +219,7 @@ def main(argv: list[str] | None = None) -> None:
     load0 = _load()
     t_start = time.perf_counter()
     for case in cases:
-        make_case(case, args.seed, args.model, args.physics_dt)
+        make_case(case, args.seed, args.model, params)
     for case in cases:
         # N = 1024 Swimmer-sync takes about 0.2 s per vector step here: fewer steps
         seconds = args.seconds * (0.6 if case.env_id == SWIMMER and case.batch >= 1024 else 1)
@@ -246,8 +246,7 @@ def main(argv: list[str] | None = None) -> None:
           f"{numba.get_num_threads()}; python {platform.python_version()}, numpy "
           f"{np.__version__}, numba {numba.__version__}, gymnasium {gym.__version__}"
           + (f", mujoco {__import__('mujoco').__version__}" if swimmer else ""))
-    h = args.physics_dt if args.physics_dt is not None else RobotParams.default().physics_dt
-    print(f"our model: {args.model}, physics step {h * 1e3:g} ms; best of {args.rounds} "
+    print(f"our model: {args.model}, physics step {params.physics_dt * 1e3:g} ms; best of {args.rounds} "
           f"interleaved rounds, ~{args.seconds:g} s per measurement; "
           f"total {total:.0f} s; load average at start {load0}, at end {_load()}\n")
     header = ["setting", "num_envs", f"{OURS} random", f"{OURS} gait"]

@@ -109,9 +109,7 @@ def statuses(hs: list[str]) -> None:
         print("| physics step (ms) | steps | warm start | first polish | second | "
               "Gauss-Seidel | smoothed |")
         print("|---|---|---|---|---|---|---|")
-        env = dict(os.environ)
-        env["PYTHONPATH"] = str(root) + os.pathsep + env.get("PYTHONPATH", "")
-        subprocess.run([sys.executable, str(script), *hs], env=env, check=True)
+        run(script, hs, str(root))
 
 
 def run(bench: Path, args: list[str], pythonpath: str | None) -> None:
