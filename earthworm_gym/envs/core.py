@@ -440,26 +440,19 @@ class RobotBatch:
                                                                       len(self.info_keys))))
         self._typed_info = tuple((name, kind) for name, kind in task.info_columns
                                  if kind is not float)
-        self._make_views()
+        self._make_info_display()
 
-    # Views alias the arrays they look into; pickling would turn them into copies, so they
-    # are dropped from the pickled state and rebuilt.
-    # The info builder is generated code (a function), which does not pickle either.
-    _VIEWS = ("com", "head_xy", "heading", "_info_display")
-
-    def _make_views(self) -> None:
-        #: (B, 2) centre of mass (m), (B, 2) head plate centre (m), (B,) head heading (rad)
-        self.com = self.body[:, 0:2]
-        self.head_xy = self.head[:, 0:2]
-        self.heading = self.head[:, 2]
+    # The info builder is generated code (a function), which does not pickle: it is dropped
+    # from the pickled state and rebuilt.
+    def _make_info_display(self) -> None:
         self._info_display = dict_display(self.info_keys, dict(self._typed_info))
 
     def __getstate__(self) -> dict[str, Any]:
-        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+        return {k: v for k, v in self.__dict__.items() if k != "_info_display"}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._make_views()
+        self._make_info_display()
 
     @property
     def steps(self) -> np.ndarray:

@@ -67,16 +67,16 @@ def assemble(rows, s, sdot, beta, head, body, dissipation, change_sq, global_ste
     m = goal.shape[1]
     # the layout is written without bounds checks: check it (a few integer compares)
     B = s.shape[0]
-    k = rows.shape[0]
+    n_rows = rows.shape[0]
     if (obs.shape[1] != 5 * n + 3 + m + 2 * has_clock + 4 * has_pose
             or info.shape[1] != 10 + n_terms + task_info.shape[1]
-            or obs.shape[0] != k or info.shape[0] != k or reward.shape[0] != k
+            or obs.shape[0] != n_rows or info.shape[0] != n_rows or reward.shape[0] != n_rows
             or terms.shape[0] != B or goal.shape[0] != B or task_info.shape[0] != B):
         raise ValueError("assemble: array shapes do not match the observation / info layout")
-    for r in range(k):
+    for r in range(n_rows):
         if rows[r] < 0 or rows[r] >= B:
             raise ValueError("assemble: robot index out of range")
-    for r in range(rows.shape[0]):
+    for r in range(n_rows):
         i = rows[r]
         # observation: computed in float64, then rounded to float32 (as numpy's astype).
         # Lengths and rates need no clip: the actuator model keeps them in their limits up
