@@ -1,4 +1,4 @@
-"""Grid search over the hand-designed gaits (shared/GAITS.md sections 2 and 4).
+"""Grid search over the hand-designed gaits (the discrete and phase gaits of docs/model.md, Gaits).
 
 "A learned policy beats the hand-designed gaits" is measured against the best gait of
 both hand-designed families, not against one preset:

@@ -1,45 +1,51 @@
 """Learning curves of training runs from their ``evaluations.csv``.
 
-    python -m agents.plot_learning_curves [RUN_DIR ...] [--out docs/learning_curves.png]
+    python -m agents.plot_learning_curves [RUN_DIR ...] [--out learning_curves.png]
                                           [--threshold TASK=VALUE ...]
 
-Default runs: the pretrained policies in ``agents/pretrained/<task>/``. Each panel shows
-the task metric of the periodic deterministic evaluation against wall-clock minutes
-(and timesteps on the top axis); ``--threshold straight=138.3`` marks a level and prints
-the first evaluation that reached it (time to threshold).
+Default runs: the shipped pretrained policies (``earthworm_gym.pretrained``, one folder per
+task). Each panel shows the task's training metric (:attr:`agents.tasks.TaskSpec.training_metric`)
+of the periodic deterministic evaluation against wall-clock minutes; ``--threshold
+straight=138.3`` marks a level and prints the first evaluation that reached it (time to
+threshold). Default ``--out``: ``learning_curves.png`` in the current directory.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+from collections.abc import Sequence
 from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
+from agents.tasks import TASKS, task_for_env_id
+from earthworm_gym import pretrained
+
+__all__ = ["main", "read_run"]
 
 
-def read_run(run: Path) -> tuple[str, str, list[dict]]:
-    """(task, metric name, rows) of a run folder."""
+def read_run(run: Path) -> tuple[str, str, list[dict[str, str]]]:
+    """(task, metric name, rows of ``evaluations.csv``) of a run folder (with its
+    ``config.yaml``)."""
     csv_path = run / "evaluations.csv"
     if not csv_path.is_file():
         raise ValueError(f"{str(csv_path)!r} does not exist")
     with csv_path.open() as fh:
         rows = list(csv.DictReader(fh))
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    task = cfg["env"]["id"].split("/")[1].split("-")[0].lower()
-    metric = [k for k in rows[0] if k not in ("timesteps", "wall_s", "mean_reward")][0]
-    return task, metric, rows
+    spec = task_for_env_id(cfg["env"]["id"])
+    return spec.name, spec.training_metric[0], rows
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
+    """Command line entry point (see the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="*", type=Path)
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "learning_curves.png")
+    ap.add_argument("--out", type=Path, default=Path("learning_curves.png"))
     ap.add_argument("--threshold", action="append", default=[], help="TASK=VALUE")
     args = ap.parse_args(argv)
-    runs = args.runs or sorted(p for p in (ROOT / "agents" / "pretrained").iterdir() if p.is_dir())
+    runs = args.runs or [pretrained.policy_dir(task) for task in TASKS]
     thresholds = {}
     for t in args.threshold:
         task, _, value = t.partition("=")

@@ -3,8 +3,9 @@
     python -m agents.train configs/ppo_straight.yaml [--total-timesteps N] [--seed S]
                            [--out DIR] [--resume DIR]
 
-The whole pipeline, top to bottom: read and validate the YAML config (unknown keys
-and bad values fail here, before anything is built), build the native vector
+The whole pipeline, top to bottom: read and validate the YAML config
+(:class:`agents.config.TrainConfig`: unknown keys and bad values fail here, before
+anything is built), build the native vector
 environment (all robots advance in one Numba call) behind the SB3 adapter, wrap it in
 ``VecMonitor`` and ``VecNormalize`` (its gamma set to PPO's), and learn with periodic
 deterministic evaluation that keeps the best model (``train.eval_episodes`` episodes on
@@ -14,14 +15,13 @@ normalisation statistics, TensorBoard logs and a progress bar. The output folder
 receives ``config.yaml`` (the resolved config), ``final_model.zip`` and
 ``final_vecnormalize.pkl``, ``best_model.zip`` and ``best_vecnormalize.pkl``,
 ``evaluations.csv`` (timesteps, wall seconds, mean reward, task metric, mean episode
-length in s), ``tb/`` and
-``checkpoints/``. ``--resume DIR`` continues the run in DIR from its last checkpoint.
+length in s), ``tb/`` and ``checkpoints/``. ``--resume DIR`` continues the run in DIR from its last checkpoint.
 
 A ``finetune`` section with ``total_timesteps > 0`` adds a second stage to the run: from
 the first stage's best model and statistics (copied to ``stage1_best_model.zip`` and
 ``stage1_best_vecnormalize.pkl``; ``stage2_start.json`` records the step of the switch),
 with the section's learning rate and exploration-noise colour (``ppo.noise_beta``,
-:mod:`agents.colored_noise`). Steps, evaluations and checkpoints run on across the
+:mod:`earthworm_gym.integrations.colored_noise`). Steps, evaluations and checkpoints run on across the
 stages, and ``--resume`` finds the stage from the marker. A resumed run continues
 correctly but is not bit-identical to an uninterrupted one: a checkpoint does not keep
 the random generators' states.
@@ -33,260 +33,121 @@ import argparse
 import copy
 import csv
 import json
-import math
 import shutil
 import sys
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import gymnasium as gym
 import numpy as np
 import yaml
 
-import earthworm_gym  # noqa: F401  (registers the environments)
+from agents.config import TrainConfig
+from agents.tasks import task_for_env_id
 from earthworm_gym import RobotParams
-from earthworm_gym.envs.registration import ENV_IDS
-from earthworm_gym.envs.sb3 import SB3VecEnvAdapter
+from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
 
-#: Config schema: section -> key -> (type, check, default). ``None`` default = required.
-_POS = (lambda v: v > 0, "> 0")
-_NONNEG = (lambda v: v >= 0, ">= 0")
-_UNIT = (lambda v: 0 < v <= 1, "in (0, 1]")
-_ANY = (lambda v: True, "any")
-_NOISE_BETA = (lambda v: 0.0 <= v <= 3.0, "in [0, 3]")  # agents.colored_noise.BETA_RANGE
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecEnv
 
+__all__ = ["STAGE2_MARKER", "as_config", "build_ppo", "load_config", "main", "make_vec_env",
+           "robot_params", "run_episodes", "task_metric", "train"]
 
-def _layers(v: Any) -> bool:
-    return isinstance(v, list) and all(isinstance(x, int) and not isinstance(x, bool) and x > 0
-                                       for x in v)
-
-
-def _valid_net_arch(v: Any) -> bool:
-    if isinstance(v, dict):
-        return set(v) == {"pi", "vf"} and _layers(v["pi"]) and _layers(v["vf"])
-    return _layers(v)
-
-
-SCHEMA: dict[str, dict[str, tuple[type | tuple[type, ...], tuple, Any]]] = {
-    "env": {
-        "id": (str, (lambda v: v in ENV_IDS, f"one of {ENV_IDS}"), None),
-        "num_envs": (int, _POS, 16),
-        "max_episode_steps": ((int, type(None)), (lambda v: v is None or v > 0, "> 0 or null"), None),
-        "kwargs": (dict, _ANY, {}),
-    },
-    "robot": {
-        "config": (str, _ANY, "configs/robot.yaml"),
-        "overrides": (dict, _ANY, {}),
-    },
-    "ppo": {
-        "learning_rate": (float, _POS, 3e-4),
-        "lr_schedule": (str, (lambda v: v in ("constant", "linear"), "constant or linear"), "constant"),
-        "n_steps": (int, _POS, 128),
-        "batch_size": (int, _POS, 256),
-        "n_epochs": (int, _POS, 10),
-        "gamma": (float, _UNIT, 0.99),
-        "gae_lambda": (float, _UNIT, 0.95),
-        "clip_range": (float, _POS, 0.2),
-        "ent_coef": (float, _NONNEG, 0.0),
-        "vf_coef": (float, _POS, 0.5),
-        "max_grad_norm": (float, _POS, 0.5),
-        "target_kl": ((float, type(None)), (lambda v: v is None or v > 0, "> 0 or null"), None),
-        # one list for both networks, or {pi: [...], vf: [...]} ([] is a linear map)
-        "net_arch": ((list, dict), (_valid_net_arch, "a list of ints > 0, or {pi: list, vf: list}"),
-                     [64, 64]),
-        "log_std_init": (float, _ANY, 0.0),
-        # generalised state-dependent exploration (Raffin et al. 2022): noise that is a
-        # function of the state, resampled every sde_sample_freq steps (-1: per rollout)
-        "use_sde": (bool, _ANY, False),
-        "sde_sample_freq": (int, (lambda v: v == -1 or v > 0, "-1 or > 0"), -1),
-        "activation": (str, (lambda v: v in ("tanh", "relu"), "tanh or relu"), "tanh"),
-        # exploration noise coloured in time, power spectral density ~ f^-noise_beta (0: SB3's
-        # white noise; 1: pink; agents/colored_noise.py), in sequences of noise_steps steps
-        "noise_beta": (float, _NOISE_BETA, 0.0),
-        "noise_steps": (int, (lambda v: v >= 4, ">= 4"), 1000),
-    },
-    "normalize": {
-        "norm_obs": (bool, _ANY, True),
-        "norm_reward": (bool, _ANY, True),
-        "clip_obs": (float, _POS, 10.0),
-    },
-    # optional second stage in the same run: from the first stage's best model and its
-    # normalisation statistics, with its own learning rate and exploration noise
-    "finetune": {
-        "total_timesteps": (int, _NONNEG, 0),  # 0: no second stage
-        "learning_rate": (float, _POS, 1e-4),
-        "lr_schedule": (str, (lambda v: v in ("constant", "linear"), "constant or linear"),
-                        "constant"),
-        "noise_beta": (float, _NOISE_BETA, 0.0),
-    },
-    "train": {
-        "total_timesteps": (int, _POS, None),
-        "seed": (int, _NONNEG, 0),
-        "eval_every": (int, _POS, 20_000),
-        "eval_episodes": (int, _POS, 8),
-        # what "best" means for best_model.zip: "reward", the evaluations' mean undiscounted
-        # return; "task", the headline metric: speed on Straight, on Turn and Waypoint the
-        # success rate and then the shorter mean episode (the return does not see speed
-        # there: every successful episode collects the same progress and bonuses)
-        "best_by": (str, (lambda v: v in ("reward", "task"), "reward or task"), "reward"),
-        "checkpoint_every": (int, _POS, 100_000),
-        "torch_threads": (int, _POS, 1),
-        "physics_threads": ((int, type(None)), (lambda v: v is None or v > 0, "> 0 or null (all cores)"), None),
-        "progress_bar": (bool, _ANY, True),
-    },
-}
 #: marker file of a run's second stage: {"steps": the step count when it started}
 STAGE2_MARKER = "stage2_start.json"
-# required keys with no default
-_REQUIRED = {("env", "id"), ("train", "total_timesteps")}
+#: what the pipeline takes as a config: a :class:`TrainConfig`, or plain sections as
+#: :func:`load_config` returns them (validated into a ``TrainConfig`` first)
+ConfigLike = TrainConfig | Mapping[str, Any]
+#: a task metric: function of one episode's info dicts, in step order, to a float
+Metric = Callable[[Sequence[dict]], float]
 
 
-def load_config(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None) -> dict:
-    """Read, complete with defaults and validate a training config.
+def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, Any]] | None = None
+                ) -> dict[str, dict[str, Any]]:
+    """Read, complete with defaults and validate a training config: plain sections
+    (section -> key -> value, every key given), ``TrainConfig.from_yaml(path,
+    overrides).to_dict()``.
 
     Raises ``ValueError`` naming every unknown section or key, every missing required
     key and every bad value (with the allowed range), before anything is built.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"config file {str(path)!r} does not exist")
-    with path.open() as fh:
-        raw = yaml.safe_load(fh) or {}
-    if not isinstance(raw, dict):
-        raise ValueError(f"config {str(path)!r} must be a mapping of sections {sorted(SCHEMA)}")
-    for sec, vals in (overrides or {}).items():
-        raw.setdefault(sec, {}).update(vals)
-    errors = []
-    cfg: dict[str, dict[str, Any]] = {}
-    for sec in raw:
-        if sec not in SCHEMA:
-            errors.append(f"unknown section {sec!r} (allowed: {sorted(SCHEMA)})")
-    for sec, keys in SCHEMA.items():
-        given = raw.get(sec) or {}
-        if not isinstance(given, dict):
-            errors.append(f"section {sec!r} must be a mapping")
-            continue
-        for key in given:
-            if key not in keys:
-                errors.append(f"unknown key {sec}.{key} (allowed: {sorted(keys)})")
-        cfg[sec] = {}
-        for key, (typ, (check, allowed), default) in keys.items():
-            if key not in given:
-                if (sec, key) in _REQUIRED:
-                    errors.append(f"missing required key {sec}.{key}")
-                cfg[sec][key] = copy.deepcopy(default)
-                continue
-            v = given[key]
-            if typ is float and isinstance(v, int) and not isinstance(v, bool):
-                v = float(v)
-            types = typ if isinstance(typ, tuple) else (typ,)
-            if (isinstance(v, bool) and bool not in types) or not isinstance(v, types):
-                errors.append(f"{sec}.{key} = {v!r}: must be of type "
-                              f"{'/'.join(t.__name__ for t in types)}")
-            elif isinstance(v, float) and not math.isfinite(v):
-                errors.append(f"{sec}.{key} = {v!r}: must be finite")
-            elif not check(v):
-                errors.append(f"{sec}.{key} = {v!r}: must be {allowed}")
-            cfg[sec][key] = v
-    if not errors:
-        try:  # the robot and the environment validate their own arguments
-            robot_params(cfg)
-            make_vec_env(cfg, 1, seed=0).close()
-        except (ValueError, TypeError) as exc:
-            errors.append(f"env/robot: {exc}")
-    if not errors and cfg["ppo"]["batch_size"] > cfg["ppo"]["n_steps"] * cfg["env"]["num_envs"]:
-        errors.append(
-            f"ppo.batch_size = {cfg['ppo']['batch_size']}: must be <= n_steps * num_envs = "
-            f"{cfg['ppo']['n_steps'] * cfg['env']['num_envs']}"
-        )
-    if not errors and cfg["finetune"]["noise_beta"] > 0.0 and cfg["ppo"]["noise_beta"] == 0.0:
-        errors.append(f"finetune.noise_beta = {cfg['finetune']['noise_beta']!r}: needs coloured "
-                      "noise in the first stage (ppo.noise_beta > 0)")
-    if not errors and cfg["ppo"]["noise_beta"] > 0.0 and cfg["ppo"]["use_sde"]:
-        errors.append(f"ppo.noise_beta = {cfg['ppo']['noise_beta']!r} with ppo.use_sde = true: "
-                      "coloured noise replaces the white noise, not gSDE's (set noise_beta 0)")
-    if errors:
-        raise ValueError(f"invalid config {str(path)!r}:\n  " + "\n  ".join(errors))
-    return cfg
+    return TrainConfig.from_yaml(path, overrides).to_dict()
 
 
-def robot_params(cfg: dict) -> RobotParams:
-    path = Path(cfg["robot"]["config"])
-    if not path.is_absolute() and not path.is_file():
-        path = Path(__file__).resolve().parent.parent / path
-    return RobotParams.from_yaml(path, **cfg["robot"]["overrides"])
+def as_config(cfg: ConfigLike) -> TrainConfig:
+    """``cfg`` itself if it is a :class:`TrainConfig`, else the validated config of its
+    sections (``ValueError`` as :meth:`TrainConfig.from_dict`)."""
+    return cfg if isinstance(cfg, TrainConfig) else TrainConfig.from_dict(cfg)
 
 
-def make_vec_env(cfg: dict, num_envs: int, seed: int) -> SB3VecEnvAdapter:
-    """The native vector environment of the config behind the SB3 adapter."""
-    kwargs = dict(cfg["env"]["kwargs"])
-    kwargs["params"] = robot_params(cfg)
-    if cfg["env"]["max_episode_steps"] is not None:
-        kwargs["max_episode_steps"] = cfg["env"]["max_episode_steps"]
-    venv = gym.make_vec(cfg["env"]["id"], num_envs=num_envs,
-                        vectorization_mode="vector_entry_point", **kwargs)
-    adapter = SB3VecEnvAdapter(venv)
+def robot_params(cfg: ConfigLike) -> RobotParams:
+    """The config's robot: ``robot.config`` (None: the package defaults) with ``robot.overrides``."""
+    return as_config(cfg).robot.params()
+
+
+def make_vec_env(cfg: ConfigLike, num_envs: int, seed: int) -> SB3VecEnvAdapter:
+    """The native vector environment of the config, ``num_envs`` robots, behind the SB3
+    adapter; its next reset seeds robot i with ``seed + i``."""
+    config = as_config(cfg)
+    adapter = SB3VecEnvAdapter(config.env.make_vector_env(num_envs, config.robot.params()))
     adapter.seed(seed)
     return adapter
 
 
-def _control_dt(cfg: dict) -> float:
-    """The environment's control period (s): ``env.kwargs.dt``, else its default 0.1 s."""
-    return float(cfg["env"]["kwargs"].get("dt", 0.1))
+def task_metric(cfg: ConfigLike) -> tuple[str, Metric]:
+    """(name, function of an episode's list of info dicts) of the task's training metric
+    (``agents.tasks``: speed in mm/s on Straight, success on Turn and Waypoint)."""
+    config = as_config(cfg)
+    name, metric = task_for_env_id(config.env.id).training_metric
+    dt = config.env.control_dt
+    return name, lambda infos: metric(infos, dt)
 
 
-def task_metric(cfg: dict) -> tuple[str, Any]:
-    """(name, function of an episode's list of info dicts) of the task's headline metric."""
-    task = cfg["env"]["id"].split("/")[1].split("-")[0].lower()
-    if task == "straight":
-        dt = _control_dt(cfg)
-
-        def speed(infos: list[dict]) -> float:  # centre of mass along the goal, mm/s
-            return 1e3 * float(infos[-1]["forward_distance"]) / (len(infos) * dt)
-        return "speed_mm_s", speed
-    return "success_rate", lambda infos: float(bool(infos[-1].get("is_success", False)))
-
-
-def build_ppo(cfg: dict, env, seed: int, out: Path):
+def build_ppo(cfg: ConfigLike, env: VecEnv, seed: int, out: Path) -> PPO:
+    """A new PPO of the ``ppo`` section on ``env``, seeded with ``seed``, logging to ``out/tb``."""
     import torch
     from stable_baselines3 import PPO
 
-    p = cfg["ppo"]
-    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p["activation"]]
-    lr0 = p["learning_rate"]
+    p = as_config(cfg).ppo
+    act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
+    lr0 = p.learning_rate
     # "linear": SB3's progress_remaining runs from 1 to 0 over total_timesteps (rl-zoo's lin_)
-    lr = lr0 if p["lr_schedule"] == "constant" else (lambda remaining: lr0 * remaining)
+    lr = lr0 if p.lr_schedule == "constant" else (lambda remaining: lr0 * remaining)
     policy: Any = "MlpPolicy"
-    policy_kwargs = {"net_arch": copy.deepcopy(p["net_arch"]), "log_std_init": p["log_std_init"],
+    policy_kwargs = {"net_arch": copy.deepcopy(p.net_arch), "log_std_init": p.log_std_init,
                      "activation_fn": act}
-    if p["noise_beta"] > 0.0:
-        from agents.colored_noise import ColoredNoisePolicy
+    if p.noise_beta > 0.0:
+        from earthworm_gym.integrations.colored_noise import ColoredNoisePolicy
 
         policy = ColoredNoisePolicy
-        policy_kwargs.update(noise_beta=p["noise_beta"], noise_steps=p["noise_steps"],
+        policy_kwargs.update(noise_beta=p.noise_beta, noise_steps=p.noise_steps,
                              noise_seed=seed)
     return PPO(
-        policy, env, learning_rate=lr, n_steps=p["n_steps"],
-        batch_size=p["batch_size"], n_epochs=p["n_epochs"], gamma=p["gamma"],
-        gae_lambda=p["gae_lambda"], clip_range=p["clip_range"], ent_coef=p["ent_coef"],
-        vf_coef=p["vf_coef"], max_grad_norm=p["max_grad_norm"], target_kl=p["target_kl"],
-        use_sde=p["use_sde"], sde_sample_freq=p["sde_sample_freq"], policy_kwargs=policy_kwargs,
+        policy, env, learning_rate=lr, n_steps=p.n_steps,
+        batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma,
+        gae_lambda=p.gae_lambda, clip_range=p.clip_range, ent_coef=p.ent_coef,
+        vf_coef=p.vf_coef, max_grad_norm=p.max_grad_norm, target_kl=p.target_kl,
+        use_sde=p.use_sde, sde_sample_freq=p.sde_sample_freq, policy_kwargs=policy_kwargs,
         tensorboard_log=str(out / "tb"), seed=seed, device="cpu", verbose=0,
     )
 
 
-def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offset: float):
+def make_callbacks(config: TrainConfig, out: Path, eval_env: VecEnv, start_wall: float,
+                   wall_offset: float) -> BaseCallback:
     """Periodic evaluation (keeps the best model + statistics, logs evaluations.csv) and
-    checkpoints."""
+    checkpoints. ``start_wall``: ``time.perf_counter()`` at the start of this process's
+    training; ``wall_offset``: the wall seconds of the run before it (s)."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
-    metric_name, metric = task_metric(cfg)
-    t = cfg["train"]
-    n_envs = cfg["env"]["num_envs"]
-    dt = _control_dt(cfg)
-    score = _best_score(cfg)
+    metric_name, metric = task_metric(config)
+    t = config.train
+    n_envs = config.env.num_envs
+    dt = config.env.control_dt
+    score = _best_score(config)
 
     class TaskEval(BaseCallback):
         """Deterministic evaluation on a separate vector env every ``eval_every`` steps."""
@@ -298,7 +159,7 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
             self.next_eval = 0
 
         def _on_training_start(self) -> None:
-            self.next_eval = self.num_timesteps + t["eval_every"]
+            self.next_eval = self.num_timesteps + t.eval_every
             header = ["timesteps", "wall_s", "mean_reward", metric_name, "mean_episode_s"]
             if not self.csv.exists():
                 with self.csv.open("w", newline="") as fh:
@@ -307,14 +168,13 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
-                self.next_eval += t["eval_every"]
+                self.next_eval += t.eval_every
                 self.evaluate()
             return True
 
         def evaluate(self) -> None:
             sync_envs_normalization(self.training_env, eval_env)
-            rewards, metrics, steps = run_episodes(self.model, eval_env, t["eval_episodes"],
-                                                   metric)
+            rewards, metrics, steps = run_episodes(self.model, eval_env, t.eval_episodes, metric)
             mean_r, mean_m = float(np.mean(rewards)), float(np.mean(metrics))
             mean_s = float(np.mean(steps)) * dt
             wall = wall_offset + time.perf_counter() - start_wall
@@ -330,25 +190,30 @@ def make_callbacks(cfg: dict, out: Path, eval_env, start_wall: float, wall_offse
                 self.model.save(out / "best_model.zip")
                 self.training_env.save(str(out / "best_vecnormalize.pkl"))
 
-    ckpt = CheckpointCallback(max(t["checkpoint_every"] // n_envs, 1), str(out / "checkpoints"),
+    ckpt = CheckpointCallback(max(t.checkpoint_every // n_envs, 1), str(out / "checkpoints"),
                               name_prefix="ppo", save_vecnormalize=True)
     return CallbackList([TaskEval(), ckpt])
 
 
-def _best_score(cfg: dict):
-    """The ordering of ``train.best_by``: a function of an evaluation's means (a mapping
-    with evaluations.csv's column names; numbers or the logged strings) to a tuple,
-    larger is better."""
-    if cfg["train"]["best_by"] == "reward":
+#: an evaluation's rank: function of its means (a mapping with evaluations.csv's column
+#: names; numbers or the logged strings) to a tuple, larger is better
+Score = Callable[[Mapping[str, Any]], tuple[float, ...]]
+
+
+def _best_score(cfg: ConfigLike) -> Score:
+    """The ordering of ``train.best_by``."""
+    config = as_config(cfg)
+    if config.train.best_by == "reward":
         return lambda row: (float(row["mean_reward"]),)
-    name = task_metric(cfg)[0]
-    if name == "speed_mm_s":
+    spec = task_for_env_id(config.env.id)
+    name = spec.training_metric[0]
+    if not spec.rank_by_episode_length:
         return lambda row: (float(row[name]),)
     # success first, then the shorter episodes (a success ends its episode)
     return lambda row: (float(row[name]), -float(row["mean_episode_s"]))
 
 
-def _best_so_far(path: Path, header: list[str], score) -> tuple[float, ...]:
+def _best_so_far(path: Path, header: list[str], score: Score) -> tuple[float, ...]:
     """The best ``score`` of the rows logged in ``path``, whose columns must be ``header``."""
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
@@ -359,7 +224,7 @@ def _best_so_far(path: Path, header: list[str], score) -> tuple[float, ...]:
     return max((score(r) for r in rows), default=(-np.inf,))
 
 
-def run_episodes(model, venv, n_episodes: int, metric
+def run_episodes(model: Any, venv: Any, n_episodes: int, metric: Metric
                  ) -> tuple[list[float], list[float], list[int]]:
     """Run ``n_episodes`` deterministic episodes on an SB3 vec env of n robots.
 
@@ -369,7 +234,7 @@ def run_episodes(model, venv, n_episodes: int, metric
     on Turn and Waypoint, where success ends an episode early, a robot that succeeds
     quickly would contribute a second success before a failing robot's episode ends.
     Returns (undiscounted original rewards, ``metric`` values, lengths in steps), robot
-    by robot.
+    by robot. ``model`` has SB3's ``predict``, ``venv`` is an SB3 vec env.
     """
     obs = venv.reset()
     n = venv.num_envs
@@ -399,7 +264,7 @@ def run_episodes(model, venv, n_episodes: int, metric
             [L for row in lengths for L in row])
 
 
-def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path):
+def _finetune_model(config: TrainConfig, out: Path, env: VecEnv, seed: int, source: Path) -> PPO:
     """The second stage's PPO: ``source`` (the first stage's best model, or a checkpoint
     of the second stage) with the ``finetune`` section's learning rate and noise.
 
@@ -408,49 +273,51 @@ def _finetune_model(cfg: dict, out: Path, env, seed: int, source: Path):
     """
     from stable_baselines3 import PPO
 
-    f = cfg["finetune"]
-    lr0 = f["learning_rate"]
+    f = config.finetune
+    lr0 = f.learning_rate
     # SB3's progress_remaining runs over the whole run (both stages): "linear" decays from
     # lr0 at the start of this stage to 0 at its end
-    share = (cfg["train"]["total_timesteps"] + f["total_timesteps"]) / max(f["total_timesteps"], 1)
-    lr = lr0 if f["lr_schedule"] == "constant" else (
+    share = (config.train.total_timesteps + f.total_timesteps) / max(f.total_timesteps, 1)
+    lr = lr0 if f.lr_schedule == "constant" else (
         lambda remaining: lr0 * min(1.0, remaining * share))
     model = PPO.load(source, env=env, device="cpu",
                      custom_objects={"learning_rate": lr}, tensorboard_log=str(out / "tb"))
     if hasattr(model.policy, "set_noise_beta"):  # a coloured-noise policy: its new colour
-        model.policy.set_noise_beta(f["noise_beta"])
-        model.policy_kwargs["noise_beta"] = f["noise_beta"]  # what a saved model rebuilds
-    # (finetune.noise_beta > 0 with a white first stage is refused by load_config)
+        model.policy.set_noise_beta(f.noise_beta)
+        model.policy_kwargs["noise_beta"] = f.noise_beta  # what a saved model rebuilds
+    # (finetune.noise_beta > 0 with a white first stage is refused by TrainConfig)
     model.set_random_seed(seed)
     return model
 
 
-def train(cfg: dict, out: Path, resume: bool = False) -> Path:
+def train(cfg: ConfigLike, out: Path, resume: bool = False) -> Path:
     """Train as configured, writing everything to ``out``; returns ``out``.
 
     With ``finetune.total_timesteps > 0`` a second stage follows the first in the same
     folder: it starts from the first stage's ``best_model.zip`` and
     ``best_vecnormalize.pkl`` and trains ``finetune.total_timesteps`` more steps with
     the ``finetune`` learning rate and noise; step counts, evaluations, checkpoints and
-    the best model continue across the stages.
+    the best model continue across the stages. ``resume``: continue the run in ``out``
+    from its last checkpoint.
     """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    t = cfg["train"]
-    torch.set_num_threads(t["torch_threads"])
-    if t["physics_threads"] is not None:
+    config = as_config(cfg)
+    t = config.train
+    torch.set_num_threads(t.torch_threads)
+    if t.physics_threads is not None:
         import numba
 
-        numba.set_num_threads(min(t["physics_threads"], numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(t.physics_threads, numba.config.NUMBA_NUM_THREADS))
     out.mkdir(parents=True, exist_ok=True)
-    seed = t["seed"]
-    env = VecMonitor(make_vec_env(cfg, cfg["env"]["num_envs"], seed))
+    seed = t.seed
+    env = VecMonitor(make_vec_env(config, config.env.num_envs, seed))
     # one episode per evaluation robot up to num_envs robots (batched), more per robot beyond
-    n_eval = min(cfg["env"]["num_envs"], t["eval_episodes"])
-    eval_env = VecNormalize(VecMonitor(make_vec_env(cfg, n_eval, seed + 10_000)),
-                            training=False, norm_reward=False, gamma=cfg["ppo"]["gamma"])
+    n_eval = min(config.env.num_envs, t.eval_episodes)
+    eval_env = VecNormalize(VecMonitor(make_vec_env(config, n_eval, seed + 10_000)),
+                            training=False, norm_reward=False, gamma=config.ppo.gamma)
     wall_offset = 0.0
     last = None  # the checkpoint resumed from
     if resume:
@@ -466,16 +333,16 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
         wall_offset = _last_wall(out / "evaluations.csv")
         print(f"resuming from {last} ({steps} steps)")
     else:
-        n = cfg["normalize"]
-        env = VecNormalize(env, norm_obs=n["norm_obs"], norm_reward=n["norm_reward"],
-                           clip_obs=n["clip_obs"], gamma=cfg["ppo"]["gamma"])
-        model = build_ppo(cfg, env, seed, out)
+        n = config.normalize
+        env = VecNormalize(env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
+                           clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+        model = build_ppo(config, env, seed, out)
         with (out / "config.yaml").open("w") as fh:
-            yaml.safe_dump(cfg, fh, sort_keys=False)
+            yaml.safe_dump(config.to_dict(), fh, sort_keys=False)
         (out / "evaluations.csv").unlink(missing_ok=True)
     start = time.perf_counter()
-    stage1 = t["total_timesteps"]
-    total = stage1 + cfg["finetune"]["total_timesteps"]
+    stage1 = t.total_timesteps
+    total = stage1 + config.finetune.total_timesteps
     # The switch to the second stage writes STAGE2_MARKER (its first step) beside copies
     # of the first stage's best model and statistics, so that a resume knows the stage
     # whatever the step count (a stage-1 rollout can end past stage1) and restarts the
@@ -487,13 +354,13 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
         if hasattr(model.policy, "reseed_noise"):  # do not replay the run's first noise
             model.policy.reseed_noise(model.num_timesteps)
     if stage2_start is None and model.num_timesteps < stage1:
-        callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
+        callbacks = make_callbacks(config, out, eval_env, start, wall_offset)
         model.learn(total_timesteps=stage1 - (model.num_timesteps if resume else 0),
-                    callback=callbacks, progress_bar=t["progress_bar"],
+                    callback=callbacks, progress_bar=t.progress_bar,
                     reset_num_timesteps=not resume, tb_log_name="ppo")
     if model.num_timesteps < total:
         if stage2_start is not None and model.num_timesteps > stage2_start:
-            model = _finetune_model(cfg, out, env, seed + 1, source=last)  # a stage-2 checkpoint
+            model = _finetune_model(config, out, env, seed + 1, source=last)  # a stage-2 checkpoint
             if hasattr(model.policy, "reseed_noise"):
                 model.policy.reseed_noise(model.num_timesteps)
         else:  # switch: from the first stage's best model and statistics
@@ -510,14 +377,14 @@ def train(cfg: dict, out: Path, resume: bool = False) -> Path:
                 shutil.copyfile(out / "stage1_best_model.zip", out / "best_model.zip")
                 shutil.copyfile(out / "stage1_best_vecnormalize.pkl", out / "best_vecnormalize.pkl")
             env = VecNormalize.load(str(out / "stage1_best_vecnormalize.pkl"), env.venv)
-            model = _finetune_model(cfg, out, env, seed + 1, source=out / "stage1_best_model.zip")
+            model = _finetune_model(config, out, env, seed + 1, source=out / "stage1_best_model.zip")
             model.num_timesteps = stage2_start  # the step count runs on across the stages
         print(f"fine-tuning from {model.num_timesteps} steps: learning rate "
-              f"{cfg['finetune']['learning_rate']:g} ({cfg['finetune']['lr_schedule']}), "
-              f"noise beta {cfg['finetune']['noise_beta']:g}")
-        callbacks = make_callbacks(cfg, out, eval_env, start, wall_offset)
+              f"{config.finetune.learning_rate:g} ({config.finetune.lr_schedule}), "
+              f"noise beta {config.finetune.noise_beta:g}")
+        callbacks = make_callbacks(config, out, eval_env, start, wall_offset)
         model.learn(total_timesteps=total - model.num_timesteps, callback=callbacks,
-                    progress_bar=t["progress_bar"], reset_num_timesteps=False,
+                    progress_bar=t.progress_bar, reset_num_timesteps=False,
                     tb_log_name="ppo")
     model.save(out / "final_model.zip")
     env.save(str(out / "final_vecnormalize.pkl"))
@@ -540,6 +407,7 @@ def _trim_evaluations(path: Path, steps: int) -> None:
 
 
 def _last_wall(path: Path) -> float:
+    """The wall seconds of the last evaluation logged in ``path`` (0 without one)."""
     if not path.exists():
         return 0.0
     with path.open() as fh:
@@ -548,6 +416,7 @@ def _last_wall(path: Path) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """The command line: ``python -m agents.train CONFIG [options]`` (module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("config", nargs="?", type=Path, help="YAML config (configs/ppo_*.yaml)")
     ap.add_argument("--total-timesteps", type=int)
@@ -555,24 +424,24 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, help="output folder (default runs/<config name>_s<seed>)")
     ap.add_argument("--resume", type=Path, help="continue the run in this folder")
     args = ap.parse_args(argv)
-    overrides: dict[str, dict[str, Any]] = {"train": {}}
+    overrides: dict[str, dict[str, Any]] = {"train": {}}  # the options given
     if args.total_timesteps is not None:
         overrides["train"]["total_timesteps"] = args.total_timesteps
     if args.seed is not None:
         overrides["train"]["seed"] = args.seed
     try:
         if args.resume is not None:
-            cfg = load_config(args.resume / "config.yaml", overrides)
+            config = TrainConfig.from_yaml(args.resume / "config.yaml", overrides)
             out = args.resume
         else:
             if args.config is None:
                 ap.error("a config file (or --resume DIR) is required")
-            cfg = load_config(args.config, overrides)
-            out = args.out or Path("runs") / f"{args.config.stem}_s{cfg['train']['seed']}"
+            config = TrainConfig.from_yaml(args.config, overrides)
+            out = args.out or Path("runs") / f"{args.config.stem}_s{config.train.seed}"
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    train(cfg, out, resume=args.resume is not None)
+    train(config, out, resume=args.resume is not None)
 
 
 if __name__ == "__main__":

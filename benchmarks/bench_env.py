@@ -38,11 +38,11 @@ always runs its kernels on the calling thread) is numba's default (all cores) un
 waits for descheduled worker threads (milliseconds per call), which can make the vector
 environment slower on all cores than on one: the printed load average tells, and
 ``--threads 1`` measures the single-core throughput. ``--model kinematic`` measures our
-environments on the kinematic model (GAITS.md section 3) instead of the dynamic default.
-``--physics-dt H`` runs our environments with the physics step H s instead of
-``configs/robot.yaml``'s: the speed side of the
-accuracy trade-off that ``benchmarks/validate_integrators.py`` measures. The default run
-takes 1 to 2 minutes on 2 cores (N = 1024 Swimmer-sync alone takes a few seconds to build).
+environments on the kinematic model (docs/model.md, "Kinematic model") instead of the
+dynamic default. ``--physics-dt H`` runs our environments with the physics step H s
+instead of the default robot's: the speed side of the accuracy trade-off that
+``benchmarks/validate_integrators.py`` measures. The default run takes minutes (N = 1024
+Swimmer-sync alone takes seconds to build).
 """
 
 from __future__ import annotations
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--model", choices=["dynamic", "kinematic"], default="dynamic",
                     help="our environments' model (default: dynamic)")
     ap.add_argument("--physics-dt", type=float, default=None, metavar="H",
-                    help="our environments' physics step, s (default: configs/robot.yaml's)")
+                    help="our environments' physics step, s (default: the default robot's)")
     args = ap.parse_args(argv)
     params = RobotParams.default()
     if args.physics_dt is not None:
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> None:
     for case in cases:
         make_case(case, args.seed, args.model, params)
     for case in cases:
-        # N = 1024 Swimmer-sync takes about 0.2 s per vector step here: fewer steps
+        # N = 1024 Swimmer-sync is slow per vector step: fewer steps
         seconds = args.seconds * (0.6 if case.env_id == SWIMMER and case.batch >= 1024 else 1)
         calibrate(case, seconds, min_steps=5 if case.batch >= 256 else 20)
     for _ in range(args.rounds):

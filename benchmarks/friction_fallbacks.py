@@ -14,24 +14,14 @@ control steps, one Numba thread) with the paper's presets, random actions, and *
 postures*: random constant actions plus Gaussian command noise of a given amplitude (in
 action units), what a deterministic policy that has learned to stand does. It prints the
 share of physics steps that fell back and the time per robot-step relative to the
-rectilinear preset in the same run (this machine is shared: the ratio, not the time,
+rectilinear preset in the same run (the machine may be shared: the ratio, not the time,
 is the figure).
 
-Measured (2-core machine, quiet, 8 robots x 200 steps): the
-presets and random actions never fall back (0.00 %; random actions do, in 19 of 1,024,000
-physics steps of 256 robots, ``benchmarks/vector_bound.py --statuses``); held postures do in 1.54 % of
-physics steps at noise 1e-7 (1.5e-9 m target changes, each re-planned, give shape rates
-of 1e-8 m/s, below the 1e-7 m/s smoothing: the polish misreads the active set and the
-one-violation repair cycles), 0.03 % at 1e-5 and 0.18 % at 1e-3, at 7.4, 1.6 and 2.7
-times the preset's cost per step. The iterate returned is within 2.4e-7 m/s of the exact
-solution, so the motion is right; the cost is the problem. The first evaluations of a
-PPO run on Straight (a deterministic policy that has not learned to crawl yet) are such
-postures. A finer second smoothing (1e-12 m/s) before Gauss-Seidel resolves every one
-of them exactly at 1.7 times the preset's cost, leaving every evaluation table
-bit-identical (branch ``friction-fine-smoothing``); it is not on main because it changes
-PPO's trajectory from the first held postures on, and the committed Straight config then
-trains to 141.7 mm/s instead of the shipped 146.5 (seed 1; the spread over seeds is
-wider than that), so landing it needs the policies retrained over several seeds.
+Held postures are where fallbacks happen: tiny target changes, each re-planned, give
+shape rates below the smoothing speed, so the polish misreads the active set and the
+one-violation repair cycles. The iterate returned is close to the exact solution, so the
+motion is right; the cost is the problem. The first evaluations of a PPO run on Straight
+(a deterministic policy that has not learned to crawl yet) are such postures.
 """
 
 from __future__ import annotations

@@ -14,24 +14,22 @@ fine and the closed loop is what amplifies.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import earthworm_gym  # noqa: F401  (registers the environments)
-
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from agents.evaluate import ENV_IDS, TASKS, default_policy_path, load_learned_policy  # noqa: E402
+from agents.evaluate import Policy, default_policy_path, load_learned_policy
+from agents.tasks import TASKS, task_spec
 
 
-def run(task: str, env_kwargs: dict, seed: int, steps: int, policy=None,
+def run(task: str, env_kwargs: dict[str, Any], seed: int, steps: int, policy: Policy | None = None,
         actions: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One episode of ``steps`` control steps: (actions (steps, 2n), head poses (steps, 3))."""
-    env = gym.make_vec(ENV_IDS[task], num_envs=1, vectorization_mode="vector_entry_point",
+    """One episode of at most ``steps`` control steps, closed loop (``policy``) or replaying
+    ``actions`` (steps, 2n): (actions taken (T, 2n), head poses x m, y m, heading rad (T, 3))."""
+    env = gym.make_vec(task_spec(task).env_id, num_envs=1, vectorization_mode="vector_entry_point",
                        max_episode_steps=steps + 1, **env_kwargs)
     obs, _ = env.reset(seed=seed)
     taken, poses = [], []
@@ -51,7 +49,7 @@ def run(task: str, env_kwargs: dict, seed: int, steps: int, policy=None,
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--task", choices=TASKS, required=True)
+    ap.add_argument("--task", choices=tuple(TASKS), required=True)
     ap.add_argument("--policy", type=Path, default=None, help="default: the pretrained one")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--steps", type=int, default=150)

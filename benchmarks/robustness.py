@@ -11,7 +11,8 @@ dynamics is random (the start heading does not matter), so one episode per cell 
 
 Policies: the learned policy (its ``config.yaml`` gives the environment arguments), the
 best grid-searched phase gait and discrete wave of ``agents.evaluate`` (from its search
-cache in ``eval_out/``, or a fresh search of about a minute), and the paper's
+cache, by default ``eval_out/`` in the current directory as ``agents.evaluate --out``
+leaves it, or a fresh search of about a minute), and the paper's
 rectilinear preset, all with the environment arguments of the learned policy's config, as
 ``agents.evaluate`` runs them. An open-loop gait's timing is fixed; a closed-loop policy
 sees its actuators (whether it uses that is what the table shows).
@@ -23,12 +24,10 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from agents import evaluate as ev  # noqa: E402
-from earthworm_gym import RobotParams  # noqa: E402
+from agents import evaluate as ev
+from earthworm_gym import RobotParams
 
 EPISODE_S = 30.0  # s, the registered Straight-v0 episode
 #: parameter name -> RobotParams fields scaled together
@@ -45,7 +44,8 @@ def scaled(params: RobotParams, fields: tuple[str, ...], factor: float) -> Robot
     return params.replace(**{f: getattr(params, f) * factor for f in fields})
 
 
-def speed_mm_s(policy, env_kwargs: dict, params: RobotParams) -> float:
+def speed_mm_s(policy: ev.Policy, env_kwargs: dict[str, Any], params: RobotParams) -> float:
+    """Speed (mm/s) of one ``EPISODE_S`` Straight episode (seed 0) of ``policy`` on ``params``."""
     dt = float(env_kwargs.get("dt", 0.1))
     steps = int(round(EPISODE_S / dt))
     ro = ev.run_episodes(policy, "straight", {**env_kwargs, "params": params}, 1, 0, steps)
@@ -56,8 +56,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", type=Path, default=ev.default_policy_path("straight"))
     ap.add_argument("--factors", type=float, nargs="+", default=[0.8, 0.9, 1.0, 1.1, 1.2])
-    ap.add_argument("--cache", type=Path, default=ROOT / "eval_out",
-                    help="folder of agents.evaluate's gait-search cache")
+    ap.add_argument("--cache", type=Path, default=Path("eval_out"),
+                    help="folder of agents.evaluate's gait-search cache (default eval_out)")
     args = ap.parse_args()
     for f in args.factors:
         if not f > 0:
@@ -68,7 +68,7 @@ def main() -> None:
     dt = float(env_kwargs.get("dt", 0.1))
     searched = ev.searched_gaits("straight", "dynamic", nominal, dt, args.cache,
                                  log=lambda m: print(m, file=sys.stderr))
-    names = ev._observation_names("straight", {**env_kwargs, "params": nominal})
+    names = ev.observation_names("straight", {**env_kwargs, "params": nominal})
     rows = [("learned (PPO)", learned)]
     rows += [(b.label, b.policy) for b in ev.baseline_policies("straight", nominal, dt, names, searched)
              if b.name != "sidewinding"]

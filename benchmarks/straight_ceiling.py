@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from agents.tasks import task_spec
 from earthworm_gym import RobotParams, simulate
 
 DT = 0.1  # s, the registered environments' control period
@@ -71,7 +72,7 @@ def feedback_speed_mm_s(params: RobotParams, lo: float, hi: float, seconds: floa
     import earthworm_gym  # noqa: F401  (registers the ids)
 
     steps = int(round(seconds / DT))
-    env = gym.make("earthworm_gym/Straight-v0", params=params, dt=DT,
+    env = gym.make(task_spec("straight").env_id, params=params, dt=DT,
                    max_episode_steps=steps).unwrapped
     env.reset(seed=0)
     lmin, stroke = params.length_contracted, params.stroke

@@ -6,8 +6,8 @@ For every preset: the head displacement after ``--periods`` periods at the defau
 physics step h, at h/2 and h/4 (relative change), and the same for the explicit RK4
 validation integrator with tanh(u / eps) friction at eps = 1e-4 and 5e-5 m/s. Also the
 share of steps whose friction solve fell back to the smoothed solution. ``--physics-dt H``
-starts from H s instead of ``configs/robot.yaml``'s step (``--physics-dt 0.01``: 10, 5
-and 2.5 ms).
+starts from H s instead of the default robot's step (``--physics-dt 0.01``: 10, 5 and
+2.5 ms).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def main() -> None:
     ap.add_argument("--periods", type=int, default=5)
     ap.add_argument("--skip-explicit", action="store_true")
     ap.add_argument("--physics-dt", type=float, default=None, metavar="H",
-                    help="largest physics step, s (default: configs/robot.yaml's)")
+                    help="largest physics step, s (default: the default robot's)")
     args = ap.parse_args()
     p = RobotParams.default()
     if args.physics_dt is not None:

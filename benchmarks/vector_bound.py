@@ -5,8 +5,8 @@
     python benchmarks/vector_bound.py --statuses [H ...]   (default H: 0.0025 0.005 0.01)
 
 An upper bound on the throughput of ``benchmarks/bench_env.py``: it copies the
-installed ``earthworm_gym`` package (and ``configs/``) to a temporary directory, replaces the friction
-solve of the dynamic step (``solve_friction`` in ``physics/dynamics.py``) by its
+installed ``earthworm_gym`` package (with its data) to a temporary directory, replaces the
+friction solve of the dynamic step (``solve_friction`` in ``physics/dynamics.py``) by its
 frictionless answer ``z = z*`` (the minimiser when every Coulomb bound is zero: no
 iteration, no KKT check), and runs ``bench_env.py`` on that copy in a subprocess, after
 running it on the package as installed. Everything else of a step is kept: actuator
@@ -17,16 +17,16 @@ clever, can make the real environment faster than the patched one at the same ph
 step. The two tables are printed one after the other; the ratio to Swimmer-v5 in each
 is measured in its own run. ``--bench SCRIPT`` runs another script of ``benchmarks/``
 the same way (``bench_physics.py --gait random``: the cost of a physics step without
-its friction solve). The copy compiles its kernels from scratch (a few minutes
-on 2 cores); nothing of the installed package is modified.
+its friction solve). The copy compiles its kernels from scratch (minutes); nothing of
+the installed package is modified.
 
 ``--statuses`` instead counts how the friction solve ended, step by step, for 256
 robots with a new uniformly random target every 0.1 s (100 control intervals, seed 0)
 at each physics step H (s): a copy whose dynamic step reports its solver status
 (warm start, first, second or third polish attempt, smoothed fallback) in place of the
-smoothed-step flag. A step that the warm start does not settle costs several
-microseconds (Newton, then the polish), against about 0.4 us for one it does, which is
-why random actions gain little from a longer physics step.
+smoothed-step flag. A step that the warm start does not settle costs many times one
+that it does (Newton, then the polish), so the share of warm starts tells how much a
+longer physics step can gain with random actions.
 """
 
 from __future__ import annotations
@@ -39,7 +39,6 @@ import tempfile
 from pathlib import Path
 
 import earthworm_gym
-from earthworm_gym.params import CONFIG_DIR
 
 SOLVE = """    status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
                             z, code, lam, H3, G3, v3)"""
@@ -54,8 +53,8 @@ def patched_copy(dest: Path, old: str = SOLVE, new: str = FREE) -> Path:
     (by default: the friction solve by z = z*); returns the copy's root."""
     src = Path(earthworm_gym.__file__).parent
     root = dest / "earthworm_gym"
+    # the package data (data/robot.yaml, the default robot) comes with it
     shutil.copytree(src, root, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
-    shutil.copytree(CONFIG_DIR, dest / CONFIG_DIR.name)  # the package reads ../configs/
     dyn = root / "physics" / "dynamics.py"
     text = dyn.read_text()
     if text.count(old) != 1:
@@ -120,6 +119,9 @@ def run(bench: Path, args: list[str], pythonpath: str | None) -> None:
 
 
 def main() -> None:
+    if sys.argv[1:2] in (["-h"], ["--help"]):
+        print(__doc__)
+        return
     if sys.argv[1:2] == ["--statuses"]:
         statuses(sys.argv[2:] or ["0.0025", "0.005", "0.01"])
         return

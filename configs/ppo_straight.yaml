@@ -10,7 +10,7 @@ env:
     ctrl_cost_weight: 0.001
     lateral_cost_weight: 0.1
 robot:
-  config: configs/robot.yaml
+  config: null            # the package's default robot (configs/robot.yaml is a copy to edit)
   overrides: {}
 ppo:
   learning_rate: 0.0003
@@ -27,9 +27,9 @@ ppo:
   net_arch: [64, 64]
   log_std_init: -0.5
   activation: tanh
-  # exploration noise coloured in time (agents/colored_noise.py): pink noise, power ~ 1/f,
+  # exploration noise coloured in time (earthworm_gym/integrations/colored_noise.py): pink noise, power ~ 1/f,
   # explores holding an actuator target over several steps, which white noise at 0.1 s
-  # does not (agents/pretrained/straight/TRAINING.md); sequences of 1000 steps (100 s)
+  # does not (earthworm_gym/pretrained/straight/TRAINING.md); sequences of 1000 steps (100 s)
   noise_beta: 1.0
   noise_steps: 1000
 finetune:                 # second stage, from the first stage's best model

@@ -14,7 +14,7 @@ env:
     success_bonus: 1.0
     success_hold_time: 1.0
 robot:
-  config: configs/robot.yaml
+  config: null            # the package's default robot (configs/robot.yaml is a copy to edit)
   overrides: {}
 ppo:
   learning_rate: 0.0003

@@ -15,7 +15,7 @@ env:
     reach_radius: 0.05
     reach_bonus: 1.0
 robot:
-  config: configs/robot.yaml
+  config: null            # the package's default robot (configs/robot.yaml is a copy to edit)
   overrides: {}
 ppo:
   learning_rate: 0.0003

@@ -1,4 +1,4 @@
-# Default parameters of the simulated earthworm-like robot (shared/GAITS.md section 1).
+# Default parameters of the simulated earthworm-like robot (docs/model.md, "Parameters").
 # Every physical number used by earthworm_gym comes from this file, through
 # earthworm_gym.RobotParams, which validates it. Override with RobotParams.replace(...)
 # or RobotParams.from_yaml(your_file). SI units throughout.
@@ -24,12 +24,11 @@ gravity: 9.81            # m/s^2, g. Physical constant.
 # --- Gaits --------------------------------------------------------------------------
 gait_state_duration: 0.5 # s, dwell per discrete gait step. Assumed (used by a public re-implementation).
 
-# --- Numerics (not physics; chosen for accuracy, see README "Convergence") ----------
+# --- Numerics (not physics; chosen for accuracy, docs/model.md "Time integration") --
 physics_dt: 0.0025       # s, largest physics step h; a control interval is cut into ceil(dt / h) equal steps.
                          # 2.5 ms: the scheme is first order in h (stick-slip events are resolved to one step);
-                         # at 10 ms the displacement over 5 periods of circular_left is 3 % off the RK4
-                         # reference, at 2.5 ms 0.5 %, and halving 2.5 ms changes every preset's
-                         # per-period displacement by < 0.5 % (tests/test_physics.py).
+                         # halving 2.5 ms changes every preset's per-period displacement by < 0.5 %
+                         # (tests/test_physics.py); benchmarks/validate_integrators.py measures the error.
 friction_smoothing: 1.0e-7  # m/s, Huber smoothing speed of the semismooth-Newton stage; the active-set polish removes it.
 solver_max_iter: 50      # semismooth Newton iterations per step (it converges in a few).
 contact_tolerance: 1.0e-9   # relative tolerance of the active-set KKT check.

@@ -1,12 +1,12 @@
-"""Hand-designed gaits: actuator target histories (shared/GAITS.md section 2).
+"""Hand-designed gaits: actuator target histories (docs/model.md, "Gaits").
 
-Conventions (MODEL.md section 1): ``n`` segments, segment ``i`` (0 = head) joins plate
-``i`` to ``i + 1`` with a left actuator ``a_i`` and a right one ``b_i``. A target array
-has shape ``(n, 2)`` (one instant) or ``(T, n, 2)`` (a table), float64, with
+Conventions (docs/model.md, "Conventions"): ``n`` segments, segment ``i`` (0 = head) joins
+plate ``i`` to ``i + 1`` with a left actuator ``a_i`` and a right one ``b_i``. A target
+array has shape ``(n, 2)`` (one instant) or ``(T, n, 2)`` (a table), float64, with
 ``[..., 0]`` the left and ``[..., 1]`` the right target length in metres, always inside
 ``[params.length_contracted, params.length_relaxed]``. A table row is held for
-``dt_control`` seconds; the actuator model (MODEL.md section 5) turns the steps into
-smooth length histories.
+``dt_control`` seconds; the actuator model (docs/model.md, "Actuator model") turns the
+steps into smooth length histories.
 
 Two families:
 
@@ -26,10 +26,10 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
-from typing import Any
 
 import numpy as np
 
+from earthworm_gym.checks import finite_real, integer, positive, real_in
 from earthworm_gym.params import RobotParams
 
 __all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "preset"]
@@ -45,29 +45,6 @@ _STATE_LENGTHS = {  # digit -> (left is contracted, right is contracted)
     "2": (True, False),
     "3": (False, True),
 }
-
-
-def finite_real(name: str, value: Any) -> float:
-    """``value`` as a finite float, or ``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} = {value!r}: must be a finite real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} = {value!r}: must be finite")
-    return v
-
-
-def _positive(name: str, value: Any, unit: str = "") -> float:
-    v = finite_real(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name} = {value!r}{unit}: must be a finite number > 0")
-    return v
-
-
-def _integer(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} = {value!r}: must be an integer")
-    return int(value)
 
 
 class Gait(abc.ABC):
@@ -131,8 +108,8 @@ class Gait(abc.ABC):
         np.ndarray, shape (T, n, 2), float64
             Target lengths in m within ``[length_contracted, length_relaxed]``.
         """
-        dt = _positive("dt_control", dt_control, " s")
-        n_per = _positive("n_periods", n_periods)
+        dt = positive("dt_control", dt_control)
+        n_per = positive("n_periods", n_periods)
         period = self.period_for(params)
         rows = round(n_per * period / dt)
         if rows < 1:
@@ -154,7 +131,7 @@ class Gait(abc.ABC):
 
 @dataclasses.dataclass(frozen=True)
 class DiscreteGait(Gait):
-    """Zhan et al.'s discrete gait ``{n2, n3, n1 | nP}`` (GAITS.md section 2).
+    """Zhan et al.'s discrete gait ``{n2, n3, n1 | nP}`` (docs/model.md, "Gaits").
 
     Parameters
     ----------
@@ -183,11 +160,11 @@ class DiscreteGait(Gait):
                 f"DiscreteGait.states = {self.states!r}: has {bad}; allowed digits are "
                 "'0', '1', '2', '3'"
             )
-        object.__setattr__(self, "n_p", _integer("DiscreteGait.n_p", self.n_p))
+        object.__setattr__(self, "n_p", integer("DiscreteGait.n_p", self.n_p))
         if self.state_duration is not None:
             object.__setattr__(
                 self, "state_duration",
-                _positive("DiscreteGait.state_duration", self.state_duration, " s"),
+                positive("DiscreteGait.state_duration", self.state_duration),
             )
 
     @classmethod
@@ -274,7 +251,7 @@ class DiscreteGait(Gait):
 
 @dataclasses.dataclass(frozen=True)
 class PhaseGait(Gait):
-    """Phase-coordinated square-wave gait (GAITS.md section 2, Fang et al. 2015).
+    """Phase-coordinated square-wave gait (docs/model.md, "Gaits"; Fang et al. 2015).
 
     Every segment follows the contraction ``c(t)`` in {0, 1}: 1 for the first
     ``duty * period`` of each period, else 0. Segment ``i`` (0 = head) follows
@@ -305,21 +282,15 @@ class PhaseGait(Gait):
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "period", _positive("PhaseGait.period", self.period, " s"))
+        set_(self, "period", positive("PhaseGait.period", self.period))
         set_(self, "lag", finite_real("PhaseGait.lag", self.lag))
         for name in ("amplitude_left", "amplitude_right"):
-            v = finite_real(f"PhaseGait.{name}", getattr(self, name))
-            if not 0.0 <= v <= 1.0:
-                raise ValueError(f"PhaseGait.{name} = {v!r}: must be in [0, 1]")
-            set_(self, name, v)
+            set_(self, name, real_in(f"PhaseGait.{name}", getattr(self, name), 0.0, 1.0))
         duty = finite_real("PhaseGait.duty", self.duty)
         if not 0.0 < duty < 1.0:
             raise ValueError(f"PhaseGait.duty = {duty!r}: must be in (0, 1)")
         set_(self, "duty", duty)
-        n = _integer("PhaseGait.n_segments", self.n_segments)
-        if n < 1:
-            raise ValueError(f"PhaseGait.n_segments = {n}: must be >= 1")
-        set_(self, "n_segments", n)
+        set_(self, "n_segments", integer("PhaseGait.n_segments", self.n_segments, low=1))
 
     def mirror(self) -> PhaseGait:
         return dataclasses.replace(
@@ -342,12 +313,10 @@ class PhaseGait(Gait):
 #: Preset name -> (head of the state string, nP); the string is padded with '0' to n.
 #: For n = 6: rectilinear {0,0,2|1} "110000", circular_left {1,0,1|1} "210000",
 #: circular_right {0,1,1|1} "310000", sidewinding {1,1,3|1} "311120".
-#: Sidewinding: GAITS.md suggests "231000", but on the dynamic model with the default
-#: parameters that gait also turns (-0.026 rad per period). A search over every
-#: state string with n2 = n3 = 1 (python -m earthworm_gym.paper --search-sidewinding)
-#: picked "311120": heading change 5e-5 rad per period (a straight path) at a slope of
-#: about -15 degrees to the body axis on the dynamic model, while the kinematic model
-#: slopes it by about -48 degrees and turns it -- the disagreement the paper reports.
+#: Sidewinding uses "311120": on the dynamic model it settles to a nearly straight path
+#: sloped to the body axis, while the kinematic model slopes and turns it (the disagreement
+#: the paper reports); docs/model.md (Gaits) gives the measured slopes and heading changes
+#: of it and of the other candidates (python -m earthworm_gym.paper --search-sidewinding).
 PRESETS: dict[str, tuple[str, int]] = {
     "rectilinear": ("11", 1),
     "circular_left": ("21", 1),
@@ -387,7 +356,7 @@ def preset(
             )
         n = params.n_segments
     else:
-        n = _integer("n_segments", 6 if n_segments is None else n_segments)
+        n = integer("n_segments", 6 if n_segments is None else n_segments)
     head, n_p = PRESETS[name]
     if n < len(head):
         raise ValueError(

@@ -1,4 +1,6 @@
-"""Locomotion metrics as the paper reports them (shared/GAITS.md section 4).
+"""Locomotion metrics as the paper reports them (docs/model.md, "Metrics"; the paper:
+*Dynamic models for Planar Peristaltic Locomotion of a Metameric Earthworm-like Robot*,
+Zhou, Fang, Bi, Xu).
 
 All metrics are measured on the head plate over whole gait periods after
 ``settle_periods`` settling periods. A trajectory is any object with the attributes of
@@ -15,6 +17,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from earthworm_gym.checks import non_negative, positive
 from earthworm_gym.params import RobotParams
 
 __all__ = [
@@ -74,12 +77,8 @@ def period_samples(
         Sample indices nearest to ``time[0] + (settle_periods + k) * period``,
         ``k = 0..P``, with ``P >= 2`` whole periods.
     """
-    if not (isinstance(period, (int, float, np.integer, np.floating)) and math.isfinite(period)
-            and period > 0):
-        raise ValueError(f"period = {period!r} s: must be a finite number > 0")
-    if not (isinstance(settle_periods, (int, float, np.integer, np.floating))
-            and math.isfinite(settle_periods) and settle_periods >= 0):
-        raise ValueError(f"settle_periods = {settle_periods!r}: must be a finite number >= 0")
+    positive("period", period)  # checked only: the arithmetic below takes the values as given
+    non_negative("settle_periods", settle_periods)
     time = np.asarray(traj.time, dtype=np.float64)
     if time.ndim != 1 or time.size < 2 or not np.all(np.isfinite(time)):
         raise ValueError(f"traj.time has shape {time.shape}: must be 1-D, finite, >= 2 samples")

@@ -1,5 +1,8 @@
 """Reproduce the paper's comparison of the dynamic and the kinematic model.
 
+The paper: *Dynamic models for Planar Peristaltic Locomotion of a Metameric Earthworm-like
+Robot* (Zhou, Fang, Bi, Xu).
+
     python -m earthworm_gym.paper [--periods 10] [--out paper_figures]
 
 runs the rectilinear, sidewinding and circular presets on both models, prints the
@@ -128,7 +131,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--periods", type=int, default=10, help="gait periods per run (>= 3)")
     ap.add_argument("--out", type=Path, default=Path("paper_figures"), help="output folder")
-    ap.add_argument("--robot", type=Path, default=None, help="robot YAML (default configs/robot.yaml)")
+    ap.add_argument("--robot", type=Path, default=None,
+                    help="robot YAML (default: the package's, earthworm_gym/data/robot.yaml)")
     ap.add_argument("--search-sidewinding", action="store_true")
     args = ap.parse_args(argv)
     if args.periods < 3:

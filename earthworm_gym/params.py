@@ -1,8 +1,9 @@
 """The one validated parameter object of the robot: :class:`RobotParams`.
 
 Every physical and numerical number that the physics uses comes from a
-``RobotParams``; its defaults live in ``configs/robot.yaml`` (shared/GAITS.md section 1),
-which says for each number whether it is from the literature or assumed.
+``RobotParams``. Its defaults are the package data ``earthworm_gym/data/robot.yaml``
+(``configs/robot.yaml`` is the same file, the documented copy to edit), which says for
+each number whether it is from the literature or assumed (docs/model.md, "Parameters").
 The kernels never see this object: they take the plain float64 array of
 :meth:`RobotParams.to_array`, indexed by the ``P_*`` constants below.
 """
@@ -12,15 +13,18 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-#: ``configs/`` at the top of the repository (the package is installed editable, see README).
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-DEFAULT_ROBOT_YAML = CONFIG_DIR / "robot.yaml"
+from .checks import finite_real, positive
+
+#: The default robot, package data of ``earthworm_gym`` (``configs/robot.yaml`` in the
+#: repository is the same file: a documented copy to edit and pass to :meth:`RobotParams.from_yaml`).
+DEFAULT_ROBOT_YAML = Path(str(resources.files("earthworm_gym") / "data" / "robot.yaml"))
 
 #: Largest number of segments the kernels take: they keep their scratch arrays on the
 #: stack, with room for this many (earthworm_gym/physics/stack.py). Not a physical limit.
@@ -46,11 +50,6 @@ P_KIN_W_ANCHOR = 15
 P_KIN_W_FORMING = 16
 P_KIN_W_FREE = 17
 N_PARAMS = 18
-
-
-def _positive(name: str, value: float) -> None:
-    if not value > 0.0:
-        raise ValueError(f"RobotParams.{name} = {value!r}: must be > 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,13 +89,10 @@ class RobotParams:
             v = getattr(self, f.name)
             if f.name == "plate_inertia" and v is None:
                 continue
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise ValueError(f"RobotParams.{f.name} = {v!r}: must be a finite number")
-            if not math.isfinite(float(v)):
-                raise ValueError(f"RobotParams.{f.name} = {v!r}: must be finite")
+            finite_real(f"RobotParams.{f.name}", v)  # the value is kept as given
         for name in ("n_segments", "solver_max_iter"):
             v = getattr(self, name)
-            if float(v) != int(v):
+            if float(v) != int(v):  # a whole float (6.0, as YAML may give) is accepted
                 raise ValueError(f"RobotParams.{name} = {v!r}: must be an integer")
             object.__setattr__(self, name, int(v))
         if not 1 <= self.n_segments <= MAX_SEGMENTS:
@@ -111,9 +107,9 @@ class RobotParams:
             "kinematic_contracted_fraction", "kinematic_weight_anchor",
             "kinematic_weight_forming", "kinematic_weight_free",
         ):
-            _positive(name, float(getattr(self, name)))
+            positive(f"RobotParams.{name}", getattr(self, name))
         if self.plate_inertia is not None:
-            _positive("plate_inertia", float(self.plate_inertia))
+            positive("RobotParams.plate_inertia", self.plate_inertia)
         if self.length_contracted >= self.length_relaxed:
             raise ValueError(
                 f"RobotParams.length_contracted = {self.length_contracted!r}: must be < "
@@ -124,7 +120,7 @@ class RobotParams:
             raise ValueError(
                 f"RobotParams stroke length_relaxed - length_contracted = {stroke!r} m: must be "
                 f"< 4 * plate_radius = {4.0 * self.plate_radius!r} m, or the segment trapezoid "
-                "cannot close (MODEL.md section 2)"
+                "cannot close (docs/model.md, \"Body kinematics\")"
             )
         if self.kinematic_contracted_fraction >= 1.0:
             raise ValueError(
@@ -167,7 +163,7 @@ class RobotParams:
 
     @classmethod
     def default(cls, **overrides: Any) -> RobotParams:
-        """The defaults of ``configs/robot.yaml``, optionally with overrides."""
+        """The default robot (:data:`DEFAULT_ROBOT_YAML`), optionally with overrides."""
         return cls.from_yaml(DEFAULT_ROBOT_YAML, **overrides)
 
     def replace(self, **overrides: Any) -> RobotParams:
@@ -232,7 +228,5 @@ class RobotParams:
 
     def substeps(self, dt_control: float) -> int:
         """Number of equal physics steps in a control interval of ``dt_control`` s."""
-        if not (isinstance(dt_control, (int, float, np.floating)) and math.isfinite(dt_control)
-                and dt_control > 0.0):
-            raise ValueError(f"dt_control = {dt_control!r} s: must be a finite number > 0")
+        positive("dt_control", dt_control)
         return max(1, math.ceil(dt_control / self.physics_dt - 1e-9))

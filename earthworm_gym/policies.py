@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .checks import finite_real, positive
 from .gaits import Gait, preset
 from .params import RobotParams
 
@@ -62,9 +63,7 @@ class GaitPolicy:
     """
 
     def __init__(self, gait: Gait, params: RobotParams, dt: float) -> None:
-        if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)) \
-                or not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt = {dt!r}: must be a finite number > 0 (s)")
+        positive("dt", dt)
         if gait.n_segments != params.n_segments:
             raise ValueError(f"gait has {gait.n_segments} segments, params.n_segments = "
                              f"{params.n_segments}")
@@ -180,9 +179,9 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 
 
 def _angle_deg(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not (math.isfinite(value) and 0.0 < value <= 180.0):
-        raise ValueError(f"{name} = {value!r}: must be a number in (0, 180] (degrees)")
+    """An angle in degrees, in (0, 180], as radians."""
+    if not 0.0 < finite_real(name, value) <= 180.0:
+        raise ValueError(f"{name} = {value!r}: must be in (0, 180] (degrees)")
     return math.radians(value)
 
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from .checks import integer, positive
 from .params import RobotParams
 from .physics.actuator import PLAN_SIZE, advance, plans_at_rest, set_targets, shape_at
 from .physics.dynamics import (
@@ -94,8 +95,8 @@ def validate_targets(params: RobotParams, targets: np.ndarray, name: str = "targ
 
 
 def relaxed_state(params: RobotParams, initial_pose=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """Body (6,) and actuator plans (2n, 4) of a robot at rest, all actuators relaxed,
-    head plate at ``initial_pose`` = (x m, y m, heading rad)."""
+    """Body (6,) and actuator plans (2n, PLAN_SIZE) of a robot at rest, all actuators
+    relaxed, head plate at ``initial_pose`` = (x m, y m, heading rad)."""
     pose = np.asarray(initial_pose, dtype=np.float64)
     if pose.shape != (3,) or not np.all(np.isfinite(pose)):
         raise ValueError(f"initial_pose must be three finite numbers (x, y, heading), got {initial_pose!r}")
@@ -134,9 +135,10 @@ def simulate(
     targets : (T, n, 2) left and right target lengths (m), in [l_min, l_max]; row t is
         held for ``dt_control`` s and passed through the actuator model.
     dt_control : s, > 0. It is cut into ``params.substeps(dt_control)`` equal physics steps.
-    model : ``"dynamic"`` (the paper's model, default), ``"kinematic"`` (GAITS.md 3) or
-        ``"explicit"`` (validation only: RK4 with tanh(u / validation_eps) friction and a
-        step of eps / (4 g xi_max); records once per control interval).
+    model : ``"dynamic"`` (the paper's model, default), ``"kinematic"`` (docs/model.md,
+        "Kinematic model") or ``"explicit"`` (validation only: RK4 with tanh(u /
+        validation_eps) friction and a step of eps / (4 g xi_max); records once per control
+        interval).
     initial_pose : head (x m, y m, heading rad); the robot starts at rest, relaxed.
     record_every : record every this many physics steps (>= 1).
 
@@ -148,8 +150,7 @@ def simulate(
         raise ValueError(f"params must be a RobotParams, got {type(params).__name__}")
     if model not in MODEL_NAMES:
         raise ValueError(f"model = {model!r}: must be one of {MODEL_NAMES}")
-    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
-        raise ValueError(f"record_every = {record_every!r}: must be an integer >= 1")
+    integer("record_every", record_every, low=1)
     tg = validate_targets(params, targets)
     T = tg.shape[0]
     n = params.n_segments
@@ -158,8 +159,7 @@ def simulate(
     body, plan = relaxed_state(params, initial_pose)
 
     if model == "explicit":
-        if not (validation_eps > 0 and math.isfinite(validation_eps)):
-            raise ValueError(f"validation_eps = {validation_eps!r}: must be > 0")
+        positive("validation_eps", validation_eps)
         xi_max = max(params.xi_tp, params.xi_tn, params.xi_n)
         n_sub = params.substeps(dt_control)  # checks dt_control
         n_sub = max(n_sub, math.ceil(dt_control / (validation_eps / (4.0 * params.gravity * xi_max))))

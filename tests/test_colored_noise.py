@@ -1,9 +1,9 @@
-"""agents/colored_noise.py: the noise has the asked spectrum and the policy explores with it."""
+"""earthworm_gym.integrations.colored_noise: the noise has the asked spectrum and the policy
+explores with it, as agents.train configures it."""
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,11 +11,10 @@ import pytest
 import torch
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from agents import train
+from earthworm_gym.integrations.colored_noise import ColoredNoisePolicy, powerlaw_noise
 
-from agents import train  # noqa: E402
-from agents.colored_noise import ColoredNoisePolicy, powerlaw_noise  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _config(tmp_path: Path, **ppo) -> dict:

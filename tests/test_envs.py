@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import os
@@ -26,6 +27,7 @@ from earthworm_gym.envs import (  # noqa: E402
 from earthworm_gym.envs import vector as vector_envs  # noqa: E402
 from earthworm_gym.envs.base import EarthwormEnv  # noqa: E402
 from earthworm_gym.envs.core import wrap_angle  # noqa: E402
+from earthworm_gym.envs.options import EnvOptions  # noqa: E402
 from earthworm_gym.params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
 
 CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
@@ -707,22 +709,26 @@ def _arguments(fn) -> list[str]:
     (WaypointEnv, vector_envs.WaypointVectorEnv),
 ])
 def test_every_constructor_argument_is_tabled_and_the_twins_agree(single, vector):
-    """Each environment's docstring names every argument it takes (its own and its task's,
-    as swimmer_v5.py does); the vector twin takes the same ones plus its own, which its
-    base class tables. The keyword lists are spelt out in several signatures on purpose
-    (visible, documented defaults), so this is what keeps them in step."""
+    """Each environment's docstring names every argument it takes (the common options of
+    EnvOptions and its task's, as swimmer_v5.py does); the vector twin takes the same
+    options object plus its own arguments, which its base class tables; both route keyword
+    arguments into one validated EnvOptions, with one set of defaults."""
     task_args = [n for n in _arguments(single.task_class.__init__)
                  if n not in ("num_robots", "params", "dt")]
-    own = _arguments(EarthwormEnv.__init__)  # the task classes pass their keywords on
+    own = [f.name for f in dataclasses.fields(EnvOptions)]
     assert [n for n in own + task_args if f"`{n}`" not in single.__doc__] == []
-    vec = _arguments(vector.__init__)
-    extra = [n for n in vec if n not in own]
-    assert extra == ["num_envs", "max_episode_steps"]
-    assert [n for n in own if n not in vec] == []
-    for name in extra + ["render_mode"]:
+    assert _arguments(EarthwormEnv.__init__) == ["options"]
+    extra = _arguments(vector.__init__)
+    assert extra == ["num_envs", "max_episode_steps", "autoreset_mode", "options"]
+    for name in extra[:3] + ["render_mode"]:
         assert f"`{name}`" in vector_envs.EarthwormVectorEnv.__doc__
-    # the same defaults in both (one source of truth for the robot's defaults: the params)
-    s_par = inspect.signature(EarthwormEnv.__init__).parameters
-    v_par = inspect.signature(vector.__init__).parameters
-    differ = [n for n in own if s_par[n].default != v_par[n].default]
-    assert differ == []
+    kwargs = dict(dt=0.05, ctrl_cost_weight=0.25, include_pose=True, randomize_mass=(0.9, 1.1))
+    env, vec = single(**kwargs), vector(2, **kwargs)
+    assert env.options == vec.options == EnvOptions(**kwargs)
+    assert env.robots.options is env.options and vec.robots.options is vec.options
+    ready = EnvOptions(**kwargs)
+    assert single(ready).options is ready and vector(2, options=ready).options is ready
+    with pytest.raises(ValueError, match="ctrl_cost_weight = -1"):
+        single(ctrl_cost_weight=-1)
+    with pytest.raises(ValueError, match="ctrl_cost_weight = -1"):
+        vector(2, ctrl_cost_weight=-1)

@@ -1,11 +1,10 @@
-"""agents/evaluate.py: every column for the learned policy and every baseline, JSON == markdown,
+"""agents.evaluate: every column for the learned policy and every baseline, JSON == markdown,
 an independent check of a preset's speed, argument errors. Short episodes, no grid search."""
 
 from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -14,13 +13,11 @@ import pytest
 import yaml
 
 import earthworm_gym  # noqa: F401
+from agents import evaluate as ev
+from agents.tasks import task_spec
 from earthworm_gym import RobotParams
 from earthworm_gym.gaits import DiscreteGait, PhaseGait, preset
 from earthworm_gym.policies import targets_to_action
-
-# agents/ is a top-level folder of the repository, not part of the installed package.
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from agents import evaluate as ev  # noqa: E402
 
 P = RobotParams.default()
 STEPS = 30  # control steps per episode in these tests
@@ -57,9 +54,10 @@ def _untrained(task: str, folder: Path) -> Path:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from earthworm_gym.envs.sb3 import SB3VecEnvAdapter
+    from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
 
-    venv = gym.make_vec(ev.ENV_IDS[task], num_envs=1, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(task_spec(task).env_id, num_envs=1, vectorization_mode="vector_entry_point",
+                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     env = VecNormalize(SB3VecEnvAdapter(venv))
     env.reset()
     for _ in range(5):  # some statistics
@@ -114,7 +112,7 @@ def _table(md: str) -> tuple[list[str], list[list[str]]]:
 
 def _check_columns(res: dict, names: list[str]) -> None:
     task = res["task"]
-    keys = [k for k, _, _ in ev.METRICS[task]]
+    keys = [k for k, _, _ in task_spec(task).metrics]
     assert [r["policy"] for r in res["rows"]] == names
     for r in res["rows"]:
         for k in keys:
@@ -128,7 +126,7 @@ def _check_markdown_matches_json(res: dict, out: Path, stem: str) -> None:
     data = json.loads((out / f"{stem}.json").read_text())  # strict JSON: no NaN
     assert data["rows"] == res["rows"]
     header, rows = _table(md)
-    cols = ev.METRICS[data["task"]]
+    cols = task_spec(data["task"]).metrics
     assert header == ["policy", "model", "gait"] + [h for _, h, _ in cols]
     assert len(rows) == len(data["rows"])
     for cells, row in zip(rows, data["rows"], strict=True):
@@ -240,9 +238,11 @@ def test_turn_and_waypoint_untrained_policy(tmp_path) -> None:
 
 
 def test_cli_baselines_only_kinematic(tmp_path, capsys) -> None:
-    res = ev.main(["--task", "straight", "--episodes", "1", "--model", "kinematic",
-                   "--no-search", "--max-episode-steps", "10", "--out", str(tmp_path),
-                   "--policy", str(_untrained("straight", tmp_path / "p"))])
+    status = ev.main(["--task", "straight", "--episodes", "1", "--model", "kinematic",
+                      "--no-search", "--max-episode-steps", "10", "--out", str(tmp_path),
+                      "--policy", str(_untrained("straight", tmp_path / "p"))])
+    assert status == 0  # the console script's exit status
+    res = json.loads((tmp_path / "straight_kinematic.json").read_text())
     assert [r["policy"] for r in res["rows"]] == ["learned", "rectilinear", "sidewinding"]
     assert (tmp_path / "straight_kinematic.md").is_file()
     printed = capsys.readouterr().out
@@ -324,3 +324,29 @@ def test_gait_roundtrip_and_search_cache(tmp_path, monkeypatch) -> None:
     assert b["phase"]["gait"] == phase
     ev.searched_gaits("straight", "kinematic", P, 0.2, tmp_path, log=_quiet)  # other dt
     assert len(calls) == 2
+
+
+def test_registry_is_implemented() -> None:
+    """Every metric, controller, search result and preset the task registry names exists,
+    and the preset baselines come out in the registry's order."""
+    from agents.evaluate.baselines import _CONTROLLERS, SEARCH_RESULTS
+    from agents.evaluate.metrics import METRIC_FUNCTIONS
+    from agents.tasks import CONTROLLERS, TASKS
+
+    assert set(_CONTROLLERS) == set(CONTROLLERS)
+    for spec in TASKS.values():
+        assert set(spec.metric_keys) <= set(METRIC_FUNCTIONS), spec.name
+        assert spec.headline[0] in spec.metric_keys
+        assert set(spec.search_kinds) <= set(SEARCH_RESULTS)
+        found = {n for kind in spec.search_kinds for n in SEARCH_RESULTS[kind]}
+        if "straight" in spec.search_kinds:
+            found.add("straight")  # the faster straight family
+        for b in spec.baselines:
+            if b.searched:
+                assert set(b.gaits) <= found, (spec.name, b.name)
+            else:
+                for name in b.gaits:
+                    preset(name, P)
+        names = ev.observation_names(spec.name, {})
+        got = [b.name for b in ev.baseline_policies(spec.name, P, 0.1, names)]
+        assert got == [b.name for b in spec.baselines if not b.searched]

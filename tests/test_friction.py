@@ -209,7 +209,7 @@ def test_a_known_active_set_is_accepted_at_any_conditioning():
     accept that set and return z, whether the sticking rows are well separated or nearly
     parallel (normalised Gram determinants down to 1e-9), i.e. on the direct path and on
     the rank-revealing one. A direct path that took nearly dependent sets (a threshold of
-    1e-8) rejected about a third of the 3-row sets near 1e-8."""
+    1e-8 instead of DIRECT_MIN_GRAM) would reject about a third of the 3-row sets near 1e-8."""
     rng = np.random.default_rng(11)
     conditioning = []
     for _ in range(1500):
@@ -239,6 +239,6 @@ def test_a_known_active_set_is_accepted_at_any_conditioning():
         if len(S) > 1:
             conditioning.append(normalised)
     conditioning = np.array(conditioning)
-    # both paths were exercised, and the sets that once failed
+    # both paths were exercised, and the range where a lower threshold fails
     assert np.sum(conditioning > DIRECT_MIN_GRAM) >= 200
     assert np.sum((conditioning > 1e-8) & (conditioning < 1e-6)) >= 50

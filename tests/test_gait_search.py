@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from agents import gait_search as gs
 from earthworm_gym import simulate
 from earthworm_gym.gaits import DiscreteGait, PhaseGait, preset
 from earthworm_gym.params import RobotParams
-
-# agents/ is a top-level folder of the repository, not part of the installed package.
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from agents import gait_search as gs  # noqa: E402
 
 P = RobotParams.default()
 DT = gs.DT_CONTROL

@@ -1,4 +1,4 @@
-"""Hand-designed gaits (shared/GAITS.md section 2): state rotation, period, targets."""
+"""Hand-designed gaits (docs/model.md, "Gaits"): state rotation, period, targets."""
 
 from __future__ import annotations
 

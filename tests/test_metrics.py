@@ -1,4 +1,4 @@
-"""Locomotion metrics (shared/GAITS.md section 4) on synthetic trajectories with known answers."""
+"""Locomotion metrics (docs/model.md, "Metrics") on synthetic trajectories with known answers."""
 
 from __future__ import annotations
 

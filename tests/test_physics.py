@@ -57,7 +57,8 @@ def test_shape_derivatives_match_finite_differences(seed):
 @pytest.mark.parametrize("seed", range(5))
 def test_trapezoids_close(seed):
     """Plates keep length 2r, and the actuator attachment points are a_j, b_j apart on
-    parallel lines: every segment is the isosceles trapezoid of MODEL.md section 2."""
+    parallel lines: every segment is the isosceles trapezoid of docs/model.md ("Body
+    kinematics")."""
     rng = np.random.default_rng(100 + seed)
     s = random_shape(rng, P)
     beta, _, q, _ = shape_functions(P, s, np.zeros_like(s))
@@ -361,8 +362,8 @@ def test_rectilinear_moves_straight(model):
 
 
 def test_kinematic_model_turns_about_one_bend_angle_per_period():
-    """GAITS.md 3: the kinematic model turns {1,0,1|1} by about (n2 - n3) theta_0 per period,
-    several times more than the dynamic model."""
+    """docs/model.md ("Kinematic model"): the kinematic model turns {1,0,1|1} by about
+    (n2 - n3) theta_0 per period, several times more than the dynamic model."""
     g = gaits.preset("circular_left", P)
     theta0 = 2 * math.asin(P.stroke / (4 * P.plate_radius))
     kin = simulate(P, g.targets(P, 0.1, 6), 0.1, model="kinematic")

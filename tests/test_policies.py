@@ -168,8 +168,8 @@ def test_turn_controller_reaches_the_target_heading():
 
 
 def test_turn_controller_does_not_chatter_near_the_target():
-    # 45 degrees: the original controller relaxed and restarted the gait every step near
-    # the target (relaxing shifts the heading by about 1 degree), never holding it
+    # 45 degrees: near the target relaxing shifts the heading by about 1 degree; without the
+    # hysteresis the controller would relax and restart the gait every step, never holding it
     env = gym.make("earthworm_gym/Turn-v0")
     u = env.unwrapped
     controller = TurnController(gaits.preset("circular_left", u.params), u.params, u.dt,

@@ -3,20 +3,17 @@ integration error."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from agents import train
+from earthworm_gym import gaits, pretrained
+from earthworm_gym.policies import GaitPolicy
+
+#: The repository checkout (for the committed training configs).
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from agents import train  # noqa: E402
-from earthworm_gym import gaits  # noqa: E402
-from earthworm_gym.policies import GaitPolicy  # noqa: E402
-
-PRETRAINED = ROOT / "agents" / "pretrained"
 STEPS = 120  # 12 s: four periods of the learned gait's cycle are long passed
 
 
@@ -24,7 +21,7 @@ def straight_speed(policy, physics_dt_factor: float = 1.0, seeds: int = 2) -> np
     """Centre-of-mass speed along the goal (mm/s) of ``seeds`` episodes of STEPS steps."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    cfg = train.load_config(PRETRAINED / "straight" / "config.yaml")
+    cfg = train.load_config(pretrained.policy_dir("straight") / "config.yaml")
     params = train.robot_params(cfg)
     cfg["robot"]["overrides"] = {"physics_dt": params.physics_dt / physics_dt_factor}
     cfg["env"]["max_episode_steps"] = STEPS + 1
@@ -32,10 +29,10 @@ def straight_speed(policy, physics_dt_factor: float = 1.0, seeds: int = 2) -> np
     if policy == "learned":
         from stable_baselines3 import PPO
 
-        venv = VecNormalize.load(str(PRETRAINED / "straight" / "vecnormalize.pkl"), venv)
+        venv = VecNormalize.load(str(pretrained.vecnormalize_path("straight")), venv)
         venv.training = False
         venv.norm_reward = False
-        model = PPO.load(PRETRAINED / "straight" / "model.zip", device="cpu")
+        model = PPO.load(pretrained.model_path("straight"), device="cpu")
         act = lambda obs, state, start: (model.predict(obs, deterministic=True)[0], None)  # noqa: E731
     else:
         act = lambda obs, state, start: policy.predict(obs, state, start)  # noqa: E731
@@ -56,22 +53,22 @@ def learned_speed() -> np.ndarray:
 
 @pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
 def test_pretrained_files_are_shipped(task):
+    folder = pretrained.policy_dir(task)
     for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "TRAINING.md", "evaluations.csv"):
-        assert (PRETRAINED / task / name).is_file(), name
-    assert train.load_config(PRETRAINED / task / "config.yaml")["env"]["id"].lower().endswith(
-        f"{task}-v0")
+        assert (folder / name).is_file(), name
+    assert train.load_config(folder / "config.yaml")["env"]["id"].lower().endswith(f"{task}-v0")
 
 
 @pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
 def test_pretrained_policies_come_from_the_committed_configs(task):
     """The resolved config saved beside each policy is the committed config, key for key
     (the seed and the step budget included; TRAINING.md gives the command)."""
-    shipped = train.load_config(PRETRAINED / task / "config.yaml")
+    shipped = train.load_config(pretrained.policy_dir(task) / "config.yaml")
     assert shipped == train.load_config(ROOT / "configs" / f"ppo_{task}.yaml")
 
 
 def test_pretrained_straight_beats_the_rectilinear_preset(learned_speed):
-    cfg = train.load_config(PRETRAINED / "straight" / "config.yaml")
+    cfg = train.load_config(pretrained.policy_dir("straight") / "config.yaml")
     params = train.robot_params(cfg)
     preset = straight_speed(GaitPolicy(gaits.preset("rectilinear", params), params, 0.1))
     assert np.all(preset > 30.0)  # the preset itself crawls (38 mm/s in steady state)

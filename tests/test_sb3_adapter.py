@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
-from earthworm_gym.envs.sb3 import SB3VecEnvAdapter
+from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
 
 N_ENVS = 3
 MAX_STEPS = 20
@@ -311,7 +311,7 @@ def _reference_unbatch(infos: dict, i: int, n: int) -> dict:
 
 
 def test_unbatch_infos_equals_element_by_element_split() -> None:
-    from earthworm_gym.envs.sb3 import _unbatch_infos
+    from earthworm_gym.integrations.sb3 import _unbatch_infos
 
     n = 5
     rng = np.random.default_rng(3)
@@ -341,3 +341,9 @@ def test_unbatch_infos_equals_element_by_element_split() -> None:
                 assert got == value, key
     assert "fell" in split[0] and "fell" not in split[1]
     assert split[2]["episode"] == {"r": infos["episode"]["r"][2], "l": 7}
+
+
+def test_old_import_path_is_an_alias() -> None:
+    from earthworm_gym.envs import sb3 as old
+
+    assert old.SB3VecEnvAdapter is SB3VecEnvAdapter

@@ -1,7 +1,8 @@
-"""agents/train.py: config validation and a tiny end-to-end training run."""
+"""agents/train.py and agents/config.py: config validation and a tiny end-to-end training run."""
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -10,10 +11,11 @@ import numpy as np
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from agents import train
+from agents.config import ConfigError, EnvConfig, PPOConfig, TrainConfig, TrainLoopConfig
+from earthworm_gym import RobotParams
 
-from agents import train  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def write_config(tmp_path: Path, **sections) -> Path:
@@ -56,6 +58,71 @@ def test_committed_configs_are_valid(name):
 def test_bad_config_fails_before_training_naming_it(tmp_path, sections, match):
     path = write_config(tmp_path, **sections)
     with pytest.raises(ValueError, match=match):
+        train.load_config(path)
+
+
+def test_typed_config_reads_writes_and_equals_the_plain_sections():
+    path = ROOT / "configs" / "ppo_straight.yaml"
+    config = TrainConfig.from_yaml(path)
+    assert config.ppo.gamma == 0.995 and config.env.num_envs == 64 and config.train.seed == 1
+    plain = config.to_dict()
+    assert list(plain) == ["env", "robot", "ppo", "normalize", "finetune", "train"]
+    assert plain == train.load_config(path)
+    assert TrainConfig.from_dict(plain) == config  # a saved config.yaml reads back equal
+    assert train.as_config(plain) == config and train.as_config(config) is config
+    plain["env"]["kwargs"]["dt"] = 0.2  # the config keeps its own copies
+    assert TrainConfig.from_dict(plain).env.kwargs["dt"] == 0.2 and config.env.kwargs["dt"] == 0.1
+    assert config.env.control_dt == 0.1
+    more = TrainConfig.from_yaml(path, {"train": {"total_timesteps": 10}, "finetune": {"noise_beta": 1.0}})
+    assert more.train.total_timesteps == 10 and more.finetune.noise_beta == 1.0
+
+
+def test_sections_built_in_code_are_validated():
+    assert PPOConfig(learning_rate=1).learning_rate == 1.0  # an int is taken for a float
+    assert isinstance(PPOConfig(learning_rate=1).learning_rate, float)
+    with pytest.raises(ConfigError, match=r"ppo.gamma = 1.5: must be in \(0, 1\]") as info:
+        PPOConfig(gamma=1.5, n_steps=True)
+    assert info.value.errors == ["ppo.n_steps = True: must be of type int",  # every bad key,
+                                 "ppo.gamma = 1.5: must be in (0, 1]"]  # in field order
+    env = EnvConfig(id="earthworm_gym/Straight-v0", num_envs=2)
+    loop = TrainLoopConfig(total_timesteps=10)
+    config = TrainConfig(env=env, train=loop)
+    assert config.robot.config is None and config.ppo == PPOConfig()
+    with pytest.raises(ValueError, match=r"ppo.batch_size = 512: must be <= n_steps \* num_envs = 256"):
+        dataclasses.replace(config, ppo=PPOConfig(batch_size=512))
+    by_task = dataclasses.replace(config, train=dataclasses.replace(loop, best_by="task"))
+    assert train._best_score(by_task)({"speed_mm_s": "2.0"}) == (2.0,)
+
+
+@pytest.mark.parametrize("sections, match", [
+    ({"env": {"id": "earthworm_gym/Straight-v0"}}, "missing required key train.total_timesteps"),
+    ({"train": {"total_timesteps": 8}}, "missing required key env.id"),
+    ({"env": {"id": "earthworm_gym/Straight-v0", "max_episode_steps": 0}, "train": {"total_timesteps": 8}},
+     "env.max_episode_steps = 0: must be > 0 or null"),
+    ({"env": {"id": "earthworm_gym/Straight-v0"}, "train": {"total_timesteps": 8}, "ppo": [64]},
+     "section 'ppo' must be a mapping"),
+    ({"env": {"id": "earthworm_gym/Straight-v0"}, "train": {"total_timesteps": 8},
+      "ppo": {"clip_range": float("inf")}}, "ppo.clip_range = inf: must be finite"),
+])
+def test_missing_and_bad_keys_of_a_mapping_are_named(sections, match):
+    with pytest.raises(ConfigError, match=match):
+        TrainConfig.from_dict(sections)
+
+
+def test_robot_config_null_is_the_package_default_and_paths_are_from_the_cwd(tmp_path, monkeypatch):
+    raw = {"env": {"id": "earthworm_gym/Straight-v0", "num_envs": 2}, "train": {"total_timesteps": 8}}
+    path = tmp_path / "cfg.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    cfg = train.load_config(path)
+    assert cfg["robot"] == {"config": None, "overrides": {}}
+    assert train.robot_params(cfg) == RobotParams.default()
+    light = {**raw, "robot": {"config": "robot.yaml", "overrides": {"plate_mass": 0.01}}}
+    (tmp_path / "robot.yaml").write_text((ROOT / "configs" / "robot.yaml").read_text())
+    path.write_text(yaml.safe_dump(light))
+    monkeypatch.chdir(tmp_path)  # "robot.yaml" is tmp_path's
+    assert train.robot_params(train.load_config(path)) == RobotParams.default(plate_mass=0.01)
+    monkeypatch.chdir(ROOT)
+    with pytest.raises(ValueError, match="robot.config = 'robot.yaml': no such file"):
         train.load_config(path)
 
 

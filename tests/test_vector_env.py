@@ -8,8 +8,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
-from gymnasium.wrappers import TimeLimit
+from gymnasium.vector import AutoresetMode
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -66,8 +65,14 @@ def test_make_vec_builds_native_vector_env(env_id):
     assert env.num_envs == 3
     assert env.max_episode_steps == gym.spec(env_id).max_episode_steps  # from the spec
     assert env.dt == 0.05 and env.robots.ctrl_cost_weight == 0.5  # kwargs passed through
-    assert env.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    assert env.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP  # Gymnasium's default
     assert env.metadata["render_fps"] == 20
+    for mode in (AutoresetMode.SAME_STEP, "same_step", "DISABLED"):
+        chosen = make_vec(env_id, 2, autoreset_mode=mode).metadata["autoreset_mode"]
+        assert chosen == (mode if isinstance(mode, AutoresetMode) else AutoresetMode[mode.upper()])
+    assert type(env).metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP  # class untouched
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        make_vec(env_id, 2, autoreset_mode="sometimes")
     single = SINGLE[env_id]()
     assert env.single_observation_space == single.observation_space
     assert env.single_action_space == single.action_space
@@ -89,7 +94,8 @@ def test_vector_equals_single_envs_through_autoresets(env_id):
     n, limit, seed = 4, 20, 100
     kw = dict(QUICK_END[env_id], randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1),
               randomize_actuator_speed=(0.7, 1.2))
-    vec = make_vec(env_id, n, max_episode_steps=limit, **kw)
+    vec = make_vec(env_id, n, max_episode_steps=limit, autoreset_mode=AutoresetMode.SAME_STEP,
+                   **kw)
     singles = [SINGLE[env_id](**kw) for _ in range(n)]
     obs, infos = vec.reset(seed=seed)
     single_obs = []
@@ -129,15 +135,29 @@ def test_vector_equals_single_envs_through_autoresets(env_id):
         assert ends["terminated"] > 0
 
 
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
+
+
+def reset_done(env, done, seed=None):
+    """DISABLED mode: the caller resets the finished envs (Gymnasium's reset_mask)."""
+    if done.any():
+        return env.reset(seed=seed, options={"reset_mask": done.copy()})
+    return None
+
+
+@pytest.mark.parametrize("mode", AUTORESET_MODES, ids=lambda m: m.name)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_vector_equals_sync_vector_env_exactly(env_id):
+def test_vector_equals_sync_vector_env_exactly(env_id, mode):
     """Same obs, rewards, flags and infos (keys, masks, dtypes, final_obs/final_info) as
-    SyncVectorEnv(SAME_STEP) over TimeLimit-wrapped single envs."""
+    gym.make_vec(..., "sync", vector_kwargs={"autoreset_mode": mode}) over TimeLimit-wrapped
+    single envs, through terminations and truncations, in each autoreset mode."""
     n, limit = 3, 12
     kw = QUICK_END[env_id]
-    vec = make_vec(env_id, n, max_episode_steps=limit, **kw)
-    sync = SyncVectorEnv([lambda: TimeLimit(SINGLE[env_id](**kw), limit) for _ in range(n)],
-                         autoreset_mode=AutoresetMode.SAME_STEP)
+    vec = make_vec(env_id, n, max_episode_steps=limit, autoreset_mode=mode, **kw)
+    sync = gym.make_vec(env_id, n, vectorization_mode="sync", max_episode_steps=limit,
+                        vector_kwargs={"autoreset_mode": mode}, **kw)
+    assert vec.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == mode
+    ends = {"terminated": 0, "truncated": 0}
     for seed in (5, [9, None, 11]):
         r_vec, r_sync = vec.reset(seed=seed), sync.reset(seed=seed)
         if seed == 5:
@@ -151,12 +171,94 @@ def test_vector_equals_sync_vector_env_exactly(env_id):
                 for x, y in zip(a[:4], b[:4], strict=True):
                     assert np.array_equal(x, y)
                 assert_infos_equal(a[4], b[4])
+                ends["terminated"] += int(a[2].sum())
+                ends["truncated"] += int((a[3] & ~a[2]).sum())
+            if mode is AutoresetMode.DISABLED:
+                done = a[2] | a[3]
+                ra, rb = reset_done(vec, done), reset_done(sync, b[2] | b[3])
+                if seed == 5 and ra is not None:
+                    assert np.array_equal(ra[0], rb[0])
+                    assert_infos_equal(ra[1], rb[1])
+    # Straight never terminates, Waypoint's quick episodes always do, Turn has both
+    assert (ends["truncated"] > 0) == (env_id != "earthworm_gym/Waypoint-v0"), ends
+    assert (ends["terminated"] > 0) == (env_id != "earthworm_gym/Straight-v0"), ends
     # partial reset with reset_mask resets only those robots, as SyncVectorEnv does
     mask = np.array([False, True, False])
     a, b = vec.reset(seed=3, options={"reset_mask": mask}), sync.reset(
         seed=3, options={"reset_mask": mask.copy()})
     assert np.array_equal(a[0][1], b[0][1])
     assert_infos_equal(a[1], b[1])
+
+
+def test_next_step_ignores_the_action_of_a_robot_it_resets():
+    """NEXT_STEP: the step after an episode's end resets the robot whatever its action
+    (even NaN) and returns reward 0 and both flags False; DISABLED refuses to step it."""
+    vec = StraightVectorEnv(2, max_episode_steps=3)
+    _, first = vec.reset(seed=0)
+    for _ in range(3):
+        *_, truncated, _ = vec.step(np.zeros((2, N_ACT)))
+    assert truncated.all()
+    actions = np.zeros((2, N_ACT))
+    actions[0] = np.nan  # robot 0 is reset: its action is not used
+    obs, reward, terminated, truncated, infos = vec.step(actions)
+    fresh, _ = StraightVectorEnv(2).reset(seed=0)
+    assert np.array_equal(obs, fresh)  # both at rest, relaxed, on their goal axes
+    assert infos["_head_heading"].all()  # reset infos: the generators continued
+    assert (infos["head_heading"] != first["head_heading"]).all()
+    assert reward.tolist() == [0.0, 0.0] and not terminated.any() and not truncated.any()
+    assert "dissipation" not in infos and "reward_progress" not in infos  # step-only keys
+    disabled = StraightVectorEnv(2, max_episode_steps=1, autoreset_mode="disabled")
+    disabled.reset(seed=0)
+    disabled.step(np.zeros((2, N_ACT)))
+    with pytest.raises(gym.error.ResetNeeded, match=r"robots \[0, 1\]"):
+        disabled.step(np.zeros((2, N_ACT)))
+    disabled.reset(options={"reset_mask": np.array([True, True])})
+    disabled.step(np.zeros((2, N_ACT)))
+
+
+def _wrapped(env):
+    from gymnasium.wrappers import vector as vw
+
+    env = vw.RecordEpisodeStatistics(env)
+    env = vw.ClipAction(env)
+    env = vw.NormalizeObservation(env)
+    env = vw.NormalizeReward(env)
+    env = vw.TransformObservation(env, lambda o: np.clip(o, -5.0, 5.0))
+    return vw.TransformReward(env, lambda r: 2.0 * r)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_vector_wrappers_on_the_native_env(env_id):
+    """Gymnasium's vector wrappers (default arguments) stack on the native env and give
+    exactly what they give on SyncVectorEnv; the episode statistics match the rewards."""
+    n, limit = 3, 10
+    kw = QUICK_END[env_id]
+    vec = _wrapped(gym.make_vec(env_id, n, vectorization_mode="vector_entry_point",
+                                max_episode_steps=limit, **kw))
+    sync = _wrapped(gym.make_vec(env_id, n, vectorization_mode="sync",
+                                 max_episode_steps=limit, **kw))
+    raw = gym.make_vec(env_id, n, vectorization_mode="vector_entry_point",
+                       max_episode_steps=limit, **kw)
+    a, b = vec.reset(seed=4), sync.reset(seed=4)
+    raw.reset(seed=4)
+    assert np.array_equal(a[0], b[0])
+    rng = np.random.default_rng(2)
+    returns, episodes = np.zeros(n), 0
+    for _ in range(25):
+        actions = rng.uniform(-1.5, 1.5, (n, N_ACT))  # ClipAction clips to [-1, 1]
+        x, y, z = vec.step(actions), sync.step(actions), raw.step(actions)
+        for u, v in zip(x[:4], y[:4], strict=True):
+            assert np.array_equal(u, v)
+        assert np.abs(x[0]).max() <= 5.0
+        returns += z[1]
+        if "episode" in x[4]:
+            ended = x[4]["_episode"]
+            assert np.array_equal(ended, z[2] | z[3])
+            assert np.allclose(x[4]["episode"]["r"][ended], returns[ended], rtol=1e-6)
+            assert np.array_equal(y[4]["episode"]["r"], x[4]["episode"]["r"])
+            returns[ended] = 0.0
+            episodes += int(ended.sum())
+    assert episodes >= n
 
 
 def test_seed_semantics():
@@ -222,7 +324,8 @@ def test_soak_100k_random_steps_finite_and_in_space():
     """100 robots x 1000 steps of random actions (with domain randomisation, autoresets,
     optional observation columns): everything finite, observations inside the space."""
     n, steps = 100, 1000
-    vec = WaypointVectorEnv(n, max_episode_steps=250, randomize_friction=(0.5, 1.5),
+    vec = WaypointVectorEnv(n, max_episode_steps=250, autoreset_mode=AutoresetMode.SAME_STEP,
+                            randomize_friction=(0.5, 1.5),
                             randomize_mass=(0.7, 1.3), randomize_actuator_speed=(0.5, 1.5),
                             gait_clock_period=3.0, include_pose=True)
     space = vec.single_observation_space

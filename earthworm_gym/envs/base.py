@@ -18,7 +18,8 @@ import gymnasium as gym
 import numpy as np
 
 from ..params import RobotParams
-from .core import RobotBatch, Task, check_actions, positive, render_fps_for, resolve_params
+from .core import RobotBatch, Task, check_actions, render_fps_for
+from .options import EnvOptions, options_table
 from .rendering import RobotRenderer
 
 __all__ = ["COMMON_DOC", "EarthwormEnv", "make_robot_batch"]
@@ -31,8 +32,8 @@ COMMON_DOC = r"""
     j, from the head). Action `u` commands the target length
     `l_max - (1 - u) (l_max - l_min) / 2`: -1 fully contracted (`l_min`), +1 relaxed
     (`l_max`). Targets are held for one control period `dt` and tracked by the
-    time-optimal servo model (speed `v_max`, acceleration `a_max`, shared/MODEL.md
-    section 5), the same model hand-designed gaits go through. Values outside
+    time-optimal servo model (speed `v_max`, acceleration `a_max`, docs/model.md,
+    actuator), the same model hand-designed gaits go through. Values outside
     [-1, 1] are clipped (the result is identical to passing the clipped action);
     NaN or infinite entries, or a wrong shape, raise `ValueError` and leave the state
     untouched.
@@ -81,32 +82,9 @@ COMMON_DOC = r"""
     randomised ones), the mass factor, the actuator-speed factor, the start heading, then the task's goal.
 
     ## Common Arguments
+    Keyword arguments of every environment (an `EnvOptions`); the others go to the task.
 
-    | Parameter | Type | Default | Description |
-    |---|---|---|---|
-    | `params` | RobotParams, dict, None | `None` | the robot; a dict overrides defaults (1) |
-    | `dt` | float | `0.1` | control period, s (2) |
-    | `model` | str | `"dynamic"` | `"dynamic"` or `"kinematic"` (GAITS.md section 3) |
-    | `start_heading` | float or None | `None` | fixed start heading, rad; None: random |
-    | `randomize_friction` | None, pair, dict | `None` | friction randomisation (3) |
-    | `randomize_mass` | None or pair | `None` | plate mass times U(low, high); J scales too (5) |
-    | `randomize_actuator_speed` | None or pair | `None` | actuator speed limit v_max times U(low, high) (4) |
-    | `ctrl_cost_weight` | float | `1e-3` | weight of `reward_ctrl` |
-    | `gait_clock_period` | float or None | `None` | add a gait clock of this period, s |
-    | `include_pose` | bool | `False` | add head x, y, sin and cos of the heading |
-    | `render_mode` | str or None | `None` | `"human"` or `"rgb_array"` |
-    | `render_width` | int | `640` | frame width, pixels |
-    | `render_height` | int | `480` | frame height, pixels |
-    | `trail_length` | int | `500` | head positions kept for the drawn trail |
-
-    (1) fields of `RobotParams.default()`. (2) the physics runs `params.substeps(dt)`
-    steps of `dt / n_sub` per control period. (3) `(low, high)`: xi_tp, xi_tn and xi_n
-    each times an independent factor U(low, high); a dict `{"xi_tp": (low, high), ...}`:
-    absolute ranges for the listed coefficients. (4) one factor for every actuator of the
-    robot (servo speed varies with supply voltage and load); the observed rates stay
-    divided by the nominal v_max, so their bounds become `[-max(1, high), max(1, high)]`.
-    (5) friction (m g xi) and inertia (m, J) scale together, so the motion does not change;
-    the friction work (`dissipation`) scales with the factor.
+""" + "\n".join("    " + line for line in options_table().splitlines()) + r"""
 
     ## Rendering
     Top-down view (pygame, `RobotRenderer`): plates (head in red), actuators coloured
@@ -120,86 +98,45 @@ COMMON_DOC = r"""
 """
 
 
-def make_robot_batch(
-    task_class: type[Task],
-    num_robots: int,
-    *,
-    params: RobotParams | Mapping[str, Any] | None = None,
-    dt: float = 0.1,
-    model: str = "dynamic",
-    start_heading: float | None = None,
-    randomize_friction: Any = None,
-    randomize_mass: Any = None,
-    randomize_actuator_speed: Any = None,
-    ctrl_cost_weight: float = 1e-3,
-    gait_clock_period: float | None = None,
-    include_pose: bool = False,
-    trail_length: int = 0,
-    task_kwargs: Mapping[str, Any] | None = None,
-) -> RobotBatch:
+def make_robot_batch(task_class: type[Task], num_robots: int, options: EnvOptions,
+                     task_kwargs: Mapping[str, Any] | None = None) -> RobotBatch:
     """Build the task and the :class:`RobotBatch` of ``num_robots`` robots doing it."""
-    p = resolve_params(params)
-    dt = positive("dt", dt)
-    task = task_class(num_robots, p, dt, **dict(task_kwargs or {}))
-    return RobotBatch(
-        num_robots, task, p, dt, model=model, start_heading=start_heading,
-        randomize_friction=randomize_friction, randomize_mass=randomize_mass,
-        randomize_actuator_speed=randomize_actuator_speed,
-        ctrl_cost_weight=ctrl_cost_weight, gait_clock_period=gait_clock_period,
-        include_pose=include_pose, trail_length=trail_length,
-    )
+    task = task_class(num_robots, options.params, options.dt, **dict(task_kwargs or {}))
+    return RobotBatch(num_robots, task, options)
 
 
 class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
     """One earthworm-like robot doing the task :attr:`task_class`.
 
     Use a task subclass (``StraightEnv``, ``TurnEnv``, ``WaypointEnv``); their
-    docstrings document observation, rewards and arguments. Keyword arguments not
-    listed in :data:`COMMON_DOC` go to the task's constructor.
+    docstrings document observation, rewards and arguments. Keyword arguments that are
+    fields of :class:`~earthworm_gym.envs.options.EnvOptions` are the common options, the
+    others go to the task's constructor; or pass a ready ``options`` and the task's
+    arguments as keywords.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
     #: The task class; set by subclasses.
     task_class: ClassVar[type[Task]]
 
-    def __init__(
-        self,
-        *,
-        params: RobotParams | Mapping[str, Any] | None = None,
-        dt: float = 0.1,
-        model: str = "dynamic",
-        start_heading: float | None = None,
-        randomize_friction: Any = None,
-        randomize_mass: Any = None,
-        randomize_actuator_speed: Any = None,
-        ctrl_cost_weight: float = 1e-3,
-        gait_clock_period: float | None = None,
-        include_pose: bool = False,
-        render_mode: str | None = None,
-        render_width: int = 640,
-        render_height: int = 480,
-        trail_length: int = 500,
-        **task_kwargs: Any,
-    ) -> None:
+    def __init__(self, options: EnvOptions | None = None, **kwargs: Any) -> None:
+        if options is None:
+            options, task_kwargs = EnvOptions.split(kwargs)
+        else:
+            task_kwargs = kwargs
+        render_mode = options.render_mode
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode = {render_mode!r}: must be None or one of "
                 f"{self.metadata['render_modes']}"
             )
-        self._robots = make_robot_batch(
-            self.task_class, 1, params=params, dt=dt, model=model,
-            start_heading=start_heading, randomize_friction=randomize_friction,
-            randomize_mass=randomize_mass, randomize_actuator_speed=randomize_actuator_speed,
-            ctrl_cost_weight=ctrl_cost_weight,
-            gait_clock_period=gait_clock_period, include_pose=include_pose,
-            trail_length=trail_length if render_mode is not None else 0,
-            task_kwargs=task_kwargs,
-        )
+        self.options = options
+        self._robots = make_robot_batch(self.task_class, 1, options, task_kwargs)
         self.params: RobotParams = self._robots.params
         self.dt: float = self._robots.dt
         self.render_mode = render_mode
-        self.render_width = int(render_width)
-        self.render_height = int(render_height)
+        self.render_width = options.render_width
+        self.render_height = options.render_height
         self.metadata = {**type(self).metadata, "render_fps": render_fps_for(self.dt)}
         self.observation_space = self._robots.observation_space
         self.action_space = self._robots.action_space

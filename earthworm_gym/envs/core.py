@@ -19,7 +19,7 @@ The single environment (:class:`earthworm_gym.envs.base.EarthwormEnv`) is a
 robot's own row), and the kernels are bit-identical for any batch size, so robot ``i``
 of a batch evolves bit for bit like a single robot with the same seed.
 
-Conventions (shared/MODEL.md section 1): ``n`` segments, ``N = n + 1`` plates, plate 1
+Conventions (docs/model.md): ``n`` segments, ``N = n + 1`` plates, plate 1
 the head; actuator order ``(a_1, b_1, ..., a_n, b_n)`` (left, right of each segment);
 SI units; angles in rad, counter-clockwise positive.
 """
@@ -31,24 +31,24 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
-import numba
-import numba.np.ufunc.parallel as _numba_parallel
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
-from ..gaits import finite_real as _finite  # one finite-number check for the package
+from .. import checks
 from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.actuator import command_targets
 from ..physics.dynamics import (
     MODELS,
     make_contact_state,
     observe_batch,
+    observe_serial,
     step_batch,
     step_serial,
 )
 from ..simulate import relaxed_state
 from .kernels import INFO_POSE, assemble
+from .options import EnvOptions, resolve_params
 
 __all__ = [
     "InfoColumn",
@@ -79,29 +79,6 @@ def wrap_angle(angle: np.ndarray) -> np.ndarray:
     return np.mod(angle + _PI, _TWO_PI) - _PI
 
 
-_thread_mask: tuple[Callable[[], int], Callable[[int], None]] | None = None
-
-
-def thread_mask_functions() -> tuple[Callable[[], int], Callable[[int], None]]:
-    """``(get, set)`` of this thread's Numba thread count (the mask of the parallel kernels).
-
-    ``numba.get_num_threads`` / ``set_num_threads`` take the pool's launch locks on every
-    call (about 3 us each); once the pool is running they only call two C entry points of
-    the threading layer, which Numba binds as ``numba.np.ufunc.parallel._get_num_threads`` /
-    ``_set_num_threads``. Those are used directly when present (same effect, a tenth of
-    the cost); otherwise the public functions.
-    """
-    global _thread_mask
-    if _thread_mask is None:
-        numba.get_num_threads()  # launches the thread pool, which binds the entry points
-        get = getattr(_numba_parallel, "_get_num_threads", None)
-        set_ = getattr(_numba_parallel, "_set_num_threads", None)
-        if not (callable(get) and callable(set_)):  # pragma: no cover - other Numba versions
-            get, set_ = numba.get_num_threads, numba.set_num_threads
-        _thread_mask = (get, set_)
-    return _thread_mask
-
-
 def dict_display(keys: Sequence[str], kinds: Mapping[str, type]) -> Callable[[list], dict]:
     """A function ``values -> {keys[j]: values[j]}`` (``kinds[key](values[j])`` for the
     keys in ``kinds``), written as one dict display: the single environment builds its
@@ -119,61 +96,10 @@ def dict_display(keys: Sequence[str], kinds: Mapping[str, type]) -> Callable[[li
     return eval(f"lambda v: {{{', '.join(items)}}}", {"int": int, "bool": bool, "float": float})
 
 
-def resolve_params(params: RobotParams | Mapping[str, Any] | None) -> RobotParams:
-    """``params`` as a validated :class:`RobotParams`.
-
-    ``None`` gives ``RobotParams.default()``; a mapping gives the defaults with those
-    fields overridden (unknown names raise ``ValueError``).
-    """
-    if params is None:
-        return RobotParams.default()
-    if isinstance(params, RobotParams):
-        return params
-    if isinstance(params, Mapping):
-        return RobotParams.default().replace(**dict(params))
-    raise ValueError(
-        f"params must be a RobotParams, a dict of overrides or None, got {type(params).__name__}"
-    )
-
-
 def render_fps_for(dt: float) -> int | float:
     """``metadata["render_fps"]`` for a control period ``dt`` s: ``1 / dt`` (an int when whole)."""
     fps = 1.0 / dt
     return int(round(fps)) if abs(fps - round(fps)) < 1e-9 * max(1.0, fps) else fps
-
-
-def positive(name: str, value: Any) -> float:
-    """``value`` as a float > 0, else ``ValueError`` naming ``name``."""
-    v = _finite(name, value)
-    if v <= 0.0:
-        raise ValueError(f"{name} = {value!r}: must be > 0")
-    return v
-
-
-def non_negative(name: str, value: Any) -> float:
-    """``value`` as a float >= 0, else ``ValueError`` naming ``name``."""
-    v = _finite(name, value)
-    if v < 0.0:
-        raise ValueError(f"{name} = {value!r}: must be >= 0")
-    return v
-
-
-def real_range(name: str, value: Any, *, positive_low: bool = False,
-               lo_bound: float = -math.inf, hi_bound: float = math.inf) -> tuple[float, float]:
-    """``(low, high)`` with ``low <= high`` inside ``[lo_bound, hi_bound]``, else ``ValueError``."""
-    try:
-        lo_raw, hi_raw = value
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r}: must be a pair (low, high)") from None
-    lo = _finite(f"{name}[0]", lo_raw)
-    hi = _finite(f"{name}[1]", hi_raw)
-    if lo > hi:
-        raise ValueError(f"{name} = {value!r}: low must be <= high")
-    if positive_low and lo <= 0.0:
-        raise ValueError(f"{name} = {value!r}: low must be > 0")
-    if lo < lo_bound or hi > hi_bound:
-        raise ValueError(f"{name} = {value!r}: must lie inside [{lo_bound}, {hi_bound}]")
-    return lo, hi
 
 
 def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -199,25 +125,6 @@ def nonfinite_action_error(actions: np.ndarray) -> ValueError:
         f"action contains NaN or infinite values at index {[tuple(map(int, b)) for b in bad]}"
         " (the environment's state is unchanged)"
     )
-
-
-def _parse_friction(spec: Any) -> list[tuple[int, float, float, bool]]:
-    """Friction randomisation -> [(phys column, low, high, is_factor)] in draw order."""
-    if spec is None:
-        return []
-    if isinstance(spec, Mapping):
-        unknown = sorted(set(spec) - set(_FRICTION_COLUMNS))
-        if unknown:
-            raise ValueError(f"randomize_friction has unknown key(s) {unknown}; "
-                             f"allowed: {list(_FRICTION_COLUMNS)}")
-        ranges = []
-        for name, col in _FRICTION_COLUMNS.items():
-            if name in spec:
-                lo, hi = real_range(f"randomize_friction[{name!r}]", spec[name], positive_low=True)
-                ranges.append((col, lo, hi, False))
-        return ranges
-    lo, hi = real_range("randomize_friction", spec, positive_low=True)
-    return [(col, lo, hi, True) for col in _FRICTION_COLUMNS.values()]
 
 
 # ----------------------------------------------------------------------------- tasks
@@ -287,31 +194,11 @@ class RobotBatch:
     Parameters
     ----------
     num_robots : B >= 1.
-    task : the task, built for the same B, params and dt.
-    params : the nominal robot (every robot's parameter row starts from it at reset).
-    dt : control period in s; each step is ``params.substeps(dt)`` physics steps of
-        ``h = dt / n_sub``.
-    model : ``"dynamic"`` or ``"kinematic"`` (``earthworm_gym.physics.MODELS``).
-    start_heading : fixed head heading at reset (rad), or ``None`` to draw it uniformly
-        in ``[-pi, pi)`` each episode.
-    randomize_friction : ``None``; ``(low, high)``: xi_tp, xi_tn and xi_n are each
-        multiplied by an independent factor drawn uniformly in ``[low, high]`` per episode;
-        or a dict ``{"xi_tp": (low, high), ...}`` of absolute ranges (missing keys keep the
-        nominal value).
-    randomize_mass : ``None`` or ``(low, high)``: plate mass multiplied by a factor drawn
-        uniformly in ``[low, high]`` per episode; the plate inertia J is scaled by the same
-        factor (so J = m r^2 / 3 when ``params.plate_inertia`` is None). Friction (m g xi)
-        and inertia then scale together, so the motion is unchanged up to rounding; only
-        the friction work scales (tests/test_physics.py).
-    randomize_actuator_speed : ``None`` or ``(low, high)``: the actuator speed limit v_max
-        of every actuator of the robot multiplied by one factor drawn uniformly in
-        ``[low, high]`` per episode (the acceleration limit stays nominal). Observed rates
-        are still divided by the nominal v_max, so their bounds are ``+-max(1, high)``.
-    ctrl_cost_weight : weight of the control cost (see :meth:`step`).
-    gait_clock_period : ``None``, or a period T in s: the observation gets
-        ``sin(2 pi t / T), cos(2 pi t / T)`` with t the episode time.
-    include_pose : add head x, y (m), sin and cos of the head heading to the observation.
-    trail_length : number of past head positions kept per robot for rendering (0: none).
+    task : the task, built for the same B, ``options.params`` and ``options.dt``.
+    options : the validated :class:`~earthworm_gym.envs.options.EnvOptions` (robot,
+        control period, model, domain randomisation, observation extras, trail). Each step
+        is ``params.substeps(dt)`` physics steps of ``h = dt / n_sub``; the head trail is
+        kept only when ``options.render_mode`` is set.
 
     Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
     coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the actuator-speed
@@ -324,54 +211,28 @@ class RobotBatch:
     (B, N, 2), ``head`` (B, 6) (see ``observe_batch``).
     """
 
-    def __init__(
-        self,
-        num_robots: int,
-        task: Task,
-        params: RobotParams,
-        dt: float,
-        *,
-        model: str = "dynamic",
-        start_heading: float | None = None,
-        randomize_friction: Any = None,
-        randomize_mass: Any = None,
-        randomize_actuator_speed: Any = None,
-        ctrl_cost_weight: float = 1e-3,
-        gait_clock_period: float | None = None,
-        include_pose: bool = False,
-        trail_length: int = 0,
-    ) -> None:
-        if isinstance(num_robots, bool) or not isinstance(num_robots, (int, np.integer)) \
-                or num_robots < 1:
-            raise ValueError(f"num_envs = {num_robots!r}: must be an integer >= 1")
-        if model not in MODELS:
-            raise ValueError(f"model = {model!r}: must be one of {sorted(MODELS)}")
-        self.num_robots = B = int(num_robots)
+    def __init__(self, num_robots: int, task: Task, options: EnvOptions) -> None:
+        self.num_robots = B = checks.integer("num_envs", num_robots, low=1)
         self._serial = B == 1
         if task.num_robots != B:
             raise ValueError(f"task is built for {task.num_robots} robots, not {B}")
         self.task = task
-        self.params = params
-        self.dt = positive("dt", dt)
+        self.options = options
+        self.params = params = options.params
+        self.dt = options.dt
         self.n_sub = params.substeps(self.dt)
         self.h = self.dt / self.n_sub
-        self.model = model
-        self._model_id = MODELS[model]
-        self.start_heading = None if start_heading is None else _finite("start_heading",
-                                                                          start_heading)
-        self._friction = _parse_friction(randomize_friction)
-        self._mass = None if randomize_mass is None else real_range(
-            "randomize_mass", randomize_mass, positive_low=True)
-        self._actuator_speed = None if randomize_actuator_speed is None else real_range(
-            "randomize_actuator_speed", randomize_actuator_speed, positive_low=True)
-        self.ctrl_cost_weight = non_negative("ctrl_cost_weight", ctrl_cost_weight)
-        self.gait_clock_period = None if gait_clock_period is None else positive(
-            "gait_clock_period", gait_clock_period)
-        self.include_pose = bool(include_pose)
-        if isinstance(trail_length, bool) or not isinstance(trail_length, (int, np.integer)) \
-                or trail_length < 0:
-            raise ValueError(f"trail_length = {trail_length!r}: must be an integer >= 0")
-        self.trail_length = int(trail_length)
+        self.model = options.model
+        self._model_id = MODELS[options.model]
+        self.start_heading = options.start_heading
+        self._friction = [(_FRICTION_COLUMNS[name], lo, hi, is_factor)
+                          for name, lo, hi, is_factor in options.friction_ranges]
+        self._mass = options.randomize_mass
+        self._actuator_speed = options.randomize_actuator_speed
+        self.ctrl_cost_weight = options.ctrl_cost_weight
+        self.gait_clock_period = options.gait_clock_period
+        self.include_pose = options.include_pose
+        self.trail_length = options.drawn_trail_length
 
         n = params.n_segments
         self.n_segments = n
@@ -523,9 +384,10 @@ class RobotBatch:
 
     def _observe(self, rows: slice | np.ndarray) -> None:
         """Update the observables (s, sdot, beta, plate_xy, head) of robots ``rows``."""
+        observe = observe_serial if self._serial else observe_batch
         if isinstance(rows, slice):
-            observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
-                          self.plate_xy, self.head)
+            observe(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
+                    self.plate_xy, self.head)
             return
         k = len(rows)
         n = self.n_segments
@@ -534,30 +396,13 @@ class RobotBatch:
         beta = np.empty((k, n + 1))
         plate_xy = np.empty((k, n + 1, 2))
         head = np.empty((k, 6))
-        observe_batch(self.phys[rows], self.body[rows], self.plan[rows], s, sdot, beta,
-                      plate_xy, head)
+        observe(self.phys[rows], self.body[rows], self.plan[rows], s, sdot, beta, plate_xy,
+                head)
         self.s[rows] = s
         self.sdot[rows] = sdot
         self.beta[rows] = beta
         self.plate_xy[rows] = plate_xy
         self.head[rows] = head
-
-    def _serial_threads(self) -> int:
-        """With one robot, mask this thread's Numba threads to 1 for the kernel calls that
-        follow; returns the count to restore afterwards (0: nothing to restore).
-
-        One robot leaves the parallel kernels nothing to share out, and waking idle worker
-        threads costs milliseconds on a loaded machine (e.g. many SubprocVecEnv workers):
-        run them on this thread only (the mask is thread-local).
-        """
-        if not self._serial:
-            return 0
-        get_threads, set_threads = thread_mask_functions()
-        threads = get_threads()
-        if threads <= 1:
-            return 0
-        set_threads(1)
-        return threads
 
     def _push_trail(self, rows: np.ndarray) -> None:
         self.trail[rows, self.trail_next[rows]] = self.head[rows, 0:2]
@@ -614,12 +459,7 @@ class RobotBatch:
         self._ready = bool(self.is_reset.all())
         rows: slice | np.ndarray = slice(None) if len(idx) == self.num_robots and \
             np.array_equal(idx, self._all) else idx
-        threads = self._serial_threads()
-        try:
-            self._observe(rows)
-        finally:
-            if threads:
-                thread_mask_functions()[1](threads)
+        self._observe(rows)
         self.task.reset(self, idx, options)
         if self.trail_length:
             self.trail_count[idx] = 0

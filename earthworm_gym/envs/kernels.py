@@ -4,11 +4,10 @@ After the physics kernel (``earthworm_gym.physics.dynamics.step_batch``) and the
 own kernel (which writes its reward terms, goal columns and state info, see
 :class:`earthworm_gym.envs.core.Task`), :func:`assemble` writes in one call what an
 environment returns: the float32 observations, the rewards and the info values of the
-robots ``rows``. It does for one robot what the numpy it replaced did with a dozen
-small calls on (1,)-shaped arrays, each of which cost more than the arithmetic (about
-20 us of the single environment's step, now 5 us). The arithmetic and its order are
-those of that numpy, so the values are the same bit for bit (where numpy's float64 sin
-and cos are libm's, as on this project's machines; numpy uses SVML on AVX-512 hosts).
+robots ``rows``: one compiled call instead of a dozen small numpy calls on (1,)-shaped
+arrays, each of which would cost more than its arithmetic. The arithmetic and its order
+are those of the numpy formulas in the docstrings, so the values agree with numpy bit for
+bit where numpy's float64 sin and cos are libm's (numpy uses SVML on AVX-512 hosts).
 No Gymnasium here, no Python objects: plain arrays and scalars.
 
 Layouts (n segments, N = n + 1 plates, T task reward terms, m goal columns, K task info

@@ -5,7 +5,7 @@ lengths, head trail, optional goal), in the manner of Gymnasium's classic-contro
 renderers: ``render_mode="rgb_array"`` returns an ``(H, W, 3)`` ``uint8`` image,
 ``render_mode="human"`` shows it in a window and returns ``None``.
 
-Frames follow shared/MODEL.md section 1: plate ``i`` has centre ``c_i`` and
+Frames follow the model's conventions (docs/model.md): plate ``i`` has centre ``c_i`` and
 heading ``theta_i``, left unit vector ``n_i = (-sin theta_i, cos theta_i)``; the
 plate spans ``c_i +- r n_i``. Segment ``j`` joins plate ``j`` (front) and ``j+1``
 (rear); its left actuator (length ``a_j``) joins the ``+r`` ends, its right one

@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..checks import non_negative
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, non_negative
+from .core import RobotBatch, Task
 
 __all__ = ["MAX_EPISODE_STEPS", "StraightEnv", "StraightTask"]
 
@@ -131,7 +132,7 @@ class StraightEnv(EarthwormEnv):
     __doc__ = r"""
     ## Description
     Straight-line crawling of the planar metameric earthworm-like robot
-    (shared/MODEL.md): n segments (6 by default), each with a left and a right
+    (docs/model.md): n segments (6 by default), each with a left and a right
     length actuator, join n + 1 plates that slide on the ground with anisotropic
     Coulomb friction. The robot starts at rest with a random heading; the goal is to
     move its centre of mass as fast as possible along that initial heading (the goal
@@ -173,6 +174,3 @@ class StraightEnv(EarthwormEnv):
     Reset `options`: none.
     """
     task_class = StraightTask
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)

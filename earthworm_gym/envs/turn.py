@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..checks import finite_real, non_negative, real_range
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, _finite, non_negative, real_range
+from .core import RobotBatch, Task
 
 __all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
 
@@ -102,7 +103,7 @@ class TurnTask(Task):
         self.turn_range_deg = real_range("turn_range_deg", turn_range_deg, lo_bound=0.0,
                                          hi_bound=180.0)
         self.heading_reward_weight = non_negative("heading_reward_weight", heading_reward_weight)
-        self.success_tolerance_deg = _finite("success_tolerance_deg", success_tolerance_deg)
+        self.success_tolerance_deg = finite_real("success_tolerance_deg", success_tolerance_deg)
         if not 0.0 < self.success_tolerance_deg <= 180.0:
             raise ValueError(
                 f"success_tolerance_deg = {success_tolerance_deg!r}: must be in (0, 180]")
@@ -123,7 +124,7 @@ class TurnTask(Task):
         """Target = start heading + s * U(turn_range_deg), s = -1 or +1 with equal odds
         (draws: the angle, then the sign). ``options={"target_heading": rad}`` sets the
         absolute target heading instead (no draws)."""
-        given = None if not options or "target_heading" not in options else _finite(
+        given = None if not options or "target_heading" not in options else finite_real(
             "options['target_heading']", options["target_heading"])
         lo, hi = self.turn_range_deg
         for i in idx:
@@ -151,7 +152,7 @@ class TurnTask(Task):
 class TurnEnv(EarthwormEnv):
     __doc__ = r"""
     ## Description
-    Turning of the planar metameric earthworm-like robot (shared/MODEL.md). The robot
+    Turning of the planar metameric earthworm-like robot (docs/model.md). The robot
     starts at rest with a random heading and a target heading 45 to 180 degrees to its
     left or right (drawn each episode); the goal is to bring the head heading to the
     target and hold it there.
@@ -198,6 +199,3 @@ class TurnEnv(EarthwormEnv):
     Reset `options`: `{"target_heading": rad}` sets the absolute target heading.
     """
     task_class = TurnTask
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)

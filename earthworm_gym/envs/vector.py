@@ -4,17 +4,25 @@
 and three serial ones over the batch (actions to targets, the task's step kernel and
 ``kernels.assemble`` for observations, rewards and infos; see :mod:`.core`). It is
 equivalent, bit for bit, to ``SyncVectorEnv`` over ``num_envs`` single environments
-wrapped in ``TimeLimit(max_episode_steps)`` with ``autoreset_mode=SAME_STEP`` (see
-``tests/test_vector_env.py``):
+wrapped in ``TimeLimit(max_episode_steps)``, in each of Gymnasium's autoreset modes
+(``tests/test_vector_env.py``):
 
 * ``reset(seed=s)`` seeds robot i with ``s + i`` (a list gives one seed per robot;
   ``None`` keeps the generators, or draws fresh entropy on the first reset);
-* on termination or truncation a robot is reset inside the same step: the returned
-  observation row is its reset observation; ``infos["final_obs"]`` (object array,
-  mask ``infos["_final_obs"]``) holds the last observation of the finished episodes
+  ``options["reset_mask"]`` resets only the robots it marks;
+* ``autoreset_mode=NEXT_STEP`` (the default, as Gymnasium's): the step after a robot's
+  episode ended resets it instead of stepping it (its action is ignored) and returns its
+  reset observation and info, reward 0, ``terminated`` and ``truncated`` False;
+* ``autoreset_mode=SAME_STEP``: a robot is reset inside the step that ends its episode:
+  the returned observation row is its reset observation; ``infos["final_obs"]`` (object
+  array, mask ``infos["_final_obs"]``) holds the last observation of the finished episodes
   and ``infos["final_info"]`` (dict of arrays with ``_key`` masks, mask
-  ``infos["_final_info"]``) their last step info; the top-level info entries of a reset
-  robot are its reset info (keys only a step has are masked out for it);
+  ``infos["_final_info"]``) their last step info (what stable-baselines3 needs);
+* ``autoreset_mode=DISABLED``: the caller resets finished robots with
+  ``reset(options={"reset_mask": mask})``; stepping a finished robot raises
+  ``ResetNeeded``;
+* the top-level info entries of a robot reset in the step are its reset info (keys only
+  a step has are masked out for it);
 * ``max_episode_steps`` truncates (``truncated`` is set on the step that reaches it,
   also when the episode terminates on that step, as ``TimeLimit`` does).
 
@@ -24,7 +32,6 @@ returns a tuple with one frame per robot (as ``SyncVectorEnv`` does).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -33,10 +40,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..params import RobotParams
+from .. import checks
 from . import straight, turn, waypoint
 from .base import draw_robot, make_robot_batch
-from .core import RobotBatch, Task, render_fps_for, seeds_for
+from .core import RobotBatch, Task, check_actions, render_fps_for, seeds_for
+from .options import EnvOptions
 from .rendering import RobotRenderer
 
 __all__ = [
@@ -48,15 +56,16 @@ __all__ = [
 
 
 class EarthwormVectorEnv(VectorEnv):
-    """``num_envs`` earthworm-like robots doing :attr:`task_class`, autoreset in the same step.
+    """``num_envs`` earthworm-like robots doing :attr:`task_class` (see the module docstring).
 
-    Arguments are those of the single environment (see ``StraightEnv`` etc.; task
-    arguments go to the task) plus:
+    Arguments are those of the single environment (the common options of
+    :class:`~earthworm_gym.envs.options.EnvOptions` and the task's arguments) plus:
 
     | Parameter | Type | Default | Description |
     |---|---|---|---|
     | `num_envs` | int | `1` | number of robots |
     | `max_episode_steps` | int or None | registered limit | truncation; None: never |
+    | `autoreset_mode` | AutoresetMode or str | `NEXT_STEP` | `NEXT_STEP`, `SAME_STEP` or `DISABLED` |
     | `render_mode` | None or `"rgb_array"` | `None` | `render()`: one frame per robot |
 
     Actions ``(num_envs, 2n)``: NaN, inf or a wrong shape raise ``ValueError`` before any
@@ -64,7 +73,7 @@ class EarthwormVectorEnv(VectorEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
-        "autoreset_mode": AutoresetMode.SAME_STEP,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
         "render_modes": ["rgb_array"],
         "render_fps": 10,
     }
@@ -76,58 +85,47 @@ class EarthwormVectorEnv(VectorEnv):
         num_envs: int = 1,
         *,
         max_episode_steps: int | None | str = "default",
-        params: RobotParams | Mapping[str, Any] | None = None,
-        dt: float = 0.1,
-        model: str = "dynamic",
-        start_heading: float | None = None,
-        randomize_friction: Any = None,
-        randomize_mass: Any = None,
-        randomize_actuator_speed: Any = None,
-        ctrl_cost_weight: float = 1e-3,
-        gait_clock_period: float | None = None,
-        include_pose: bool = False,
-        render_mode: str | None = None,
-        render_width: int = 640,
-        render_height: int = 480,
-        trail_length: int = 500,
-        **task_kwargs: Any,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        options: EnvOptions | None = None,
+        **kwargs: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if options is None:
+            options, task_kwargs = EnvOptions.split(kwargs)
+        else:
+            task_kwargs = kwargs
+        if options.render_mode is not None and \
+                options.render_mode not in self.metadata["render_modes"]:
             raise ValueError(
-                f"render_mode = {render_mode!r}: the vector environment supports None or "
-                f"{self.metadata['render_modes']}"
+                f"render_mode = {options.render_mode!r}: the vector environment supports None "
+                f"or {self.metadata['render_modes']}"
             )
         if isinstance(max_episode_steps, str) and max_episode_steps == "default":
             max_episode_steps = self.default_max_episode_steps
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
-        ):
+        if max_episode_steps is not None and not (
+                checks.is_integer(max_episode_steps) and max_episode_steps >= 1):
             raise ValueError(
                 f"max_episode_steps = {max_episode_steps!r}: must be an int >= 1 or None")
-        self._robots: RobotBatch = make_robot_batch(
-            self.task_class, num_envs, params=params, dt=dt, model=model,
-            start_heading=start_heading, randomize_friction=randomize_friction,
-            randomize_mass=randomize_mass, randomize_actuator_speed=randomize_actuator_speed,
-            ctrl_cost_weight=ctrl_cost_weight,
-            gait_clock_period=gait_clock_period, include_pose=include_pose,
-            trail_length=trail_length if render_mode is not None else 0,
-            task_kwargs=task_kwargs,
-        )
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.options = options
+        self._robots: RobotBatch = make_robot_batch(self.task_class, num_envs, options,
+                                                    task_kwargs)
         self.num_envs = self._robots.num_robots
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.params = self._robots.params
         self.dt = self._robots.dt
-        self.render_mode = render_mode
-        self.render_width = int(render_width)
-        self.render_height = int(render_height)
-        self.metadata = {**type(self).metadata, "render_fps": render_fps_for(self.dt)}
+        self.render_mode = options.render_mode
+        self.render_width = options.render_width
+        self.render_height = options.render_height
+        self.metadata = {**type(self).metadata, "render_fps": render_fps_for(self.dt),
+                         "autoreset_mode": self.autoreset_mode}
         self.single_observation_space = self._robots.observation_space
         self.single_action_space = self._robots.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._obs = np.zeros((self.num_envs, self.single_observation_space.shape[0]),
                              dtype=np.float32)
+        # robots whose episode ended in the last step (NEXT_STEP resets them in the next)
+        self._ended = np.zeros(self.num_envs, dtype=bool)
         self._renderer: RobotRenderer | None = None
 
     # ------------------------------------------------------------------ properties
@@ -176,6 +174,7 @@ class EarthwormVectorEnv(VectorEnv):
                 robots.rngs[i], _ = seeding.np_random(seeds[i])
         obs, info = robots.reset(idx, options or None)
         self._obs[idx] = obs
+        self._ended[idx] = False
         infos: dict[str, Any] = {}
         for key, value in info.items():
             full = np.zeros(B, dtype=value.dtype)
@@ -187,47 +186,48 @@ class EarthwormVectorEnv(VectorEnv):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every robot; finished ones are reset in the same step (see the module doc)."""
+        """Step every robot, resetting finished ones as ``autoreset_mode`` says."""
         robots = self._robots
+        mode = self.autoreset_mode
+        ended = self._ended
+        if mode is AutoresetMode.DISABLED and ended.any():
+            raise ResetNeeded(
+                f"robots {np.flatnonzero(ended).tolist()} ended their episodes: reset them "
+                "with reset(options={'reset_mask': mask}) before stepping (autoreset DISABLED)")
+        restart = ended.any() if mode is AutoresetMode.NEXT_STEP else False
+        if restart:
+            # the robots to reset are stepped on their last action (never a bad value) and
+            # then reset, which overwrites all their state: as if they had not been stepped
+            actions = check_actions(actions, (self.num_envs, robots.n_actuators)).copy()
+            actions[ended] = robots.last_action[ended]
         obs, reward, terminated, info = robots.step(actions)
         if self.max_episode_steps is not None:
             truncated = robots.steps >= self.max_episode_steps
         else:
             truncated = np.zeros(self.num_envs, dtype=bool)
-        done = terminated | truncated
         infos: dict[str, Any] = {}
-        if done.any():
-            idx = np.flatnonzero(done)
-            final_obs = np.full(self.num_envs, None, dtype=object)
-            for i in idx:
-                final_obs[i] = obs[i].copy()
-            infos["final_obs"] = final_obs
-            infos["_final_obs"] = done.copy()
-            final_info: dict[str, Any] = {}
-            for key, value in info.items():
-                arr = np.zeros_like(value)
-                arr[idx] = value[idx]
-                final_info[key] = arr
-                final_info[f"_{key}"] = done.copy()
-            infos["final_info"] = final_info
-            infos["_final_info"] = done.copy()
+        if mode is AutoresetMode.SAME_STEP:
+            reset_now = terminated | truncated
+            if reset_now.any():
+                _final_infos(infos, obs, info, reset_now)
+        elif restart:
+            reset_now = ended.copy()
+            reward[reset_now] = 0.0
+            terminated[reset_now] = False
+            truncated[reset_now] = False
+        else:
+            reset_now = None
+        if reset_now is not None and reset_now.any():
+            idx = np.flatnonzero(reset_now)
             reset_obs, reset_info = robots.reset(idx)
             obs[idx] = reset_obs
-            alive = ~done
-            for key, value in info.items():
-                if key in reset_info:
-                    value[idx] = reset_info[key]
-                    infos[key] = value
-                    infos[f"_{key}"] = np.ones(self.num_envs, dtype=bool)
-                elif alive.any():
-                    value[idx] = 0
-                    infos[key] = value
-                    infos[f"_{key}"] = alive
+            _merge_reset_infos(infos, info, reset_info, idx, reset_now)
         else:
             every = np.ones(self.num_envs, dtype=bool)
             for key, value in info.items():
                 infos[key] = value
                 infos[f"_{key}"] = every.copy()
+        self._ended = terminated | truncated
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, infos
 
@@ -257,6 +257,53 @@ class EarthwormVectorEnv(VectorEnv):
         state = self.__dict__.copy()
         state["_renderer"] = None
         return state
+
+
+def _autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """``mode`` as an :class:`AutoresetMode` (its enum, name or value)."""
+    if isinstance(mode, AutoresetMode):
+        return mode
+    for member in AutoresetMode:
+        if isinstance(mode, str) and mode.lower() in (member.name.lower(), member.value.lower()):
+            return member
+    raise ValueError(f"autoreset_mode = {mode!r}: must be one of "
+                     f"{[m.name for m in AutoresetMode]} (gymnasium.vector.AutoresetMode)")
+
+
+def _final_infos(infos: dict[str, Any], obs: np.ndarray, info: dict[str, np.ndarray],
+                 done: np.ndarray) -> None:
+    """SAME_STEP's ``final_obs`` and ``final_info`` of the robots ``done`` (bool (B,))."""
+    idx = np.flatnonzero(done)
+    final_obs = np.full(len(done), None, dtype=object)
+    for i in idx:
+        final_obs[i] = obs[i].copy()
+    infos["final_obs"] = final_obs
+    infos["_final_obs"] = done.copy()
+    final_info: dict[str, Any] = {}
+    for key, value in info.items():
+        arr = np.zeros_like(value)
+        arr[idx] = value[idx]
+        final_info[key] = arr
+        final_info[f"_{key}"] = done.copy()
+    infos["final_info"] = final_info
+    infos["_final_info"] = done.copy()
+
+
+def _merge_reset_infos(infos: dict[str, Any], info: dict[str, np.ndarray],
+                       reset_info: dict[str, np.ndarray], idx: np.ndarray,
+                       reset: np.ndarray) -> None:
+    """Top-level infos when robots ``idx`` were reset in the step: their entries are their
+    reset info, and the keys only a step has are masked out for them."""
+    alive = ~reset
+    for key, value in info.items():
+        if key in reset_info:
+            value[idx] = reset_info[key]
+            infos[key] = value
+            infos[f"_{key}"] = np.ones(len(reset), dtype=bool)
+        elif alive.any():
+            value[idx] = 0
+            infos[key] = value
+            infos[f"_{key}"] = alive
 
 
 class StraightVectorEnv(EarthwormVectorEnv):

@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ..checks import integer, non_negative, positive, real_range
 from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
-from .core import RobotBatch, Task, non_negative, positive, real_range
+from .core import RobotBatch, Task
 
 __all__ = ["MAX_EPISODE_STEPS", "WaypointEnv", "WaypointTask"]
 
@@ -119,10 +120,7 @@ class WaypointTask(Task):
                  progress_reward_weight: float = 1.0,
                  reach_bonus: float = 1.0) -> None:
         super().__init__(num_robots, params, dt)
-        if isinstance(n_waypoints, bool) or not isinstance(n_waypoints, (int, np.integer)) \
-                or n_waypoints < 1:
-            raise ValueError(f"n_waypoints = {n_waypoints!r}: must be an integer >= 1")
-        self.n_waypoints = W = int(n_waypoints)
+        self.n_waypoints = W = integer("n_waypoints", n_waypoints, low=1)
         self.waypoint_distance_range = real_range(
             "waypoint_distance_range", waypoint_distance_range, positive_low=True)
         self.waypoint_angle_range_deg = real_range(
@@ -182,7 +180,7 @@ class WaypointTask(Task):
 class WaypointEnv(EarthwormEnv):
     __doc__ = r"""
     ## Description
-    Waypoint following with the planar metameric earthworm-like robot (shared/MODEL.md).
+    Waypoint following with the planar metameric earthworm-like robot (docs/model.md).
     The robot starts at rest with a random heading; `n_waypoints` points are drawn in a
     chain ahead of it (each 0.3 to 0.6 m beyond the previous one, within +-45 degrees of
     the previous leg's direction, by default). The goal is to bring the head plate
@@ -236,6 +234,3 @@ class WaypointEnv(EarthwormEnv):
     frame) instead of sampling them.
     """
     task_class = WaypointTask
-
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)

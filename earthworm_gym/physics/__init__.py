@@ -1,10 +1,12 @@
 """Numba kernels of the robot's physics (no Gymnasium here).
 
-* :mod:`.kinematics` -- trapezoid shape functions in the head frame (MODEL.md 2)
-* :mod:`.actuator` -- the time-optimal servo model, evaluated exactly (MODEL.md 5)
-* :mod:`.friction` -- the exact implicit Coulomb friction solve (MODEL.md 4, 6)
-* :mod:`.dynamics` -- dynamic and kinematic steps, batched stepping, rollouts and
-  the explicit RK4 validation integrator
+* :mod:`.kinematics` -- trapezoid shape functions in the head frame (docs/model.md,
+  "Body kinematics")
+* :mod:`.actuator` -- the time-optimal servo model, evaluated exactly ("Actuator model")
+* :mod:`.friction` -- the exact implicit Coulomb friction solve ("Friction and its solve")
+* :mod:`.dynamics` -- dynamic and kinematic steps ("Time integration", "Kinematic model"),
+  batched stepping, rollouts and the explicit RK4 validation integrator
+* :mod:`.stack` -- scratch arrays on the stack of a compiled kernel
 """
 
 from .dynamics import (

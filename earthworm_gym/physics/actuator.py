@@ -1,4 +1,5 @@
-"""Actuator model (MODEL.md section 5): a time-optimal position servo, evaluated exactly.
+"""Actuator model (docs/model.md, "Actuator model"): a time-optimal position servo,
+evaluated exactly.
 
 Each actuator holds a *plan*: the length ``x0`` and velocity ``v0`` at the moment the
 current target was set, the time ``tau`` since then, and the ``target``. From

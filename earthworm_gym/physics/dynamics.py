@@ -4,16 +4,16 @@ Per-robot state on plain arrays (no Python objects in the hot loop):
 
 * ``body`` (6,): centre of mass x, y (m), head heading theta_1 (rad), centre-of-mass
   velocity vx, vy (m/s), head angular velocity w (rad/s) -- the coordinates of
-  MODEL.md section 3;
-* ``plan`` (2n, 4): the actuator plans of :mod:`.actuator`;
+  docs/model.md ("Equations of motion");
+* ``plan`` (2n, PLAN_SIZE): the actuator plans of :mod:`.actuator`;
 * ``p`` (N_PARAMS,): the packed :class:`earthworm_gym.RobotParams` row.
 
-Departure from the paper (documented here because the kernels implement it): the
-paper eliminates the actuator forces through ``(D1 D2)^-1`` in eqs. (8)-(9) and
-(13), but D1 D2 is n x 2n and has no inverse, so those equations cannot be
-implemented as written. The actuator and trapezoid forces are internal (they come
-in equal and opposite pairs, ``e^T D2 = 0``) and drop out of the whole-body
-balances; with the shape prescribed by ideal displacement actuators, the exact
+Departure from the paper (docs/model.md, "Departures from the paper"; stated here too
+because the kernels implement it): the paper eliminates the actuator forces through
+``(D1 D2)^-1`` in eqs. (8)-(9) and (13), but D1 D2 is n x 2n and has no inverse, so those
+equations cannot be implemented as written. The actuator and trapezoid forces are
+internal (they come in equal and opposite pairs, ``e^T D2 = 0``) and drop out of the
+whole-body balances; with the shape prescribed by ideal displacement actuators, the exact
 equations of motion are Newton-Euler for the whole robot -- linear momentum
 ``M dv_c/dt = sum F_i`` and angular momentum about the centre of mass
 ``d/dt (I(s) w + k(s, sdot)) = sum rho_i x F_i`` -- which is what (8)-(13) stand for.
@@ -25,16 +25,14 @@ independent of the others and of the thread count, so results are bit-identical
 for any batch size and any number of threads.
 
 Speed: the per-step functions (:func:`dynamic_step`, :func:`kinematic_step`, ``_step``
-and the friction solve) are inlined by Numba (``inline="always"``). A call that passes
-the workspace tuple of 26 arrays across a non-inlined boundary cost about 0.5 us of a
-2 us step; inlined, a dynamic step cost about 1.05 us, at the price of about a minute
-more compilation on a fresh cache. The kernels take that workspace from their own stack
-(:func:`stack_workspace`, :mod:`.stack`) rather than the heap: the compiler can then
-prove the scratch arrays distinct and keeps the step's values in registers, which made
-the dynamic step 1.8 times faster for the rectilinear gait (0.63 us) and 1.4 times for
-random targets (1.03 us), the kinematic step 2.2-2.6 times, with bit-identical results
-(``benchmarks/bench_physics.py``, B = 1024, one core). :func:`make_workspace` (heap)
-remains for calling the per-step functions directly.
+and the friction solve) are inlined by Numba (``inline="always"``): passing the workspace
+tuple of 26 arrays across a call boundary is a large share of a step, and inlining costs
+only compilation time on a fresh cache (about a minute). The kernels take that workspace
+from their own stack (:func:`stack_workspace`, :mod:`.stack`) rather than the heap: the
+compiler can then prove the scratch arrays distinct and keeps the step's values in
+registers, with bit-identical results (``benchmarks/bench_physics.py`` measures it,
+docs/performance.md reports it). :func:`make_workspace` (heap) is for calling the
+per-step functions directly.
 """
 
 from __future__ import annotations
@@ -106,8 +104,8 @@ def stack_workspace(n: int):
     """:func:`make_workspace` on the calling kernel's stack (:mod:`.stack`): the same
     arrays, shapes and initial values. For kernels only (inlined into them); n must be at
     most MAX_SEGMENTS (:func:`check_segments`). Provably distinct scratch arrays let the
-    compiler keep the step's values in registers: bit-identical results, 55-70 % of the
-    heap workspace's step time (README "Speed")."""
+    compiler keep the step's values in registers; the results are bit-identical to the
+    heap workspace's."""
     npl = n + 1
     K = 2 * npl
     code = stack_vector((K,))
@@ -146,7 +144,8 @@ def check_segments(n: int) -> None:
 
 @njit(cache=True, error_model="numpy", inline="always")
 def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
-    """One semi-implicit momentum step of length h (s) with implicit friction (MODEL.md 6).
+    """One semi-implicit momentum step of length h (s) with implicit friction (docs/model.md,
+    "Time integration").
 
     Returns the friction energy dissipated in the step (J) and 1 if the friction solve
     fell back to its smoothed solution (0 otherwise).
@@ -182,17 +181,15 @@ def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
     zstar[1] = sM * (-sn * body[3] + c * body[4])
     zstar[2] = (I0 * body[5] + k0 - k1) * iI
     # 3. Sliding speeds over the step, affine in z: tangential row 2i, normal row 2i+1.
-    # Departure from MODEL.md 6.3, which freezes the plate geometry at t and takes the
-    # shape rate at t + h: that scheme is consistent only to first order (1 % in
-    # displacement and 8 % in heading over 5 periods at h = 10 ms against the RK4
-    # reference) and lets an anchored plate creep whenever an actuator accelerates
-    # (positions advance by h v_c+ while the shape advances by its exact increment).
-    # Here the rows use the mid-step geometry -- plate offsets (q(s) + q(s+)) / 2,
-    # directions bisecting beta(s) and beta(s+), frame theta_1 + h w / 2 -- and the
-    # secant shape rate (q(s+) - q(s)) / h, so a row's u = 0 means exactly that the
-    # plate's frame-relative displacement over the step is zero, and the displacement
-    # it predicts matches the exact c+ + R(theta+) q(s+) - c - R(theta) q(s) to second
-    # order. Momentum keeps the exact rates: k(s, sdot) and k(s+, sdot+).
+    # The rows use the mid-step geometry -- plate offsets (q(s) + q(s+)) / 2, directions
+    # bisecting beta(s) and beta(s+), frame theta_1 + h w / 2 -- and the secant shape rate
+    # (q(s+) - q(s)) / h, so a row's u = 0 means exactly that the plate's frame-relative
+    # displacement over the step is zero, and the displacement it predicts matches the
+    # exact c+ + R(theta+) q(s+) - c - R(theta) q(s) to second order. (The geometry at t
+    # with the shape rate at t + h would be consistent only to first order and would let
+    # an anchored plate creep whenever an actuator accelerates: positions would advance by
+    # h v_c+ while the shape advances by its exact increment.) Momentum keeps the exact
+    # rates: k(s, sdot) and k(s+, sdot+).
     W = h * m * p[P_GRAVITY]
     ih = 1.0 / h
     for i in range(npl):
@@ -271,10 +268,10 @@ def _solve3(N, rhs, out) -> None:
 
 @njit(cache=True, error_model="numpy", inline="always")
 def kinematic_step(p, body, plan, h: float, ws) -> float:
-    """One midpoint step of the kinematic model (GAITS.md section 3).
+    """One midpoint step of the kinematic model (docs/model.md, "Kinematic model").
 
     The rigid velocity minimises the weighted squared speeds of the plates'
-    actuator attachment points; weights mark anchors (see the module of GAITS.md).
+    actuator attachment points; the weights mark anchors.
     Returns the friction energy the plates' sliding would dissipate (J), for the
     cost of transport: the kinematic model itself has no forces.
     """
@@ -390,8 +387,8 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
         trajectory is then bit-identical to one :func:`rollout` over the same targets,
         and the first step of an interval does not pay for a cold solve.
     s, sdot, beta, plate_xy, head : out: the observables at the end of the interval, as
-        :func:`observe_batch` writes them (computed in the same call: a second parallel
-        kernel call per control step cost the single environment about 5 us).
+        :func:`observe_batch` writes them (computed in the same call, which saves the
+        environments a second parallel kernel call per control step).
     """
     check_segments(plan.shape[1] // 2)
     for bi in prange(body.shape[0]):
@@ -404,8 +401,8 @@ def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dis
                 smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
-    environment) it saves the launch and the thread-mask calls around it, about 10 us of
-    Straight-v0's random-action step (``benchmarks/bench_single_step.py``)."""
+    environment) it saves the launch and the thread-mask calls around it
+    (``benchmarks/bench_single_step.py`` measures the single environment's step)."""
     check_segments(plan.shape[1] // 2)
     for bi in range(body.shape[0]):
         _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
@@ -445,8 +442,9 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     """Run one robot through ``targets`` (T, 2n), recording every ``record_every`` steps.
 
     Records (including the initial state) go to rec_body (K, 6), rec_s and rec_sd (K, 2n)
-    actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J). Returns the number of steps
-    whose friction solve ended on an inexact solution (its last resort).
+    actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J).
+    Returns the number of steps whose friction solve ended on an inexact solution (its
+    last resort).
     """
     n = plan.shape[0] // 2
     check_segments(n)
@@ -633,5 +631,15 @@ def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     """
     check_segments(plan.shape[1] // 2)
     for bi in prange(body.shape[0]):
+        _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
+                       head[bi])
+
+
+@njit(cache=True, error_model="numpy")
+def observe_serial(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
+    """:func:`observe_batch` on the calling thread (bit-identical, no parallel launch): the
+    single environment's reset, as :func:`step_serial` is its step."""
+    check_segments(plan.shape[1] // 2)
+    for bi in range(body.shape[0]):
         _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
                        head[bi])

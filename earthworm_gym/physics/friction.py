@@ -1,4 +1,5 @@
-"""Exact implicit Coulomb friction for one momentum step (MODEL.md sections 4 and 6.4).
+"""Exact implicit Coulomb friction for one momentum step (docs/model.md, "Friction and its
+solve").
 
 In scaled velocities ``z = (sqrt(M) V, sqrt(I) w)`` each step solves
 
@@ -19,8 +20,9 @@ decomposition, and speeds are compared at rounding level of the problem's own sc
 One to three independent sticking rows (the common case of a bent body) skip the eigen
 decomposition: their multipliers are unique and come from the small Gram system.
 1. Warm start: the previous step's active set, repaired one violation at a time (a
-   primal active-set method); about 99 % of steps end here, with no iteration.
-2. Otherwise, as MODEL.md suggests: semismooth Newton on the Huber-smoothed D
+   primal active-set method); time stepping mostly keeps its active set, so most steps
+   end here, with no iteration.
+2. Otherwise: semismooth Newton on the Huber-smoothed D
    (smoothing speed ``eps``) with an exact line search (along a line the derivative of
    the smoothed F is monotone and piecewise linear: safeguarded Newton on it lands on
    the root; Armijo backtracking stalls on such functions), then an active-set polish
@@ -28,10 +30,10 @@ decomposition: their multipliers are unique and come from the small Gram system.
 3. Rarely (nearly parallel rows, where the smoothed minimiser differs from the exact
    one by far more than eps): projected Gauss-Seidel on the dual, whose multipliers
    give the active set.
-If no candidate passes, the last Gauss-Seidel iterate is returned (in the held postures
-of ``benchmarks/friction_fallbacks.py``, the one case known to get there, within 2.4e-7
-m/s of the exact solution) and the status says so; tests assert that this does not
-happen in the presets.
+If no candidate passes, the last Gauss-Seidel iterate is returned (close to the exact
+solution, but not on it) and the status says so. The held postures of
+``benchmarks/friction_fallbacks.py`` are the one case known to get there; tests assert
+that this does not happen in the presets.
 """
 
 from __future__ import annotations
@@ -184,9 +186,10 @@ CODE_FREE = 2.0  # a row without friction
 CODE_UNKNOWN = 9.0  # no active set to warm-start from
 
 #: Smallest normalised Gram determinant of 2 or 3 sticking rows solved directly
-#: (:func:`_project_few`). At 1e-8 the direct solve rejected correct sets that the
-#: rank-revealing path accepts (about a third of the 3-row sets in [1e-8, 1e-7)); from
-#: 1e-6 up none were found. 1e-4 keeps a margin.
+#: (:func:`_project_few`); nearer-dependent sets take the rank-revealing path. Below about
+#: 1e-6 the direct solve loses enough digits to reject correct sets that the rank-revealing
+#: path accepts (about a third of the 3-row sets in [1e-8, 1e-7)); 1e-4 keeps a margin
+#: (tests/test_friction.py).
 DIRECT_MIN_GRAM = 1e-4
 
 
@@ -266,8 +269,8 @@ def _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out) 
     z = -G^+ A_S^T b_S (the min-norm point of the sticking set) plus the null-space part
     of zf, with G = A_S^T A_S (overwritten) and Ab = A_S^T b_S given; w = G^+ rho with
     rho = zf - z - A_S^T lam_S, so the multipliers nearest the reference lam_S are
-    lam_k + A_k . w. vals, rho (3,) scratch. Inlined: a call passing these arrays cost the
-    rectilinear gait's step 10 % (its straight body takes this path in most steps).
+    lam_k + A_k . w. vals, rho (3,) scratch. Inlined: a call passing these arrays is a
+    noticeable cost for a straight body, which takes this path in most steps.
     """
     K = A.shape[0]
     _eigh3(G, vals, vecs)
@@ -319,9 +322,8 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     G, vecs: (3, 3) scratch; v3: (8, 3) scratch (rows 0-4).
     """
     # Scalars rather than rows of the scratch array v3 for what the row loops accumulate:
-    # they stay in registers (4-6 % of a physics step, benchmarks/bench_physics.py). The
-    # arithmetic, and its order, is that of the array form, so results are bit-identical
-    # (G is symmetric: its products commute exactly).
+    # they stay in registers. The arithmetic, and its order, is that of the array form, so
+    # results are bit-identical to it (G is symmetric: its products commute exactly).
     K = A.shape[0]
     zf = v3[0]  # z* minus the pushes of the sliding rows (written for the callees)
     Ab = v3[1]

@@ -1,4 +1,5 @@
-"""Shape kinematics of the segment trapezoids (MODEL.md section 2), in the head frame.
+"""Shape kinematics of the segment trapezoids (docs/model.md, "Body kinematics"), in the
+head frame.
 
 Shape vector ``s = (a_1, b_1, ..., a_n, b_n)``: left and right actuator lengths (m).
 For plate i (0 = head) the head-frame functions are its heading offset

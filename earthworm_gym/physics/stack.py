@@ -7,8 +7,8 @@ not overlap another or the kernel's arguments: every store to one forces the oth
 be reloaded, and loops keep their accumulators in memory. Buffers reserved with
 ``alloca`` in the kernel's entry block are provably distinct objects, so the optimiser
 keeps values in registers. Same arithmetic in the same order: results are bit-identical
-to the heap workspace, and a physics step costs 55-70 % as much
-(``benchmarks/bench_physics.py``; README "Speed").
+to the heap workspace (``benchmarks/bench_physics.py`` measures the step time,
+docs/performance.md reports it).
 
 Rules (the arrays carry no memory record, so nothing keeps their storage alive):
 

@@ -15,7 +15,7 @@ env:
     success_bonus: 1.0
     success_hold_time: 1.0
 robot:
-  config: configs/robot.yaml
+  config: null
   overrides: {}
 ppo:
   learning_rate: 0.0003

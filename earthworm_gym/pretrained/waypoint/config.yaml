@@ -1,22 +1,30 @@
 env:
-  id: earthworm_gym/Straight-v0
-  num_envs: 64
-  max_episode_steps: 200
+  id: earthworm_gym/Waypoint-v0
+  num_envs: 32
+  max_episode_steps: 600
   kwargs:
     dt: 0.1
     gait_clock_period: null
     ctrl_cost_weight: 0.001
-    lateral_cost_weight: 0.1
+    randomize_friction:
+    - 0.9
+    - 1.1
+    randomize_mass:
+    - 0.9
+    - 1.1
+    n_waypoints: 3
+    reach_radius: 0.05
+    reach_bonus: 1.0
 robot:
-  config: configs/robot.yaml
+  config: null
   overrides: {}
 ppo:
   learning_rate: 0.0003
   lr_schedule: linear
   n_steps: 128
-  batch_size: 2048
+  batch_size: 1024
   n_epochs: 10
-  gamma: 0.995
+  gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
@@ -30,22 +38,23 @@ ppo:
   use_sde: false
   sde_sample_freq: -1
   activation: tanh
-  noise_beta: 1.0
+  noise_beta: 0.0
   noise_steps: 1000
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
 finetune:
-  total_timesteps: 6000000
+  total_timesteps: 0
   learning_rate: 0.0001
-  lr_schedule: linear
+  lr_schedule: constant
   noise_beta: 0.0
 train:
-  total_timesteps: 3000000
+  total_timesteps: 2500000
   seed: 1
-  eval_every: 20000
-  eval_episodes: 8
+  eval_every: 40000
+  eval_episodes: 32
+  best_by: task
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1

@@ -1,0 +1,279 @@
+""":func:`evaluate_task`: the learned policy and the hand-designed baselines of a task, on
+the same episodes, with the report files."""
+
+from __future__ import annotations
+
+import dataclasses
+import shlex
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.evaluate.baselines import Baseline, baseline_policies, gait_to_dict, searched_gaits
+from agents.evaluate.learned import LearnedPolicy, default_policy_path, load_learned_policy
+from agents.evaluate.metrics import episode_metrics, physics_dt_check, summarize
+from agents.evaluate.plots import plot_headline, plot_trajectories, record_video
+from agents.evaluate.reports import fmt, format_markdown, json_safe, write_report
+from agents.evaluate.rollouts import Rollout, action_cycle, observation_names, run_episodes
+from agents.tasks import TaskSpec, task_spec
+from earthworm_gym import checks
+from earthworm_gym.params import RobotParams
+
+__all__ = ["MODELS", "evaluate_task"]
+
+#: Models an evaluation may run (``--model both``: all of them).
+MODELS = ("dynamic", "kinematic")
+
+Log = Callable[[str], Any]
+
+
+def _check_models(model: Any) -> tuple[str, ...]:
+    """The models of ``model`` (one of :data:`MODELS` or ``'both'``)."""
+    if model == "both":
+        return MODELS
+    if model not in MODELS:
+        raise ValueError(f"model = {model!r}: must be one of {MODELS + ('both',)}")
+    return (model,)
+
+
+@dataclasses.dataclass
+class _Setup:
+    """What every run of an evaluation shares: the task, its episodes, the environment
+    arguments (without ``params`` and ``model``) and the nominal robot."""
+
+    spec: TaskSpec
+    models: tuple[str, ...]
+    episodes: int
+    seed: int
+    max_episode_steps: int
+    env_kwargs: dict[str, Any]
+    params: RobotParams
+
+    def kwargs_for(self, model: str, factor: float) -> dict[str, Any]:
+        """Environment arguments of ``model`` with the robot at ``physics_dt / factor``."""
+        p = self.params if factor == 1.0 else self.params.replace(
+            physics_dt=self.params.physics_dt / factor)
+        return {**self.env_kwargs, "params": p, "model": model}
+
+
+def _learned_policy(task: str, policy_path: str | Path | None, log: Log
+                    ) -> tuple[LearnedPolicy | None, Path | None, dict[str, Any],
+                               dict[str, Any] | None]:
+    """(policy, its path, environment arguments of its config, info); the default
+    pretrained policy when ``policy_path`` is None (none if it is missing)."""
+    if policy_path is None:
+        default = default_policy_path(task)
+        if not default.is_file():
+            log(f"no learned policy: {default} does not exist (train one with agents.train "
+                "and pass --policy); evaluating the hand-designed baselines only")
+            return None, None, {}, None
+        policy_path = default
+    learned, env_kwargs, info = load_learned_policy(task, policy_path, log=log)
+    return learned, Path(policy_path), env_kwargs, info
+
+
+def _policies(setup: _Setup, learned: LearnedPolicy | None, policy_path: Path | None,
+              obs_names: Sequence[str], search: bool, out: Path | None, processes: int,
+              refresh_search: bool, log: Log
+              ) -> tuple[dict[str, list[Baseline]], dict[str, dict[str, Any]]]:
+    """The policies per model (learned first, then the baselines) and the searched gaits
+    per model (JSON-able)."""
+    dt = float(setup.env_kwargs.get("dt", 0.1))
+    search_info: dict[str, dict[str, Any]] = {}
+    policies: dict[str, list[Baseline]] = {}
+    for m in setup.models:
+        searched: dict[str, dict[str, Any]] = {}
+        if search:
+            for kind in setup.spec.search_kinds:
+                searched.update(searched_gaits(kind, m, setup.params, dt, out,
+                                               processes=processes, refresh=refresh_search,
+                                               log=log))
+            search_info[m] = {k: {kk: vv for kk, vv in v.items() if kk != "gait"}
+                              | {"gait": gait_to_dict(v["gait"])} for k, v in searched.items()}
+        lst = []
+        if learned is not None:
+            period = setup.env_kwargs.get("gait_clock_period")
+            lst.append(Baseline("learned", f"PPO {policy_path.name}", learned, period))
+        lst += baseline_policies(setup.spec.name, setup.params, dt, obs_names, searched)
+        policies[m] = lst
+    return policies, search_info
+
+
+def _run_all(setup: _Setup, policies: Mapping[str, Sequence[Baseline]], factor: float,
+             log: Log) -> tuple[list[dict[str, Any]], dict[tuple[str, str], Rollout]]:
+    """Every policy on every model with the robot at ``physics_dt / factor``: the result
+    rows and the rollouts by ``(policy, model)``."""
+    spec, K = setup.spec, setup.episodes
+    key, label, _ = spec.headline
+    rows, rollouts = [], {}
+    for m in setup.models:
+        kw = setup.kwargs_for(m, factor)
+        for b in policies[m]:
+            t0 = time.perf_counter()
+            ro = run_episodes(b.policy, spec.name, kw, K, setup.seed, setup.max_episode_steps)
+            period: float | np.ndarray | None = b.period
+            period_s = b.period
+            if period is None and b.name == "learned" and spec.period_metrics:
+                # a closed-loop gait's cycle, measured from its actions per episode
+                period = np.array([action_cycle(ro.actions[:, i], ro.dt) for i in range(K)])
+                period_s = None if np.isnan(period).all() else float(np.nanmean(period))
+            per = episode_metrics(spec.name, ro, kw["params"], period)
+            s = summarize(per)
+            rows.append({"policy": b.name, "model": m, "label": b.label,
+                         "period_s": period_s, "episodes": K, **s,
+                         "per_episode": {k: v.tolist() for k, v in per.items()},
+                         "steps": ro.steps.tolist(),
+                         "runtime_s": time.perf_counter() - t0})
+            rollouts[(b.name, m)] = ro
+            log(f"  {spec.name} {m:9s} {b.name:16s} {label} = {fmt(s['mean'][key], '.4g')}"
+                f"  ({rows[-1]['runtime_s']:.1f} s)")
+    return rows, rollouts
+
+
+def _headline_means(spec: TaskSpec, rows: Sequence[Mapping[str, Any]]
+                    ) -> dict[tuple[str, str], float]:
+    """``{(policy, model): mean of the headline metric}``."""
+    key = spec.headline[0]
+    return {(r["policy"], r["model"]): r["mean"][key] for r in rows}
+
+
+def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: int = 8,
+                  model: str = "dynamic", *, seed: int = 0, out_dir: str | Path | None = None,
+                  search: bool = True, physics_dt_factor: float = 1.0,
+                  check_physics_dt: bool = False, video: bool = False,
+                  max_episode_steps: int | None = None,
+                  env_overrides: Mapping[str, Any] | None = None, processes: int = 1,
+                  refresh_search: bool = False, plots: bool = True,
+                  command: str | None = None, log: Log = print) -> dict[str, Any]:
+    """Evaluate the learned policy and the hand-designed baselines on ``task``.
+
+    Parameters
+    ----------
+    task : a task of :data:`agents.tasks.TASKS` (``'straight'``, ``'turn'``, ``'waypoint'``).
+    policy_path : SB3 PPO zip; ``None``: :func:`default_policy_path` if it exists, else
+        the baselines only (with a message). A path given that does not exist raises.
+    episodes : K >= 1 episodes, seeds ``seed .. seed + K - 1``.
+    model : ``'dynamic'``, ``'kinematic'`` or ``'both'``.
+    out_dir : folder for the report files and the search cache (``None``: none written).
+    search : add the grid-searched baselines (cached in ``out_dir``).
+    physics_dt_factor : the robot runs with ``physics_dt / factor``.
+    check_physics_dt : also compare the headline metric at factors 1 and 4.
+    video : render one episode of the learned policy (needs ``out_dir``).
+    max_episode_steps : episode length in control steps (default: the registered limit).
+    env_overrides : environment arguments applied after the policy's config (e.g. a
+        shorter ``turn_range_deg``); may hold ``params`` overrides as a dict.
+    processes : worker processes of the gait search. refresh_search : ignore the cache.
+    plots : write the PNGs (with ``out_dir``). command : recorded command line.
+
+    Returns
+    -------
+    dict
+        The JSON written to ``<out>/<task>_<model>.json``: ``task``, ``models``,
+        ``episodes``, ``seeds``, ``max_episode_steps``, ``dt`` (s), ``physics_dt`` (s),
+        ``physics_dt_factor``, ``env_kwargs``, ``learned`` (policy info or None),
+        ``search`` (searched gaits per model), ``metrics`` (key -> header), ``headline``,
+        ``rows`` (per policy and model: ``policy``, ``model``, ``label``, ``period_s``,
+        ``episodes``, ``mean``, ``std``, ``n_valid``, ``per_episode``, ``steps``,
+        ``runtime_s``), ``physics_dt_check`` (list or None), ``files``, ``command``,
+        ``runtime_s``. Non-finite numbers are ``None``.
+    """
+    t_start = time.perf_counter()
+    spec = task_spec(task)
+    models = _check_models(model)
+    episodes = checks.integer("episodes", episodes, 1)
+    seed = checks.integer("seed", seed, 0)
+    factor = checks.positive("physics_dt_factor", physics_dt_factor)
+    if max_episode_steps is not None:
+        max_episode_steps = checks.integer("max_episode_steps", max_episode_steps, 1)
+    out = None if out_dir is None else Path(out_dir)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+
+    # --- the learned policy and the environment arguments
+    learned, policy_path, env_kwargs, learned_info = _learned_policy(task, policy_path, log)
+    overrides = dict(env_overrides or {})
+    base_params = env_kwargs.pop("params", None) or RobotParams.default()
+    if "params" in overrides:
+        p = overrides.pop("params")
+        base_params = p if isinstance(p, RobotParams) else base_params.replace(**dict(p))
+    env_kwargs.update(overrides)
+    dt = float(env_kwargs.get("dt", 0.1))
+    if max_episode_steps is None:
+        max_episode_steps = int(gym.spec(spec.env_id).max_episode_steps)
+    setup = _Setup(spec, models, episodes, seed, max_episode_steps, env_kwargs, base_params)
+
+    obs_names = observation_names(task, setup.kwargs_for(models[0], 1.0))
+    if learned is not None:
+        want = learned.model.observation_space.shape
+        if tuple(want) != (len(obs_names),):
+            raise ValueError(
+                f"policy {str(policy_path)!r} takes observations of shape {want}, the "
+                f"environment gives ({len(obs_names)},): evaluate it with its config.yaml")
+
+    policies, search_info = _policies(setup, learned, policy_path, obs_names, search, out,
+                                      processes, refresh_search, log)
+    log(f"evaluating {task}: {episodes} episodes x {max_episode_steps} steps, models {models}, "
+        f"physics_dt factor {factor:g}")
+    rows, rollouts = _run_all(setup, policies, factor, log)
+
+    check = None
+    if check_physics_dt:
+        by_factor = {}
+        for f in (1.0, 4.0):
+            if f == factor:
+                by_factor[f] = _headline_means(spec, rows)
+            else:
+                log(f"physics_dt check: factor {f:g}")
+                by_factor[f] = _headline_means(spec, _run_all(setup, policies, f, log)[0])
+        check = physics_dt_check(by_factor[1.0], by_factor[4.0])
+
+    key, label, higher = spec.headline
+    result: dict[str, Any] = {
+        "task": task,
+        "models": list(models),
+        "episodes": episodes,
+        "seeds": [seed + i for i in range(episodes)],
+        "max_episode_steps": max_episode_steps,
+        "dt": dt,
+        "physics_dt": base_params.physics_dt / factor,
+        "physics_dt_factor": factor,
+        "env_kwargs": dict(env_kwargs),
+        "robot_params": base_params.to_dict(),
+        "learned": learned_info,
+        "search": search_info if search else None,
+        "metrics": {k: h for k, h, _ in spec.metrics},
+        "headline": {"key": key, "label": label, "higher_is_better": higher},
+        "rows": rows,
+        "physics_dt_check": check,
+        "files": {},
+        "command": command if command is not None else " ".join(
+            shlex.quote(a) for a in [sys.executable, "-m", "agents.evaluate", *sys.argv[1:]]),
+    }
+    result = json_safe(result)
+    if out is not None:
+        stem = f"{task}_{model}"
+        files = {"markdown": out / f"{stem}.md", "json": out / f"{stem}.json"}
+        if plots:
+            files["trajectories"] = out / f"{stem}_trajectories.png"
+            files["headline"] = out / f"{stem}_headline.png"
+            plot_trajectories(result, rollouts, files["trajectories"])
+            plot_headline(result, files["headline"])
+        if video:
+            b = policies[models[0]][0]
+            if learned is None:
+                log(f"video: no learned policy, rendering the baseline {b.name!r} instead")
+            files["video"] = record_video(task, b.policy, setup.kwargs_for(models[0], factor),
+                                          seed, max_episode_steps,
+                                          out / f"{task}_{models[0]}_video.mp4")
+        result["files"] = {k: str(v) for k, v in files.items()}
+    result["runtime_s"] = time.perf_counter() - t_start
+    md = format_markdown(result)
+    if out is not None:
+        write_report(result, md)
+    log("\n" + md)
+    return result

@@ -1,0 +1,138 @@
+"""Loading a learned policy: the SB3 PPO zip, its ``VecNormalize`` statistics and the
+environment arguments of its training config."""
+
+from __future__ import annotations
+
+import pickle
+import re
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.tasks import task_spec
+from earthworm_gym import pretrained
+
+__all__ = ["DROPPED_ENV_KWARGS", "LearnedPolicy", "default_policy_path", "load_learned_policy",
+           "vecnormalize_path"]
+
+#: Environment arguments not carried over from a training config (evaluation is nominal).
+DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "randomize_actuator_speed",
+                      "render_mode", "model")
+
+
+class LearnedPolicy:
+    """An SB3 model behind frozen ``VecNormalize`` observation statistics.
+
+    ``normalizer``: an unpickled ``VecNormalize`` (``None``: observations as they are);
+    its ``normalize_obs`` is applied to the (N, D) float32 observations before
+    ``model.predict``. Actions are (N, 2n) float32.
+    """
+
+    def __init__(self, model: Any, normalizer: Any | None) -> None:
+        self.model = model
+        self.normalizer = normalizer
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, Any]:
+        """Actions (N, 2n) and the recurrent state for observations (N, D)."""
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(obs)
+        return self.model.predict(obs, state=state, episode_start=episode_start,
+                                  deterministic=deterministic)
+
+
+def default_policy_path(task: str) -> Path:
+    """The shipped pretrained policy of ``task``: ``earthworm_gym.pretrained.model_path``."""
+    return pretrained.model_path(task_spec(task).name)
+
+
+def vecnormalize_path(policy_path: str | Path) -> Path:
+    """The ``VecNormalize`` file paired with a policy zip, in the same folder:
+    ``best_model.zip`` <-> ``best_vecnormalize.pkl`` (any ``<x>_model.zip``),
+    ``model.zip`` <-> ``vecnormalize.pkl``, ``ppo_N_steps.zip`` <->
+    ``ppo_vecnormalize_N_steps.pkl``, else ``<stem>_vecnormalize.pkl``."""
+    p = Path(policy_path)
+    stem = p.stem
+    m = re.fullmatch(r"(.+)_(\d+)_steps", stem)
+    if stem == "model":
+        name = "vecnormalize.pkl"
+    elif stem.endswith("_model"):
+        name = stem[: -len("model")] + "vecnormalize.pkl"
+    elif m:
+        name = f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl"
+    else:
+        name = f"{stem}_vecnormalize.pkl"
+    return p.with_name(name)
+
+
+def _config_path(policy_path: Path) -> Path | None:
+    """The ``config.yaml`` beside the policy (or above its ``checkpoints/`` folder)."""
+    for folder in (policy_path.parent, policy_path.parent.parent):
+        if (folder / "config.yaml").is_file():
+            return folder / "config.yaml"
+        if policy_path.parent.name != "checkpoints":
+            break
+    return None
+
+
+def load_learned_policy(task: str, policy_path: str | Path,
+                        log: Callable[[str], Any] = print
+                        ) -> tuple[LearnedPolicy, dict[str, Any], dict[str, Any]]:
+    """Load a PPO zip, its ``VecNormalize`` statistics and its training config.
+
+    Returns
+    -------
+    (policy, env_kwargs, info)
+        ``env_kwargs``: environment arguments from the ``config.yaml`` beside the policy
+        (with ``params`` the :class:`~earthworm_gym.params.RobotParams`, without
+        :data:`DROPPED_ENV_KWARGS`; ``{}`` without a config); ``info``: ``path``,
+        ``vecnormalize`` (path or None), ``config`` (path or None), ``trained_model``,
+        ``dropped_env_kwargs``, ``max_episode_steps`` of the training config.
+
+    Raises ``ValueError`` if the zip is missing or the config is for another task.
+    """
+    from stable_baselines3 import PPO
+
+    env_id = task_spec(task).env_id
+    path = Path(policy_path)
+    if not path.is_file():
+        raise ValueError(f"policy {str(path)!r} does not exist")
+    info: dict[str, Any] = {"path": str(path), "vecnormalize": None, "config": None,
+                            "trained_model": None, "dropped_env_kwargs": {},
+                            "max_episode_steps": None}
+    env_kwargs: dict[str, Any] = {}
+    cfg_path = _config_path(path)
+    if cfg_path is not None:
+        from agents.train import load_config, robot_params
+
+        cfg = load_config(cfg_path)
+        if cfg["env"]["id"] != env_id:
+            raise ValueError(f"policy config {str(cfg_path)!r} is for {cfg['env']['id']!r}, "
+                             f"not {env_id!r} (task {task!r})")
+        env_kwargs = dict(cfg["env"]["kwargs"])
+        info["trained_model"] = env_kwargs.get("model", "dynamic")
+        info["dropped_env_kwargs"] = {k: env_kwargs.pop(k) for k in DROPPED_ENV_KWARGS
+                                      if k in env_kwargs}
+        env_kwargs["params"] = robot_params(cfg)
+        info["config"] = str(cfg_path)
+        info["max_episode_steps"] = cfg["env"]["max_episode_steps"]
+    else:
+        log(f"note: no config.yaml beside {path}: default environment arguments")
+    normalizer = None
+    vn_path = vecnormalize_path(path)
+    if vn_path.is_file():
+        with vn_path.open("rb") as fh:
+            normalizer = pickle.load(fh)
+        normalizer.training = False
+        normalizer.norm_reward = False
+        info["vecnormalize"] = str(vn_path)
+    else:
+        warnings.warn(f"no VecNormalize statistics {str(vn_path)!r} beside the policy: "
+                      "observations are NOT normalised", stacklevel=2)
+    model = PPO.load(path, device="cpu")
+    return LearnedPolicy(model, normalizer), env_kwargs, info

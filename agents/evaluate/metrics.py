@@ -1,0 +1,217 @@
+"""Episode metrics of a :class:`~agents.evaluate.rollouts.Rollout`, their summaries, and the
+physics-step check.
+
+Each metric key of the task registry (:data:`agents.tasks.TASKS`) has one function here,
+:data:`METRIC_FUNCTIONS`; a task's metrics are the keys its :class:`~agents.tasks.TaskSpec`
+lists. Definitions and units: the package docstring of :mod:`agents.evaluate`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from agents.evaluate.rollouts import Rollout
+from agents.tasks import task_spec
+from earthworm_gym import metrics
+from earthworm_gym.params import RobotParams
+
+__all__ = ["METRIC_FUNCTIONS", "PHYSICS_DT_TOLERANCE", "RADIUS_MIN_HEADING_DEG",
+           "episode_metrics", "physics_dt_check", "summarize"]
+
+#: Largest allowed relative change of a headline metric between physics_dt factors 1 and 4.
+PHYSICS_DT_TOLERANCE = 0.02
+#: Heading change (deg) below which the turning radius is undefined.
+RADIUS_MIN_HEADING_DEG = 1.0
+
+#: ``(rollout, params, period) -> (K,) float64``: one metric of every episode.
+MetricFunction = Callable[[Rollout, RobotParams, Any], np.ndarray]
+
+
+def _time(ro: Rollout) -> np.ndarray:
+    """(K,) episode time T = steps * dt, s."""
+    return ro.steps * ro.dt
+
+
+def _speed(ro: Rollout) -> np.ndarray:
+    """(K,) centre of mass past the start line along the initial heading / T, m/s."""
+    return ro.last("forward_distance") / _time(ro)
+
+
+def _speed_mm_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """1000 * forward_distance(end) / T, mm/s."""
+    return 1e3 * _speed(ro)
+
+
+def _speed_bl_per_period(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """speed * period / body_length, body lengths per gait period (NaN without a period)."""
+    if period is None:
+        return np.full(len(ro.steps), np.nan)
+    return _speed(ro) * np.asarray(period, dtype=np.float64) / params.body_length
+
+
+def _speed_bl_per_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """speed / body_length, body lengths per second."""
+    return _speed(ro) / params.body_length
+
+
+def _lateral_drift_pct(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """100 * |lateral_offset(end)| / forward_distance(end), % (NaN unless it moved forward)."""
+    fd, lat = ro.last("forward_distance"), ro.last("lateral_offset")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(fd > 0, 100.0 * np.abs(lat) / fd, np.nan)
+
+
+def _cost_of_transport(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Dissipated energy (J) / (total weight (N) * net centre-of-mass displacement (m))."""
+    d, n = ro.data, ro.steps
+    energy = np.array([np.sum(d["dissipation"][1:n[i] + 1, i]) for i in range(len(n))])
+    disp = np.hypot(ro.last("com_x") - d["com_x"][0], ro.last("com_y") - d["com_y"][0])
+    weight = params.total_mass * params.gravity
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(disp > 0, energy / (weight * disp), np.nan)
+
+
+def _success(ro: Rollout) -> np.ndarray:
+    """(K,) bool: the episode ended in success."""
+    return ro.last("is_success") > 0.5
+
+
+def _success_rate(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """1.0 if the episode ended in success, else 0.0."""
+    return _success(ro).astype(np.float64)
+
+
+def _time_to_goal_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """T of a successful episode (success ends it), s; NaN otherwise."""
+    return np.where(_success(ro), _time(ro), np.nan)
+
+
+def _radius(xy: np.ndarray, dt: float) -> float:
+    """Least-squares circle radius (m) through head positions (k, 2) m sampled every dt s."""
+    traj = SimpleNamespace(time=np.arange(len(xy)) * dt, head_xy=xy)
+    return float(metrics.fit_circle(traj, dt, 0).radius)
+
+
+def _turning_radius_m(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Radius (m) of the least-squares circle through the head positions of every
+    control step; NaN when the heading changed by less than :data:`RADIUS_MIN_HEADING_DEG`."""
+    d, n = ro.data, ro.steps
+    radius = np.full(len(n), np.nan)
+    for i in range(len(n)):
+        dpsi = d["head_heading"][n[i], i] - d["head_heading"][0, i]
+        if n[i] >= 2 and abs(math.degrees(dpsi)) >= RADIUS_MIN_HEADING_DEG:
+            xy = np.stack([d["head_x"][:n[i] + 1, i], d["head_y"][:n[i] + 1, i]], axis=1)
+            r = _radius(xy, ro.dt)
+            radius[i] = r if math.isfinite(r) else np.nan
+    return radius
+
+
+def _final_heading_error_deg(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """|wrapped heading error| at the episode's end, deg."""
+    return np.degrees(np.abs(ro.last("heading_error")))
+
+
+def _reached(ro: Rollout) -> np.ndarray:
+    """(K,) int: waypoints reached by the episode's end."""
+    return ro.last("waypoints_reached").astype(np.int64)
+
+
+def _waypoints_reached(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Waypoints reached by the episode's end."""
+    return _reached(ro).astype(np.float64)
+
+
+def _time_per_waypoint_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """T / waypoints reached, s (NaN when none was reached)."""
+    reached = _reached(ro)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(reached > 0, _time(ro) / reached, np.nan)
+
+
+def _path_ratio(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Head path length up to the last reached waypoint / the polyline start -> waypoint 1
+    -> ... -> last reached waypoint (NaN when none was reached)."""
+    d, n = ro.data, ro.steps
+    reached = _reached(ro)
+    ratio = np.full(len(n), np.nan)
+    for i in range(len(n)):
+        r = int(reached[i])
+        if r == 0 or ro.waypoints is None:
+            continue
+        wr = d["waypoints_reached"][:n[i] + 1, i]
+        s_last = int(np.argmax(wr >= r))  # the step the last reached waypoint was hit
+        xy = np.stack([d["head_x"][:s_last + 1, i], d["head_y"][:s_last + 1, i]], axis=1)
+        path = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+        pts = np.vstack([xy[:1], ro.waypoints[i, :r]])
+        straight = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+        ratio[i] = path / straight if straight > 0 else np.nan
+    return ratio
+
+
+#: metric key -> its function (every key a task of :data:`agents.tasks.TASKS` lists).
+METRIC_FUNCTIONS: dict[str, MetricFunction] = {
+    "speed_mm_s": _speed_mm_s,
+    "speed_bl_per_period": _speed_bl_per_period,
+    "speed_bl_per_s": _speed_bl_per_s,
+    "lateral_drift_pct": _lateral_drift_pct,
+    "cost_of_transport": _cost_of_transport,
+    "success_rate": _success_rate,
+    "time_to_goal_s": _time_to_goal_s,
+    "turning_radius_m": _turning_radius_m,
+    "final_heading_error_deg": _final_heading_error_deg,
+    "waypoints_reached": _waypoints_reached,
+    "time_per_waypoint_s": _time_per_waypoint_s,
+    "path_ratio": _path_ratio,
+}
+
+
+def episode_metrics(task: str, rollout: Rollout, params: RobotParams,
+                    period: float | np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per-episode metrics ``{key: (K,) float64}``: ``episode_time_s`` (s), then the task's
+    metrics (:attr:`agents.tasks.TaskSpec.metrics`, in table order).
+
+    ``period``: the gait period (s) for ``speed_bl_per_period``, one for all episodes or
+    ``(K,)`` per episode (``None``: NaN).
+    """
+    spec = task_spec(task)
+    out: dict[str, np.ndarray] = {"episode_time_s": _time(rollout).astype(np.float64)}
+    for key in spec.metric_keys:
+        out[key] = METRIC_FUNCTIONS[key](rollout, params, period)
+    return out
+
+
+def summarize(per_episode: Mapping[str, np.ndarray]) -> dict[str, dict[str, float | int]]:
+    """``{"mean": {k: ...}, "std": {k: ...}, "n_valid": {k: ...}}`` over the episodes,
+    ignoring NaN (population std, ddof = 0; NaN when no episode has a value)."""
+    mean, std, n_valid = {}, {}, {}
+    for k, v in per_episode.items():
+        v = np.asarray(v, dtype=np.float64)
+        ok = np.isfinite(v)
+        n_valid[k] = int(ok.sum())
+        mean[k] = float(np.mean(v[ok])) if ok.any() else math.nan
+        std[k] = float(np.std(v[ok])) if ok.any() else math.nan
+    return {"mean": mean, "std": std, "n_valid": n_valid}
+
+
+def physics_dt_check(factor_1: Mapping[tuple[str, str], float],
+                     factor_4: Mapping[tuple[str, str], float]) -> list[dict[str, Any]]:
+    """Compare headline means ``{(policy, model): value}`` at physics_dt factors 1 and 4.
+
+    Returns one dict per (policy, model) of ``factor_1``: ``policy``, ``model``,
+    ``factor_1``, ``factor_4``, ``relative_change`` = ``|m_4 - m_1| / |m_1|`` (NaN when
+    either is undefined or ``m_1 = 0``) and ``ok`` (below :data:`PHYSICS_DT_TOLERANCE`).
+    """
+    check = []
+    for (name, m), m1 in factor_1.items():
+        m4 = factor_4[(name, m)]
+        rel = (abs(m4 - m1) / abs(m1) if math.isfinite(m1) and math.isfinite(m4) and m1 != 0
+               else math.nan)
+        check.append({"policy": name, "model": m, "factor_1": m1, "factor_4": m4,
+                      "relative_change": rel,
+                      "ok": bool(math.isfinite(rel) and rel < PHYSICS_DT_TOLERANCE)})
+    return check

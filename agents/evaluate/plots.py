@@ -1,0 +1,203 @@
+"""Figures of an evaluation (head paths, headline bars) and the rendered video.
+
+What the trajectory figure draws for a task's goal follows its registry entry
+(:attr:`agents.tasks.TaskSpec.goal`): ``axis`` (the start heading), ``heading`` (the
+target heading) or ``waypoints`` (the waypoints and their reach circles).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.evaluate.rollouts import Policy, Rollout
+from agents.tasks import task_spec
+
+__all__ = ["plot_headline", "plot_trajectories", "record_video"]
+
+
+def _pyplot() -> Any:
+    """``matplotlib.pyplot`` on the non-interactive Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _start_frame(x: np.ndarray, y: np.ndarray, x0: float, y0: float, psi0: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (m) in the start frame: x along the heading ``psi0`` (rad) from
+    ``(x0, y0)``, y to its left."""
+    c, s = math.cos(psi0), math.sin(psi0)
+    dx, dy = x - x0, y - y0
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def _progress(goal: str, ax_t: Any, t: np.ndarray, x: np.ndarray, data: Mapping[str, np.ndarray],
+              n: int, psi0: float, style: Mapping[str, Any]) -> None:
+    """Bottom panel, one policy against time ``t`` (s): the head's displacement along the
+    start heading (m, ``axis``), its heading change (deg, ``heading``) or the waypoints
+    reached (``waypoints``), first episode, ``n`` steps."""
+    if goal == "axis":
+        ax_t.plot(t, x, **style)
+    elif goal == "heading":
+        ax_t.plot(t, np.degrees(data["head_heading"][:n + 1, 0] - psi0), **style)
+    else:
+        ax_t.step(t, data["waypoints_reached"][:n + 1, 0], where="post", **style)
+
+
+def _draw_goal(goal: str, ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0: float,
+               env_kwargs: Mapping[str, Any], plt: Any) -> None:
+    """The goal of the first episode on the path panel ``ax`` (start frame) and the
+    bottom panel ``ax_t``'s y label."""
+    if goal == "axis":
+        ax.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+        ax_t.set_ylabel("head displacement along the start heading (m)")
+    elif goal == "heading":
+        target = float(ro.data["target_heading"][0, 0] - psi0)
+        r = 0.15
+        ax.annotate("", xy=(r * math.cos(target), r * math.sin(target)), xytext=(0, 0),
+                    arrowprops={"arrowstyle": "->", "color": "green", "lw": 1.5})
+        ax.plot([], [], color="green", label=f"target heading ({math.degrees(target):+.0f} deg)")
+        ax_t.axhline(math.degrees(target), color="green", lw=1.0)
+        ax_t.set_ylabel("head heading change (deg)")
+    else:
+        if ro.waypoints is not None:
+            wx, wy = _start_frame(ro.waypoints[0, :, 0], ro.waypoints[0, :, 1], x0, y0, psi0)
+            ax.plot(wx, wy, "g*", ms=12, label="waypoints")
+            radius = env_kwargs.get("reach_radius", 0.05)
+            for k, (a, b) in enumerate(zip(wx, wy, strict=True)):
+                ax.add_patch(plt.Circle((a, b), radius, color="green", fill=False, lw=0.8))
+                ax.annotate(str(k + 1), (a, b), textcoords="offset points", xytext=(6, 6))
+        ax_t.set_ylabel("waypoints reached")
+
+
+def plot_trajectories(result: Mapping[str, Any], rollouts: Mapping[tuple[str, str], Rollout],
+                      path: Path) -> None:
+    """Head paths of every policy for the first seed, one column per model.
+
+    Top row: the paths in the start frame (x along the initial heading, y to its left,
+    m), with the task's goal drawn. Bottom row against time (s): the progress toward it
+    (see :func:`_progress`). ``rollouts``: ``{(policy, model): Rollout}``.
+    """
+    plt = _pyplot()
+    task, models = result["task"], result["models"]
+    goal = task_spec(task).goal
+    fig, axes = plt.subplots(2, len(models), figsize=(6.6 * len(models), 9.0), squeeze=False,
+                             gridspec_kw={"height_ratios": [3, 2]})
+    names = list(dict.fromkeys(r["policy"] for r in result["rows"]))
+    colours = {n: f"C{i}" for i, n in enumerate(names)}
+    styles = ["--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
+    labels = {(r["policy"], r["model"]): r["label"] for r in result["rows"]}
+    for j, model in enumerate(models):
+        ax, ax_t = axes[0, j], axes[1, j]
+        ref = None
+        for k, name in enumerate(names):
+            ro = rollouts.get((name, model))
+            if ro is None:
+                continue
+            n = int(ro.steps[0])
+            d = ro.data
+            x0, y0, psi0 = d["head_x"][0, 0], d["head_y"][0, 0], d["head_heading"][0, 0]
+            x, y = _start_frame(d["head_x"][:n + 1, 0], d["head_y"][:n + 1, 0], x0, y0, psi0)
+            t = np.arange(n + 1) * ro.dt
+            learned = name == "learned"
+            style = {"color": colours[name], "lw": 2.2 if learned else 1.4,
+                     "ls": "-" if learned else styles[k % len(styles)]}
+            ax.plot(x, y, label=f"{name}: {labels[(name, model)]}"[:110], **style)
+            ax.plot(x[-1], y[-1], "o", color=colours[name], ms=4)
+            _progress(goal, ax_t, t, x, d, n, psi0, style)
+            if ref is None:
+                ref = (ro, x0, y0, psi0)
+        ax.plot(0, 0, "k^", ms=8, label="start (head)")
+        if ref is not None:
+            _draw_goal(goal, ax, ax_t, *ref, result["env_kwargs"], plt)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("forward of the start heading (m)")
+        ax.set_ylabel("left of the start heading (m)")
+        ax.set_title(f"{task}: head paths, seed {result['seeds'][0]}, {model} model")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=1)
+        ax_t.set_xlabel("time (s)")
+        ax_t.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_headline(result: Mapping[str, Any], path: Path) -> None:
+    """Bar chart of the headline metric (mean, std error bars) per policy and model."""
+    plt = _pyplot()
+    task, models = result["task"], result["models"]
+    key, label, higher = task_spec(task).headline
+    names = list(dict.fromkeys(r["policy"] for r in result["rows"]))
+    rows = {(r["policy"], r["model"]): r for r in result["rows"]}
+    width = 0.8 / len(models)
+    fig, ax = plt.subplots(figsize=(max(7.0, 1.6 + 1.4 * len(names)), 4.4))
+    for j, model in enumerate(models):
+        xs, means, stds = [], [], []
+        for i, name in enumerate(names):
+            r = rows.get((name, model))
+            m = None if r is None else r["mean"][key]
+            x = i + (j - (len(models) - 1) / 2) * width
+            if m is None or not math.isfinite(m):
+                ax.text(x, 0, "n/a", ha="center", va="bottom", fontsize=8)
+                continue
+            xs.append(x)
+            means.append(m)
+            stds.append(r["std"][key] or 0.0)
+            if r["n_valid"][key] < r["episodes"]:
+                ax.text(x, m, f"n={r['n_valid'][key]}/{r['episodes']}", ha="center",
+                        va="bottom", fontsize=7)
+        ax.bar(xs, means, width, yerr=stds, capsize=3, label=f"{model} model", color=f"C{j}")
+    ax.set_xticks(range(len(names)), names, rotation=20, ha="right")
+    ax.set_ylabel(label)
+    ax.set_title(f"{task}: {label} ({'higher' if higher else 'lower'} is better), "
+                 f"{result['episodes']} episodes", fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def record_video(task: str, policy: Policy, env_kwargs: Mapping[str, Any], seed: int,
+                 max_episode_steps: int, path: Path) -> Path:
+    """Render one episode (``rgb_array`` frames of a single env) to ``path`` (.mp4 with
+    ffmpeg, else a .gif beside it); returns the file written."""
+    env = gym.make(task_spec(task).env_id, render_mode="rgb_array",
+                   max_episode_steps=max_episode_steps, **env_kwargs)
+    try:
+        obs, _ = env.reset(seed=int(seed))
+        frames = [env.render()]
+        state, start = None, np.ones(1, dtype=bool)
+        done = False
+        while not done:
+            action, state = policy.predict(obs[None, :], state, start, deterministic=True)
+            start = np.zeros(1, dtype=bool)
+            obs, _, terminated, truncated, _ = env.step(action[0])
+            frames.append(env.render())
+            done = terminated or truncated
+        fps = float(env.metadata.get("render_fps", 10))
+    finally:
+        env.close()
+    import imageio.v2 as imageio
+
+    try:
+        import imageio_ffmpeg  # noqa: F401
+
+        imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
+        return path
+    except (ImportError, RuntimeError, ValueError):
+        gif = path.with_suffix(".gif")
+        import imageio.v3 as iio
+
+        iio.imwrite(gif, frames, duration=1000.0 / fps, loop=0)
+        return gif

@@ -1,0 +1,105 @@
+"""Value checks shared by the package, its agents and its benchmarks.
+
+Each check takes the name of the field it checks (as the user wrote it: ``"dt"``,
+``"RobotParams.plate_mass"``, ``"ppo.gamma"``) and the value, and returns the value
+converted (``float`` or ``int``) or raises ``ValueError`` whose message names the field, the
+value and what is allowed. A bool is never a number here, though Python counts it as one.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "finite_real",
+    "integer",
+    "is_integer",
+    "is_real",
+    "non_negative",
+    "positive",
+    "real_in",
+    "real_range",
+]
+
+_REAL_TYPES = (int, float, np.integer, np.floating)
+_INT_TYPES = (int, np.integer)
+
+
+def is_real(value: Any) -> bool:
+    """True for an int or float (Python or NumPy), False for a bool or anything else."""
+    return isinstance(value, _REAL_TYPES) and not isinstance(value, (bool, np.bool_))
+
+
+def is_integer(value: Any) -> bool:
+    """True for an int (Python or NumPy), False for a bool or anything else."""
+    return isinstance(value, _INT_TYPES) and not isinstance(value, (bool, np.bool_))
+
+
+def finite_real(name: str, value: Any) -> float:
+    """``value`` as a finite float."""
+    if not is_real(value):
+        raise ValueError(f"{name} = {value!r}: must be a finite real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} = {value!r}: must be finite")
+    return v
+
+
+def positive(name: str, value: Any) -> float:
+    """``value`` as a finite float > 0."""
+    v = finite_real(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} = {value!r}: must be > 0")
+    return v
+
+
+def non_negative(name: str, value: Any) -> float:
+    """``value`` as a finite float >= 0."""
+    v = finite_real(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name} = {value!r}: must be >= 0")
+    return v
+
+
+def real_in(name: str, value: Any, low: float, high: float) -> float:
+    """``value`` as a finite float in ``[low, high]``."""
+    v = finite_real(name, value)
+    if not low <= v <= high:
+        raise ValueError(f"{name} = {value!r}: must be in [{low}, {high}]")
+    return v
+
+
+def integer(name: str, value: Any, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int in ``[low, high]`` (either bound may be None: unbounded)."""
+    if not is_integer(value):
+        raise ValueError(f"{name} = {value!r}: must be an integer")
+    v = int(value)
+    if low is not None and high is not None and not low <= v <= high:
+        raise ValueError(f"{name} = {value!r}: must be an integer in [{low}, {high}]")
+    if low is not None and v < low:
+        raise ValueError(f"{name} = {value!r}: must be an integer >= {low}")
+    if high is not None and v > high:
+        raise ValueError(f"{name} = {value!r}: must be an integer <= {high}")
+    return v
+
+
+def real_range(name: str, value: Any, *, positive_low: bool = False,
+               lo_bound: float = -math.inf, hi_bound: float = math.inf) -> tuple[float, float]:
+    """``value`` as a pair ``(low, high)`` of finite floats, ``low <= high``, inside
+    ``[lo_bound, hi_bound]`` (and ``low > 0`` with ``positive_low``)."""
+    try:
+        lo_raw, hi_raw = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a pair (low, high)") from None
+    lo = finite_real(f"{name}[0]", lo_raw)
+    hi = finite_real(f"{name}[1]", hi_raw)
+    if lo > hi:
+        raise ValueError(f"{name} = {value!r}: low must be <= high")
+    if positive_low and lo <= 0.0:
+        raise ValueError(f"{name} = {value!r}: low must be > 0")
+    if lo < lo_bound or hi > hi_bound:
+        raise ValueError(f"{name} = {value!r}: must lie inside [{lo_bound}, {hi_bound}]")
+    return lo, hi

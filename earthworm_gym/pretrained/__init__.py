@@ -1,0 +1,46 @@
+"""The pretrained PPO policies, shipped as package data.
+
+One folder per task (``straight``, ``turn``, ``waypoint``) holding what ``agents.train``
+writes for a run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the
+observation normalisation statistics the policy was trained with), ``config.yaml`` (the
+training config), ``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was
+trained and how it scores). The models load with plain ``stable_baselines3.PPO.load``::
+
+    from stable_baselines3 import PPO
+    from earthworm_gym import pretrained
+
+    model = PPO.load(pretrained.model_path("straight"))
+
+A policy sees observations normalised with its saved statistics:
+``VecNormalize.load(pretrained.vecnormalize_path("straight"), venv)`` around an SB3 vector
+environment of the task (``earthworm_gym.integrations.sb3.make_sb3_vec_env``), with
+``training = False`` and ``norm_reward = False`` for evaluation; ``agents.evaluate`` does
+this.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+__all__ = ["TASKS", "model_path", "policy_dir", "vecnormalize_path"]
+
+#: Tasks with a shipped policy.
+TASKS = ("straight", "turn", "waypoint")
+
+
+def policy_dir(task: str) -> Path:
+    """The folder of ``task``'s shipped policy."""
+    if task not in TASKS:
+        raise ValueError(f"task = {task!r}: must be one of {TASKS}")
+    return Path(str(resources.files(__name__) / task))
+
+
+def model_path(task: str) -> Path:
+    """``task``'s ``model.zip``."""
+    return policy_dir(task) / "model.zip"
+
+
+def vecnormalize_path(task: str) -> Path:
+    """``task``'s ``vecnormalize.pkl``."""
+    return policy_dir(task) / "vecnormalize.pkl"
