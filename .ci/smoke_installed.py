@@ -47,8 +47,10 @@ for task in pretrained.TASKS:
 assert not any(m == "agents" or m.startswith("agents.") for m in sys.modules)
 
 with tempfile.TemporaryDirectory() as out:
+    # the baselines without the grid search (tests/test_gait_search.py covers it), to keep
+    # CI short; the policy, its normalisation and config come from the installed package
     subprocess.run(["earthworm-evaluate", "--task", "straight", "--episodes", "1",
-                    "--model", "dynamic", "--out", out], check=True)
+                    "--model", "dynamic", "--no-search", "--out", out], check=True)
     tables = sorted(p.name for p in Path(out).iterdir())
     assert any(name.endswith((".md", ".csv", ".json")) for name in tables), tables
     print(f"earthworm-evaluate --task straight wrote {tables}")

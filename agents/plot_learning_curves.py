@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from agents.tasks import TASKS, task_for_env_id
+from agents.tasks import task_for_env_id
 from earthworm_gym import pretrained
 
 __all__ = ["main", "read_run"]
@@ -45,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=Path("learning_curves.png"))
     ap.add_argument("--threshold", action="append", default=[], help="TASK=VALUE")
     args = ap.parse_args(argv)
-    runs = args.runs or [pretrained.policy_dir(task) for task in TASKS]
+    runs = args.runs or [pretrained.policy_dir(task) for task in pretrained.TASKS]
     thresholds = {}
     for t in args.threshold:
         task, _, value = t.partition("=")

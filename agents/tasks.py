@@ -1,6 +1,8 @@
 """The task registry: what ``agents`` and ``benchmarks`` know about each task, in one place.
 
-One :class:`TaskSpec` per task (``straight``, ``turn``, ``waypoint``): its environment id,
+One :class:`TaskSpec` per task (``straight``, ``turn``, ``turn_v0``, ``waypoint``; ``turn`` is
+Turn-v1, which scores the body heading, ``turn_v0`` the head plate's Turn-v0, kept for the
+policies trained on it): its environment id,
 the metrics its evaluation reports (in table order), its headline metric, the metric that
 training logs and ranks its evaluations by, the kind of goal it sets, and the
 hand-designed baselines it is compared with (:class:`BaselineSpec`, and the gait-search
@@ -89,6 +91,10 @@ class TaskSpec:
     baselines : the hand-designed baselines, in table order.
     period_metrics : metrics that need the gait period (s); a learned policy without a
         ``gait_clock_period`` gets the cycle measured from its actions instead.
+    threshold : the level of ``training_metric`` a run must reach (sweeps and learning
+        curves report the steps and wall time to it): Straight, 95 % of the best
+        grid-searched gait's 145.63 mm/s; Turn and Waypoint, the success rates the
+        recipes aim at (0.95, 0.9).
     """
 
     name: str
@@ -101,6 +107,7 @@ class TaskSpec:
     goal: str
     baselines: tuple[BaselineSpec, ...]
     period_metrics: tuple[str, ...] = ()
+    threshold: float | None = None
 
     def __post_init__(self) -> None:
         if self.goal not in GOALS:
@@ -115,6 +122,28 @@ class TaskSpec:
         """The metric keys, in table order."""
         return tuple(key for key, _, _ in self.metrics)
 
+
+#: Turn-v1: the body heading (the plates' mean heading) is scored.
+_TURN = TaskSpec(
+    name="turn",
+    env_id="earthworm_gym/Turn-v1",
+    metrics=(
+        ("success_rate", "success rate", ".2f"),
+        ("time_to_goal_s", "time to goal (s)", ".1f"),
+        ("turning_radius_m", "turning radius (m)", ".3f"),
+        ("final_heading_error_deg", "final heading error (deg)", ".2f"),
+    ),
+    headline=("time_to_goal_s", "time to goal (s)", False),
+    training_metric=("success_rate", _success),
+    rank_by_episode_length=True,
+    search_kinds=("turn",),
+    goal="heading",
+    baselines=(
+        BaselineSpec("circular_left", "turn", ("circular_left",)),
+        BaselineSpec("search_turn", "turn", ("turn",), searched=True),
+    ),
+    threshold=0.95,
+)
 
 TASKS: dict[str, TaskSpec] = {
     "straight": TaskSpec(
@@ -139,26 +168,12 @@ TASKS: dict[str, TaskSpec] = {
             BaselineSpec("search_phase", "gait", ("phase",), searched=True),
         ),
         period_metrics=("speed_bl_per_period",),
+        threshold=0.95 * 145.63,
     ),
-    "turn": TaskSpec(
-        name="turn",
-        env_id="earthworm_gym/Turn-v0",
-        metrics=(
-            ("success_rate", "success rate", ".2f"),
-            ("time_to_goal_s", "time to goal (s)", ".1f"),
-            ("turning_radius_m", "turning radius (m)", ".3f"),
-            ("final_heading_error_deg", "final heading error (deg)", ".2f"),
-        ),
-        headline=("time_to_goal_s", "time to goal (s)", False),
-        training_metric=("success_rate", _success),
-        rank_by_episode_length=True,
-        search_kinds=("turn",),
-        goal="heading",
-        baselines=(
-            BaselineSpec("circular_left", "turn", ("circular_left",)),
-            BaselineSpec("search_turn", "turn", ("turn",), searched=True),
-        ),
-    ),
+    "turn": _TURN,
+    # Turn-v0 (the head plate's heading scored), judged by the same metrics and baselines:
+    # for the policies trained on it (the shipped ``turn_v0`` policy)
+    "turn_v0": dataclasses.replace(_TURN, name="turn_v0", env_id="earthworm_gym/Turn-v0"),
     "waypoint": TaskSpec(
         name="waypoint",
         env_id="earthworm_gym/Waypoint-v0",
@@ -177,6 +192,7 @@ TASKS: dict[str, TaskSpec] = {
             BaselineSpec("presets", "waypoint", ("rectilinear", "circular_left")),
             BaselineSpec("search", "waypoint", ("straight", "turn"), searched=True),
         ),
+        threshold=0.9,
     ),
 }
 

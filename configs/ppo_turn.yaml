@@ -1,7 +1,7 @@
-# PPO on earthworm_gym/Turn-v0: turn in place to a target heading 45-180 deg away.
+# PPO on earthworm_gym/Turn-v1: turn in place to a target body heading 45-180 deg away.
 # python -m agents.train configs/ppo_turn.yaml
 env:
-  id: earthworm_gym/Turn-v0
+  id: earthworm_gym/Turn-v1
   num_envs: 32            # robots stepped in one Numba call
   max_episode_steps: 300  # 30 s episodes at dt = 0.1 s
   kwargs:

@@ -185,15 +185,24 @@ def _angle_deg(name: str, value: float) -> float:
     return math.radians(value)
 
 
+#: Goal columns TurnController reads, by the heading they measure: Turn-v1's body heading
+#: error (used as given) and Turn-v0's head plate error (corrected to the body's).
+_BODY_ERROR_COLUMNS = ("target_body_heading_error_sin", "target_body_heading_error_cos")
+_HEAD_ERROR_COLUMNS = ("target_heading_error_sin", "target_heading_error_cos")
+
+
 class TurnController(_SwitchingController):
-    """Turn-v0 baseline: turn with the left or the right gait toward the target heading
+    """Turn baseline: turn with the left or the right gait toward the target heading
     and relax (hold still, anchored by friction) once within ``tolerance_deg``; resume
     turning only once the error exceeds ``resume_deg`` (hysteresis; default twice the
     tolerance), so that the small heading change of relaxing does not restart the gait.
 
-    The error steered by is that of the plates' mean heading (equal to the head's when
-    relaxed, which is what Turn-v0 scores). A gait runs to the end of its period before
-    the other one takes over; relaxing may interrupt it.
+    The error steered by is that of the plates' mean heading. Turn-v1 observes it
+    directly (columns ``target_body_heading_error_sin``, ``_cos``, used as given); from
+    Turn-v0's head plate error (``target_heading_error_sin``, ``_cos``) it is recovered
+    with the bends (equal to the head's when relaxed, which is what Turn-v0 scores). The
+    columns are picked by name, the body's when both are present. A gait runs to the end
+    of its period before the other one takes over; relaxing may interrupt it.
 
     ``observation_names``: the environment's column names (``env.unwrapped.observation_names``).
     """
@@ -204,9 +213,16 @@ class TurnController(_SwitchingController):
         right = left.mirror() if right is None else right
         super().__init__([GaitPolicy(left, params, dt), GaitPolicy(right, params, dt)], params)
         names = list(observation_names)
-        self._isin = names.index("target_heading_error_sin")
-        self._icos = names.index("target_heading_error_cos")
-        self._bends = _bend_columns(names, params.n_segments)
+        #: Whether the goal columns are the body heading error (Turn-v1), not the head's.
+        self.body_error = all(c in names for c in _BODY_ERROR_COLUMNS)
+        columns = _BODY_ERROR_COLUMNS if self.body_error else _HEAD_ERROR_COLUMNS
+        if not all(c in names for c in columns):
+            raise ValueError(
+                f"observation_names has neither {list(_BODY_ERROR_COLUMNS)} (Turn-v1) nor "
+                f"{list(_HEAD_ERROR_COLUMNS)} (Turn-v0)")
+        self._isin, self._icos = names.index(columns[0]), names.index(columns[1])
+        # the head-minus-body correction is needed only for the head plate's error
+        self._bends = None if self.body_error else _bend_columns(names, params.n_segments)
         self.tolerance = _angle_deg("tolerance_deg", tolerance_deg)
         self.resume = 2.0 * self.tolerance if resume_deg is None else _angle_deg(
             "resume_deg", resume_deg)
@@ -217,6 +233,8 @@ class TurnController(_SwitchingController):
     def heading_error(self, obs: np.ndarray) -> np.ndarray:
         """Target heading minus the plates' mean heading (rad, wrapped), (N,)."""
         err = np.arctan2(obs[:, self._isin], obs[:, self._icos])
+        if self.body_error:
+            return err
         return _wrap(err + _head_minus_body_heading(obs, self._bends))
 
     def choose(self, obs: np.ndarray, current: np.ndarray) -> np.ndarray:

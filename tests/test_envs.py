@@ -22,6 +22,7 @@ from earthworm_gym.envs import (  # noqa: E402
     ENV_IDS,
     StraightEnv,
     TurnEnv,
+    TurnV1Env,
     WaypointEnv,
 )
 from earthworm_gym.envs import vector as vector_envs  # noqa: E402
@@ -31,7 +32,7 @@ from earthworm_gym.envs.options import EnvOptions  # noqa: E402
 from earthworm_gym.params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
 
 CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
-           "earthworm_gym/Waypoint-v0": WaypointEnv}
+           "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv}
 PARAMS = RobotParams.default()
 N_ACT = 2 * PARAMS.n_segments
 
@@ -66,6 +67,7 @@ def gait_actions(name: str, n_steps: int, dt: float = 0.1) -> np.ndarray:
 # --------------------------------------------------------------------------- registration
 @pytest.mark.parametrize("env_id,steps", [("earthworm_gym/Straight-v0", 300),
                                           ("earthworm_gym/Turn-v0", 600),
+                                          ("earthworm_gym/Turn-v1", 600),
                                           ("earthworm_gym/Waypoint-v0", 1000)])
 def test_registered(env_id, steps):
     spec = gym.spec(env_id)
@@ -706,7 +708,7 @@ def _arguments(fn) -> list[str]:
 
 @pytest.mark.parametrize("single, vector", [
     (StraightEnv, vector_envs.StraightVectorEnv), (TurnEnv, vector_envs.TurnVectorEnv),
-    (WaypointEnv, vector_envs.WaypointVectorEnv),
+    (TurnV1Env, vector_envs.TurnV1VectorEnv), (WaypointEnv, vector_envs.WaypointVectorEnv),
 ])
 def test_every_constructor_argument_is_tabled_and_the_twins_agree(single, vector):
     """Each environment's docstring names every argument it takes (the common options of

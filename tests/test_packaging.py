@@ -200,6 +200,7 @@ def test_console_scripts_are_declared():
         "earthworm-train": "agents.train:main",
         "earthworm-evaluate": "agents.evaluate:main",
         "earthworm-paper": "earthworm_gym.paper:main",
+        "earthworm-sweep": "agents.sweep:main",
     }
     for target in project["scripts"].values():
         module, func = target.split(":")

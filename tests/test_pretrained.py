@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from agents import train
+from agents.tasks import task_spec
 from earthworm_gym import gaits, pretrained
 from earthworm_gym.policies import GaitPolicy
 
@@ -51,15 +52,15 @@ def learned_speed() -> np.ndarray:
     return straight_speed("learned")
 
 
-@pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
+@pytest.mark.parametrize("task", pretrained.TASKS)
 def test_pretrained_files_are_shipped(task):
     folder = pretrained.policy_dir(task)
     for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "TRAINING.md", "evaluations.csv"):
         assert (folder / name).is_file(), name
-    assert train.load_config(folder / "config.yaml")["env"]["id"].lower().endswith(f"{task}-v0")
+    assert train.load_config(folder / "config.yaml")["env"]["id"] == task_spec(task).env_id
 
 
-@pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
+@pytest.mark.parametrize("task", pretrained.TASKS)
 def test_pretrained_policies_come_from_the_committed_configs(task):
     """The resolved config saved beside each policy is the committed config, key for key
     (the seed and the step budget included; TRAINING.md gives the command)."""

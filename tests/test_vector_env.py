@@ -19,20 +19,25 @@ from earthworm_gym.envs import (  # noqa: E402
     StraightEnv,
     StraightVectorEnv,
     TurnEnv,
+    TurnV1Env,
+    TurnV1VectorEnv,
     TurnVectorEnv,
     WaypointEnv,
     WaypointVectorEnv,
 )
 
 SINGLE = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
-          "earthworm_gym/Waypoint-v0": WaypointEnv}
+          "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv}
 VECTOR = {"earthworm_gym/Straight-v0": StraightVectorEnv, "earthworm_gym/Turn-v0": TurnVectorEnv,
-          "earthworm_gym/Waypoint-v0": WaypointVectorEnv}
+          "earthworm_gym/Turn-v1": TurnV1VectorEnv, "earthworm_gym/Waypoint-v0": WaypointVectorEnv}
 # task settings under which episodes also *terminate* within a few steps (Turn: a target a
-# fraction of a degree away; Waypoint: waypoints a few cm apart), besides truncating
+# fraction of a degree away; Waypoint: waypoints a few cm apart), besides truncating (Turn-v1:
+# random actions hardly turn the body, so a tighter tolerance lets some episodes truncate)
 QUICK_END = {
     "earthworm_gym/Straight-v0": {},
     "earthworm_gym/Turn-v0": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
+    "earthworm_gym/Turn-v1": dict(turn_range_deg=(0.5, 1.0), success_tolerance_deg=0.5,
+                                  success_hold_time=0.2),
     "earthworm_gym/Waypoint-v0": dict(waypoint_distance_range=(0.005, 0.02), reach_radius=0.05),
 }
 N_ACT = 12

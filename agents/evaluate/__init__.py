@@ -5,6 +5,8 @@
                               [--seed S] [--physics-dt-factor F] [--check-physics-dt]
                               [--no-search] [--max-episode-steps L] [--processes P]
                               [--refresh-search]
+    python -m agents.evaluate --task T --runs DIR [DIR ...] [--episodes K] [--model M]
+                              [--out DIR] [--seed S] [--no-search] [--bootstrap-reps B] ...
 
 What runs. The learned policy (an SB3 PPO ``.zip``; default the shipped pretrained
 policy, ``earthworm_gym.pretrained.model_path(task)``) and the hand-designed baselines
@@ -87,6 +89,20 @@ also evaluates the headline metric at factors 1 and 4 for every policy and model
 reports the relative change ``|m_4 - m_1| / |m_1|``, which must stay below
 :data:`PHYSICS_DT_TOLERANCE` (2 %): a policy must not live on integration error.
 
+Results over seeds (``--runs``, :mod:`agents.evaluate.runs`): every run's
+``best_model.zip`` (run folders of ``agents.train``; a sweep folder of ``agents.sweep``
+stands for its runs) and the baselines on the same episodes as above; per model a per-seed
+table (each run's mean of every metric over the episodes), the mean, median, IQM and the
+95 % stratified bootstrap interval of the IQM over the seeds, and the probability that the
+learned policy beats each baseline (per episode, paired by episode seed; for a "lower is
+better" headline, beating means lower; a failed episode loses). Outputs
+``runs_<task>.md``, ``runs_<task>.json``, ``learning_curves_<task>.png`` (training metric
+against wall-clock minutes, the IQM across seeds with its band, the task's threshold) and
+``intervals_<task>.png``. The statistics (:mod:`agents.evaluate.aggregate`): :func:`iqm`,
+:func:`bootstrap_ci`, :func:`probability_of_improvement`,
+:func:`probability_of_improvement_ci`, :func:`aggregate`, :func:`iqm_band`, as defined by
+Agarwal et al. 2021 (rliable).
+
 API: :func:`evaluate_task` (returns the JSON dict), :func:`run_episodes`,
 :func:`action_cycle`, :func:`episode_metrics`, :func:`summarize`,
 :func:`load_learned_policy`, :func:`baseline_policies`, :func:`searched_gaits`,
@@ -95,9 +111,18 @@ command line, returning the result) and :func:`main` (the command line, exit sta
 Modules: ``rollouts`` (episodes on the vector environment), ``learned`` (loading a
 policy), ``baselines`` (hand-designed baselines, gait-search cache), ``metrics``,
 ``reports`` (markdown, JSON), ``plots`` (figures, video), ``evaluation``
-(:func:`evaluate_task`), ``cli``.
+(:func:`evaluate_task`), ``aggregate`` (statistics over seeds), ``runs``
+(:func:`evaluate_runs`, :func:`find_runs`, :func:`format_runs_markdown`), ``cli``.
 """
 
+from agents.evaluate.aggregate import (
+    aggregate,
+    bootstrap_ci,
+    iqm,
+    iqm_band,
+    probability_of_improvement,
+    probability_of_improvement_ci,
+)
 from agents.evaluate.baselines import (
     Baseline,
     baseline_policies,
@@ -122,9 +147,16 @@ from agents.evaluate.metrics import (
     physics_dt_check,
     summarize,
 )
-from agents.evaluate.plots import plot_headline, plot_trajectories, record_video
+from agents.evaluate.plots import (
+    plot_headline,
+    plot_intervals,
+    plot_learning_curves,
+    plot_trajectories,
+    record_video,
+)
 from agents.evaluate.reports import format_markdown, json_safe
 from agents.evaluate.rollouts import Policy, Rollout, action_cycle, observation_names, run_episodes
+from agents.evaluate.runs import evaluate_runs, find_runs, format_runs_markdown
 
 __all__ = [
     "DROPPED_ENV_KWARGS",
@@ -136,20 +168,31 @@ __all__ = [
     "Policy",
     "Rollout",
     "action_cycle",
+    "aggregate",
     "baseline_policies",
+    "bootstrap_ci",
     "default_policy_path",
     "episode_metrics",
+    "evaluate_runs",
     "evaluate_task",
+    "find_runs",
     "format_markdown",
+    "format_runs_markdown",
     "gait_from_dict",
     "gait_to_dict",
+    "iqm",
+    "iqm_band",
     "json_safe",
     "load_learned_policy",
     "main",
     "observation_names",
     "physics_dt_check",
     "plot_headline",
+    "plot_intervals",
+    "plot_learning_curves",
     "plot_trajectories",
+    "probability_of_improvement",
+    "probability_of_improvement_ci",
     "record_video",
     "run",
     "run_episodes",

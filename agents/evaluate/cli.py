@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.evaluate.evaluation import MODELS, evaluate_task
+from agents.evaluate.runs import evaluate_runs
 from agents.tasks import TASKS
 
 __all__ = ["build_parser", "main", "run"]
@@ -73,15 +74,40 @@ def build_parser() -> argparse.ArgumentParser:
                     help="worker processes of the gait search")
     ap.add_argument("--refresh-search", action="store_true",
                     help="re-run the gait search even if cached")
+    ap.add_argument("--runs", type=Path, nargs="+", default=None, metavar="DIR",
+                    help="evaluate every run's best_model.zip (run folders of agents.train, "
+                         "or sweep folders of agents.sweep: their runs) and aggregate over "
+                         "the seeds: runs_<task>.md/.json, learning_curves_<task>.png, "
+                         "intervals_<task>.png (not with --policy, --video, "
+                         "--check-physics-dt)")
+    ap.add_argument("--bootstrap-reps", type=_positive_int, default=2000,
+                    help="with --runs: bootstrap resamples of the intervals (default 2000)")
     return ap
 
 
 def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """Parse ``argv`` (default ``sys.argv[1:]``) and run :func:`evaluate_task`; returns its
-    result. Bad arguments print ``error: ...`` and raise ``SystemExit(2)``."""
-    args = build_parser().parse_args(argv)
+    """Parse ``argv`` (default ``sys.argv[1:]``) and run :func:`evaluate_task` (with
+    ``--runs``: :func:`~agents.evaluate.runs.evaluate_runs`); returns its result. Bad
+    arguments print ``error: ...`` and raise ``SystemExit(2)``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
     argv_list = sys.argv[1:] if argv is None else list(argv)
     command = " ".join(shlex.quote(a) for a in ["python", "-m", "agents.evaluate", *argv_list])
+    if args.runs is not None:
+        clash = [o for o, on in (("--policy", args.policy is not None), ("--video", args.video),
+                                 ("--check-physics-dt", args.check_physics_dt)) if on]
+        if clash:
+            parser.error(f"--runs evaluates each run's best_model.zip: not with {', '.join(clash)}")
+        try:
+            return evaluate_runs(
+                args.task, args.runs, args.episodes, args.model, seed=args.seed,
+                out_dir=args.out, search=not args.no_search,
+                physics_dt_factor=args.physics_dt_factor,
+                max_episode_steps=args.max_episode_steps, processes=args.processes,
+                refresh_search=args.refresh_search, reps=args.bootstrap_reps, command=command)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
     try:
         return evaluate_task(
             args.task, args.policy, args.episodes, args.model, seed=args.seed,

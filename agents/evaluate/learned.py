@@ -7,6 +7,7 @@ import pickle
 import re
 import warnings
 from collections.abc import Callable
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +48,16 @@ class LearnedPolicy:
 
 
 def default_policy_path(task: str) -> Path:
-    """The shipped pretrained policy of ``task``: ``earthworm_gym.pretrained.model_path``."""
-    return pretrained.model_path(task_spec(task).name)
+    """The shipped pretrained policy of ``task``: ``earthworm_gym.pretrained.model_path``.
+
+    For a task without a shipped policy (not in ``earthworm_gym.pretrained.TASKS``, e.g.
+    ``turn`` until a Turn-v1 policy is trained), the path it would be shipped at, which
+    does not exist: the evaluation then runs the hand-designed baselines only, and says so.
+    """
+    name = task_spec(task).name
+    if name in pretrained.TASKS:
+        return pretrained.model_path(name)
+    return Path(str(resources.files(pretrained) / name / "model.zip"))
 
 
 def vecnormalize_path(policy_path: str | Path) -> Path:

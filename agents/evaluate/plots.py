@@ -1,4 +1,5 @@
-"""Figures of an evaluation (head paths, headline bars) and the rendered video.
+"""Figures of an evaluation (head paths, headline bars), the rendered video, and the
+figures of an evaluation over training seeds (learning curves, interval chart).
 
 What the trajectory figure draws for a task's goal follows its registry entry
 (:attr:`agents.tasks.TaskSpec.goal`): ``axis`` (the start heading), ``heading`` (the
@@ -18,7 +19,8 @@ import numpy as np
 from agents.evaluate.rollouts import Policy, Rollout
 from agents.tasks import task_spec
 
-__all__ = ["plot_headline", "plot_trajectories", "record_video"]
+__all__ = ["plot_headline", "plot_intervals", "plot_learning_curves", "plot_trajectories",
+           "record_video"]
 
 
 def _pyplot() -> Any:
@@ -201,3 +203,97 @@ def record_video(task: str, policy: Policy, env_kwargs: Mapping[str, Any], seed:
 
         iio.imwrite(gif, frames, duration=1000.0 / fps, loop=0)
         return gif
+
+
+def plot_learning_curves(result: Mapping[str, Any], path: Path) -> None:
+    """Every run's training metric against wall-clock minutes, with the IQM across runs.
+
+    ``result``: an :func:`~agents.evaluate.runs.evaluate_runs` result; its
+    ``learning_curves`` hold each run's ``wall_s`` (s) and ``values`` (the task's training
+    metric, from ``evaluations.csv``), drawn as thin lines, and on the common grid
+    ``grid_min`` (min) the ``iqm`` with its bootstrap band ``low`` .. ``high`` (absent when
+    the runs' spans do not overlap). The task's threshold is a dashed line.
+    """
+    plt = _pyplot()
+    curves = result["learning_curves"]
+    conf = 100 * result["bootstrap"]["confidence"]
+    fig, ax = plt.subplots(figsize=(7.5, 4.6))
+    for i, run in enumerate(curves["runs"]):
+        t = np.asarray(run["wall_s"], dtype=np.float64) / 60.0
+        v = np.array([np.nan if x is None else x for x in run["values"]], dtype=np.float64)
+        ax.plot(t, v, color="0.55", lw=0.8, alpha=0.8,
+                label="each seed" if i == 0 else None)
+    if curves["grid_min"] is not None:
+        g = np.asarray(curves["grid_min"], dtype=np.float64)
+        ax.fill_between(g, curves["low"], curves["high"], color="C0", alpha=0.25, lw=0,
+                        label=f"{conf:g} % bootstrap band")
+        ax.plot(g, curves["iqm"], color="C0", lw=2.2, label="IQM across seeds")
+    else:
+        ax.text(0.5, 0.5, "the runs' time spans do not overlap: no IQM", ha="center",
+                transform=ax.transAxes, fontsize=8, color="0.4")
+    if curves["threshold"] is not None:
+        ax.axhline(curves["threshold"], color="C3", ls="--", lw=1.2,
+                   label=f"threshold {curves['threshold']:g}")
+    ax.set_xlabel("wall-clock time (min)")
+    headers = {k: h for k, h, _ in task_spec(result["task"]).metrics}
+    ax.set_ylabel(headers.get(curves["metric"], curves["metric"]))
+    ax.set_title(f"{result['task']}: training metric of {len(curves['runs'])} seeds",
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_intervals(result: Mapping[str, Any], path: Path) -> None:
+    """Interval chart of the headline metric, one panel per model.
+
+    Top row: the learned policies over seeds: the IQM (diamond) and its bootstrap
+    interval (bar), the mean (cross) and each seed's value (dots). Below, each baseline:
+    its mean (circle) and IQM (diamond) over the episodes. ``result``: an
+    :func:`~agents.evaluate.runs.evaluate_runs` result.
+    """
+    plt = _pyplot()
+    spec = task_spec(result["task"])
+    key, label, higher = spec.headline
+    models = result["models"]
+    conf = 100 * result["bootstrap"]["confidence"]
+    n_rows = 1 + max(len(result["aggregates"][m]["baselines"]) for m in models)
+    fig, axes = plt.subplots(1, len(models), figsize=(6.4 * len(models), 1.8 + 0.55 * n_rows),
+                             squeeze=False)
+    for ax, m in zip(axes[0], models, strict=True):
+        agg = result["aggregates"][m]
+        a = agg["metrics"][key]
+        total = a["n"] + a["n_undefined"]
+        names = [f"learned ({a['n']} seeds)" if a["n"] == total
+                 else f"learned ({a['n']} of {total} seeds)"]
+        if a["iqm"] is not None:
+            lo, hi = a["iqm_ci"]
+            ax.plot([lo, hi], [0, 0], color="C0", lw=6, alpha=0.45, solid_capstyle="butt",
+                    label=f"IQM {conf:g} % CI")
+            ax.plot(a["iqm"], 0, "D", color="C0", ms=7, label="IQM")
+            ax.plot(a["mean"], 0, "x", color="k", ms=7, label="mean")
+        per_seed = [r["mean"][key] for r in result["per_seed"] if r["model"] == m]
+        vals = [v for v in per_seed if v is not None]
+        ax.plot(vals, np.zeros(len(vals)) + 0.22, ".", color="C0", ms=5, label="each seed")
+        for i, b in enumerate(agg["baselines"], start=1):
+            names.append(b["policy"] + (" (best)" if b["policy"] == agg["best_baseline"] else ""))
+            if b["mean"] is not None:
+                ax.plot(b["mean"], i, "o", color="C1", ms=6,
+                        label="baseline mean (episodes)" if i == 1 else None)
+            if b["iqm"] is not None:
+                ax.plot(b["iqm"], i, "D", mfc="none", color="C1", ms=7,
+                        label="baseline IQM (episodes)" if i == 1 else None)
+        threshold = result["learning_curves"]["threshold"]
+        if threshold is not None and spec.training_metric[0] == key:
+            ax.axvline(threshold, color="C3", ls="--", lw=1.0, label=f"threshold {threshold:g}")
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(len(names) - 0.5, -0.5)
+        ax.set_xlabel(f"{label} ({'higher' if higher else 'lower'} is better)")
+        ax.set_title(f"{result['task']}, {m} model: {result['episodes']} episodes", fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, bbox_inches="tight")  # the legends sit below the axes
+    plt.close(fig)

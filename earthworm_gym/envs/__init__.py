@@ -1,10 +1,12 @@
 """Gymnasium environments of the planar earthworm-like robot.
 
-* :class:`StraightEnv`, :class:`TurnEnv`, :class:`WaypointEnv` -- one robot (``gym.Env``),
-  registered as ``earthworm_gym/Straight-v0``, ``Turn-v0``, ``Waypoint-v0``;
-* :class:`StraightVectorEnv`, :class:`TurnVectorEnv`, :class:`WaypointVectorEnv` -- the
-  native vector versions (``gym.make_vec(..., vectorization_mode="vector_entry_point")``),
-  equal bit for bit to single environments seeded ``s, s + 1, ...``;
+* :class:`StraightEnv`, :class:`TurnEnv`, :class:`TurnV1Env`, :class:`WaypointEnv` -- one
+  robot (``gym.Env``), registered as ``earthworm_gym/Straight-v0``, ``Turn-v0``,
+  ``Turn-v1`` (the body heading is scored instead of the head plate's), ``Waypoint-v0``;
+* :class:`StraightVectorEnv`, :class:`TurnVectorEnv`, :class:`TurnV1VectorEnv`,
+  :class:`WaypointVectorEnv` -- the native vector versions
+  (``gym.make_vec(..., vectorization_mode="vector_entry_point")``), equal bit for bit to
+  single environments seeded ``s, s + 1, ...``;
 * :mod:`.options` -- :class:`EnvOptions`, the constructor arguments common to all of them,
   validated once;
 * :mod:`.core` -- the batched robot core (:class:`RobotBatch`) and the :class:`Task` base
@@ -18,12 +20,19 @@ from .core import RobotBatch, Task
 from .options import EnvOptions
 from .registration import ENV_IDS, register_envs
 from .straight import StraightEnv, StraightTask
-from .turn import TurnEnv, TurnTask
-from .vector import EarthwormVectorEnv, StraightVectorEnv, TurnVectorEnv, WaypointVectorEnv
+from .turn import BodyTurnTask, TurnEnv, TurnTask, TurnV1Env
+from .vector import (
+    EarthwormVectorEnv,
+    StraightVectorEnv,
+    TurnV1VectorEnv,
+    TurnVectorEnv,
+    WaypointVectorEnv,
+)
 from .waypoint import WaypointEnv, WaypointTask
 
 __all__ = [
     "ENV_IDS",
+    "BodyTurnTask",
     "EarthwormEnv",
     "EarthwormVectorEnv",
     "EnvOptions",
@@ -34,6 +43,8 @@ __all__ = [
     "Task",
     "TurnEnv",
     "TurnTask",
+    "TurnV1Env",
+    "TurnV1VectorEnv",
     "TurnVectorEnv",
     "WaypointEnv",
     "WaypointTask",

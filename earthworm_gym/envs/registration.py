@@ -5,9 +5,12 @@ that is on ``import earthworm_gym``).
 |---|---|---|---|
 | ``earthworm_gym/Straight-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
 | ``earthworm_gym/Turn-v0`` | ``TurnEnv`` | ``TurnVectorEnv`` | 600 (60 s) |
+| ``earthworm_gym/Turn-v1`` | ``TurnV1Env`` | ``TurnV1VectorEnv`` | 600 (60 s) |
 | ``earthworm_gym/Waypoint-v0`` | ``WaypointEnv`` | ``WaypointVectorEnv`` | 1000 (100 s) |
 
-(seconds at the default dt = 0.1 s.)
+(seconds at the default dt = 0.1 s.) Turn-v1 scores the body heading (the plates' mean
+heading) where Turn-v0 scores the head plate's; v0 stays registered, unchanged, for the
+policies trained on it.
 
 ``gym.make(id, **kwargs)`` wraps the single environment in ``TimeLimit``;
 ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)``
@@ -23,10 +26,14 @@ from . import straight, turn, waypoint
 
 __all__ = ["ENV_IDS", "register_envs"]
 
+# id -> (module of the single environment, its class, vector class, max_episode_steps)
 _SPECS = {
-    "earthworm_gym/Straight-v0": ("StraightEnv", "StraightVectorEnv", straight.MAX_EPISODE_STEPS),
-    "earthworm_gym/Turn-v0": ("TurnEnv", "TurnVectorEnv", turn.MAX_EPISODE_STEPS),
-    "earthworm_gym/Waypoint-v0": ("WaypointEnv", "WaypointVectorEnv", waypoint.MAX_EPISODE_STEPS),
+    "earthworm_gym/Straight-v0": ("straight", "StraightEnv", "StraightVectorEnv",
+                                  straight.MAX_EPISODE_STEPS),
+    "earthworm_gym/Turn-v0": ("turn", "TurnEnv", "TurnVectorEnv", turn.MAX_EPISODE_STEPS),
+    "earthworm_gym/Turn-v1": ("turn", "TurnV1Env", "TurnV1VectorEnv", turn.MAX_EPISODE_STEPS),
+    "earthworm_gym/Waypoint-v0": ("waypoint", "WaypointEnv", "WaypointVectorEnv",
+                                  waypoint.MAX_EPISODE_STEPS),
 }
 
 #: The registered ids.
@@ -35,10 +42,9 @@ ENV_IDS = tuple(_SPECS)
 
 def register_envs() -> None:
     """Register the ids of :data:`ENV_IDS` (idempotent)."""
-    for env_id, (single, vector, steps) in _SPECS.items():
+    for env_id, (module, single, vector, steps) in _SPECS.items():
         if env_id in gym.registry:
             continue
-        module = single.removesuffix("Env").lower()
         gym.register(
             id=env_id,
             entry_point=f"earthworm_gym.envs.{module}:{single}",

@@ -1,7 +1,14 @@
-"""Turn: rotate on the spot (or while crawling) to a target heading."""
+"""Turn: rotate on the spot (or while crawling) to a target heading.
+
+Two versions: ``Turn-v0`` (:class:`TurnEnv`, :class:`TurnTask`) scores the head plate's
+heading; ``Turn-v1`` (:class:`TurnV1Env`, :class:`BodyTurnTask`) scores the body's, the
+mean heading of the plates (:func:`body_heading_batch`), so that bending alone does not
+count as turning.
+"""
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -14,7 +21,8 @@ from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
 from .core import RobotBatch, Task
 
-__all__ = ["MAX_EPISODE_STEPS", "TurnEnv", "TurnTask"]
+__all__ = ["MAX_EPISODE_STEPS", "BodyTurnTask", "TurnEnv", "TurnTask", "TurnV1Env",
+           "body_heading_batch"]
 
 #: Registered time limit: 600 steps = 60 s at dt = 0.1 s: the circular presets turn about
 #: 1.3 deg/s (180 degrees in about 140 s would not fit, 45 degrees does), the fastest
@@ -39,6 +47,23 @@ def _goal_and_info(i, target, error, success, goal, info) -> None:
     info[i, 2] = 1.0 if success[i] else 0.0
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms,
+           terminated) -> None:
+    """Reward terms, hold count, success and termination of robot i from its new heading
+    error ``err`` (rad, wrapped); the previous ``|e|`` is ``abs_error[i]``."""
+    weight, tolerance, bonus = constants[0], constants[1], constants[2]
+    a = abs(err)
+    terms[i, 0] = (abs_error[i] - a) * weight
+    abs_error[i] = a
+    error[i] = err
+    hold[i] = hold[i] + 1 if a < tolerance else 0
+    newly = hold[i] == hold_steps and not success[i]
+    success[i] = success[i] or newly
+    terms[i, 1] = (1.0 if newly else 0.0) * bonus
+    terminated[i] = success[i]
+
+
 @njit(cache=True, error_model="numpy")
 def turn_step(head, target, error, abs_error, hold, success, constants, hold_steps: int,
               terms, terminated, goal, info) -> None:
@@ -50,18 +75,10 @@ def turn_step(head, target, error, abs_error, hold, success, constants, hold_ste
     """
     if terms.shape[1] != 2 or goal.shape[1] != 2 or info.shape[1] != 3:
         raise ValueError("turn_step: terms (B, 2), goal (B, 2) and info (B, 3) expected")
-    weight, tolerance, bonus = constants[0], constants[1], constants[2]
     for i in range(head.shape[0]):
         err = _heading_error(target[i], head[i, 2])
-        a = abs(err)
-        terms[i, 0] = (abs_error[i] - a) * weight
-        abs_error[i] = a
-        error[i] = err
-        hold[i] = hold[i] + 1 if a < tolerance else 0
-        newly = hold[i] == hold_steps and not success[i]
-        success[i] = success[i] or newly
-        terms[i, 1] = (1.0 if newly else 0.0) * bonus
-        terminated[i] = success[i]
+        _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms,
+               terminated)
         _goal_and_info(i, target, error, success, goal, info)
 
 
@@ -77,21 +94,77 @@ def turn_refresh(rows, head, target, error, abs_error, success, goal, info) -> N
         _goal_and_info(i, target, error, success, goal, info)
 
 
-class TurnTask(Task):
-    """Goal: a target heading (rad, absolute, unwrapped) per robot.
+@njit(cache=True, error_model="numpy", inline="always")
+def _body_heading(head_heading: float, beta_row) -> float:
+    """``theta_1 + mean_k beta_k`` (rad, unwrapped): the arithmetic mean of the N plate
+    headings ``theta_k = theta_1 + beta_k`` (``beta_row`` (N,), ``beta_1 = 0``)."""
+    total = 0.0
+    for k in range(beta_row.shape[0]):
+        total += beta_row[k]
+    return head_heading + total / beta_row.shape[0]
 
-    The heading error is ``e = wrap(target - theta_1)`` in ``[-pi, pi)`` (``theta_1`` the
-    head heading; ``e > 0``: turn left). A robot succeeds when ``|e| <
-    success_tolerance_deg`` for ``hold_steps = max(1, ceil(success_hold_time / dt))``
-    consecutive steps. The step is the Numba kernel :func:`turn_step`.
+
+@njit(cache=True, error_model="numpy")
+def body_heading_batch(head, beta, out) -> None:
+    """Body headings of B robots: ``out[i] = head[i, 2] + mean_k beta[i, k]`` (rad,
+    unwrapped), the mean of the plate headings (``head`` (B, 6) as ``RobotBatch.head``,
+    ``beta`` (B, N) the plates' heading offsets from the head plate, ``out`` (B,))."""
+    if beta.shape[0] != head.shape[0] or out.shape[0] != head.shape[0]:
+        raise ValueError("body_heading_batch: head (B, 6), beta (B, N) and out (B,) expected")
+    for i in range(head.shape[0]):
+        out[i] = _body_heading(head[i, 2], beta[i])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _body_goal_and_info(i, head, beta, target, error, success, body, goal, info) -> None:
+    """Goal columns and info values of robot i (see ``BodyTurnTask.info_columns``); ``body``
+    its body heading (rad)."""
+    _goal_and_info(i, target, error, success, goal, info)
+    info[i, 3] = _heading_error(target[i], head[i, 2])
+    info[i, 4] = body
+    info[i, 5] = beta[i, 0] - beta[i, beta.shape[1] - 1]  # sum of the bends: theta_1 - theta_N
+
+
+@njit(cache=True, error_model="numpy")
+def body_turn_step(head, beta, target, error, abs_error, hold, success, constants,
+                   hold_steps: int, terms, terminated, goal, info) -> None:
+    """One step of B robots' Turn-v1 task (arrays as the attributes of ``BodyTurnTask``):
+    :func:`turn_step` with the body heading (:func:`body_heading_batch`) in place of the
+    head plate's. ``beta`` (B, N): plate heading offsets from the head plate (rad).
+    Writes ``terms`` (B, 2), ``terminated`` (B,), ``goal`` (B, 2) and ``info`` (B, 6).
     """
+    if terms.shape[1] != 2 or goal.shape[1] != 2 or info.shape[1] != 6:
+        raise ValueError("body_turn_step: terms (B, 2), goal (B, 2) and info (B, 6) expected")
+    if beta.shape[0] != head.shape[0]:
+        raise ValueError("body_turn_step: head (B, 6) and beta (B, N) expected")
+    for i in range(head.shape[0]):
+        body = _body_heading(head[i, 2], beta[i])
+        err = _heading_error(target[i], body)
+        _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms,
+               terminated)
+        _body_goal_and_info(i, head, beta, target, error, success, body, goal, info)
 
-    obs_columns = (
-        ("target_heading_error_sin", -1.0, 1.0),
-        ("target_heading_error_cos", -1.0, 1.0),
-    )
+
+@njit(cache=True, error_model="numpy")
+def body_turn_refresh(rows, head, beta, target, error, abs_error, success, goal,
+                      info) -> None:
+    """After a reset of robots ``rows``: their body heading errors, goal columns and info
+    values (arrays as in :func:`body_turn_step`)."""
+    if goal.shape[1] != 2 or info.shape[1] != 6:
+        raise ValueError("body_turn_refresh: goal (B, 2) and info (B, 6) expected")
+    for i in rows:
+        body = _body_heading(head[i, 2], beta[i])
+        error[i] = _heading_error(target[i], body)
+        abs_error[i] = abs(error[i])
+        _body_goal_and_info(i, head, beta, target, error, success, body, goal, info)
+
+
+class _TargetHeadingTask(Task):
+    """What Turn-v0 and Turn-v1 share: the arguments, the per-robot state (target, error,
+    hold count, success) and the target draw. Subclasses set the columns and implement
+    :meth:`step` and :meth:`_refresh` (the heading errors after a reset)."""
+
     reward_terms = ("reward_heading", "reward_success")
-    info_columns = (("heading_error", float), ("target_heading", float), ("is_success", bool))
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  turn_range_deg: tuple[float, float] = (45.0, 180.0),
@@ -137,6 +210,32 @@ class TurnTask(Task):
             self.target[i] = robots.body[i, 2] + sign * angle
         self.hold[idx] = 0
         self.success[idx] = False
+        self._refresh(robots, idx)
+
+    @abc.abstractmethod
+    def _refresh(self, robots: RobotBatch, idx: np.ndarray) -> None:
+        """The heading errors, goal columns and info values of robots ``idx`` after a reset."""
+
+    def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
+        return {"heading": float(self.target[i])}
+
+
+class TurnTask(_TargetHeadingTask):
+    """Goal: a target heading (rad, absolute, unwrapped) per robot.
+
+    The heading error is ``e = wrap(target - theta_1)`` in ``[-pi, pi)`` (``theta_1`` the
+    head heading; ``e > 0``: turn left). A robot succeeds when ``|e| <
+    success_tolerance_deg`` for ``hold_steps = max(1, ceil(success_hold_time / dt))``
+    consecutive steps. The step is the Numba kernel :func:`turn_step`.
+    """
+
+    obs_columns = (
+        ("target_heading_error_sin", -1.0, 1.0),
+        ("target_heading_error_cos", -1.0, 1.0),
+    )
+    info_columns = (("heading_error", float), ("target_heading", float), ("is_success", bool))
+
+    def _refresh(self, robots: RobotBatch, idx: np.ndarray) -> None:
         turn_refresh(idx, robots.head, self.target, self._error, self._abs_error, self.success,
                      self.goal_obs, self.info_values)
 
@@ -145,8 +244,52 @@ class TurnTask(Task):
                   self.success, self._constants, self.hold_steps, terms, terminated,
                   self.goal_obs, self.info_values)
 
-    def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
-        return {"heading": float(self.target[i])}
+
+class BodyTurnTask(_TargetHeadingTask):
+    """Turn-v1's goal: a target for the body heading (rad, absolute, unwrapped) per robot.
+
+    The body heading is the arithmetic mean of the N = n + 1 plate headings along the
+    chain, ``theta_bar = theta_1 + mean_k beta_k = theta_1 - sum_j (N - j) phi_j / N``
+    (continuous, unwrapped; see :class:`TurnV1Env` for why this mean). The heading error
+    is ``e = wrap(target - theta_bar)`` in ``[-pi, pi)`` (``e > 0``: turn left); success,
+    arguments, targets and draws are those of :class:`TurnTask`. The step is the Numba
+    kernel :func:`body_turn_step`.
+    """
+
+    obs_columns = (
+        ("target_body_heading_error_sin", -1.0, 1.0),
+        ("target_body_heading_error_cos", -1.0, 1.0),
+    )
+    info_columns = (("heading_error", float), ("target_heading", float), ("is_success", bool),
+                    ("head_heading_error", float), ("body_heading", float),
+                    ("total_bend", float))
+
+    def _refresh(self, robots: RobotBatch, idx: np.ndarray) -> None:
+        body_turn_refresh(idx, robots.head, robots.beta, self.target, self._error,
+                          self._abs_error, self.success, self.goal_obs, self.info_values)
+
+    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
+        body_turn_step(robots.head, robots.beta, self.target, self._error, self._abs_error,
+                       self.hold, self.success, self._constants, self.hold_steps, terms,
+                       terminated, self.goal_obs, self.info_values)
+
+
+#: The task-argument table of both versions' docstrings (their arguments are the same).
+_TASK_ARGUMENTS = r"""
+    ## Task Arguments
+
+    | Parameter | Type | Default | Description |
+    |---|---|---|---|
+    | `turn_range_deg` | (float, float) | `(45, 180)` | target angle from the start heading (1) |
+    | `heading_reward_weight` | float | `1.0` | weight of `reward_heading` |
+    | `success_tolerance_deg` | float | `5.0` | success tolerance on `|e|`, deg |
+    | `success_hold_time` | float | `1.0` | time `|e|` must stay inside it, s |
+    | `success_bonus` | float | `1.0` | reward on success |
+
+    (1) deg, drawn uniformly in the range; the side (left or right) is random.
+
+    Reset `options`: `{"target_heading": rad}` sets the absolute target heading.
+    """
 
 
 class TurnEnv(EarthwormEnv):
@@ -183,19 +326,78 @@ class TurnEnv(EarthwormEnv):
     `gym.make("earthworm_gym/Turn-v0")` truncates after 600 steps (60 s at dt = 0.1 s;
     the circular presets turn at about 1.3 deg/s, the fastest grid-searched
     hand-designed gait at about 28 deg/s).
-
-    ## Task Arguments
-
-    | Parameter | Type | Default | Description |
-    |---|---|---|---|
-    | `turn_range_deg` | (float, float) | `(45, 180)` | target angle from the start heading (1) |
-    | `heading_reward_weight` | float | `1.0` | weight of `reward_heading` |
-    | `success_tolerance_deg` | float | `5.0` | success tolerance on `|e|`, deg |
-    | `success_hold_time` | float | `1.0` | time `|e|` must stay inside it, s |
-    | `success_bonus` | float | `1.0` | reward on success |
-
-    (1) deg, drawn uniformly in the range; the side (left or right) is random.
-
-    Reset `options`: `{"target_heading": rad}` sets the absolute target heading.
-    """
+""" + _TASK_ARGUMENTS
     task_class = TurnTask
+
+
+class TurnV1Env(EarthwormEnv):
+    __doc__ = r"""
+    ## Description
+    Turning of the planar metameric earthworm-like robot (docs/model.md), scored by the
+    heading of its body rather than of its head plate. The robot starts at rest with a
+    random heading and a target heading 45 to 180 degrees to its left or right (drawn
+    each episode); the goal is to bring the body heading, the mean heading of the plates,
+    to the target and hold it there. Bending alone turns the head plate but hardly the
+    body (holding one side's actuators contracted turns the head plate by about 51
+    degrees and the body by about 4), so a bent posture no longer counts as a turn.
+
+    The body heading is the arithmetic mean of the N = n + 1 plate headings along the
+    chain, `theta_bar = theta_1 + mean_k beta_k = theta_1 - sum_j (N - j) phi_j / N`
+    (`beta_k` the plate heading offsets from the head plate, `phi_j` the bends), rather
+    than their circular mean `atan2(sum_k sin theta_k, sum_k cos theta_k)`:
+    - it is continuous and unwrapped for every posture and linear in the bends, whereas
+      the circular mean is undefined when the plates' directions cancel (a body coiled
+      into a circle) and jumps near there;
+    - it equals the circular mean up to third order in the plates' spread `delta_k =
+      theta_k - theta_bar` (the difference is `sum_k delta_k^3 / (6 N)` plus higher
+      orders; zero for a posture symmetric about its middle plate, about 0.1 degree with
+      only the head segment bent by 30 degrees);
+    - it is what the hand-designed controllers steer by (`TurnController`,
+      `WaypointController`, `earthworm_gym.policies`).
+    A rigid rotation of the robot changes it by the rotation angle; bending symmetrically
+    about the middle plate (n even) leaves it at the middle plate's heading.
+""" + COMMON_DOC + r"""
+    ## Task Observation (indices 5n+3, 5n+4, i.e. 33, 34 with n = 6)
+
+    | Index | Observation | Range | Unit |
+    |---|---|---|---|
+    | 5n+3 | `target_body_heading_error_sin`: sin of `e = wrap(target - theta_bar)` (> 0: turn left) | [-1, 1] | - |
+    | 5n+4 | `target_body_heading_error_cos`: cos of `e` | [-1, 1] | - |
+
+    (Named differently from Turn-v0's `target_heading_error_sin`, `_cos`, the head plate's
+    error, so that a controller can tell which heading it is given.)
+
+    ## Rewards
+    `reward = reward_heading + reward_success + reward_ctrl`:
+    - `reward_heading = heading_reward_weight * (|e_{t-1}| - |e_t|)`, the reduction of the
+      absolute wrapped body heading error in the step (rad), so an episode's sum is about
+      the initial error;
+    - `reward_success = success_bonus` on the step the robot succeeds, else 0;
+    - `reward_ctrl`: see above.
+
+    Task `info` keys: `heading_error` (rad, `e`, the body's, wrapped to [-pi, pi)),
+    `target_heading` (rad, absolute), `is_success` (bool), `head_heading_error` (rad,
+    `wrap(target - theta_1)`, the head plate's), `body_heading` (rad, `theta_bar`,
+    unwrapped), `total_bend` (rad, the sum of the bends, `theta_1 - theta_N`; > 0: bent
+    left).
+
+    ## Episode End
+    ### Termination
+    Success: `|e| < success_tolerance_deg` for `success_hold_time` s (that many
+    consecutive steps, at least one), `e` the body heading error.
+    ### Truncation
+    `gym.make("earthworm_gym/Turn-v1")` truncates after 600 steps (60 s at dt = 0.1 s), as
+    Turn-v0.
+""" + _TASK_ARGUMENTS + r"""
+    ## Version History
+    - v1: the heading that is scored (observation goal columns, reward, success, `info`
+      `heading_error`) is the body's, the mean heading of the plates, instead of the head
+      plate's. In v0 bending alone turns the head plate: v0's shipped PPO policy ends its
+      episodes bent by 64 to 74 degrees in total with the plates' mean heading 32 to 35
+      degrees short of the target, about half of each "turn" being posture. The goal
+      columns are renamed `target_body_heading_error_sin`, `_cos`; `info` adds
+      `head_heading_error`, `body_heading` and `total_bend`. Arguments, start state,
+      target draws and time limit are unchanged.
+    - v0: initial version (the head plate's heading).
+    """
+    task_class = BodyTurnTask

@@ -50,6 +50,7 @@ from .rendering import RobotRenderer
 __all__ = [
     "EarthwormVectorEnv",
     "StraightVectorEnv",
+    "TurnV1VectorEnv",
     "TurnVectorEnv",
     "WaypointVectorEnv",
 ]
@@ -317,6 +318,14 @@ class TurnVectorEnv(EarthwormVectorEnv):
     """Vector version of :class:`~earthworm_gym.envs.turn.TurnEnv`."""
 
     task_class = turn.TurnTask
+    default_max_episode_steps = turn.MAX_EPISODE_STEPS
+
+
+class TurnV1VectorEnv(EarthwormVectorEnv):
+    """Vector version of :class:`~earthworm_gym.envs.turn.TurnV1Env` (Turn-v1: the body
+    heading is scored)."""
+
+    task_class = turn.BodyTurnTask
     default_max_episode_steps = turn.MAX_EPISODE_STEPS
 
 

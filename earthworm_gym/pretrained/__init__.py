@@ -1,10 +1,11 @@
 """The pretrained PPO policies, shipped as package data.
 
-One folder per task (``straight``, ``turn``, ``waypoint``) holding what ``agents.train``
-writes for a run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the
-observation normalisation statistics the policy was trained with), ``config.yaml`` (the
-training config), ``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was
-trained and how it scores). The models load with plain ``stable_baselines3.PPO.load``::
+One folder per task with a shipped policy (:data:`TASKS`: ``straight``, ``turn_v0``,
+``waypoint``; the names of ``agents.tasks``) holding what ``agents.train`` writes for a
+run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation
+normalisation statistics the policy was trained with), ``config.yaml`` (the training
+config), ``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was trained
+and how it scores). The models load with plain ``stable_baselines3.PPO.load``::
 
     from stable_baselines3 import PPO
     from earthworm_gym import pretrained
@@ -16,6 +17,10 @@ A policy sees observations normalised with its saved statistics:
 environment of the task (``earthworm_gym.integrations.sb3.make_sb3_vec_env``), with
 ``training = False`` and ``norm_reward = False`` for evaluation; ``agents.evaluate`` does
 this.
+
+``turn_v0`` was trained on ``earthworm_gym/Turn-v0`` (the head plate's heading scored). The
+task ``turn`` is Turn-v1 (the body heading scored), which has no shipped policy yet: its
+policy will go in the folder ``turn``.
 """
 
 from __future__ import annotations
@@ -25,14 +30,15 @@ from pathlib import Path
 
 __all__ = ["TASKS", "model_path", "policy_dir", "vecnormalize_path"]
 
-#: Tasks with a shipped policy.
-TASKS = ("straight", "turn", "waypoint")
+#: Tasks with a shipped policy (``agents.tasks`` names; ``turn``, Turn-v1, has none yet).
+TASKS = ("straight", "turn_v0", "waypoint")
 
 
 def policy_dir(task: str) -> Path:
-    """The folder of ``task``'s shipped policy."""
+    """The folder of ``task``'s shipped policy (``ValueError`` for a task without one)."""
     if task not in TASKS:
-        raise ValueError(f"task = {task!r}: must be one of {TASKS}")
+        raise ValueError(f"task = {task!r}: must be one of {TASKS} (the tasks with a shipped "
+                         "policy)")
     return Path(str(resources.files(__name__) / task))
 
 
