@@ -4,8 +4,9 @@
 
 ``earthworm_gym.physics.friction.solve_friction`` is exact when one of its candidate active
 sets passes the KKT check: the previous step's set, repaired one violation at a time; a
-polish of the semismooth-Newton solution (smoothing speed ``friction_smoothing``);
-projected Gauss-Seidel on the dual. When none passes it returns the last Gauss-Seidel
+polish of the semismooth-Newton solution (smoothing speed ``friction_smoothing``); the
+same with a finer smoothing (``FINE_SMOOTHING`` times it); projected Gauss-Seidel on the
+dual. When none passes it returns the last Gauss-Seidel
 iterate, and the robot batch counts the step in ``smoothed_steps``. Such a step costs the
 whole chain, Gauss-Seidel's 3000 sweeps above all.
 
@@ -17,11 +18,10 @@ share of physics steps that fell back and the time per robot-step relative to th
 rectilinear preset in the same run (the machine may be shared: the ratio, not the time,
 is the figure).
 
-Held postures are where fallbacks happen: tiny target changes, each re-planned, give
-shape rates below the smoothing speed, so the polish misreads the active set and the
-one-violation repair cycles. The iterate returned is close to the exact solution, so the
-motion is right; the cost is the problem. The first evaluations of a PPO run on Straight
-(a deterministic policy that has not learned to crawl yet) are such postures.
+Held postures are the hard case: tiny target changes, each re-planned, give shape rates
+below the smoothing speed, where the first polish misreads the active set; the finer
+smoothing resolves them. The first evaluations of a PPO run on Straight (a deterministic
+policy that has not learned to crawl yet) are such postures.
 """
 
 from __future__ import annotations

@@ -242,3 +242,42 @@ def test_a_known_active_set_is_accepted_at_any_conditioning():
     # both paths were exercised, and the range where a lower threshold fails
     assert np.sum(conditioning > DIRECT_MIN_GRAM) >= 200
     assert np.sum((conditioning > 1e-8) & (conditioning < 1e-6)) >= 50
+
+
+def kkt_violation(z, lam, code, A, b, hi, lo, zstar):
+    """Largest violation of the optimality conditions of F, relative to the problem's
+    scales: stationarity z - z* + A^T lam = 0, and lam in the subdifferential of D_k at
+    u_k (lam = hi for u > 0, -lo for u < 0, within [-lo, hi] for u = 0). They are
+    sufficient for a convex F: a different check from the dual's iterate."""
+    u = A @ z + b
+    speed = np.abs(A).sum(axis=1) * max(np.abs(z).max(), np.abs(zstar).max()) + np.abs(b).max()
+    pushes = np.abs(A.T) @ (hi + lo)
+    worst = [np.max(np.abs(z - zstar + A.T @ lam) / pushes)]
+    stick = code == CODE_STICK
+    worst.append(np.max(np.abs(u[stick]) / speed[stick], initial=0.0))
+    fwd, bwd = code == CODE_FORWARD, code == CODE_BACKWARD
+    worst.append(np.max(np.maximum(-u[fwd], 0) / speed[fwd], initial=0.0))
+    worst.append(np.max(np.maximum(u[bwd], 0) / speed[bwd], initial=0.0))
+    worst.append(np.max(np.abs(lam[fwd] - hi[fwd]) / hi[fwd], initial=0.0))
+    worst.append(np.max(np.abs(lam[bwd] + lo[bwd]) / lo[bwd], initial=0.0))
+    bound = hi + lo
+    worst.append(np.max(np.maximum(lam[stick] - hi[stick], 0) / bound[stick], initial=0.0))
+    worst.append(np.max(np.maximum(-lo[stick] - lam[stick], 0) / bound[stick], initial=0.0))
+    return max(worst)
+
+
+@pytest.mark.parametrize("straight", [False, True])
+def test_near_rest_problems_are_solved_exactly(straight):
+    """A robot holding its posture while its targets drift: shape-driven speeds of
+    1e-8 m/s, below the smoothing speed (1e-7 m/s), and hardly any momentum. The first
+    smoothing cannot tell sliding rows from sticking ones there; the solve must still
+    end exact, which takes the finer second smoothing."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        A, b, hi, lo, zstar = random_problem(rng, straight, 1e-8)
+        zstar *= 1e-3
+        z, status, code, lam = kernel_solve(A, b, hi, lo, zstar)
+        assert status != STATUS_SMOOTHED
+        assert kkt_violation(z, lam, code, A, b, hi, lo, zstar) < 1e-9
+        zd = dual_solution(A, b, hi, lo, zstar)
+        assert objective(z, A, b, hi, lo, zstar) <= objective(zd, A, b, hi, lo, zstar) * (1 + 1e-12)

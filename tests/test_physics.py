@@ -146,6 +146,31 @@ def test_stopped_robot_comes_to_rest_and_stays_exactly_still():
     assert tr.smoothed_steps == 0
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_held_posture_with_drifting_targets_is_solved_exactly(seed):
+    """A robot holding a random posture while its targets drift by 1.5e-9 m per control
+    step (a deterministic policy that has learned to stand; each change re-plans the
+    actuators, whose shape rates are then about 1e-8 m/s, below the friction smoothing
+    speed): every friction solve must end exact, none on an inexact iterate."""
+    rng = np.random.default_rng(seed)
+    lo, hi = P.length_contracted, P.length_relaxed
+    posture = rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), (1, P.n_segments, 2))
+    drift = 1.5e-9 * rng.standard_normal((150, P.n_segments, 2))
+    tr = simulate(P, posture + drift, 0.1)
+    assert tr.smoothed_steps == 0
+    assert np.all(np.isfinite(tr.plate_xy))
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_random_targets_are_solved_exactly(seed):
+    """Random actuator targets, a new one every control step (what an untrained policy
+    commands): every physics step's friction solve ends exact."""
+    rng = np.random.default_rng(100 + seed)
+    lo, hi = P.length_contracted, P.length_relaxed
+    tr = simulate(P, rng.uniform(lo, hi, (400, P.n_segments, 2)), 0.1)
+    assert tr.smoothed_steps == 0
+
+
 # ----------------------------------------------------------------------------- two plates
 def two_plate_cycle(xi_tp, xi_tn, cycles=3):
     params = RobotParams.default(n_segments=1, xi_tp=xi_tp, xi_tn=xi_tn, actuator_speed=0.02,

@@ -380,7 +380,7 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     targets : (B, 2n) actuator targets (m) held over the interval.
     dissipation : (B,) out: friction energy of the interval (J).
     smoothed_steps : (B,) out: steps whose friction solve ended on an inexact solution,
-        its last resort (diagnostic; 0 except in held postures,
+        its last resort (a diagnostic: no known drive gets there,
         benchmarks/friction_fallbacks.py).
     contact : (B, 2K) in/out friction solver state (:func:`make_contact_state`). Carrying
         it from one call to the next keeps the warm start across control intervals: the

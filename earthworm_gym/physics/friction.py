@@ -27,13 +27,17 @@ decomposition: their multipliers are unique and come from the small Gram system.
    the smoothed F is monotone and piecewise linear: safeguarded Newton on it lands on
    the root; Armijo backtracking stalls on such functions), then an active-set polish
    from the rows inside the smoothing zone (and a zone ten times wider).
-3. Rarely (nearly parallel rows, where the smoothed minimiser differs from the exact
+3. Near rest, where the true sliding speeds lie below eps (a robot holding its posture
+   while its targets drift): the same Newton and polish with a smoothing
+   ``FINE_SMOOTHING`` times finer, from the first smoothed minimiser.
+4. Rarely (nearly parallel rows, where the smoothed minimiser differs from the exact
    one by far more than eps): projected Gauss-Seidel on the dual, whose multipliers
    give the active set.
 If no candidate passes, the last Gauss-Seidel iterate is returned (close to the exact
-solution, but not on it) and the status says so. The held postures of
-``benchmarks/friction_fallbacks.py`` are the one case known to get there; tests assert
-that this does not happen in the presets.
+solution, but not on it) and the status says so; tests assert that this does not happen
+in the presets, in held postures nor under random actions
+(``benchmarks/friction_fallbacks.py`` and ``benchmarks/vector_bound.py --statuses``
+count the endings).
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ import math
 from numba import njit
 
 STATUS_WARM = 0  # exact: the previous step's active set (repaired) passed the KKT check
-STATUS_SMOOTHED = 4  # 1, 2, 3: exact from the first, second or third polish attempt
+STATUS_SMOOTHED = 4  # 1, 2, 3: exact from a later stage (solve_friction)
 
 
 @njit(cache=True, error_model="numpy")
@@ -191,6 +195,12 @@ CODE_UNKNOWN = 9.0  # no active set to warm-start from
 #: path accepts (about a third of the 3-row sets in [1e-8, 1e-7)); 1e-4 keeps a margin
 #: (tests/test_friction.py).
 DIRECT_MIN_GRAM = 1e-4
+
+#: Ratio of the second, finer smoothing speed to ``friction_smoothing`` (solve_friction):
+#: held postures whose sliding speeds lie below the first (1e-7 m/s) were all resolved
+#: at 1e-12 m/s (744 of 744 captured steps; 720 at 1e-11, 504 at 1e-10), and the
+#: smoothed Newton steps stay well conditioned there (curvature hi / eps ~ 5e8).
+FINE_SMOOTHING = 1e-5
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -532,7 +542,8 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
 def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z, code, lam,
                    H, G, v3) -> int:
     """Minimise F(z) (see module docstring). Writes z (3,); returns a status: 0 exact from
-    the warm start, 1-3 exact from a polish attempt, STATUS_SMOOTHED otherwise.
+    the warm start, 1-2 exact from a polish of the smoothed minimiser, 3 exact from the
+    finer smoothing or the dual Gauss-Seidel, STATUS_SMOOTHED otherwise.
 
     ``code`` and ``lam`` (K,) carry the active set and multipliers from the previous
     step (``code[0] = CODE_UNKNOWN`` for none) and are updated: time stepping
@@ -560,6 +571,48 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     zt = v3[7]
     for i in range(3):
         z[i] = zstar[i]
+    _smoothed_newton(A, b, hi, lo, zstar, eps, max_iter, z, H, g, d, zt)
+    for i in range(3):
+        zt[i] = z[i]
+    # The smoothing zone decides the active set; a truly sticking row can sit a few eps
+    # outside it when many rows share a direction (static indeterminacy), so wider
+    # zones get a second and third chance. Each candidate must pass the KKT check.
+    width = eps
+    for attempt in range(2):
+        if _polish(zt, zstar, A, b, hi, lo, eps, width, tol, z, code, lam, G, H, v3):
+            return attempt + 1
+        width *= 10.0
+    # Near rest the true sliding speeds can lie below eps (a robot holding its posture
+    # while its targets drift re-plans shape rates of 1e-8 m/s): the smoothed minimiser
+    # then blurs rows that slide and rows that stick, and the polish cannot read the set.
+    # A smoothing FINE_SMOOTHING times finer, from the smoothed minimiser, resolves it;
+    # without it such steps reach Gauss-Seidel, which is slow and often fails there.
+    fine = eps * FINE_SMOOTHING
+    for i in range(3):
+        z[i] = zt[i]
+    _smoothed_newton(A, b, hi, lo, zstar, fine, max_iter, z, H, v3[5], v3[6], v3[2])
+    z_fine = v3[6]  # free after Newton; the polish's own scratch is rows 0-5
+    for i in range(3):
+        z_fine[i] = z[i]
+    if _polish(z_fine, zstar, A, b, hi, lo, fine, fine, tol, z, code, lam, G, H, v3):
+        return 3
+    # Rare (well under 1 % of steps): nearly parallel rows make the smoothed minimiser
+    # differ from the exact one by far more than eps. Projected Gauss-Seidel on the
+    # dual (box-constrained multipliers) is slow but exact in the limit; its
+    # multipliers give the active set, which must again pass the KKT check.
+    if _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, H, v3):
+        return 3
+    for i in range(3):
+        z[i] = zt[i]
+    code[0] = CODE_UNKNOWN
+    return STATUS_SMOOTHED
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d, zt) -> None:
+    """Minimise the Huber-smoothed F from z (overwritten): semismooth Newton steps, each a
+    full step when it stays in the same smoothing zones, else an exact line search.
+    H (3, 3), g, d, zt (3,): scratch."""
     for _it in range(max_iter):
         for i in range(3):
             g[i] = z[i] - zstar[i]
@@ -603,26 +656,6 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
             z[i] = zt[i]
         if not moved:
             break
-    for i in range(3):
-        zt[i] = z[i]
-    # The smoothing zone decides the active set; a truly sticking row can sit a few eps
-    # outside it when many rows share a direction (static indeterminacy), so wider
-    # zones get a second and third chance. Each candidate must pass the KKT check.
-    width = eps
-    for attempt in range(2):
-        if _polish(zt, zstar, A, b, hi, lo, eps, width, tol, z, code, lam, G, H, v3):
-            return attempt + 1
-        width *= 10.0
-    # Rare (well under 1 % of steps): nearly parallel rows make the smoothed minimiser
-    # differ from the exact one by far more than eps. Projected Gauss-Seidel on the
-    # dual (box-constrained multipliers) is slow but exact in the limit; its
-    # multipliers give the active set, which must again pass the KKT check.
-    if _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, H, v3):
-        return 3
-    for i in range(3):
-        z[i] = zt[i]
-    code[0] = CODE_UNKNOWN
-    return STATUS_SMOOTHED
 
 
 @njit(cache=True, error_model="numpy")
