@@ -5,6 +5,7 @@ Each check prints one line; any failure raises and exits non-zero.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import tempfile
@@ -46,18 +47,22 @@ for task in pretrained.TASKS:
     print(f"PPO.load({task}) predicts {type(model.policy).__name__}")
 assert not any(m == "agents" or m.startswith("agents.") for m in sys.modules)
 
+BIN = Path(sys.executable).parent  # this environment's console scripts, not another's on PATH
+
 with tempfile.TemporaryDirectory() as out:
     # the baselines without the grid search (tests/test_gait_search.py covers it), to keep
     # CI short; the policy, its normalisation and config come from the installed package
-    subprocess.run(["earthworm-evaluate", "--task", "straight", "--episodes", "1",
+    subprocess.run([BIN / "earthworm-evaluate", "--task", "straight", "--episodes", "1",
                     "--model", "dynamic", "--no-search", "--out", out], check=True)
     tables = sorted(p.name for p in Path(out).iterdir())
-    assert any(name.endswith((".md", ".csv", ".json")) for name in tables), tables
-    print(f"earthworm-evaluate --task straight wrote {tables}")
+    result = json.loads((Path(out) / "straight_dynamic.json").read_text())
+    policy = result["learned"]["path"] if isinstance(result.get("learned"), dict) else None
+    assert policy and str(site) in policy, policy
+    print(f"earthworm-evaluate --task straight wrote {tables}, policy {policy}")
     subprocess.run([sys.executable, "-m", "earthworm_gym.paper"], check=True, cwd=out)
     figures = sorted(p.name for p in (Path(out) / "paper_figures").iterdir())
     print(f"python -m earthworm_gym.paper wrote {figures}")
-    for command in (["earthworm-paper", "--help"], ["earthworm-train", "--help"]):
+    for command in ([BIN / "earthworm-paper", "--help"], [BIN / "earthworm-train", "--help"]):
         subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
     print("earthworm-paper and earthworm-train answer --help")
 print("wheel smoke test: all checks passed")

@@ -15,4 +15,4 @@ python -m venv "$WORK/venv"
 "$WORK/venv/bin/pip" install -q "$WHEEL[train]"
 cp "$ROOT/.ci/smoke_installed.py" "$WORK/"
 cd "$WORK"
-env -u PYTHONPATH "$WORK/venv/bin/python" smoke_installed.py
+env -u PYTHONPATH -u VIRTUAL_ENV PATH="$WORK/venv/bin:$PATH" "$WORK/venv/bin/python" smoke_installed.py

@@ -14,6 +14,7 @@ import yaml
 
 from agents import evaluate as ev
 from agents.evaluate import runs as ev_runs
+from agents.evaluate import seeds as ev_seeds
 from agents.evaluate.aggregate import (
     aggregate,
     bootstrap_ci,
@@ -224,8 +225,8 @@ def test_improvement_over_baselines_lower_is_better_with_failures() -> None:
 
     seeds = [row("learned", [1.0, nan]), row("learned", [0.4, 2.0])]
     lucky, steady = row("lucky", [0.5, nan]), row("steady", [2.0, 1.5])
-    agg = ev_runs._model_aggregates(spec, "dynamic", seeds, [lucky, steady], 200, 0.95,
-                                    np.random.default_rng(0))
+    agg = ev_seeds._model_aggregates(spec, "dynamic", seeds, [lucky, steady], 200, 0.95,
+                                     np.random.default_rng(0))
     assert agg["best_baseline"] == "steady"  # 2 successes beat a faster single one
     p = {b["policy"]: b for b in agg["baselines"]}
     # steady: run 1 wins episode 0 (1 < 2), fails 1; run 2 wins 0 (0.4 < 2), loses 1 (2 > 1.5)
@@ -240,23 +241,14 @@ def test_improvement_over_baselines_lower_is_better_with_failures() -> None:
 
 # ----------------------------------------------------------------------------- --runs
 @pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory) -> Path:
+def tiny_runs(tmp_path_factory, tiny_straight_config: Path) -> Path:
     """Two runs of agents.train (training seeds 0 and 1), 256 steps each, on a tiny
     Straight config with a gait clock, in one folder as a sweep writes them."""
     from agents.train import load_config, train
 
-    d = tmp_path_factory.mktemp("runs")
-    cfg = {
-        "env": {"id": "earthworm_gym/Straight-v0", "num_envs": 2, "max_episode_steps": 16,
-                "kwargs": {"dt": 0.1, "gait_clock_period": 3.0}},
-        "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "net_arch": [8, 8]},
-        "train": {"total_timesteps": 256, "eval_every": 128, "eval_episodes": 2,
-                  "checkpoint_every": 100_000, "progress_bar": False},
-    }
-    (d / "tiny.yaml").write_text(yaml.safe_dump(cfg))
-    sweep = d / "sweep"
+    sweep = tmp_path_factory.mktemp("runs") / "sweep"
     for s in (0, 1):
-        train(load_config(d / "tiny.yaml", {"train": {"seed": s}}), sweep / f"s{s}")
+        train(load_config(tiny_straight_config, {"train": {"seed": s}}), sweep / f"s{s}")
     (sweep / "_tune").mkdir()  # Ray Tune's records: not a run, ignored
     return sweep
 

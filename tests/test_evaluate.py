@@ -10,7 +10,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-import yaml
 
 import earthworm_gym  # noqa: F401
 from agents import evaluate as ev
@@ -30,21 +29,12 @@ def _quiet(*args, **kwargs) -> None:
 
 # ----------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def trained_straight(tmp_path_factory) -> Path:
+def trained_straight(tmp_path_factory, tiny_straight_config: Path) -> Path:
     """A PPO trained 256 steps by agents.train on a tiny Straight config with a gait clock."""
     from agents.train import load_config, train
 
-    d = tmp_path_factory.mktemp("straight_policy")
-    cfg = {
-        "env": {"id": "earthworm_gym/Straight-v0", "num_envs": 2, "max_episode_steps": 16,
-                "kwargs": {"dt": 0.1, "gait_clock_period": 3.0}},
-        "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "net_arch": [8, 8]},
-        "train": {"total_timesteps": 256, "eval_every": 128, "eval_episodes": 2,
-                  "checkpoint_every": 100_000, "progress_bar": False},
-    }
-    (d / "tiny.yaml").write_text(yaml.safe_dump(cfg))
-    out = d / "run"
-    train(load_config(d / "tiny.yaml"), out)
+    out = tmp_path_factory.mktemp("straight_policy") / "run"
+    train(load_config(tiny_straight_config), out)
     assert (out / "best_model.zip").is_file() and (out / "best_vecnormalize.pkl").is_file()
     return out / "best_model.zip"
 

@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from helpers import step_alongside
 
 import earthworm_gym  # noqa: F401  (registers the ids)
 from earthworm_gym import RobotParams, gaits
@@ -177,25 +178,7 @@ def test_vector_env_equals_single_envs_through_terminations():
         o, info = env.reset(seed=seed + i)
         assert np.array_equal(obs[i], o)
         assert all(infos[k][i] == v for k, v in info.items())
-    elapsed = np.zeros(n, dtype=int)
-    ends = {"terminated": 0, "truncated": 0}
-    rng = np.random.default_rng(0)
-    for _ in range(60):
-        actions = rng.uniform(-1.1, 1.1, (n, 2 * N))
-        obs, rewards, terminated, truncated, infos = vec.step(actions)
-        for i, env in enumerate(singles):
-            o, r, te, tr, info = env.step(actions[i])
-            elapsed[i] += 1
-            tr = tr or elapsed[i] >= limit
-            assert rewards[i] == r and terminated[i] == te and truncated[i] == tr
-            if te or tr:
-                ends["terminated" if te else "truncated"] += 1
-                assert np.array_equal(infos["final_obs"][i], o)
-                assert all(infos["final_info"][k][i] == v for k, v in info.items())
-                o, info = env.reset()
-                elapsed[i] = 0
-            assert np.array_equal(obs[i], o)
-            assert all(infos[k][i] == v for k, v in info.items())
+    ends = step_alongside(vec, singles, limit, steps=60)
     assert ends["terminated"] > 0 and ends["truncated"] > 0, ends
 
 

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from helpers import step_alongside
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -110,29 +111,7 @@ def test_vector_equals_single_envs_through_autoresets(env_id):
         for key, value in info.items():
             assert infos[key][i] == value and infos[f"_{key}"][i], key
     assert np.array_equal(obs, np.stack(single_obs))
-    elapsed = np.zeros(n, dtype=int)
-    rng = np.random.default_rng(0)
-    ends = {"terminated": 0, "truncated": 0}
-    for _ in range(45):
-        actions = rng.uniform(-1.1, 1.1, (n, N_ACT))
-        obs, rewards, terminated, truncated, infos = vec.step(actions)
-        for i, env in enumerate(singles):
-            o, r, te, tr, info = env.step(actions[i])
-            elapsed[i] += 1
-            tr = tr or elapsed[i] >= limit
-            assert rewards[i] == r and terminated[i] == te and truncated[i] == tr
-            if te or tr:
-                ends["terminated" if te else "truncated"] += 1
-                assert infos["_final_obs"][i] and np.array_equal(infos["final_obs"][i], o)
-                for key, value in info.items():
-                    assert infos["final_info"][key][i] == value, key
-                o, info = env.reset()
-                elapsed[i] = 0
-            elif "_final_obs" in infos:
-                assert not infos["_final_obs"][i] and infos["final_obs"][i] is None
-            assert np.array_equal(obs[i], o)
-            for key, value in info.items():
-                assert infos[key][i] == value and infos[f"_{key}"][i], key
+    ends = step_alongside(vec, singles, limit, steps=45)
     assert sum(ends.values()) >= n  # at least one autoreset per robot on average
     if env_id == "earthworm_gym/Straight-v0":
         assert ends["truncated"] >= 2 * n and ends["terminated"] == 0

@@ -89,7 +89,7 @@ also evaluates the headline metric at factors 1 and 4 for every policy and model
 reports the relative change ``|m_4 - m_1| / |m_1|``, which must stay below
 :data:`PHYSICS_DT_TOLERANCE` (2 %): a policy must not live on integration error.
 
-Results over seeds (``--runs``, :mod:`agents.evaluate.runs`): every run's
+Results over seeds (``--runs``, :mod:`agents.evaluate.seeds`): every run's
 ``best_model.zip`` (run folders of ``agents.train``; a sweep folder of ``agents.sweep``
 stands for its runs) and the baselines on the same episodes as above; per model a per-seed
 table (each run's mean of every metric over the episodes), the mean, median, IQM and the
@@ -110,9 +110,11 @@ API: :func:`evaluate_task` (returns the JSON dict), :func:`run_episodes`,
 command line, returning the result) and :func:`main` (the command line, exit status).
 Modules: ``rollouts`` (episodes on the vector environment), ``learned`` (loading a
 policy), ``baselines`` (hand-designed baselines, gait-search cache), ``metrics``,
-``reports`` (markdown, JSON), ``plots`` (figures, video), ``evaluation``
-(:func:`evaluate_task`), ``aggregate`` (statistics over seeds), ``runs``
-(:func:`evaluate_runs`, :func:`find_runs`, :func:`format_runs_markdown`), ``cli``.
+``reports`` (the JSON and markdown of both evaluations, the files written),
+``plots`` (figures, video), ``evaluation`` (:func:`evaluate_task`, and the setup and runs
+of policies that the evaluation over seeds shares), ``aggregate`` (statistics over seeds),
+``runs`` (finding and loading run folders: :func:`find_runs`), ``seeds``
+(:func:`evaluate_runs`: the per-seed results and their aggregates), ``cli``.
 """
 
 from agents.evaluate.aggregate import (
@@ -154,9 +156,10 @@ from agents.evaluate.plots import (
     plot_trajectories,
     record_video,
 )
-from agents.evaluate.reports import format_markdown, json_safe
+from agents.evaluate.reports import format_markdown, format_runs_markdown, json_safe
 from agents.evaluate.rollouts import Policy, Rollout, action_cycle, observation_names, run_episodes
-from agents.evaluate.runs import evaluate_runs, find_runs, format_runs_markdown
+from agents.evaluate.runs import find_runs
+from agents.evaluate.seeds import evaluate_runs
 
 __all__ = [
     "DROPPED_ENV_KWARGS",

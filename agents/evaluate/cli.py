@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.evaluate.evaluation import MODELS, evaluate_task
-from agents.evaluate.runs import evaluate_runs
+from agents.evaluate.seeds import evaluate_runs
 from agents.tasks import TASKS
 
 __all__ = ["build_parser", "main", "run"]
@@ -87,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Parse ``argv`` (default ``sys.argv[1:]``) and run :func:`evaluate_task` (with
-    ``--runs``: :func:`~agents.evaluate.runs.evaluate_runs`); returns its result. Bad
+    ``--runs``: :func:`~agents.evaluate.seeds.evaluate_runs`); returns its result. Bad
     arguments print ``error: ...`` and raise ``SystemExit(2)``."""
     parser = build_parser()
     args = parser.parse_args(argv)

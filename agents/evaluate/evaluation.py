@@ -1,13 +1,14 @@
 """:func:`evaluate_task`: the learned policy and the hand-designed baselines of a task, on
-the same episodes, with the report files."""
+the same episodes, with the report files; and what the evaluation over training seeds
+(:mod:`agents.evaluate.seeds`) shares with it: the checked arguments
+(:func:`check_arguments`), the setup of the episodes (:class:`EvaluationSetup`), the policies of each model
+(:func:`policies_by_model`) and running them all (:func:`run_all`)."""
 
 from __future__ import annotations
 
 import dataclasses
-import shlex
-import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,18 +19,24 @@ from agents.evaluate.baselines import Baseline, baseline_policies, gait_to_dict,
 from agents.evaluate.learned import LearnedPolicy, default_policy_path, load_learned_policy
 from agents.evaluate.metrics import episode_metrics, physics_dt_check, summarize
 from agents.evaluate.plots import plot_headline, plot_trajectories, record_video
-from agents.evaluate.reports import fmt, format_markdown, json_safe, write_report
+from agents.evaluate.reports import (
+    Log,
+    finish_report,
+    fmt,
+    format_markdown,
+    json_result,
+    report_paths,
+)
 from agents.evaluate.rollouts import Rollout, action_cycle, observation_names, run_episodes
 from agents.tasks import TaskSpec, task_spec
 from earthworm_gym import checks
 from earthworm_gym.params import RobotParams
 
-__all__ = ["MODELS", "evaluate_task"]
+__all__ = ["MODELS", "EvaluationSetup", "check_arguments", "evaluate_task", "policies_by_model",
+           "run_all"]
 
 #: Models an evaluation may run (``--model both``: all of them).
 MODELS = ("dynamic", "kinematic")
-
-Log = Callable[[str], Any]
 
 
 def _check_models(model: Any) -> tuple[str, ...]:
@@ -41,8 +48,25 @@ def _check_models(model: Any) -> tuple[str, ...]:
     return (model,)
 
 
+def check_arguments(task: str, model: str, episodes: int, seed: int, physics_dt_factor: float,
+                    max_episode_steps: int | None
+                    ) -> tuple[TaskSpec, tuple[str, ...], int, int, float, int]:
+    """The checked arguments of an evaluation: (the task's spec, its models, episodes >= 1,
+    seed >= 0, physics_dt_factor > 0, max_episode_steps >= 1, None: the registered limit of
+    the task). ``ValueError`` naming the first that is not."""
+    spec = task_spec(task)
+    models = _check_models(model)
+    episodes = checks.integer("episodes", episodes, 1)
+    seed = checks.integer("seed", seed, 0)
+    factor = checks.positive("physics_dt_factor", physics_dt_factor)
+    if max_episode_steps is None:
+        max_episode_steps = int(gym.spec(spec.env_id).max_episode_steps)
+    max_episode_steps = checks.integer("max_episode_steps", max_episode_steps, 1)
+    return spec, models, episodes, seed, factor, max_episode_steps
+
+
 @dataclasses.dataclass
-class _Setup:
+class EvaluationSetup:
     """What every run of an evaluation shares: the task, its episodes, the environment
     arguments (without ``params`` and ``model``) and the nominal robot."""
 
@@ -54,11 +78,49 @@ class _Setup:
     env_kwargs: dict[str, Any]
     params: RobotParams
 
+    @classmethod
+    def from_env_kwargs(cls, spec: TaskSpec, models: tuple[str, ...], episodes: int, seed: int,
+                        max_episode_steps: int, env_kwargs: Mapping[str, Any]
+                        ) -> EvaluationSetup:
+        """The setup of environment arguments that may hold ``params`` (split off; the
+        default robot where absent or None)."""
+        kw = dict(env_kwargs)
+        params = kw.pop("params", None) or RobotParams.default()
+        return cls(spec, models, episodes, seed, max_episode_steps, kw, params)
+
     def kwargs_for(self, model: str, factor: float) -> dict[str, Any]:
         """Environment arguments of ``model`` with the robot at ``physics_dt / factor``."""
         p = self.params if factor == 1.0 else self.params.replace(
             physics_dt=self.params.physics_dt / factor)
         return {**self.env_kwargs, "params": p, "model": model}
+
+    def episode_fields(self, factor: float) -> dict[str, Any]:
+        """The result's description of the episodes, the robot at ``physics_dt /
+        factor``: ``task``, ``models``, ``episodes``, ``seeds``, ``max_episode_steps``,
+        ``dt`` (s), ``physics_dt`` (s), ``physics_dt_factor``, ``env_kwargs``,
+        ``robot_params``."""
+        return {
+            "task": self.spec.name,
+            "models": list(self.models),
+            "episodes": self.episodes,
+            "seeds": [self.seed + i for i in range(self.episodes)],
+            "max_episode_steps": self.max_episode_steps,
+            "dt": float(self.env_kwargs.get("dt", 0.1)),
+            "physics_dt": self.params.physics_dt / factor,
+            "physics_dt_factor": factor,
+            "env_kwargs": dict(self.env_kwargs),
+            "robot_params": self.params.to_dict(),
+        }
+
+    def metric_fields(self, search_info: dict[str, dict[str, Any]] | None) -> dict[str, Any]:
+        """The result's ``search`` (``search_info``: the searched gaits per model, None
+        without the search), ``metrics`` (key -> header) and ``headline``."""
+        key, label, higher = self.spec.headline
+        return {
+            "search": search_info,
+            "metrics": {k: h for k, h, _ in self.spec.metrics},
+            "headline": {"key": key, "label": label, "higher_is_better": higher},
+        }
 
 
 def _learned_policy(task: str, policy_path: str | Path | None, log: Log
@@ -77,12 +139,12 @@ def _learned_policy(task: str, policy_path: str | Path | None, log: Log
     return learned, Path(policy_path), env_kwargs, info
 
 
-def _policies(setup: _Setup, learned: LearnedPolicy | None, policy_path: Path | None,
-              obs_names: Sequence[str], search: bool, out: Path | None, processes: int,
-              refresh_search: bool, log: Log
-              ) -> tuple[dict[str, list[Baseline]], dict[str, dict[str, Any]]]:
+def policies_by_model(setup: EvaluationSetup, learned: LearnedPolicy | None,
+                      policy_path: Path | None, obs_names: Sequence[str], search: bool,
+                      out: Path | None, processes: int, refresh_search: bool, log: Log
+                      ) -> tuple[dict[str, list[Baseline]], dict[str, dict[str, Any]] | None]:
     """The policies per model (learned first, then the baselines) and the searched gaits
-    per model (JSON-able)."""
+    per model (JSON-able; None without ``search``)."""
     dt = float(setup.env_kwargs.get("dt", 0.1))
     search_info: dict[str, dict[str, Any]] = {}
     policies: dict[str, list[Baseline]] = {}
@@ -101,11 +163,11 @@ def _policies(setup: _Setup, learned: LearnedPolicy | None, policy_path: Path | 
             lst.append(Baseline("learned", f"PPO {policy_path.name}", learned, period))
         lst += baseline_policies(setup.spec.name, setup.params, dt, obs_names, searched)
         policies[m] = lst
-    return policies, search_info
+    return policies, search_info if search else None
 
 
-def _run_all(setup: _Setup, policies: Mapping[str, Sequence[Baseline]], factor: float,
-             log: Log) -> tuple[list[dict[str, Any]], dict[tuple[str, str], Rollout]]:
+def run_all(setup: EvaluationSetup, policies: Mapping[str, Sequence[Baseline]], factor: float,
+            log: Log) -> tuple[list[dict[str, Any]], dict[tuple[str, str], Rollout]]:
     """Every policy on every model with the robot at ``physics_dt / factor``: the result
     rows and the rollouts by ``(policy, model)``."""
     spec, K = setup.spec, setup.episodes
@@ -183,13 +245,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
         ``runtime_s``. Non-finite numbers are ``None``.
     """
     t_start = time.perf_counter()
-    spec = task_spec(task)
-    models = _check_models(model)
-    episodes = checks.integer("episodes", episodes, 1)
-    seed = checks.integer("seed", seed, 0)
-    factor = checks.positive("physics_dt_factor", physics_dt_factor)
-    if max_episode_steps is not None:
-        max_episode_steps = checks.integer("max_episode_steps", max_episode_steps, 1)
+    spec, models, episodes, seed, factor, max_episode_steps = check_arguments(
+        task, model, episodes, seed, physics_dt_factor, max_episode_steps)
     out = None if out_dir is None else Path(out_dir)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -202,10 +259,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
         p = overrides.pop("params")
         base_params = p if isinstance(p, RobotParams) else base_params.replace(**dict(p))
     env_kwargs.update(overrides)
-    dt = float(env_kwargs.get("dt", 0.1))
-    if max_episode_steps is None:
-        max_episode_steps = int(gym.spec(spec.env_id).max_episode_steps)
-    setup = _Setup(spec, models, episodes, seed, max_episode_steps, env_kwargs, base_params)
+    setup = EvaluationSetup(spec, models, episodes, seed, max_episode_steps, env_kwargs,
+                            base_params)
 
     obs_names = observation_names(task, setup.kwargs_for(models[0], 1.0))
     if learned is not None:
@@ -215,11 +270,11 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
                 f"policy {str(policy_path)!r} takes observations of shape {want}, the "
                 f"environment gives ({len(obs_names)},): evaluate it with its config.yaml")
 
-    policies, search_info = _policies(setup, learned, policy_path, obs_names, search, out,
-                                      processes, refresh_search, log)
+    policies, search_info = policies_by_model(setup, learned, policy_path, obs_names, search,
+                                              out, processes, refresh_search, log)
     log(f"evaluating {task}: {episodes} episodes x {max_episode_steps} steps, models {models}, "
         f"physics_dt factor {factor:g}")
-    rows, rollouts = _run_all(setup, policies, factor, log)
+    rows, rollouts = run_all(setup, policies, factor, log)
 
     check = None
     if check_physics_dt:
@@ -229,35 +284,16 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
                 by_factor[f] = _headline_means(spec, rows)
             else:
                 log(f"physics_dt check: factor {f:g}")
-                by_factor[f] = _headline_means(spec, _run_all(setup, policies, f, log)[0])
+                by_factor[f] = _headline_means(spec, run_all(setup, policies, f, log)[0])
         check = physics_dt_check(by_factor[1.0], by_factor[4.0])
 
-    key, label, higher = spec.headline
-    result: dict[str, Any] = {
-        "task": task,
-        "models": list(models),
-        "episodes": episodes,
-        "seeds": [seed + i for i in range(episodes)],
-        "max_episode_steps": max_episode_steps,
-        "dt": dt,
-        "physics_dt": base_params.physics_dt / factor,
-        "physics_dt_factor": factor,
-        "env_kwargs": dict(env_kwargs),
-        "robot_params": base_params.to_dict(),
-        "learned": learned_info,
-        "search": search_info if search else None,
-        "metrics": {k: h for k, h, _ in spec.metrics},
-        "headline": {"key": key, "label": label, "higher_is_better": higher},
-        "rows": rows,
-        "physics_dt_check": check,
-        "files": {},
-        "command": command if command is not None else " ".join(
-            shlex.quote(a) for a in [sys.executable, "-m", "agents.evaluate", *sys.argv[1:]]),
-    }
-    result = json_safe(result)
+    result = json_result({**setup.episode_fields(factor), "learned": learned_info,
+                          **setup.metric_fields(search_info), "rows": rows,
+                          "physics_dt_check": check}, command)
+    files = None
     if out is not None:
         stem = f"{task}_{model}"
-        files = {"markdown": out / f"{stem}.md", "json": out / f"{stem}.json"}
+        files = report_paths(out, stem)
         if plots:
             files["trajectories"] = out / f"{stem}_trajectories.png"
             files["headline"] = out / f"{stem}_headline.png"
@@ -270,10 +306,4 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
             files["video"] = record_video(task, b.policy, setup.kwargs_for(models[0], factor),
                                           seed, max_episode_steps,
                                           out / f"{task}_{models[0]}_video.mp4")
-        result["files"] = {k: str(v) for k, v in files.items()}
-    result["runtime_s"] = time.perf_counter() - t_start
-    md = format_markdown(result)
-    if out is not None:
-        write_report(result, md)
-    log("\n" + md)
-    return result
+    return finish_report(result, files, format_markdown, t_start, log)

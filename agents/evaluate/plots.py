@@ -208,7 +208,7 @@ def record_video(task: str, policy: Policy, env_kwargs: Mapping[str, Any], seed:
 def plot_learning_curves(result: Mapping[str, Any], path: Path) -> None:
     """Every run's training metric against wall-clock minutes, with the IQM across runs.
 
-    ``result``: an :func:`~agents.evaluate.runs.evaluate_runs` result; its
+    ``result``: an :func:`~agents.evaluate.seeds.evaluate_runs` result; its
     ``learning_curves`` hold each run's ``wall_s`` (s) and ``values`` (the task's training
     metric, from ``evaluations.csv``), drawn as thin lines, and on the common grid
     ``grid_min`` (min) the ``iqm`` with its bootstrap band ``low`` .. ``high`` (absent when
@@ -252,7 +252,7 @@ def plot_intervals(result: Mapping[str, Any], path: Path) -> None:
     Top row: the learned policies over seeds: the IQM (diamond) and its bootstrap
     interval (bar), the mean (cross) and each seed's value (dots). Below, each baseline:
     its mean (circle) and IQM (diamond) over the episodes. ``result``: an
-    :func:`~agents.evaluate.runs.evaluate_runs` result.
+    :func:`~agents.evaluate.seeds.evaluate_runs` result.
     """
     plt = _pyplot()
     spec = task_spec(result["task"])
