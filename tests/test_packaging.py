@@ -22,6 +22,7 @@ from earthworm_gym import RobotParams, pretrained
 from earthworm_gym.params import DEFAULT_ROBOT_YAML
 
 ROOT = Path(__file__).resolve().parents[1]
+IDS = {"straight": "Straight-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0", "waypoint": "Waypoint-v0"}
 
 
 def run_python(code: str, cwd: Path, timeout: float = 600) -> str:
@@ -70,7 +71,9 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
         import earthworm_gym
         from earthworm_gym import pretrained
         from earthworm_gym.integrations.sb3 import make_sb3_vec_env
-        for task, env_id in zip(pretrained.TASKS, ("Straight-v0", "Turn-v0", "Waypoint-v0")):
+        ids = {"straight": "Straight-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0",
+               "waypoint": "Waypoint-v0"}
+        for task, env_id in ids.items():
             model = PPO.load(pretrained.model_path(task), device="cpu")
             venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),
                                      make_sb3_vec_env("earthworm_gym/" + env_id, 1, seed=3))
@@ -87,9 +90,10 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
     assert out[-1] == "agents imported: False"
     lines = {line.split()[0]: line for line in out[:-1]}
     assert set(lines) == set(pretrained.TASKS)
-    for task, env_id in zip(pretrained.TASKS, ("Straight-v0", "Turn-v0", "Waypoint-v0"),
-                            strict=True):
-        assert lines[task].split()[1] == "earthworm_gym.integrations.colored_noise"
+    for task, env_id in IDS.items():
+        # coloured-noise runs save the package's policy class, white-noise runs SB3's
+        assert lines[task].split()[1] in ("earthworm_gym.integrations.colored_noise",
+                                          "stable_baselines3.common.policies")
         model = PPO.load(pretrained.model_path(task), device="cpu")
         venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),
                                  make_sb3_vec_env("earthworm_gym/" + env_id, 1, seed=3))

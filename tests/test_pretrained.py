@@ -63,9 +63,12 @@ def test_pretrained_files_are_shipped(task):
 @pytest.mark.parametrize("task", pretrained.TASKS)
 def test_pretrained_policies_come_from_the_committed_configs(task):
     """The resolved config saved beside each policy is the committed config, key for key
-    (the seed and the step budget included; TRAINING.md gives the command)."""
+    (the step budget included; TRAINING.md gives the command), but for the seed of a policy
+    chosen from a sweep (the median seed) and the progress bar, which a sweep turns off."""
     shipped = train.load_config(pretrained.policy_dir(task) / "config.yaml")
-    assert shipped == train.load_config(ROOT / "configs" / f"ppo_{task}.yaml")
+    committed = train.load_config(ROOT / "configs" / f"ppo_{task}.yaml", {"train": {
+        "seed": shipped["train"]["seed"], "progress_bar": shipped["train"]["progress_bar"]}})
+    assert shipped == committed
 
 
 def test_pretrained_straight_beats_the_rectilinear_preset(learned_speed):

@@ -1,7 +1,7 @@
 """The pretrained PPO policies, shipped as package data.
 
-One folder per task with a shipped policy (:data:`TASKS`: ``straight``, ``turn_v0``,
-``waypoint``; the names of ``agents.tasks``) holding what ``agents.train`` writes for a
+One folder per task with a shipped policy (:data:`TASKS`: ``straight``, ``turn``
+(Turn-v1), ``turn_v0``, ``waypoint``; the names of ``agents.tasks``) holding what ``agents.train`` writes for a
 run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation
 normalisation statistics the policy was trained with), ``config.yaml`` (the training
 config), ``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was trained
@@ -31,7 +31,7 @@ from pathlib import Path
 __all__ = ["TASKS", "model_path", "policy_dir", "vecnormalize_path"]
 
 #: Tasks with a shipped policy (``agents.tasks`` names; ``turn``, Turn-v1, has none yet).
-TASKS = ("straight", "turn_v0", "waypoint")
+TASKS = ("straight", "turn", "turn_v0", "waypoint")
 
 
 def policy_dir(task: str) -> Path:
