@@ -227,8 +227,10 @@ def test_turn_controller_reads_each_version_s_columns():
 
 # ----------------------------------------------------------------------------- evaluation
 def test_task_registry_and_default_policy(tmp_path, monkeypatch):
-    """``turn`` is Turn-v1 (no shipped policy yet: the evaluation runs the baselines only and
-    says so), ``turn_v0`` is Turn-v0 with the same metrics and baselines."""
+    """``turn`` is Turn-v1 and ``turn_v0`` Turn-v0, with the same metrics and baselines, each
+    with its shipped policy; a task whose policy folder is empty is evaluated on the
+    baselines only, and says so."""
+    from agents import train
     from agents.evaluate import evaluate_task, learned
     from agents.tasks import task_for_env_id, task_spec
     from earthworm_gym import pretrained
@@ -238,13 +240,15 @@ def test_task_registry_and_default_policy(tmp_path, monkeypatch):
     assert (turn.metrics, turn.baselines, turn.threshold) == (
         turn_v0.metrics, turn_v0.baselines, turn_v0.threshold)
     assert task_for_env_id(V1) is turn and task_for_env_id("earthworm_gym/Turn-v0") is turn_v0
-    assert "turn" not in pretrained.TASKS and "turn_v0" in pretrained.TASKS
-    assert learned.default_policy_path("turn_v0") == pretrained.model_path("turn_v0")
-    assert learned.default_policy_path("turn").parts[-3:] == ("pretrained", "turn", "model.zip")
-    with pytest.raises(ValueError, match="task = 'turn'"):
-        pretrained.policy_dir("turn")
+    assert "turn" in pretrained.TASKS and "turn_v0" in pretrained.TASKS
+    for task in ("turn", "turn_v0"):
+        assert learned.default_policy_path(task) == pretrained.model_path(task)
+    assert train.load_config(pretrained.policy_dir("turn") / "config.yaml")["env"]["id"] == V1
+    with pytest.raises(ValueError, match="task = 'crawl'"):
+        pretrained.policy_dir("crawl")
 
-    # the default policy's folder without a policy, as it is until one is trained on v1
+    # a task without a shipped policy: its would-be folder is empty
+    monkeypatch.setattr(pretrained, "TASKS", tuple(t for t in pretrained.TASKS if t != "turn"))
     monkeypatch.setattr(learned, "resources", SimpleNamespace(files=lambda package: tmp_path))
     logged: list[str] = []
     res = evaluate_task("turn", None, 2, "dynamic", search=False, max_episode_steps=20,

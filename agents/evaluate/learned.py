@@ -50,9 +50,9 @@ class LearnedPolicy:
 def default_policy_path(task: str) -> Path:
     """The shipped pretrained policy of ``task``: ``earthworm_gym.pretrained.model_path``.
 
-    For a task without a shipped policy (not in ``earthworm_gym.pretrained.TASKS``, e.g.
-    ``turn`` until a Turn-v1 policy is trained), the path it would be shipped at, which
-    does not exist: the evaluation then runs the hand-designed baselines only, and says so.
+    For a task without a shipped policy (not in ``earthworm_gym.pretrained.TASKS``), the
+    path it would be shipped at, which does not exist: the evaluation then runs the
+    hand-designed baselines only, and says so.
     """
     name = task_spec(task).name
     if name in pretrained.TASKS:

@@ -18,9 +18,8 @@ environment of the task (``earthworm_gym.integrations.sb3.make_sb3_vec_env``), w
 ``training = False`` and ``norm_reward = False`` for evaluation; ``agents.evaluate`` does
 this.
 
-``turn_v0`` was trained on ``earthworm_gym/Turn-v0`` (the head plate's heading scored). The
-task ``turn`` is Turn-v1 (the body heading scored), which has no shipped policy yet: its
-policy will go in the folder ``turn``.
+``turn`` was trained on ``earthworm_gym/Turn-v1`` (the body's heading scored; the median of
+five seeds), ``turn_v0`` on ``earthworm_gym/Turn-v0`` (the head plate's heading scored).
 """
 
 from __future__ import annotations
