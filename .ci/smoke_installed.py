@@ -58,6 +58,8 @@ with tempfile.TemporaryDirectory() as out:
     result = json.loads((Path(out) / "straight_dynamic.json").read_text())
     policy = result["learned"]["path"] if isinstance(result.get("learned"), dict) else None
     assert policy and str(site) in policy, policy
+    # the CMA-ES baseline's gait is agents' package data
+    assert "cmaes" in [row["policy"] for row in result["rows"]], result["rows"]
     print(f"earthworm-evaluate --task straight wrote {tables}, policy {policy}")
     subprocess.run([sys.executable, "-m", "earthworm_gym.paper"], check=True, cwd=out)
     figures = sorted(p.name for p in (Path(out) / "paper_figures").iterdir())

@@ -54,17 +54,23 @@ class BaselineSpec:
         ``straight`` (the faster of the two), ``turn`` (the fastest left-turning gait).
     searched : the gaits come from the gait search; the baseline is left out when the
         search did not run or found none of them.
+    optimized : the gaits are the CMA-ES results of :mod:`agents.optimize_gait`
+        (``straight``, ``turn``: ``agents/data/optimized_gaits/<name>.json``); the
+        baseline is left out for a robot with another number of segments.
     """
 
     name: str
     controller: str
     gaits: tuple[str, ...]
     searched: bool = False
+    optimized: bool = False
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"BaselineSpec.controller = {self.controller!r}: must be one of "
                              f"{tuple(CONTROLLERS)}")
+        if self.searched and self.optimized:
+            raise ValueError(f"BaselineSpec {self.name!r}: searched or optimized, not both")
         if len(self.gaits) != CONTROLLERS[self.controller]:
             raise ValueError(f"BaselineSpec.gaits = {self.gaits!r}: the {self.controller!r} "
                              f"controller takes {CONTROLLERS[self.controller]} gait(s)")
@@ -141,6 +147,7 @@ _TURN = TaskSpec(
     baselines=(
         BaselineSpec("circular_left", "turn", ("circular_left",)),
         BaselineSpec("search_turn", "turn", ("turn",), searched=True),
+        BaselineSpec("cmaes_turn", "turn", ("turn",), optimized=True),
     ),
     threshold=0.95,
 )
@@ -166,6 +173,7 @@ TASKS: dict[str, TaskSpec] = {
             BaselineSpec("sidewinding", "gait", ("sidewinding",)),
             BaselineSpec("search_discrete", "gait", ("discrete",), searched=True),
             BaselineSpec("search_phase", "gait", ("phase",), searched=True),
+            BaselineSpec("cmaes", "gait", ("straight",), optimized=True),
         ),
         period_metrics=("speed_bl_per_period",),
         threshold=0.95 * 145.63,
@@ -191,10 +199,14 @@ TASKS: dict[str, TaskSpec] = {
         baselines=(
             BaselineSpec("presets", "waypoint", ("rectilinear", "circular_left")),
             BaselineSpec("search", "waypoint", ("straight", "turn"), searched=True),
+            BaselineSpec("cmaes", "waypoint", ("straight", "turn"), optimized=True),
         ),
         threshold=0.9,
     ),
 }
+# Straight on random terrain (StraightTerrain-v0): the same metrics, baselines and bar
+TASKS["straight_terrain"] = dataclasses.replace(
+    TASKS["straight"], name="straight_terrain", env_id="earthworm_gym/StraightTerrain-v0")
 
 
 def task_spec(name: str) -> TaskSpec:

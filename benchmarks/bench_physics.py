@@ -1,6 +1,7 @@
 """Cost of the batched physics step: robot-steps per second for B robots in one call.
 
     python benchmarks/bench_physics.py [--gait rectilinear | random] [--repeats 5]
+    python benchmarks/bench_physics.py --terrain patches   # terrain against flat, a ratio
 
 Every robot runs the chosen preset gait (a moving robot: the friction solve works), or
 with ``--gait random`` a new uniformly random target for every actuator every 0.1 s
@@ -12,6 +13,10 @@ one call of ``step_batch`` advances all B robots by one control interval of 0.1 
 (``physics_dt`` substeps each). Reported: microseconds per robot-step (one physics
 step of one robot) and robot-steps per second, single-threaded and on all cores, and
 the parallel speed-up as a ratio measured in the same run. Best of ``--repeats``.
+
+``--terrain KIND`` (a generator of :mod:`earthworm_gym.terrain`) times the dynamic model
+on the flat floor and with every robot on its own field of that kind (seeded), one
+thread, interleaved, and prints the ratio terrain / flat per batch size.
 """
 
 from __future__ import annotations
@@ -24,12 +29,25 @@ import numpy as np
 
 from earthworm_gym import RobotParams, gaits
 from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+from earthworm_gym.physics.terrain import flat_floor
 from earthworm_gym.simulate import relaxed_state
+from earthworm_gym.terrain import terrain_from_spec
+
+
+def terrain_floor(kind: str, batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' floor arrays with robot i on field i of generator ``kind`` (seed 0)."""
+    generator = terrain_from_spec(kind, "--terrain")
+    rng = np.random.default_rng(0)
+    fields = [generator.sample(rng) for _ in range(batch)]
+    return (np.stack([f.grid for f in fields]), np.stack([f.geom for f in fields]),
+            np.arange(batch))
 
 
 def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, threads: int,
-            repeats: int) -> float:
-    """Best wall time per robot-step (s) over ``repeats`` runs of the whole target table."""
+            repeats: int, floor: tuple[np.ndarray, ...] | None = None) -> float:
+    """Best wall time per robot-step (s) over ``repeats`` runs of the whole target table,
+    on ``floor`` (the kernels' floor arrays; default flat)."""
+    floor = flat_floor(batch) if floor is None else floor
     numba.set_num_threads(threads)
     dt = 0.1
     n_sub = params.substeps(dt)
@@ -55,7 +73,8 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
         contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad, contact, *obs)
+            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad, contact, *obs,
+                       *floor)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)
 
@@ -65,6 +84,8 @@ def main() -> None:
     ap.add_argument("--gait", default="rectilinear", help="a preset name or 'random'")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--periods", type=float, default=1.0)
+    ap.add_argument("--terrain", default=None,
+                    help="a terrain generator kind (patches, stripes, gradient, gap)")
     args = ap.parse_args()
     params = RobotParams.default()
     if args.gait == "random":
@@ -75,6 +96,9 @@ def main() -> None:
     else:
         targets = gaits.preset(args.gait, params).targets(params, 0.1, args.periods)
     cores = numba.config.NUMBA_NUM_THREADS
+    if args.terrain is not None:
+        compare_terrain(params, targets, args.terrain, args.repeats)
+        return
     measure(params, targets[:2], 2, "dynamic", 1, 1)  # compile
     measure(params, targets[:2], 2, "kinematic", 1, 1)
     print(f"n_segments = {params.n_segments}, physics_dt = {params.physics_dt * 1e3:g} ms, "
@@ -90,6 +114,21 @@ def main() -> None:
                 print(f"| {model} | {batch} | {cores} | {many * 1e6:.3f} | {1 / many:,.0f} | "
                       f"{one / many:.2f} |")
     numba.set_num_threads(cores)
+
+
+def compare_terrain(params: RobotParams, targets: np.ndarray, kind: str, repeats: int) -> None:
+    """Print flat and terrain costs of the dynamic model, interleaved, and their ratio."""
+    measure(params, targets[:2], 2, "dynamic", 1, 1)
+    measure(params, targets[:2], 2, "dynamic", 1, 1, terrain_floor(kind, 2))
+    print(f"dynamic model, 1 thread, each robot on its own '{kind}' field (seed 0)\n")
+    print("| robots per call | flat us per robot-step | terrain us per robot-step | ratio |")
+    print("|---|---|---|---|")
+    for batch in (1, 64):
+        floor = terrain_floor(kind, batch)
+        flat = min(measure(params, targets, batch, "dynamic", 1, 1) for _ in range(repeats))
+        field = min(measure(params, targets, batch, "dynamic", 1, 1, floor)
+                    for _ in range(repeats))
+        print(f"| {batch} | {flat * 1e6:.3f} | {field * 1e6:.3f} | {field / flat:.3f} |")
 
 
 if __name__ == "__main__":

@@ -51,7 +51,8 @@ def kernel_us(targets: np.ndarray, seed: int) -> float:
     env.reset(seed=seed)
     r = env._robots
     arrays = (r.phys, r.body, r.plan)
-    outs = (r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta, r.plate_xy, r.head)
+    outs = (r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta, r.plate_xy, r.head,
+            r.grids, r.geoms, r.field_of)
     tg = np.ascontiguousarray(targets.reshape(len(targets), 1, -1))
     t0 = time.perf_counter()
     for t in range(len(tg)):

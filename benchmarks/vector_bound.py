@@ -72,6 +72,7 @@ import sys
 import numpy as np
 from earthworm_gym import RobotParams
 from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+from earthworm_gym.physics.terrain import flat_floor
 from earthworm_gym.simulate import relaxed_state
 
 B, T = 256, 100
@@ -90,7 +91,7 @@ for h in map(float, sys.argv[1:]):
     counts = np.zeros(4, dtype=np.int64)  # statuses 1-4; at most n_sub < 100 per interval
     for t in range(T):
         step_batch(phys, body, plan, targets[t], 0.1 / n_sub, n_sub, MODELS["dynamic"], diss,
-                   code, contact, *obs)
+                   code, contact, *obs, *flat_floor(B))
         counts += [((code // 100 ** i) % 100).sum() for i in range(4)]
     steps = T * B * n_sub
     cold = counts.sum()

@@ -15,6 +15,11 @@ Two families:
 - :class:`PhaseGait`: every segment follows the same square-wave contraction with a
   fixed phase lag between neighbours and per-side amplitudes.
 
+and, broader than both (the space ``agents.optimize_gait`` searches with CMA-ES):
+
+- :class:`SegmentGait`: a square wave per segment, each with its own phase and duty
+  cycle, per-side amplitudes and one period.
+
 A discrete gait's step duration may be left unset (``state_duration=None``); it is then
 taken from ``params.gait_state_duration`` wherever ``params`` is passed, and
 :attr:`DiscreteGait.period` raises until it is resolved (use :meth:`Gait.period_for`,
@@ -32,7 +37,7 @@ import numpy as np
 from earthworm_gym.checks import finite_real, integer, positive, real_in
 from earthworm_gym.params import RobotParams
 
-__all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "preset"]
+__all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "SegmentGait", "preset"]
 
 # Sampling at k * dt_control lands exactly on step / phase boundaries in exact
 # arithmetic; this relative slack keeps float rounding (3 * 0.1 = 0.30000000000000004,
@@ -307,6 +312,61 @@ class PhaseGait(Gait):
         amp = np.array([self.amplitude_left, self.amplitude_right])
         out = params.length_relaxed - c[..., None] * amp * params.stroke
         # Amplitudes <= 1 keep this >= l_min up to rounding; clip so the contract is exact.
+        return np.clip(out, params.length_contracted, params.length_relaxed)
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentGait(Gait):
+    """A square-wave gait with a phase and a duty cycle per segment.
+
+    Segment ``i`` (0 = head) is contracted while ``(t / period - phases[i]) mod 1 <
+    duties[i]``; its targets are then ``l_max - amplitude_left * stroke`` (left) and
+    ``l_max - amplitude_right * stroke`` (right), else ``l_max``. A :class:`PhaseGait`
+    is the case ``phases[i] = i * lag / period`` with one duty.
+
+    Parameters
+    ----------
+    period : s, > 0.
+    phases : (n,) fractions of the period (any finite reals, taken modulo 1).
+    duties : (n,) contracted fractions of the period, each in [0, 1].
+    amplitude_left, amplitude_right : fractions of the stroke in [0, 1].
+    """
+
+    period: float
+    phases: tuple[float, ...]
+    duties: tuple[float, ...]
+    amplitude_left: float = 1.0
+    amplitude_right: float = 1.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "period", positive("SegmentGait.period", self.period))
+        phases = tuple(finite_real(f"SegmentGait.phases[{i}]", v)
+                       for i, v in enumerate(self.phases))
+        duties = tuple(real_in(f"SegmentGait.duties[{i}]", v, 0.0, 1.0)
+                       for i, v in enumerate(self.duties))
+        if not phases or len(phases) != len(duties):
+            raise ValueError(f"SegmentGait: phases ({len(phases)}) and duties ({len(duties)}) "
+                             "need one entry per segment, at least one")
+        set_(self, "phases", phases)
+        set_(self, "duties", duties)
+        for name in ("amplitude_left", "amplitude_right"):
+            set_(self, name, real_in(f"SegmentGait.{name}", getattr(self, name), 0.0, 1.0))
+
+    @property
+    def n_segments(self) -> int:  # type: ignore[override]
+        return len(self.phases)
+
+    def mirror(self) -> SegmentGait:
+        return dataclasses.replace(
+            self, amplitude_left=self.amplitude_right, amplitude_right=self.amplitude_left
+        )
+
+    def _targets_at(self, t: np.ndarray, params: RobotParams) -> np.ndarray:
+        phase = np.mod(t[:, None] / self.period - np.array(self.phases)[None, :] + _EPS, 1.0)
+        c = (phase < np.array(self.duties)[None, :]).astype(np.float64)
+        amp = np.array([self.amplitude_left, self.amplitude_right])
+        out = params.length_relaxed - c[..., None] * amp * params.stroke
         return np.clip(out, params.length_contracted, params.length_relaxed)
 
 

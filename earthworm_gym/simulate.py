@@ -18,6 +18,8 @@ from .physics.dynamics import (
     rollout,
 )
 from .physics.kinematics import head_frame_shape, inertia_and_shape_momentum
+from .physics.terrain import flat_floor
+from .terrain import FrictionField
 
 MODEL_NAMES = ("dynamic", "kinematic", "explicit")
 
@@ -125,6 +127,7 @@ def simulate(
     initial_pose=(0.0, 0.0, 0.0),
     record_every: int = 1,
     validation_eps: float = 1e-4,
+    terrain: FrictionField | None = None,
     _phys: np.ndarray | None = None,
 ) -> Trajectory:
     """Simulate one robot driven by a table of actuator targets.
@@ -141,6 +144,9 @@ def simulate(
         interval).
     initial_pose : head (x m, y m, heading rad); the robot starts at rest, relaxed.
     record_every : record every this many physics steps (>= 1).
+    terrain : a :class:`earthworm_gym.terrain.FrictionField` under the robot (dynamic
+        model only: the field scales friction forces, which the kinematic model does not
+        have), or None for the uniform floor of ``params``.
 
     Returns
     -------
@@ -151,6 +157,14 @@ def simulate(
     if model not in MODEL_NAMES:
         raise ValueError(f"model = {model!r}: must be one of {MODEL_NAMES}")
     integer("record_every", record_every, low=1)
+    if terrain is not None:
+        if not isinstance(terrain, FrictionField):
+            raise ValueError(f"terrain must be a FrictionField or None, got "
+                             f"{type(terrain).__name__} (a generator: draw a field with "
+                             "its .sample(rng))")
+        if model != "dynamic":
+            raise ValueError(f"terrain needs model = 'dynamic' (got {model!r}): a friction "
+                             "field scales friction forces, which only the dynamic model has")
     tg = validate_targets(params, targets)
     T = tg.shape[0]
     n = params.n_segments
@@ -194,8 +208,14 @@ def simulate(
         rec_s = np.empty((K, 2 * n))
         rec_sd = np.empty((K, 2 * n))
         rec_diss = np.empty(K)
+        if terrain is None:
+            grids, geoms, _ = flat_floor()
+            grid, geom = grids[0], geoms[0]
+        else:
+            grid, geom = np.array(terrain.grid), np.array(terrain.geom)  # writable: one
+            # compiled kernel for every caller (Numba types read-only arrays apart)
         smoothed = int(rollout(p, body, plan, tg2, h, n_sub, MODELS[model], record_every,
-                               rec_body, rec_s, rec_sd, rec_diss))
+                               rec_body, rec_s, rec_sd, rec_diss, grid, geom))
         time = np.arange(K) * (record_every * h)
 
     plate_xy = np.empty((K, n + 1, 2))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import math
 import os
@@ -29,10 +30,14 @@ from earthworm_gym.envs import vector as vector_envs  # noqa: E402
 from earthworm_gym.envs.base import EarthwormEnv  # noqa: E402
 from earthworm_gym.envs.core import wrap_angle  # noqa: E402
 from earthworm_gym.envs.options import EnvOptions  # noqa: E402
+from earthworm_gym.envs.registration import STRAIGHT_TERRAIN  # noqa: E402
 from earthworm_gym.params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
 
 CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
-           "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv}
+           "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv,
+           # the registered defaults of StraightTerrain-v0 on the class
+           "earthworm_gym/StraightTerrain-v0": functools.partial(StraightEnv,
+                                                                 terrain=STRAIGHT_TERRAIN)}
 PARAMS = RobotParams.default()
 N_ACT = 2 * PARAMS.n_segments
 

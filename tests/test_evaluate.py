@@ -139,7 +139,7 @@ def _check_markdown_matches_json(res: dict, out: Path, stem: str) -> None:
 def test_straight_every_column_learned_and_baselines(straight_result) -> None:
     res, out = straight_result
     _check_columns(res, ["learned", "rectilinear", "sidewinding", "search_discrete",
-                         "search_phase"])
+                         "search_phase", "cmaes"])
     assert res["seeds"] == [3, 4] and res["max_episode_steps"] == STEPS
     rows = {r["policy"]: r for r in res["rows"]}
     # the learned policy got its training observation layout (gait clock) and a period
@@ -154,6 +154,8 @@ def test_straight_every_column_learned_and_baselines(straight_result) -> None:
         assert all(n == STEPS for n in r["steps"])
     # the cached search gaits were rebuilt and used
     assert rows["search_phase"]["label"].startswith("search: phase T=0.8s")
+    # the committed CMA-ES gait: its label names the budget and the seed
+    assert rows["cmaes"]["label"].startswith("CMA-ES: straight (3000 evaluations, seed 0")
     assert rows["rectilinear"]["mean"]["speed_mm_s"] > 10
     for name in ("markdown", "json", "trajectories", "headline"):
         assert Path(res["files"][name]).is_file()
@@ -205,7 +207,8 @@ def test_turn_and_waypoint_untrained_policy(tmp_path) -> None:
                                max_episode_steps=steps, env_overrides=overrides,
                                check_physics_dt=task == "waypoint", video=task == "turn",
                                log=_quiet, command="test")
-        names = ["learned"] + (["circular_left"] if task == "turn" else ["presets"])
+        names = ["learned"] + (["circular_left", "cmaes_turn"] if task == "turn"
+                               else ["presets", "cmaes"])
         _check_columns(res, names)
         _check_markdown_matches_json(res, out, f"{task}_dynamic")
         assert res["learned"]["vecnormalize"].endswith("vecnormalize.pkl")
@@ -222,7 +225,7 @@ def test_turn_and_waypoint_untrained_policy(tmp_path) -> None:
             assert all(r >= 1.0 - 1e-9 for r in base["per_episode"]["path_ratio"])
             check = res["physics_dt_check"]
             assert [(c["policy"], c["model"]) for c in check] == [
-                ("learned", "dynamic"), ("presets", "dynamic")]
+                ("learned", "dynamic"), ("presets", "dynamic"), ("cmaes", "dynamic")]
             assert "physics_dt check" in (out / "waypoint_dynamic.md").read_text()
         assert Path(res["files"]["trajectories"]).is_file()
 
@@ -233,7 +236,8 @@ def test_cli_baselines_only_kinematic(tmp_path, capsys) -> None:
                       "--policy", str(_untrained("straight", tmp_path / "p"))])
     assert status == 0  # the console script's exit status
     res = json.loads((tmp_path / "straight_kinematic.json").read_text())
-    assert [r["policy"] for r in res["rows"]] == ["learned", "rectilinear", "sidewinding"]
+    assert [r["policy"] for r in res["rows"]] == ["learned", "rectilinear", "sidewinding",
+                                                  "cmaes"]
     assert (tmp_path / "straight_kinematic.md").is_file()
     printed = capsys.readouterr().out
     assert "| rectilinear | kinematic |" in printed
@@ -319,6 +323,7 @@ def test_gait_roundtrip_and_search_cache(tmp_path, monkeypatch) -> None:
 def test_registry_is_implemented() -> None:
     """Every metric, controller, search result and preset the task registry names exists,
     and the preset baselines come out in the registry's order."""
+    from agents import optimize_gait
     from agents.evaluate.baselines import _CONTROLLERS, SEARCH_RESULTS
     from agents.evaluate.metrics import METRIC_FUNCTIONS
     from agents.tasks import CONTROLLERS, TASKS
@@ -334,6 +339,8 @@ def test_registry_is_implemented() -> None:
         for b in spec.baselines:
             if b.searched:
                 assert set(b.gaits) <= found, (spec.name, b.name)
+            elif b.optimized:
+                assert all(optimize_gait.load_result(name) is not None for name in b.gaits)
             else:
                 for name in b.gaits:
                     preset(name, P)

@@ -205,6 +205,7 @@ def test_console_scripts_are_declared():
         "earthworm-evaluate": "agents.evaluate:main",
         "earthworm-paper": "earthworm_gym.paper:main",
         "earthworm-sweep": "agents.sweep:main",
+        "earthworm-optimize-gait": "agents.optimize_gait:main",
     }
     for target in project["scripts"].values():
         module, func = target.split(":")

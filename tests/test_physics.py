@@ -15,6 +15,7 @@ from earthworm_gym.physics.kinematics import (
     inertia_and_shape_momentum,
     plate_angles,
 )
+from earthworm_gym.physics.terrain import flat_floor
 
 P = RobotParams.default()
 PRESETS = ("rectilinear", "circular_left", "circular_right", "sidewinding")
@@ -242,7 +243,7 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     for t in range(T):
         step_batch(phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
                    0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact,
-                   s, sdot, beta, plate_xy, head)
+                   s, sdot, beta, plate_xy, head, *flat_floor(B))
         states[t] = body
         plates[t] = plate_xy
     for i in range(B):
@@ -273,12 +274,13 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
         p = params.to_array()
         body, plan = relaxed_state(params, (0.0, 0.0, 0.4))
         ws = make_workspace(n)
+        grids, geoms, _ = flat_floor()
         ref = np.empty((T, 6))
         for t in range(T):
             set_targets(plan, targets[t], params.actuator_speed, params.actuator_accel)
             for _ in range(n_sub):
                 if model == "dynamic":
-                    dynamic_step(p, body, plan, h, ws)
+                    dynamic_step(p, body, plan, h, ws, grids[0], geoms[0])
                 else:
                     kinematic_step(p, body, plan, h, ws)
             ref[t] = body
@@ -286,7 +288,7 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
         rec = np.empty((T + 1, 6))
         rec_s, rec_sd, rec_diss = np.empty((T + 1, 2 * n)), np.empty((T + 1, 2 * n)), np.empty(T + 1)
         rollout(p, body, plan, targets, h, n_sub, MODELS[model], n_sub, rec, rec_s, rec_sd,
-                rec_diss)
+                rec_diss, grids[0], geoms[0])
         np.testing.assert_array_equal(rec[1:], ref)
         assert np.abs(ref[-1, :2]).max() > 1e-3  # it moved: the comparison is not of rest states
 
@@ -306,7 +308,7 @@ def test_more_segments_than_the_kernels_hold_raise():
                    np.zeros((B, 2 * n)), 0.0025, 1, MODELS["dynamic"], np.zeros(B),
                    np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),
                    np.empty((B, 2 * n)), np.empty((B, n + 1)), np.empty((B, n + 1, 2)),
-                   np.empty((B, 6)))
+                   np.empty((B, 6)), *flat_floor(B))
 
 
 @pytest.mark.parametrize("name", ["rectilinear", "circular_left"])

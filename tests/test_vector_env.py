@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import pickle
 
@@ -26,16 +27,22 @@ from earthworm_gym.envs import (  # noqa: E402
     WaypointEnv,
     WaypointVectorEnv,
 )
+from earthworm_gym.envs.registration import STRAIGHT_TERRAIN  # noqa: E402
 
 SINGLE = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
-          "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv}
+          "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv,
+          # StraightTerrain-v0: the class with the id's registered terrain
+          "earthworm_gym/StraightTerrain-v0": functools.partial(StraightEnv,
+                                                                terrain=STRAIGHT_TERRAIN)}
 VECTOR = {"earthworm_gym/Straight-v0": StraightVectorEnv, "earthworm_gym/Turn-v0": TurnVectorEnv,
-          "earthworm_gym/Turn-v1": TurnV1VectorEnv, "earthworm_gym/Waypoint-v0": WaypointVectorEnv}
+          "earthworm_gym/Turn-v1": TurnV1VectorEnv, "earthworm_gym/Waypoint-v0": WaypointVectorEnv,
+          "earthworm_gym/StraightTerrain-v0": StraightVectorEnv}
 # task settings under which episodes also *terminate* within a few steps (Turn: a target a
 # fraction of a degree away; Waypoint: waypoints a few cm apart), besides truncating (Turn-v1:
 # random actions hardly turn the body, so a tighter tolerance lets some episodes truncate)
 QUICK_END = {
     "earthworm_gym/Straight-v0": {},
+    "earthworm_gym/StraightTerrain-v0": {},
     "earthworm_gym/Turn-v0": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
     "earthworm_gym/Turn-v1": dict(turn_range_deg=(0.5, 1.0), success_tolerance_deg=0.5,
                                   success_hold_time=0.2),
@@ -113,7 +120,7 @@ def test_vector_equals_single_envs_through_autoresets(env_id):
     assert np.array_equal(obs, np.stack(single_obs))
     ends = step_alongside(vec, singles, limit, steps=45)
     assert sum(ends.values()) >= n  # at least one autoreset per robot on average
-    if env_id == "earthworm_gym/Straight-v0":
+    if env_id.startswith("earthworm_gym/Straight"):
         assert ends["truncated"] >= 2 * n and ends["terminated"] == 0
     else:
         assert ends["terminated"] > 0
@@ -165,7 +172,7 @@ def test_vector_equals_sync_vector_env_exactly(env_id, mode):
                     assert_infos_equal(ra[1], rb[1])
     # Straight never terminates, Waypoint's quick episodes always do, Turn has both
     assert (ends["truncated"] > 0) == (env_id != "earthworm_gym/Waypoint-v0"), ends
-    assert (ends["terminated"] > 0) == (env_id != "earthworm_gym/Straight-v0"), ends
+    assert (ends["terminated"] > 0) == (not env_id.startswith("earthworm_gym/Straight")), ends
     # partial reset with reset_mask resets only those robots, as SyncVectorEnv does
     mask = np.array([False, True, False])
     a, b = vec.reset(seed=3, options={"reset_mask": mask}), sync.reset(

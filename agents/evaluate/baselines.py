@@ -16,9 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from agents import gait_search as gs
+from agents import optimize_gait
 from agents.evaluate.reports import json_safe
 from agents.tasks import BaselineSpec, task_spec
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, preset
+from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, TurnController, WaypointController
 
@@ -48,10 +49,11 @@ class Baseline:
 
 # ----------------------------------------------------------------------------- gaits
 def gait_to_dict(gait: Gait) -> dict[str, Any]:
-    """A JSON-able description of a :class:`DiscreteGait` or :class:`PhaseGait`."""
-    if isinstance(gait, (DiscreteGait, PhaseGait)):
+    """A JSON-able description of a :class:`DiscreteGait`, :class:`PhaseGait` or
+    :class:`SegmentGait`."""
+    if isinstance(gait, (DiscreteGait, PhaseGait, SegmentGait)):
         return {"type": type(gait).__name__, **dataclasses.asdict(gait)}
-    raise ValueError(f"gait = {gait!r}: only DiscreteGait and PhaseGait serialise")
+    raise ValueError(f"gait = {gait!r}: only DiscreteGait, PhaseGait and SegmentGait serialise")
 
 
 def gait_from_dict(data: Mapping[str, Any]) -> Gait:
@@ -62,7 +64,10 @@ def gait_from_dict(data: Mapping[str, Any]) -> Gait:
         return DiscreteGait(**fields)
     if kind == "PhaseGait":
         return PhaseGait(**fields)
-    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait' or 'PhaseGait'")
+    if kind == "SegmentGait":
+        return SegmentGait(**{k: tuple(v) if isinstance(v, list) else v
+                              for k, v in fields.items()})
+    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait', 'PhaseGait' or 'SegmentGait'")
 
 
 def _search_entry(result: Mapping[str, Any]) -> dict[str, Any]:
@@ -198,6 +203,15 @@ def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
             return None
         gaits = [s["gait"] for s in found]
         inner = "search: " + " + ".join(s["label"] for s in found)
+    elif spec.optimized:
+        results = [optimize_gait.load_result(name) for name in spec.gaits]
+        if any(r is None or r["best"]["gait_object"].n_segments != params.n_segments
+               for r in results):
+            return None
+        gaits = [r["best"]["gait_object"] for r in results]
+        inner = "CMA-ES: " + " + ".join(
+            f"{r['task']} ({r['evaluations']} evaluations, seed {r['seed']}, period "
+            f"{r['best']['period']:.2f} s)" for r in results)
     else:
         gaits = [preset(name, params) for name in spec.gaits]
         inner = "preset " + " + ".join(spec.gaits)

@@ -46,7 +46,9 @@ from ..physics.dynamics import (
     step_batch,
     step_serial,
 )
+from ..physics.terrain import flat_floor, plate_factors
 from ..simulate import relaxed_state
+from ..terrain import FrictionField
 from .kernels import INFO_POSE, assemble
 from .options import EnvOptions, resolve_params
 
@@ -202,13 +204,17 @@ class RobotBatch:
 
     Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
     coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the actuator-speed
-    factor, the start heading, then the task's goal draws.
+    factor, the start heading, the terrain (a generator's field), then the task's goal
+    draws.
 
     State arrays (row i = robot i): ``phys`` (B, N_PARAMS) parameter rows, ``body`` (B, 6)
     and ``plan`` (B, 2n, .) kernel states, ``last_action`` (B, 2n) clipped actions of the
     last step, ``targets`` (B, 2n) m, ``dissipation`` (B,) J of the last step; observables
     of the current instant ``s``, ``sdot`` (B, 2n), ``beta`` (B, N), ``plate_xy``
-    (B, N, 2), ``head`` (B, 6) (see ``observe_batch``).
+    (B, N, 2), ``head`` (B, 6) (see ``observe_batch``). The floor: ``floor_fields[i]``
+    the :class:`~earthworm_gym.terrain.FrictionField` under robot i (None: flat), as the
+    kernels' ``grids``, ``geoms``, ``field_of`` (:mod:`earthworm_gym.physics.terrain`),
+    and ``plate_friction`` (B, N) the factors under the plates (with a terrain only).
     """
 
     def __init__(self, num_robots: int, task: Task, options: EnvOptions) -> None:
@@ -267,6 +273,20 @@ class RobotBatch:
         self._terminated = np.zeros(B, dtype=bool)
         self.smoothed_steps = np.zeros(B, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * B
+        # the floor: one field for all (flat or fixed) or one per robot (a generator)
+        self.terrain = terrain = options.terrain
+        self._terrain_generator = terrain is not None and not isinstance(terrain, FrictionField)
+        if terrain is None:
+            self.grids, self.geoms, _ = flat_floor()
+        elif isinstance(terrain, FrictionField):
+            self.grids, self.geoms = np.array(terrain.grid)[None], np.array(terrain.geom)[None]
+        else:  # flat until each robot's first reset draws its field
+            self.grids = np.ones((B, *terrain.grid_shape))
+            self.geoms = np.tile(flat_floor()[1][0], (B, 1))
+        self.field_of = np.arange(B) if self._terrain_generator else np.zeros(B, dtype=np.int64)
+        self.floor_fields: list[FrictionField | None] = [
+            None if self._terrain_generator else terrain] * B
+        self.plate_friction = np.ones((B, n + 1)) if terrain is not None else None
         self.is_reset = np.zeros(B, dtype=bool)
         self._ready = False  # all robots reset at least once
         # step counting: robot i is steps[i] = global_step - episode_start[i] into its episode
@@ -293,6 +313,8 @@ class RobotBatch:
         # info keys in order (kernels.assemble's columns) and those of a reset's info
         # (pose and task state); ints and bools are converted from the float64 row
         task_keys = [name for name, _ in task.info_columns]
+        if terrain is not None:
+            task_keys += [f"friction_factor_{i}" for i in range(1, n + 2)]
         self.info_keys: tuple[str, ...] = (
             ("reward_ctrl", *task.reward_terms, *INFO_POSE, "dissipation", *task_keys))
         first_task = len(self.info_keys) - len(task_keys)
@@ -361,9 +383,11 @@ class RobotBatch:
         if reward is None:
             reward = np.empty(k)
         task = self.task
+        task_info = task.info_values if self.plate_friction is None else \
+            np.concatenate((task.info_values, self.plate_friction), axis=1)
         assemble(rows, self.s, self.sdot, self.beta, self.head, self.body, self.dissipation,
                  self._change_sq, self.global_step, self.episode_start, self._terms,
-                 task.goal_obs, task.info_values, self._scales, self._clock_factor,
+                 task.goal_obs, task_info, self._scales, self._clock_factor,
                  self.gait_clock_period is not None, self.include_pose, obs, info, reward)
         return obs, info, reward
 
@@ -403,6 +427,12 @@ class RobotBatch:
         self.beta[rows] = beta
         self.plate_xy[rows] = plate_xy
         self.head[rows] = head
+
+    def _read_floor(self) -> None:
+        """``plate_friction``: the factors under every robot's plates (with a terrain)."""
+        if self.plate_friction is not None:
+            plate_factors(self.grids, self.geoms, self.field_of, self.plate_xy,
+                          self.plate_friction)
 
     def _push_trail(self, rows: np.ndarray) -> None:
         self.trail[rows, self.trail_next[rows]] = self.head[rows, 0:2]
@@ -445,6 +475,11 @@ class RobotBatch:
                 row[P_V_MAX] *= rng.uniform(*self._actuator_speed)
             heading = self.start_heading if self.start_heading is not None \
                 else rng.uniform(-math.pi, math.pi)
+            if self._terrain_generator:
+                field = self.terrain.sample(rng, heading)
+                self.floor_fields[i] = field
+                self.grids[i] = field.grid
+                self.geoms[i] = field.geom
             body, plan = relaxed_state(self.params, (0.0, 0.0, heading))
             self.phys[i] = row
             self.body[i] = body
@@ -460,6 +495,7 @@ class RobotBatch:
         rows: slice | np.ndarray = slice(None) if len(idx) == self.num_robots and \
             np.array_equal(idx, self._all) else idx
         self._observe(rows)
+        self._read_floor()
         self.task.reset(self, idx, options)
         if self.trail_length:
             self.trail_count[idx] = 0
@@ -522,7 +558,9 @@ class RobotBatch:
         kernel = step_serial if self._serial else step_batch
         kernel(self.phys, self.body, self.plan, self.targets, self.h, self.n_sub,
                self._model_id, self.dissipation, self.smoothed_steps, self.contact,
-               self.s, self.sdot, self.beta, self.plate_xy, self.head)
+               self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids, self.geoms,
+               self.field_of)
+        self._read_floor()
         self.global_step += 1
         if self.trail_length:
             self._push_trail(self._all)

@@ -17,6 +17,7 @@ from typing import Any
 from .. import checks
 from ..params import RobotParams
 from ..physics.dynamics import MODELS
+from ..terrain import terrain_from_spec
 
 __all__ = ["EnvOptions", "FRICTION_COEFFICIENTS", "options_table", "resolve_params"]
 
@@ -90,6 +91,11 @@ class EnvOptions:
             "None or pair", "actuator speed limit v_max times U(low, high) per episode, one "
                             "factor per robot; observed rates stay divided by the nominal "
                             "v_max, so their bounds become `+-max(1, high)`"))
+    terrain: Any = dataclasses.field(default=None, metadata=_doc(
+        "None, FrictionField, generator, str, dict",
+        "the floor (`earthworm_gym.terrain`, dynamic model only): a fixed friction field, or "
+        "a generator drawn per robot and episode from its seeded generator; info then has "
+        "`friction_factor_1..N`, the factor under each plate"))
     ctrl_cost_weight: float = dataclasses.field(default=1e-3, metadata=_doc(
         "float", "weight of `reward_ctrl`, >= 0"))
     gait_clock_period: float | None = dataclasses.field(default=None, metadata=_doc(
@@ -116,6 +122,10 @@ class EnvOptions:
             value = getattr(self, name)
             if value is not None:
                 set_(self, name, checks.real_range(name, value, positive_low=True))
+        set_(self, "terrain", terrain_from_spec(self.terrain))
+        if self.terrain is not None and self.model != "dynamic":
+            raise ValueError(f"terrain needs model = 'dynamic' (got {self.model!r}): a friction "
+                             "field scales friction forces, which only the dynamic model has")
         set_(self, "ctrl_cost_weight", checks.non_negative("ctrl_cost_weight",
                                                            self.ctrl_cost_weight))
         if self.gait_clock_period is not None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -43,6 +43,10 @@ __all__ = [
 RGB = tuple[int, int, int]
 
 BACKGROUND_COLOUR: RGB = (245, 243, 236)
+SLIPPERY_COLOUR: RGB = (200, 225, 245)  # friction factor 0+ (ice)
+GRIPPY_COLOUR: RGB = (165, 135, 95)  # friction factor 3 and above (earth)
+GAP_COLOUR: RGB = (60, 60, 60)  # factor 0: no support
+FLOOR_PIXELS = 4  # the floor is sampled every this many pixels
 GRID_COLOUR: RGB = (222, 219, 208)
 PLATE_COLOUR: RGB = (60, 60, 70)
 HEAD_PLATE_COLOUR: RGB = (200, 40, 40)
@@ -224,6 +228,7 @@ class RobotRenderer:
         trail: Any = None,
         goal: Mapping[str, Any] | None = None,
         text: str | None = None,
+        floor: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
     ) -> np.ndarray | None:
         """Draw one frame.
 
@@ -240,6 +245,10 @@ class RobotRenderer:
                 ``origin`` across the direction of travel ``direction``, with a short
                 arrow along it).
             text: optional caption drawn in the top-left corner.
+            floor: the friction factor at world points, ``floor(x, y)`` (m; a
+                :class:`earthworm_gym.terrain.FrictionField`), shaded under the robot:
+                the background colour at 1, lighter (ice blue) below, darker (earth) above,
+                gaps (0) dark grey; ``None``: the plain background.
 
         Returns:
             ``(height, width, 3)`` uint8 image in ``rgb_array`` mode, ``None`` in ``human``.
@@ -260,6 +269,8 @@ class RobotRenderer:
 
         canvas = self._canvas
         canvas.fill(BACKGROUND_COLOUR)
+        if floor is not None:
+            self._draw_floor(canvas, floor)
         self._draw_grid(canvas)
         heading_goal = self._draw_goal_below(canvas, goal)
         self._draw_trail(canvas, trail_xy)
@@ -288,6 +299,23 @@ class RobotRenderer:
             self.pixels_per_metre = min(self.width, self.height * 4.0 / 3.0) / (2.0 * body)
         if self.follow or self.camera_centre is None:
             self.camera_centre = xy.mean(axis=0)
+
+    def _draw_floor(self, canvas, floor: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> None:
+        """Shade the friction factor, sampled every FLOOR_PIXELS pixels and scaled up."""
+        k = FLOOR_PIXELS
+        cols = (np.arange(0, self.width, k) + 0.5 * k - 0.5 * self.width) / self.pixels_per_metre
+        rows = (0.5 * self.height - np.arange(0, self.height, k) - 0.5 * k) / self.pixels_per_metre
+        x = self.camera_centre[0] + cols[:, None]
+        y = self.camera_centre[1] + rows[None, :]
+        f = np.asarray(floor(*np.broadcast_arrays(x, y)), dtype=np.float64)  # (W/k, H/k)
+        bg = np.array(BACKGROUND_COLOUR, dtype=np.float64)
+        low = np.clip(1.0 - f, 0.0, 1.0)[..., None]  # 0 at f = 1, 1 at f = 0
+        high = np.clip((f - 1.0) / 2.0, 0.0, 1.0)[..., None]  # 1 at f = 3 and above
+        rgb = bg + low * (np.array(SLIPPERY_COLOUR) - bg) + high * (np.array(GRIPPY_COLOUR) - bg)
+        rgb[f <= 0.0] = GAP_COLOUR
+        small = self._pygame.surfarray.make_surface(np.ascontiguousarray(rgb.astype(np.uint8)))
+        canvas.blit(self._pygame.transform.scale(small, (small.get_width() * k,
+                                                         small.get_height() * k)), (0, 0))
 
     def _draw_grid(self, canvas) -> None:
         """Faint world-fixed grid, so that motion shows when the camera follows."""

@@ -67,6 +67,7 @@ from .actuator import PLAN_TARGET, advance, set_targets, shape_at
 from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
 from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
 from .stack import stack_matrix, stack_vector
+from .terrain import G_CELL, GEOM_SIZE, field_factor
 
 MODEL_DYNAMIC = 0
 MODEL_KINEMATIC = 1
@@ -135,6 +136,22 @@ _SEGMENTS_ERROR = (f"n_segments (from the plan's 2n rows) must be in [1, {MAX_SE
                    "(earthworm_gym.params.MAX_SEGMENTS, the kernels' stack room)")
 
 
+_FLOOR_ERROR = ("floor arrays: grids (F, ny, nx), geoms (F, GEOM_SIZE) and field_of (B,) "
+                "with every entry in [0, F) expected (earthworm_gym.physics.terrain)")
+
+
+@njit(cache=True, error_model="numpy")
+def check_floor(grids, geoms, field_of, num_robots: int) -> None:
+    """Refuse floor arrays whose shapes or field indices do not match (the kernels index
+    them without bounds checks)."""
+    F = grids.shape[0]
+    if geoms.shape[0] != F or geoms.shape[1] != GEOM_SIZE or field_of.shape[0] != num_robots:
+        raise ValueError(_FLOOR_ERROR)
+    for b in range(num_robots):
+        if field_of[b] < 0 or field_of[b] >= F:
+            raise ValueError(_FLOOR_ERROR)
+
+
 @njit(cache=True, error_model="numpy")
 def check_segments(n: int) -> None:
     """Refuse robots with more segments than the kernels' stack workspace holds."""
@@ -143,9 +160,10 @@ def check_segments(n: int) -> None:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
+def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
     """One semi-implicit momentum step of length h (s) with implicit friction (docs/model.md,
-    "Time integration").
+    "Time integration"), on the floor ``grid, geom`` (:mod:`.terrain`): each plate's three
+    friction coefficients times the field's factor at its centre at the start of the step.
 
     Returns the friction energy dissipated in the step (J) and 1 if the friction solve
     fell back to its smoothed solution (0 otherwise).
@@ -216,6 +234,17 @@ def dynamic_step(p, body, plan, h: float, ws) -> tuple[float, int]:
         bb[kn] = -si * qdx + ci * qdy
         hi[kn] = W * p[P_XI_N]
         lo[kn] = W * p[P_XI_N]
+    if geom[G_CELL] > 0.0:  # on a friction field: plate i's bounds times the factor at its
+        # centre at the start of the step (a field of ones leaves them bit for bit)
+        c0 = math.cos(body[2])
+        s0 = math.sin(body[2])
+        for i in range(npl):
+            f = field_factor(grid, geom, body[0] + c0 * q0[i, 0] - s0 * q0[i, 1],
+                             body[1] + s0 * q0[i, 0] + c0 * q0[i, 1])
+            hi[2 * i] *= f
+            lo[2 * i] *= f
+            hi[2 * i + 1] *= f
+            lo[2 * i + 1] *= f
     # the end of this step is the start of the next
     cache[0] = 1.0
     cache[1] = I1
@@ -349,10 +378,10 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _step(model: int, p, body, plan, h: float, ws) -> tuple[float, int]:
-    if model == MODEL_KINEMATIC:
+def _step(model: int, p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
+    if model == MODEL_KINEMATIC:  # no friction forces: the floor does not enter
         return kinematic_step(p, body, plan, h, ws), 0
-    return dynamic_step(p, body, plan, h, ws)
+    return dynamic_step(p, body, plan, h, ws, grid, geom)
 
 
 def make_contact_state(batch: int, n: int) -> np.ndarray:
@@ -370,7 +399,8 @@ def make_contact_state(batch: int, n: int) -> np.ndarray:
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
-               smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
+               smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
+               field_of) -> None:
     """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
 
     Parameters
@@ -389,29 +419,38 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     s, sdot, beta, plate_xy, head : out: the observables at the end of the interval, as
         :func:`observe_batch` writes them (computed in the same call, which saves the
         environments a second parallel kernel call per control step).
+    grids, geoms, field_of : the floors (:mod:`.terrain`): robot b on field
+        ``field_of[b]`` of the stack ``grids`` (F, ny, nx), ``geoms`` (F, GEOM_SIZE)
+        (``terrain.flat_floor()`` and zeros for the flat floor).
     """
     check_segments(plan.shape[1] // 2)
+    check_floor(grids, geoms, field_of, body.shape[0])
     for bi in prange(body.shape[0]):
         _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
-                       smoothed_steps, contact, s, sdot, beta, plate_xy, head)
+                       smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
+                       field_of)
 
 
 @njit(cache=True, error_model="numpy")
 def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
-                smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
+                smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
+                field_of) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
     environment) it saves the launch and the thread-mask calls around it
     (``benchmarks/bench_single_step.py`` measures the single environment's step)."""
     check_segments(plan.shape[1] // 2)
+    check_floor(grids, geoms, field_of, body.shape[0])
     for bi in range(body.shape[0]):
         _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
-                       smoothed_steps, contact, s, sdot, beta, plate_xy, head)
+                       smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
+                       field_of)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, model: int,
-                   dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head) -> None:
+                   dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+                   geoms, field_of) -> None:
     """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables."""
     ws = stack_workspace(plan.shape[1] // 2)
     code = ws[WS_CODE]
@@ -423,8 +462,10 @@ def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, mod
     set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX])
     e = 0.0
     bad = 0
+    grid = grids[field_of[bi]]
+    geom = geoms[field_of[bi]]
     for _ in range(n_sub):
-        de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws)
+        de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws, grid, geom)
         e += de
         bad += st
     for k in range(K):
@@ -438,8 +479,9 @@ def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, mod
 
 @njit(cache=True, error_model="numpy")
 def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_every: int,
-            rec_body, rec_s, rec_sd, rec_diss) -> int:
-    """Run one robot through ``targets`` (T, 2n), recording every ``record_every`` steps.
+            rec_body, rec_s, rec_sd, rec_diss, grid, geom) -> int:
+    """Run one robot through ``targets`` (T, 2n) on the floor ``grid, geom``
+    (:mod:`.terrain`), recording every ``record_every`` steps.
 
     Records (including the initial state) go to rec_body (K, 6), rec_s and rec_sd (K, 2n)
     actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J).
@@ -465,7 +507,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     for t in range(targets.shape[0]):
         set_targets(plan, targets[t], vmax, amax)
         for _ in range(n_sub):
-            de, st = _step(model, p, body, plan, h, ws)
+            de, st = _step(model, p, body, plan, h, ws, grid, geom)
             e += de
             bad += st
             step += 1
