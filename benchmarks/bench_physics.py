@@ -16,7 +16,7 @@ the parallel speed-up as a ratio measured in the same run. Best of ``--repeats``
 
 ``--terrain KIND`` (a generator of :mod:`earthworm_gym.terrain`) times the dynamic model
 on the flat floor and with every robot on its own field of that kind (seeded), one
-thread, interleaved, and prints the ratio terrain / flat per batch size.
+thread, alternating run by run, and prints the ratio terrain / flat per batch size.
 """
 
 from __future__ import annotations
@@ -125,9 +125,10 @@ def compare_terrain(params: RobotParams, targets: np.ndarray, kind: str, repeats
     print("|---|---|---|---|")
     for batch in (1, 64):
         floor = terrain_floor(kind, batch)
-        flat = min(measure(params, targets, batch, "dynamic", 1, 1) for _ in range(repeats))
-        field = min(measure(params, targets, batch, "dynamic", 1, 1, floor)
-                    for _ in range(repeats))
+        flat, field = np.inf, np.inf
+        for _ in range(repeats):  # alternate, so that load changes hit both alike
+            flat = min(flat, measure(params, targets, batch, "dynamic", 1, 1))
+            field = min(field, measure(params, targets, batch, "dynamic", 1, 1, floor))
         print(f"| {batch} | {flat * 1e6:.3f} | {field * 1e6:.3f} | {field / flat:.3f} |")
 
 

@@ -47,7 +47,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import checks
-from .physics.terrain import G_CELL, G_OUTSIDE, G_X0, G_Y0, GEOM_SIZE, sample_points
+from .physics.terrain import G_CELL, G_INV_CELL, G_OUTSIDE, G_X0, G_Y0, GEOM_SIZE, sample_points
 
 __all__ = [
     "FrictionField",
@@ -124,6 +124,7 @@ class FrictionField:
         geom[G_X0], geom[G_Y0] = self.origin
         geom[G_CELL] = self.cell_size
         geom[G_OUTSIDE] = self.outside
+        geom[G_INV_CELL] = 1.0 / self.cell_size
         geom.flags.writeable = False
         set_(self, "geom", geom)
 

@@ -6,8 +6,9 @@ it). In the kernels it is two plain arrays:
 
 * ``grid`` (ny, nx): the factor at node (j, i), which lies at
   ``(x0 + i cell, y0 + j cell)`` (rows along y, columns along x);
-* ``geom`` (GEOM_SIZE,): ``x0, y0`` (m), ``cell`` (m) and the factor ``outside`` the
-  nodes' rectangle. ``cell = 0`` marks the flat floor: no lookup, factor 1.
+* ``geom`` (GEOM_SIZE,): ``x0, y0`` (m), ``cell`` (m), the factor ``outside`` the
+  nodes' rectangle and ``1 / cell`` (1/m). ``cell = 0`` marks the flat floor: no lookup,
+  factor 1.
 
 Batched kernels take a stack of fields ``grids`` (F, ny, nx), ``geoms`` (F, GEOM_SIZE)
 and the field of each robot, ``field_of`` (B,) int64.
@@ -20,14 +21,15 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["GEOM_SIZE", "G_CELL", "G_OUTSIDE", "G_X0", "G_Y0", "field_factor", "flat_floor",
+__all__ = ["GEOM_SIZE", "G_CELL", "G_INV_CELL", "G_OUTSIDE", "G_X0", "G_Y0", "field_factor", "flat_floor",
            "plate_factors"]
 
 G_X0 = 0
 G_Y0 = 1
 G_CELL = 2
 G_OUTSIDE = 3
-GEOM_SIZE = 4
+G_INV_CELL = 4
+GEOM_SIZE = 5
 
 
 def flat_floor(num_robots: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,13 +49,12 @@ def field_factor(grid, geom, x: float, y: float) -> float:
     Written as two nested linear blends, ``a + t (b - a)``, so that four equal nodes give
     exactly their value (a field of ones gives exactly 1: the flat floor bit for bit).
     """
-    cell = geom[G_CELL]
-    if cell <= 0.0:
+    if geom[G_CELL] <= 0.0:
         return 1.0
     ny = grid.shape[0]
     nx = grid.shape[1]
-    u = (x - geom[G_X0]) / cell
-    v = (y - geom[G_Y0]) / cell
+    u = (x - geom[G_X0]) * geom[G_INV_CELL]
+    v = (y - geom[G_Y0]) * geom[G_INV_CELL]
     if not (u >= 0.0 and v >= 0.0 and u <= nx - 1 and v <= ny - 1):  # NaN: outside
         return geom[G_OUTSIDE]
     i = min(int(math.floor(u)), max(nx - 2, 0))
