@@ -5,8 +5,9 @@
 
 The pretrained Straight policy was trained on the nominal robot and the hand-designed
 gaits were searched on it. This script runs each of them, unchanged, on robots whose
-actuator speed limit v_max, friction coefficients (xi_tp, xi_tn and xi_n together) or
-plate mass (with J) are multiplied by each factor, and prints the speed (mm/s) of one
+actuator speed limit v_max, friction coefficients (xi_tp, xi_tn and xi_n together), backward
+friction alone (the bristles' anisotropy xi_tn / xi_tp) or plate mass (with J) are
+multiplied by each factor, and prints the speed (mm/s) of one
 30 s Straight episode, measured as ``agents.evaluate`` measures it. Nothing in Straight's
 dynamics is random (the start heading does not matter), so one episode per cell is exact.
 
@@ -41,6 +42,7 @@ EPISODE_S = 30.0  # s, the registered Straight-v0 episode
 SCALED = {
     "actuator speed": ("actuator_speed",),
     "friction": ("xi_tp", "xi_tn", "xi_n"),
+    "friction ratio (backward / forward)": ("xi_tn",),
     "plate mass": ("plate_mass",),
 }
 
