@@ -82,3 +82,30 @@ def test_pretrained_straight_beats_the_rectilinear_preset(learned_speed):
 def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
     quarter = straight_speed("learned", physics_dt_factor=4.0)
     np.testing.assert_allclose(quarter, learned_speed, rtol=0.02)
+
+
+def test_every_waypoint_seed_is_shipped_and_the_default_is_the_median():
+    """Waypoint ships its five seeds' best models; the default policy is byte for byte the
+    seed with the median headline metric (time per waypoint) of the committed per-seed
+    results, and every seed loads with plain PPO.load and acts."""
+    from stable_baselines3 import PPO
+
+    seeds = pretrained.seed_paths("waypoint")
+    assert list(seeds) == ["s0", "s1", "s2", "s3", "s4"]
+    table = (ROOT / "docs" / "results_over_seeds" / "waypoint.md").read_text()
+    rows = [line.split("|")[1:4] for line in table.splitlines()
+            if line.startswith("| s") and line.count("|") > 5]
+    times = {run.strip(): float(t) for run, _, t in rows[:5]}
+    assert set(times) == set(seeds)
+    median = sorted(times, key=lambda r: (times[r], r))[2]
+    model, vecnorm = seeds[median]
+    assert model.read_bytes() == pretrained.model_path("waypoint").read_bytes()
+    assert vecnorm.read_bytes() == pretrained.vecnormalize_path("waypoint").read_bytes()
+    obs = np.zeros((1, PPO.load(model, device="cpu").observation_space.shape[0]), np.float32)
+    actions = []
+    for run, (path, stats) in seeds.items():
+        assert stats.is_file(), run
+        action, _ = PPO.load(path, device="cpu").predict(obs, deterministic=True)
+        assert action.shape == (1, 12) and np.isfinite(action).all()
+        actions.append(action)
+    assert len({a.tobytes() for a in actions}) == len(seeds)  # five different policies

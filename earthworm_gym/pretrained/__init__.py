@@ -18,6 +18,10 @@ environment of the task (``earthworm_gym.integrations.sb3.make_sb3_vec_env``), w
 ``training = False`` and ``norm_reward = False`` for evaluation; ``agents.evaluate`` does
 this.
 
+A task trained over several seeds also ships every seed's best model and statistics in
+``<task>/seeds/<run>/`` (:func:`seed_paths`); its default policy is the seed with the
+median headline metric, not the best (``TRAINING.md`` gives the per-seed table).
+
 ``turn`` was trained on ``earthworm_gym/Turn-v1`` (the body's heading scored; the median of
 five seeds), ``turn_v0`` on ``earthworm_gym/Turn-v0`` (the head plate's heading scored).
 """
@@ -27,9 +31,9 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["TASKS", "model_path", "policy_dir", "vecnormalize_path"]
+__all__ = ["TASKS", "model_path", "policy_dir", "seed_paths", "vecnormalize_path"]
 
-#: Tasks with a shipped policy (``agents.tasks`` names; ``turn``, Turn-v1, has none yet).
+#: Tasks with a shipped policy (``agents.tasks`` names).
 TASKS = ("straight", "turn", "turn_v0", "waypoint")
 
 
@@ -49,3 +53,13 @@ def model_path(task: str) -> Path:
 def vecnormalize_path(task: str) -> Path:
     """``task``'s ``vecnormalize.pkl``."""
     return policy_dir(task) / "vecnormalize.pkl"
+
+
+def seed_paths(task: str) -> dict[str, tuple[Path, Path]]:
+    """Every shipped seed of ``task``: run name (``s0``, ...) -> (``model.zip``,
+    ``vecnormalize.pkl``), sorted by name; empty when only the default policy is shipped."""
+    root = policy_dir(task) / "seeds"
+    if not root.is_dir():
+        return {}
+    return {d.name: (d / "model.zip", d / "vecnormalize.pkl")
+            for d in sorted(root.iterdir()) if (d / "model.zip").is_file()}

@@ -51,11 +51,11 @@ finetune:
   noise_beta: 0.0
 train:
   total_timesteps: 2500000
-  seed: 1
+  seed: 0
   eval_every: 40000
   eval_episodes: 32
   best_by: task
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1
-  progress_bar: true
+  progress_bar: false
