@@ -15,7 +15,7 @@ Usage::
 
 API: :func:`straight_candidates`, :func:`turn_candidates`, :func:`evaluate_gait`,
 :func:`evaluate_candidates`, :func:`rank`, :func:`search`, :func:`best_straight`,
-:func:`best_turn`.
+:func:`best_turn`; :func:`gait_to_dict` and :func:`gait_from_dict` (gaits as JSON).
 
 Conventions.
 
@@ -40,10 +40,11 @@ Conventions.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import multiprocessing
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from fractions import Fraction
 from itertools import product
 from typing import Any
@@ -51,11 +52,13 @@ from typing import Any
 import numpy as np
 
 from earthworm_gym import metrics
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait
+from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait
 from earthworm_gym.params import RobotParams
 from earthworm_gym.simulate import simulate
 
 __all__ = [
+    "gait_from_dict",
+    "gait_to_dict",
     "DT_CONTROL",
     "KINDS",
     "MODELS",
@@ -119,6 +122,28 @@ _GRID_EPS = 1e-9
 
 
 # ---------------------------------------------------------------------------- candidates
+def gait_to_dict(gait: Gait) -> dict[str, Any]:
+    """A JSON-able description of a :class:`DiscreteGait`, :class:`PhaseGait` or
+    :class:`SegmentGait`."""
+    if isinstance(gait, (DiscreteGait, PhaseGait, SegmentGait)):
+        return {"type": type(gait).__name__, **dataclasses.asdict(gait)}
+    raise ValueError(f"gait = {gait!r}: only DiscreteGait, PhaseGait and SegmentGait serialise")
+
+
+def gait_from_dict(data: Mapping[str, Any]) -> Gait:
+    """Inverse of :func:`gait_to_dict`."""
+    fields = {k: v for k, v in data.items() if k != "type"}
+    kind = data.get("type")
+    if kind == "DiscreteGait":
+        return DiscreteGait(**fields)
+    if kind == "PhaseGait":
+        return PhaseGait(**fields)
+    if kind == "SegmentGait":
+        return SegmentGait(**{k: tuple(v) if isinstance(v, list) else v
+                              for k, v in fields.items()})
+    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait', 'PhaseGait' or 'SegmentGait'")
+
+
 def _on_grid(x: float, dt: float) -> bool:
     """Whether ``x`` (s) is a whole number of control intervals ``dt``."""
     q = x / dt

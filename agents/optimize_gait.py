@@ -188,13 +188,8 @@ def _summary(result: dict[str, Any], task: str) -> dict[str, Any]:
                   "heading_change_per_period_deg", "cost_of_transport", "smoothed_steps"))
     out = {k: result[k] for k in keys}
     out["fitness"] = fitness(result, task)
-    out["gait"] = gait_dict(result["gait"])
+    out["gait"] = gs.gait_to_dict(result["gait"])
     return out
-
-
-def gait_dict(gait: SegmentGait) -> dict[str, Any]:
-    """A JSON-able description of a :class:`SegmentGait`."""
-    return {"type": "SegmentGait", **dataclasses.asdict(gait)}
 
 
 # ----------------------------------------------------------------------------- search
@@ -259,9 +254,7 @@ def load_result(task: str, results_dir: str | Path | None = None) -> dict[str, A
     if not path.is_file():
         return None
     data = json.loads(path.read_text())
-    gait = {k: v for k, v in data["best"]["gait"].items() if k != "type"}
-    data["best"]["gait_object"] = SegmentGait(**{k: tuple(v) if isinstance(v, list) else v
-                                                 for k, v in gait.items()})
+    data["best"]["gait_object"] = gs.gait_from_dict(data["best"]["gait"])
     return data
 
 

@@ -190,6 +190,15 @@ class FrictionField:
 
 
 # --------------------------------------------------------------------------- generators
+def _factor_pair(name: str, value: Any) -> tuple[float, float]:
+    """``value`` as a pair of factors, each finite and >= 0 (in either order)."""
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a pair of factors >= 0") from None
+    return checks.non_negative(f"{name}[0]", a), checks.non_negative(f"{name}[1]", b)
+
+
 def _orientation(name: str, value: Any) -> str:
     if value not in ORIENTATIONS:
         raise ValueError(f"{name} = {value!r}: must be one of {list(ORIENTATIONS)}")
@@ -308,13 +317,7 @@ class Stripes(TerrainGenerator):
     def _check(self) -> None:
         set_ = object.__setattr__
         set_(self, "width", checks.positive("Stripes.width", self.width))
-        try:
-            a, b = self.factors
-        except (TypeError, ValueError):
-            raise ValueError(f"Stripes.factors = {self.factors!r}: must be a pair of factors "
-                             ">= 0") from None
-        set_(self, "factors", (checks.non_negative("Stripes.factors[0]", a),
-                               checks.non_negative("Stripes.factors[1]", b)))
+        set_(self, "factors", _factor_pair("Stripes.factors", self.factors))
         _orientation("Stripes.orientation", self.orientation)
 
     def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
@@ -338,13 +341,7 @@ class Gradient(TerrainGenerator):
 
     def _check(self) -> None:
         set_ = object.__setattr__
-        try:
-            a, b = self.factor
-        except (TypeError, ValueError):
-            raise ValueError(f"Gradient.factor = {self.factor!r}: must be a pair of factors "
-                             ">= 0") from None
-        set_(self, "factor", (checks.non_negative("Gradient.factor[0]", a),
-                              checks.non_negative("Gradient.factor[1]", b)))
+        set_(self, "factor", _factor_pair("Gradient.factor", self.factor))
         set_(self, "length", checks.positive("Gradient.length", self.length))
         _orientation("Gradient.orientation", self.orientation)
 

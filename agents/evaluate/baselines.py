@@ -3,7 +3,8 @@
 A task's baselines are listed in the registry (:attr:`agents.tasks.TaskSpec.baselines`);
 this module turns each :class:`~agents.tasks.BaselineSpec` into a policy with SB3's
 ``predict`` (``earthworm_gym.policies``). Searched gaits come from
-:mod:`agents.gait_search`, cached as JSON (gait parameters, rebuilt into ``Gait`` objects).
+:mod:`agents.gait_search`, cached as JSON (gait parameters, rebuilt into ``Gait`` objects by
+:func:`agents.gait_search.gait_from_dict`).
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ from typing import Any
 from agents import gait_search as gs
 from agents import optimize_gait
 from agents.evaluate.reports import json_safe
+from agents.gait_search import gait_from_dict, gait_to_dict
 from agents.tasks import BaselineSpec, task_spec
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
+from earthworm_gym.gaits import Gait, preset
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, TurnController, WaypointController
 
@@ -48,28 +50,6 @@ class Baseline:
 
 
 # ----------------------------------------------------------------------------- gaits
-def gait_to_dict(gait: Gait) -> dict[str, Any]:
-    """A JSON-able description of a :class:`DiscreteGait`, :class:`PhaseGait` or
-    :class:`SegmentGait`."""
-    if isinstance(gait, (DiscreteGait, PhaseGait, SegmentGait)):
-        return {"type": type(gait).__name__, **dataclasses.asdict(gait)}
-    raise ValueError(f"gait = {gait!r}: only DiscreteGait, PhaseGait and SegmentGait serialise")
-
-
-def gait_from_dict(data: Mapping[str, Any]) -> Gait:
-    """Inverse of :func:`gait_to_dict`."""
-    fields = {k: v for k, v in data.items() if k != "type"}
-    kind = data.get("type")
-    if kind == "DiscreteGait":
-        return DiscreteGait(**fields)
-    if kind == "PhaseGait":
-        return PhaseGait(**fields)
-    if kind == "SegmentGait":
-        return SegmentGait(**{k: tuple(v) if isinstance(v, list) else v
-                              for k, v in fields.items()})
-    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait', 'PhaseGait' or 'SegmentGait'")
-
-
 def _search_entry(result: Mapping[str, Any]) -> dict[str, Any]:
     out = {k: result[k] for k in _SEARCH_FIELDS if k in result}
     out["gait"] = gait_to_dict(result["gait"])

@@ -287,6 +287,8 @@ class RobotBatch:
         self.floor_fields: list[FrictionField | None] = [
             None if self._terrain_generator else terrain] * B
         self.plate_friction = np.ones((B, n + 1)) if terrain is not None else None
+        if terrain is not None:  # kernels.assemble's task_info: task values, plate factors
+            self._task_and_floor_info = np.empty((B, task.info_values.shape[1] + n + 1))
         self.is_reset = np.zeros(B, dtype=bool)
         self._ready = False  # all robots reset at least once
         # step counting: robot i is steps[i] = global_step - episode_start[i] into its episode
@@ -383,8 +385,12 @@ class RobotBatch:
         if reward is None:
             reward = np.empty(k)
         task = self.task
-        task_info = task.info_values if self.plate_friction is None else \
-            np.concatenate((task.info_values, self.plate_friction), axis=1)
+        task_info = task.info_values
+        if self.plate_friction is not None:  # the task's values, then the plates' factors
+            task_info = self._task_and_floor_info
+            k = task.info_values.shape[1]
+            task_info[:, :k] = task.info_values
+            task_info[:, k:] = self.plate_friction
         assemble(rows, self.s, self.sdot, self.beta, self.head, self.body, self.dissipation,
                  self._change_sq, self.global_step, self.episode_start, self._terms,
                  task.goal_obs, task_info, self._scales, self._clock_factor,
