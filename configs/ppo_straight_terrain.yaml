@@ -1,4 +1,7 @@
-# PPO on earthworm_gym/StraightTerrain-v0: crawl fast along the initial heading.
+# PPO on earthworm_gym/StraightTerrain-v0: crawl fast along the initial heading over a floor
+# of random friction patches or stripes, drawn afresh each episode (domain randomisation).
+# A third of Straight's budget (2M + 1M steps against 3M + 6M): the robustness study's
+# terrain-trained policy, five seeds in docs/results_over_seeds/straight_terrain.md.
 # python -m agents.train configs/ppo_straight_terrain.yaml
 env:
   id: earthworm_gym/StraightTerrain-v0
@@ -33,7 +36,7 @@ ppo:
   noise_beta: 1.0
   noise_steps: 1000
 finetune:                 # second stage, from the first stage's best model
-  total_timesteps: 6000000
+  total_timesteps: 1000000
   learning_rate: 0.0001
   lr_schedule: linear     # from 1e-4 to 0 over this stage
   noise_beta: 0.0         # white noise again, for the fine detail of the gait
@@ -42,7 +45,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 3000000
+  total_timesteps: 2000000
   seed: 1
   eval_every: 20000
   eval_episodes: 8
