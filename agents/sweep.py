@@ -617,8 +617,8 @@ def _start_ray(address: str | None) -> bool:
         return False
     _check_address(address)
     kwargs: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False}
-    if address is None:
-        kwargs["include_dashboard"] = False
+    if address is None:  # "local": a new instance even when a cluster runs on this machine
+        kwargs.update(address="local", include_dashboard=False)
     else:
         kwargs["address"] = address
     try:
