@@ -1,6 +1,6 @@
 # PPO on earthworm_gym/StraightTerrain-v0: crawl fast along the initial heading over a floor
 # of random friction patches or stripes, drawn afresh each episode (domain randomisation).
-# A third of Straight's budget (2M + 1M steps against 3M + 6M): the robustness study's
+# A budget of 2M steps (1.5M + 0.5M, against Straight's 3M + 6M): the robustness study's
 # terrain-trained policy, five seeds in docs/results_over_seeds/straight_terrain.md.
 # python -m agents.train configs/ppo_straight_terrain.yaml
 env:
@@ -36,7 +36,7 @@ ppo:
   noise_beta: 1.0
   noise_steps: 1000
 finetune:                 # second stage, from the first stage's best model
-  total_timesteps: 1000000
+  total_timesteps: 500000
   learning_rate: 0.0001
   lr_schedule: linear     # from 1e-4 to 0 over this stage
   noise_beta: 0.0         # white noise again, for the fine detail of the gait
@@ -45,7 +45,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 2000000
+  total_timesteps: 1500000
   seed: 1
   eval_every: 20000
   eval_episodes: 8
