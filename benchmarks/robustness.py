@@ -1,17 +1,21 @@
 """How do the Straight gaits cope with a robot that is not the one they were made for?
 
-    python benchmarks/robustness.py [--policy PATH] [--factors 0.8 0.9 1.0 1.1 1.2]
-    python benchmarks/robustness.py --terrain [--episodes 8] [--plot docs/robustness_terrain.png]
+    python benchmarks/robustness.py [--learned straight straight_terrain] [--factors 0.8 0.9 1.0 1.1 1.2]
+    python benchmarks/robustness.py --terrain [--learned ...] [--episodes 8] [--plot docs/robustness_terrain.png]
 
-The pretrained Straight policy was trained on the nominal robot and the hand-designed
-gaits were searched on it. This script runs each of them, unchanged, on robots whose
+The pretrained Straight policies were trained on the nominal robot, on the flat floor
+(``straight``) or on random terrain (``straight_terrain``, StraightTerrain-v0), and the
+hand-designed gaits were searched on it. This script runs each of them, unchanged, on robots whose
 actuator speed limit v_max, friction coefficients (xi_tp, xi_tn and xi_n together), backward
 friction alone (the bristles' anisotropy xi_tn / xi_tp) or plate mass (with J) are
 multiplied by each factor, and prints the speed (mm/s) of one
 30 s Straight episode, measured as ``agents.evaluate`` measures it. Nothing in Straight's
 dynamics is random (the start heading does not matter), so one episode per cell is exact.
 
-Policies: the learned policy (its ``config.yaml`` gives the environment arguments), the
+Policies: the learned policies, every seed of each (``--learned``: a shipped task, whose
+``seeds/`` are used, else its one policy; or a run folder, a sweep folder of runs, or a
+policy zip; the first one's ``config.yaml`` gives the environment arguments of every row),
+reported per seed and as the interquartile mean over seeds with the seeds' range; the
 best grid-searched phase gait and discrete wave of ``agents.evaluate`` (from its search
 cache, by default ``eval_out/`` in the current directory as ``agents.evaluate --out``
 leaves it, or a fresh search of about a minute), and the paper's
@@ -34,8 +38,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from agents import evaluate as ev
-from earthworm_gym import RobotParams
+from agents.evaluate.aggregate import iqm
+from agents.tasks import task_for_env_id
+from agents.train import load_config
+from earthworm_gym import RobotParams, pretrained
 
 EPISODE_S = 30.0  # s, the registered Straight-v0 episode
 #: parameter name -> RobotParams fields scaled together
@@ -58,27 +67,109 @@ TERRAINS = {
 }
 
 
-def terrain_study(rows: list[tuple[str, Any]], env_kwargs: dict[str, Any], params: RobotParams,
+#: a row of the tables: label -> {seed label: policy} (one entry for a hand-designed gait)
+Rows = dict[str, dict[str, Any]]
+
+
+def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
+    """The learned policies of ``--learned``: each source's seeds, loaded.
+
+    A source is a shipped task (``earthworm_gym.pretrained.TASKS``: every seed of
+    ``seeds/``, else the default policy), a run folder, a sweep folder of runs (each run's
+    ``best_model.zip``) or a policy zip. Returns (rows, env_kwargs of the first source's
+    first policy, one line per source saying what was loaded)."""
+    rows: Rows = {}
+    env_kwargs: dict[str, Any] | None = None
+    lines = []
+    for source in sources:
+        if source in pretrained.TASKS:
+            task = source
+            zips = {run: model for run, (model, _) in pretrained.seed_paths(task).items()}
+            zips = zips or {"default": pretrained.model_path(task)}
+            label = f"learned: {task} (shipped)"
+        else:
+            path = Path(source)
+            runs = [path] if path.is_file() else ev.find_runs([path])
+            zips = {(r.stem if r.is_file() else r.name): (r if r.is_file() else r / "best_model.zip")
+                    for r in runs}
+            first = next(iter(zips.values()))
+            cfg = ev.policy_config_path(first)
+            if cfg is None:
+                raise SystemExit(f"--learned {source!r}: no config.yaml beside {str(first)!r}")
+            task = task_for_env_id(load_config(cfg)["env"]["id"]).name
+            label = f"learned: {path.name} ({task})"
+        policies = {}
+        for run, zip_path in zips.items():
+            policy, kw, _ = ev.load_learned_policy(task, zip_path, log=lambda *a: None)
+            policies[run] = policy
+            env_kwargs = kw if env_kwargs is None else env_kwargs
+        rows[label] = policies
+        lines.append(f"{label}: {len(policies)} seed(s) ({', '.join(policies)}) from {source}")
+    assert env_kwargs is not None
+    return rows, env_kwargs, lines
+
+
+def cell(per_seed: dict[str, float], spread: float | None = None) -> str:
+    """A table cell: a gait's value (with its spread over episodes), or a learned row's
+    interquartile mean over seeds [min, max]."""
+    v = np.array(list(per_seed.values()))
+    if len(v) == 1:
+        return f"{v[0]:.1f}" + ("" if spread is None else f" ± {spread:.1f}")
+    return f"{iqm(v):.1f} [{v.min():.1f}, {v.max():.1f}]"
+
+
+def print_tables(title: str, columns: list[str], rows: Rows,
+                 values: dict[str, dict[str, list[tuple[float, float | None]]]]) -> None:
+    """The table of every row (IQM over seeds for a learned row), then the per-seed table of
+    the learned rows. ``values[label][seed]``: (value, spread) per column."""
+    print(f"{title}\n")
+    print("| policy | " + " | ".join(columns) + " |")
+    print("|---|" + "---|" * len(columns))
+    for label in rows:
+        per_col = [{seed: values[label][seed][c][0] for seed in rows[label]} for c in range(len(columns))]
+        spreads = [values[label][next(iter(rows[label]))][c][1] for c in range(len(columns))]
+        print(f"| {label} | " + " | ".join(cell(pc, sp) for pc, sp in zip(per_col, spreads, strict=True))
+              + " |")
+    multi = [label for label in rows if len(rows[label]) > 1]
+    if multi:
+        print("\nper seed:\n")
+        print("| policy | seed | " + " | ".join(columns) + " |")
+        print("|---|---|" + "---|" * len(columns))
+        for label in multi:
+            for seed in rows[label]:
+                print(f"| {label.split(' (')[0]} | {seed} | "
+                      + " | ".join(f"{v:.1f}" for v, _ in values[label][seed]) + " |")
+    print(flush=True)
+
+
+def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
                   episodes: int, plot: Path | None) -> None:
-    """Print mean speed (mm/s) +- std over episodes per policy, terrain and severity."""
+    """Print mean speed (mm/s) over episodes per policy, terrain and severity: a gait's
+    +- std over episodes, a learned row's IQM [min, max] over its seeds' means."""
     dt = float(env_kwargs.get("dt", 0.1))
     steps = int(round(EPISODE_S / dt))
     curves: dict[str, dict[str, list[float]]] = {}
+    flat: dict[tuple[str, str], tuple[float, float]] = {}  # the flat floor, run once
     for name, (severities, spec) in TERRAINS.items():
-        print(f"**{name}** (severity: {'band width, m' if 'gap' in name else 'factors 1 -+ s'})\n")
-        print("| policy | " + " | ".join(f"{s:g}" for s in severities) + " |")
-        print("|---|" + "---|" * len(severities))
-        for label, policy in rows:
-            cells, means = [], []
-            for sev in severities:
-                kw = {**env_kwargs, "params": params, "terrain": spec(sev)}
-                ro = ev.run_episodes(policy, "straight", kw, episodes, 0, steps)
-                v = ev.episode_metrics("straight", ro, params)["speed_mm_s"]
-                means.append(float(v.mean()))
-                cells.append(f"{v.mean():.1f} ± {v.std():.1f}")
-            curves.setdefault(name, {})[label] = means
-            print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
-        print()
+        values: dict[str, dict[str, list[tuple[float, float | None]]]] = {}
+        for label, policies in rows.items():
+            for seed, policy in policies.items():
+                out = values.setdefault(label, {}).setdefault(seed, [])
+                for sev in severities:
+                    if spec(sev) is None and (label, seed) in flat:
+                        out.append(flat[label, seed])
+                        continue
+                    kw = {**env_kwargs, "params": params, "terrain": spec(sev)}
+                    ro = ev.run_episodes(policy, "straight", kw, episodes, 0, steps)
+                    v = ev.episode_metrics("straight", ro, params)["speed_mm_s"]
+                    out.append((float(v.mean()), float(v.std())))
+                    if spec(sev) is None:
+                        flat[label, seed] = out[-1]
+            curves.setdefault(name, {})[label] = [
+                float(iqm(np.array([values[label][seed][i][0] for seed in policies])))
+                for i in range(len(severities))]
+        print_tables(f"**{name}** (severity: {'band width, m' if 'gap' in name else 'factors 1 -+ s'})",
+                     [f"{s:g}" for s in severities], rows, values)
     if plot is not None:
         import matplotlib
         matplotlib.use("Agg")
@@ -113,9 +204,16 @@ def speed_mm_s(policy: ev.Policy, env_kwargs: dict[str, Any], params: RobotParam
     return float(ev.episode_metrics("straight", ro, params)["speed_mm_s"][0])
 
 
+def default_learned() -> list[str]:
+    """The shipped Straight policies: flat-trained, and terrain-trained where shipped."""
+    return [t for t in ("straight", "straight_terrain") if t in pretrained.TASKS]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", type=Path, default=ev.default_policy_path("straight"))
+    ap.add_argument("--learned", nargs="+", default=None, metavar="SOURCE",
+                    help="shipped tasks, run or sweep folders, or policy zips (default: "
+                         f"{' '.join(default_learned())})")
     ap.add_argument("--factors", type=float, nargs="+", default=[0.8, 0.9, 1.0, 1.1, 1.2])
     ap.add_argument("--cache", type=Path, default=Path("eval_out"),
                     help="folder of agents.evaluate's gait-search cache (default eval_out)")
@@ -130,34 +228,34 @@ def main() -> None:
         if not f > 0:
             raise SystemExit(f"--factors: {f!r} must be > 0")
     t0 = time.perf_counter()
-    learned, env_kwargs, _ = ev.load_learned_policy("straight", args.policy, log=lambda *a: None)
+    rows, env_kwargs, loaded = learned_rows(args.learned or default_learned())
     nominal = env_kwargs.pop("params")
     dt = float(env_kwargs.get("dt", 0.1))
     searched = ev.searched_gaits("straight", "dynamic", nominal, dt, args.cache,
                                  log=lambda m: print(m, file=sys.stderr))
     names = ev.observation_names("straight", {**env_kwargs, "params": nominal})
-    rows = [("learned (PPO)", learned)]
-    rows += [(b.label, b.policy) for b in ev.baseline_policies("straight", nominal, dt, names, searched)
-             if b.name != "sidewinding"]
+    rows.update({b.label: {"-": b.policy}
+                 for b in ev.baseline_policies("straight", nominal, dt, names, searched)
+                 if b.name != "sidewinding"})
+    print("\n".join(loaded) + "\n")
     if args.terrain:
-        print(f"dynamic model; speed (mm/s) over {EPISODE_S:g} s Straight episodes, mean ± std "
-              f"over {args.episodes} episodes (seeds 0-{args.episodes - 1}); policy "
-              f"{args.policy}\n")
+        print(f"dynamic model; speed (mm/s) over {EPISODE_S:g} s Straight episodes, mean over "
+              f"{args.episodes} episodes (seeds 0-{args.episodes - 1}; a gait's ± std over them; "
+              "a learned row's interquartile mean over its seeds [min, max])\n")
         terrain_study(rows, env_kwargs, nominal, args.episodes, args.plot)
         print(f"({time.perf_counter() - t0:.0f} s)")
         return
 
-    print(f"dynamic model; speed (mm/s) over one {EPISODE_S:g} s Straight episode; policy "
-          f"{args.policy}; gaits searched on the nominal robot\n")
+    print(f"dynamic model; speed (mm/s) over one {EPISODE_S:g} s Straight episode; gaits "
+          "searched on the nominal robot; a learned row's interquartile mean over its seeds "
+          "[min, max]\n")
     for what, fields in SCALED.items():
-        print(f"**{what}** x factor ({', '.join(fields)})\n")
-        print("| policy | " + " | ".join(f"x {f:g}" for f in args.factors) + " |")
-        print("|---|" + "---|" * len(args.factors))
-        for label, policy in rows:
-            cells = [f"{speed_mm_s(policy, env_kwargs, scaled(nominal, fields, f)):.2f}"
-                     for f in args.factors]
-            print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
-        print()
+        values = {label: {seed: [(speed_mm_s(policy, env_kwargs, scaled(nominal, fields, f)), None)
+                                 for f in args.factors]
+                          for seed, policy in policies.items()}
+                  for label, policies in rows.items()}
+        print_tables(f"**{what}** x factor ({', '.join(fields)})",
+                     [f"x {f:g}" for f in args.factors], rows, values)
     print(f"({time.perf_counter() - t0:.0f} s)")
 
 

@@ -140,6 +140,7 @@ from agents.evaluate.learned import (
     LearnedPolicy,
     default_policy_path,
     load_learned_policy,
+    policy_config_path,
     vecnormalize_path,
 )
 from agents.evaluate.metrics import (
@@ -191,6 +192,7 @@ __all__ = [
     "observation_names",
     "physics_dt_check",
     "plot_headline",
+    "policy_config_path",
     "plot_intervals",
     "plot_learning_curves",
     "plot_trajectories",

@@ -17,7 +17,7 @@ from agents.tasks import task_spec
 from earthworm_gym import pretrained
 
 __all__ = ["DROPPED_ENV_KWARGS", "LearnedPolicy", "default_policy_path", "load_learned_policy",
-           "vecnormalize_path"]
+           "policy_config_path", "vecnormalize_path"]
 
 #: Environment arguments not carried over from a training config (evaluation is nominal).
 DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "randomize_actuator_speed",
@@ -79,14 +79,19 @@ def vecnormalize_path(policy_path: str | Path) -> Path:
     return p.with_name(name)
 
 
-def _config_path(policy_path: Path) -> Path | None:
-    """The ``config.yaml`` beside the policy (or above its ``checkpoints/`` folder)."""
-    for folder in (policy_path.parent, policy_path.parent.parent):
-        if (folder / "config.yaml").is_file():
-            return folder / "config.yaml"
-        if policy_path.parent.name != "checkpoints":
-            break
-    return None
+def policy_config_path(policy_path: Path) -> Path | None:
+    """The ``config.yaml`` beside the policy, above its ``checkpoints/`` folder, or above
+    its ``seeds/<run>/`` folder (a shipped seed, :func:`earthworm_gym.pretrained.seed_paths`)."""
+    folder = policy_path.parent
+    if (folder / "config.yaml").is_file():
+        return folder / "config.yaml"
+    if folder.name == "checkpoints":
+        above = folder.parent
+    elif folder.parent.name == "seeds":
+        above = folder.parent.parent
+    else:
+        return None
+    return above / "config.yaml" if (above / "config.yaml").is_file() else None
 
 
 def load_learned_policy(task: str, policy_path: str | Path,
@@ -115,7 +120,7 @@ def load_learned_policy(task: str, policy_path: str | Path,
                             "trained_model": None, "dropped_env_kwargs": {},
                             "max_episode_steps": None}
     env_kwargs: dict[str, Any] = {}
-    cfg_path = _config_path(path)
+    cfg_path = policy_config_path(path)
     if cfg_path is not None:
         from agents.train import load_config, robot_params
 
