@@ -84,23 +84,33 @@ def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
     np.testing.assert_allclose(quarter, learned_speed, rtol=0.02)
 
 
-def test_every_waypoint_seed_is_shipped_and_the_default_is_the_median():
-    """Waypoint ships its five seeds' best models; the default policy is byte for byte the
-    seed with the median headline metric (time per waypoint) of the committed per-seed
-    results, and every seed loads with plain PPO.load and acts."""
+#: tasks shipping every seed of a sweep -> their per-seed report in docs/results_over_seeds/
+SEED_REPORTS = {"straight": "straight.md", "straight_terrain": "straight_terrain.md",
+                "waypoint": "waypoint.md"}
+
+
+@pytest.mark.parametrize("task", [t for t in SEED_REPORTS if t in pretrained.TASKS])
+def test_every_seed_is_shipped_and_the_default_is_the_median(task):
+    """A task trained over seeds ships its five seeds' best models; the default policy is
+    byte for byte the seed with the median headline metric of the committed per-seed
+    results (first table, third column), every seed loads with plain PPO.load and acts,
+    and the evaluation finds a shipped seed's training config above its seeds/ folder."""
     from stable_baselines3 import PPO
 
-    seeds = pretrained.seed_paths("waypoint")
+    from agents.evaluate import policy_config_path
+
+    seeds = pretrained.seed_paths(task)
     assert list(seeds) == ["s0", "s1", "s2", "s3", "s4"]
-    table = (ROOT / "docs" / "results_over_seeds" / "waypoint.md").read_text()
+    table = (ROOT / "docs" / "results_over_seeds" / SEED_REPORTS[task]).read_text()
     rows = [line.split("|")[1:4] for line in table.splitlines()
             if line.startswith("| s") and line.count("|") > 5]
-    times = {run.strip(): float(t) for run, _, t in rows[:5]}
-    assert set(times) == set(seeds)
-    median = sorted(times, key=lambda r: (times[r], r))[2]
+    values = {run.strip(): float(v) for run, _, v in rows[:5]}
+    assert set(values) == set(seeds)
+    median = sorted(values, key=lambda r: (values[r], r))[2]
     model, vecnorm = seeds[median]
-    assert model.read_bytes() == pretrained.model_path("waypoint").read_bytes()
-    assert vecnorm.read_bytes() == pretrained.vecnormalize_path("waypoint").read_bytes()
+    assert model.read_bytes() == pretrained.model_path(task).read_bytes()
+    assert vecnorm.read_bytes() == pretrained.vecnormalize_path(task).read_bytes()
+    assert policy_config_path(seeds["s3"][0]) == pretrained.policy_dir(task) / "config.yaml"
     obs = np.zeros((1, PPO.load(model, device="cpu").observation_space.shape[0]), np.float32)
     actions = []
     for run, (path, stats) in seeds.items():
