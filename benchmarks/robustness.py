@@ -24,7 +24,9 @@ rectilinear preset, all with the environment arguments of the learned policy's c
 sees its actuators (whether it uses that is what the table shows).
 
 ``--terrain``: the same policies, plus the CMA-ES gait of ``agents.optimize_gait``, on the
-terrain generators of :mod:`earthworm_gym.terrain` at rising severity (:data:`TERRAINS`),
+terrain generators of :mod:`earthworm_gym.terrain` at rising severity (:data:`TERRAINS`;
+the last is StraightTerrain-v0's own mixture of patches and stripes, the terrain-trained
+policy's training floors),
 each cell the mean speed over ``--episodes`` episodes (seeds 0, 1, ...: every robot draws
 its own field, the same for every policy), with the spread over episodes; the flat
 floor is severity 0. ``--plot`` draws the curves of speed against severity.
@@ -45,6 +47,7 @@ from agents.evaluate.aggregate import iqm
 from agents.tasks import task_for_env_id
 from agents.train import load_config
 from earthworm_gym import RobotParams, pretrained
+from earthworm_gym.envs.registration import STRAIGHT_TERRAIN
 
 EPISODE_S = 30.0  # s, the registered Straight-v0 episode
 #: parameter name -> RobotParams fields scaled together
@@ -64,8 +67,14 @@ TERRAINS = {
         "kind": "stripes", "width": 0.3, "factors": (1.0 - s, 1.0 + s), "orientation": "across"}),
     "gap (width, m)": ((0.0, 0.1, 0.2, 0.3), lambda w: None if w == 0 else {
         "kind": "gap", "width": (w, w), "distance": (0.3, 0.6), "orientation": "across"}),
+    # StraightTerrain-v0's own floors (1: its mixture of patches and stripes)
+    "StraightTerrain-v0": ((0.0, 1.0), lambda s: None if s == 0 else STRAIGHT_TERRAIN),
 }
 
+
+#: terrain -> what its severity is
+SEVERITY = {"patches": "severity s (factors 1 -+ s)", "stripes across": "severity s (factors 1 -+ s)",
+            "gap (width, m)": "band width (m)", "StraightTerrain-v0": "0: flat, 1: the task's floors"}
 
 #: a row of the tables: label -> {seed label: policy} (one entry for a hand-designed gait)
 Rows = dict[str, dict[str, Any]]
@@ -168,7 +177,7 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
             curves.setdefault(name, {})[label] = [
                 float(iqm(np.array([values[label][seed][i][0] for seed in policies])))
                 for i in range(len(severities))]
-        print_tables(f"**{name}** (severity: {'band width, m' if 'gap' in name else 'factors 1 -+ s'})",
+        print_tables(f"**{name}** (severity: {SEVERITY[name]})",
                      [f"{s:g}" for s in severities], rows, values)
     if plot is not None:
         import matplotlib
@@ -180,7 +189,7 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
             for label, means in curves[name].items():
                 ax.plot(severities, means, marker="o", label=label.split(":")[0][:40])
             ax.set_title(name)
-            ax.set_xlabel("band width (m)" if "gap" in name else "severity s (factors 1 -+ s)")
+            ax.set_xlabel(SEVERITY[name])
             ax.grid(alpha=0.3)
         axes[0].set_ylabel(f"speed over {EPISODE_S:g} s (mm/s)")
         axes[0].legend(fontsize=7)
