@@ -22,7 +22,8 @@ from earthworm_gym import RobotParams, pretrained
 from earthworm_gym.params import DEFAULT_ROBOT_YAML
 
 ROOT = Path(__file__).resolve().parents[1]
-IDS = {"straight": "Straight-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0", "waypoint": "Waypoint-v0"}
+IDS = {"straight": "Straight-v0", "straight_terrain": "StraightTerrain-v0", "turn": "Turn-v1",
+       "turn_v0": "Turn-v0", "waypoint": "Waypoint-v0"}
 
 
 def run_python(code: str, cwd: Path, timeout: float = 600) -> str:
@@ -71,8 +72,8 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
         import earthworm_gym
         from earthworm_gym import pretrained
         from earthworm_gym.integrations.sb3 import make_sb3_vec_env
-        ids = {"straight": "Straight-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0",
-               "waypoint": "Waypoint-v0"}
+        ids = {"straight": "Straight-v0", "straight_terrain": "StraightTerrain-v0",
+               "turn": "Turn-v1", "turn_v0": "Turn-v0", "waypoint": "Waypoint-v0"}
         for task, env_id in ids.items():
             model = PPO.load(pretrained.model_path(task), device="cpu")
             venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),

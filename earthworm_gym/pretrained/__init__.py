@@ -1,8 +1,8 @@
 """The pretrained PPO policies, shipped as package data.
 
-One folder per task with a shipped policy (:data:`TASKS`: ``straight``, ``turn``
-(Turn-v1), ``turn_v0``, ``waypoint``; the names of ``agents.tasks``) holding what ``agents.train`` writes for a
-run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation
+One folder per task with a shipped policy (:data:`TASKS`: ``straight``,
+``straight_terrain`` (StraightTerrain-v0), ``turn`` (Turn-v1), ``turn_v0``, ``waypoint``;
+the names of ``agents.tasks``) holding what ``agents.train`` writes for a run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation
 normalisation statistics the policy was trained with), ``config.yaml`` (the training
 config), ``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was trained
 and how it scores). The models load with plain ``stable_baselines3.PPO.load``::
@@ -34,7 +34,7 @@ from pathlib import Path
 __all__ = ["TASKS", "model_path", "policy_dir", "seed_paths", "vecnormalize_path"]
 
 #: Tasks with a shipped policy (``agents.tasks`` names).
-TASKS = ("straight", "turn", "turn_v0", "waypoint")
+TASKS = ("straight", "straight_terrain", "turn", "turn_v0", "waypoint")
 
 
 def policy_dir(task: str) -> Path:
