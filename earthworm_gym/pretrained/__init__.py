@@ -2,10 +2,11 @@
 
 One folder per task with a shipped policy (:data:`TASKS`: ``straight``,
 ``straight_terrain`` (StraightTerrain-v0), ``turn`` (Turn-v1), ``turn_v0``, ``waypoint``;
-the names of ``agents.tasks``) holding what ``agents.train`` writes for a run: ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation
-normalisation statistics the policy was trained with), ``config.yaml`` (the training
-config), ``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was trained
-and how it scores). The models load with plain ``stable_baselines3.PPO.load``::
+the names of ``agents.tasks``) holding what ``agents.train`` writes for a run:
+``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation normalisation
+statistics the policy was trained with), ``config.yaml`` (the training config),
+``evaluations.csv`` (its learning curve) and ``TRAINING.md`` (how it was trained and how
+it scores). The models load with plain ``stable_baselines3.PPO.load``::
 
     from stable_baselines3 import PPO
     from earthworm_gym import pretrained
