@@ -43,10 +43,11 @@ finetune:
   noise_beta: 0.0
 train:
   total_timesteps: 3000000
-  seed: 1
+  seed: 0
   eval_every: 20000
   eval_episodes: 8
+  best_by: reward
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1
-  progress_bar: true
+  progress_bar: false
