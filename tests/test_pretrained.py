@@ -86,7 +86,7 @@ def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
 
 #: tasks shipping every seed of a sweep -> their per-seed report in docs/results_over_seeds/
 SEED_REPORTS = {"straight": "straight.md", "straight_terrain": "straight_terrain.md",
-                "waypoint": "waypoint.md"}
+                "turn": "turn_v1.md", "waypoint": "waypoint.md"}
 
 
 @pytest.mark.parametrize("task", [t for t in SEED_REPORTS if t in pretrained.TASKS])
