@@ -187,7 +187,7 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
                                  sharey=True)
         for ax, (name, (severities, _)) in zip(axes, TERRAINS.items(), strict=True):
             for label, means in curves[name].items():
-                ax.plot(severities, means, marker="o", label=label.split(":")[0][:40])
+                ax.plot(severities, means, marker="o", label=label.split(" (")[0][:32])
             ax.set_title(name)
             ax.set_xlabel(SEVERITY[name])
             ax.grid(alpha=0.3)
