@@ -59,22 +59,20 @@ SCALED = {
 }
 
 
-#: terrain study: name -> (severities, severity -> the env's terrain spec; None: flat)
+_FACTORS = "severity s (factors 1 -+ s)"
+#: terrain study: name -> (severities, what a severity is, severity -> the env's terrain
+#: spec; None: flat)
 TERRAINS = {
-    "patches": ((0.0, 0.3, 0.6, 0.9), lambda s: None if s == 0 else {
+    "patches": ((0.0, 0.3, 0.6, 0.9), _FACTORS, lambda s: None if s == 0 else {
         "kind": "patches", "density": 1.0, "factor": (1.0 - s, 1.0 + s)}),
-    "stripes across": ((0.0, 0.3, 0.6, 0.9), lambda s: None if s == 0 else {
+    "stripes across": ((0.0, 0.3, 0.6, 0.9), _FACTORS, lambda s: None if s == 0 else {
         "kind": "stripes", "width": 0.3, "factors": (1.0 - s, 1.0 + s), "orientation": "across"}),
-    "gap (width, m)": ((0.0, 0.1, 0.2, 0.3), lambda w: None if w == 0 else {
+    "gap (width, m)": ((0.0, 0.1, 0.2, 0.3), "band width (m)", lambda w: None if w == 0 else {
         "kind": "gap", "width": (w, w), "distance": (0.3, 0.6), "orientation": "across"}),
     # StraightTerrain-v0's own floors (1: its mixture of patches and stripes)
-    "StraightTerrain-v0": ((0.0, 1.0), lambda s: None if s == 0 else STRAIGHT_TERRAIN),
+    "StraightTerrain-v0": ((0.0, 1.0), "0: flat, 1: the task's floors",
+                           lambda s: None if s == 0 else STRAIGHT_TERRAIN),
 }
-
-
-#: terrain -> what its severity is
-SEVERITY = {"patches": "severity s (factors 1 -+ s)", "stripes across": "severity s (factors 1 -+ s)",
-            "gap (width, m)": "band width (m)", "StraightTerrain-v0": "0: flat, 1: the task's floors"}
 
 #: a row of the tables: label -> {seed label: policy} (one entry for a hand-designed gait)
 Rows = dict[str, dict[str, Any]]
@@ -159,7 +157,7 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
     steps = int(round(EPISODE_S / dt))
     curves: dict[str, dict[str, list[float]]] = {}
     flat: dict[tuple[str, str], tuple[float, float]] = {}  # the flat floor, run once
-    for name, (severities, spec) in TERRAINS.items():
+    for name, (severities, severity, spec) in TERRAINS.items():
         values: dict[str, dict[str, list[tuple[float, float | None]]]] = {}
         for label, policies in rows.items():
             for seed, policy in policies.items():
@@ -177,7 +175,7 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
             curves.setdefault(name, {})[label] = [
                 float(iqm(np.array([values[label][seed][i][0] for seed in policies])))
                 for i in range(len(severities))]
-        print_tables(f"**{name}** (severity: {SEVERITY[name]})",
+        print_tables(f"**{name}** (severity: {severity})",
                      [f"{s:g}" for s in severities], rows, values)
     if plot is not None:
         import matplotlib
@@ -185,11 +183,11 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
         import matplotlib.pyplot as plt
         fig, axes = plt.subplots(1, len(TERRAINS), figsize=(4.2 * len(TERRAINS), 3.6),
                                  sharey=True)
-        for ax, (name, (severities, _)) in zip(axes, TERRAINS.items(), strict=True):
+        for ax, (name, (severities, severity, _)) in zip(axes, TERRAINS.items(), strict=True):
             for label, means in curves[name].items():
                 ax.plot(severities, means, marker="o", label=label.split(" (")[0][:32])
             ax.set_title(name)
-            ax.set_xlabel(SEVERITY[name])
+            ax.set_xlabel(severity)
             ax.grid(alpha=0.3)
         axes[0].set_ylabel(f"speed over {EPISODE_S:g} s (mm/s)")
         axes[0].legend(fontsize=7)
