@@ -37,7 +37,8 @@ import earthworm_gym
 from earthworm_gym import RobotParams, gaits, simulate
 from earthworm_gym.policies import TurnController, WaypointController
 
-IDS = ("earthworm_gym/Straight-v0", "earthworm_gym/Turn-v0", "earthworm_gym/Waypoint-v0")
+IDS = ("earthworm_gym/Straight-v0", "earthworm_gym/Turn-v0", "earthworm_gym/Turn-v1",
+       "earthworm_gym/Waypoint-v0", "earthworm_gym/StraightTerrain-v0")
 OPTION_SETS = {
     "default": {},
     "randomised": dict(randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1),
@@ -48,6 +49,8 @@ OPTION_SETS = {
 QUICK_END = {
     "earthworm_gym/Straight-v0": {},
     "earthworm_gym/Turn-v0": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
+    "earthworm_gym/Turn-v1": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
+    "earthworm_gym/StraightTerrain-v0": {},
     "earthworm_gym/Waypoint-v0": dict(waypoint_distance_range=(0.005, 0.02), reach_radius=0.05),
 }
 
@@ -90,6 +93,8 @@ def env_tables() -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     for env_id in IDS:
         for set_name, kwargs in OPTION_SETS.items():
+            if "Terrain" in env_id and kwargs.get("model") == "kinematic":
+                continue  # terrain is a friction field: the dynamic model only
             env = gym.make(env_id, **kwargs)
             rng = np.random.default_rng(3)
             rows: dict[str, list] = {}

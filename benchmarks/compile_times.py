@@ -1,0 +1,135 @@
+"""Cold-cache compile times: what a new user waits for on the first call of each kernel.
+
+``python benchmarks/compile_times.py`` runs, in a fresh Python process with an empty
+temporary ``NUMBA_CACHE_DIR`` (so nothing compiled before is reused), the calls a new user
+makes first, in order, and prints the wall time of each:
+
+1. ``import earthworm_gym``;
+2. ``gym.make("earthworm_gym/Straight-v0")``, ``reset(seed=0)`` and one ``step``;
+3. a native vector environment (4 robots): ``reset`` and one ``step``;
+4. ``simulate()`` of the rectilinear preset on the dynamic model;
+5. the other tasks' first reset and step (Turn-v1, Waypoint-v0);
+6. the same calls again in a second fresh process that shares the first one's cache
+   (the warm start: loading cached machine code).
+
+Then, per compiled dispatcher, the inclusive compile time from Numba's ``numba:compile``
+events (a kernel's time includes the callees compiled for it) and, for the top-level
+kernels, Numba's pipeline stages (``dispatcher.get_metadata(sig)["pipeline_times"]``) that
+take over 0.5 s. ``--keep-cache DIR`` uses (and keeps) DIR instead of a temporary folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+
+_CHILD = textwrap.dedent(r"""
+    import json, sys, time, warnings
+    warnings.simplefilter("ignore")
+    from numba.core import event
+
+    compiles = {}
+    class Listener(event.Listener):
+        def __init__(self):
+            self.start = {}
+        def on_start(self, ev):
+            self.start[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
+        def on_end(self, ev):
+            d = ev.data["dispatcher"]
+            key = id(d), str(ev.data["args"])
+            name = f"{d.py_func.__module__}.{d.py_func.__qualname__}"
+            compiles[name] = compiles.get(name, 0.0) + time.perf_counter() - self.start.pop(key)
+    event.register("numba:compile", Listener())
+
+    stages = []
+    def timed(label, fn):
+        t0 = time.perf_counter()
+        out = fn()
+        stages.append((label, time.perf_counter() - t0))
+        return out
+
+    timed("import earthworm_gym", lambda: __import__("earthworm_gym"))
+    import gymnasium as gym
+    import numpy as np
+    from earthworm_gym import RobotParams, gaits, simulate
+
+    def single(env_id):
+        env = gym.make(env_id)
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        env.close()
+
+    def vector():
+        vec = gym.make_vec("earthworm_gym/Straight-v0", num_envs=4,
+                           vectorization_mode="vector_entry_point")
+        vec.reset(seed=0)
+        vec.step(np.zeros((4, 12)))
+        vec.close()
+
+    def sim():
+        params = RobotParams.default()
+        gait = gaits.preset("rectilinear", params)
+        simulate(params, gait.targets(params, dt_control=0.1, n_periods=1), 0.1, model="dynamic")
+
+    timed("Straight-v0: first reset and step", lambda: single("earthworm_gym/Straight-v0"))
+    timed("vector env (4 robots): first reset and step", vector)
+    timed("simulate(): first call (dynamic)", sim)
+    timed("Turn-v1: first reset and step", lambda: single("earthworm_gym/Turn-v1"))
+    timed("Waypoint-v0: first reset and step", lambda: single("earthworm_gym/Waypoint-v0"))
+
+    pipelines = {}
+    from earthworm_gym.physics import dynamics
+    for name in ("step_serial", "step_batch", "rollout"):
+        disp = getattr(dynamics, name)
+        for sig in disp.signatures:
+            meta = disp.get_metadata(sig)
+            times = meta.get("pipeline_times", {})
+            flat = {}
+            for pipeline, passes in times.items():
+                for pass_name, t in passes.items():
+                    total = getattr(t, "run", 0.0) + getattr(t, "init", 0.0) + getattr(t, "finalize", 0.0)
+                    if total > 0.5:
+                        flat[f"{pipeline}: {pass_name.split('_', 1)[-1]}"] = total
+            pipelines[name] = flat
+    json.dump({"stages": stages, "compiles": compiles, "pipelines": pipelines}, sys.stdout)
+""")
+
+
+def _run(cache_dir: str) -> dict:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, check=True,
+                         capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--keep-cache", default=None, help="cache folder to use and keep")
+    ap.add_argument("--top", type=int, default=25, help="dispatchers to list (slowest first)")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = args.keep_cache or tmp
+        cold = _run(cache)
+        warm = _run(cache)
+    print("first calls, cold cache (s)   warm cache (s)")
+    for (label, t_cold), (_, t_warm) in zip(cold["stages"], warm["stages"]):
+        print(f"  {label:<46} {t_cold:8.2f}   {t_warm:8.2f}")
+    total = sum(t for _, t in cold["stages"])
+    print(f"  {'total':<46} {total:8.2f}   {sum(t for _, t in warm['stages']):8.2f}")
+    print("\ncompile time per dispatcher, inclusive of the callees compiled for it (s)")
+    for name, t in sorted(cold["compiles"].items(), key=lambda kv: -kv[1])[:args.top]:
+        print(f"  {t:7.2f}  {name}")
+    for name, stages in cold["pipelines"].items():
+        if stages:
+            print(f"\npipeline stages over 0.5 s of dynamics.{name} (s)")
+            for stage, t in sorted(stages.items(), key=lambda kv: -kv[1]):
+                print(f"  {t:7.2f}  {stage}")
+
+
+if __name__ == "__main__":
+    main()
