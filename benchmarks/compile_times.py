@@ -12,8 +12,9 @@ makes first, in order, and prints the wall time of each:
 6. the same calls again in a second fresh process that shares the first one's cache
    (the warm start: loading cached machine code).
 
-Then, per compiled dispatcher, the inclusive compile time from Numba's ``numba:compile``
-events (a kernel's time includes the callees compiled for it) and, for the top-level
+Each call's wall time and CPU time (the CPU time is what to compare on a busy machine).
+Then, per compiled dispatcher, the compile time from Numba's ``numba:compile`` events, in
+CPU seconds, inclusive and exclusive of the callees compiled for it, and, for the top-level
 kernels, Numba's pipeline stages (``dispatcher.get_metadata(sig)["pipeline_times"]``) that
 take over 0.5 s. ``--keep-cache DIR`` uses (and keeps) DIR instead of a temporary folder.
 """
@@ -33,24 +34,32 @@ _CHILD = textwrap.dedent(r"""
     warnings.simplefilter("ignore")
     from numba.core import event
 
+    # per dispatcher: inclusive and exclusive (less the callees compiled for it) compile
+    # time, in CPU seconds of this process (robust to other load on the machine)
     compiles = {}
     class Listener(event.Listener):
         def __init__(self):
-            self.start = {}
+            self.stack = []
         def on_start(self, ev):
-            self.start[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
+            self.stack.append([time.process_time(), 0.0])
         def on_end(self, ev):
             d = ev.data["dispatcher"]
-            key = id(d), str(ev.data["args"])
+            start, children = self.stack.pop()
+            incl = time.process_time() - start
+            if self.stack:
+                self.stack[-1][1] += incl
             name = f"{d.py_func.__module__}.{d.py_func.__qualname__}"
-            compiles[name] = compiles.get(name, 0.0) + time.perf_counter() - self.start.pop(key)
+            t = compiles.setdefault(name, [0.0, 0.0, 0])
+            t[0] += incl
+            t[1] += incl - children
+            t[2] += 1
     event.register("numba:compile", Listener())
 
     stages = []
     def timed(label, fn):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        stages.append((label, time.perf_counter() - t0))
+        stages.append((label, time.perf_counter() - t0, time.process_time() - c0))
         return out
 
     timed("import earthworm_gym", lambda: __import__("earthworm_gym"))
@@ -87,8 +96,10 @@ _CHILD = textwrap.dedent(r"""
     for name in ("step_serial", "step_batch", "rollout"):
         disp = getattr(dynamics, name)
         for sig in disp.signatures:
-            meta = disp.get_metadata(sig)
-            times = meta.get("pipeline_times", {})
+            try:
+                times = disp.get_metadata(sig).get("pipeline_times", {})
+            except (KeyError, AttributeError):  # loaded from the cache: not compiled here
+                continue
             flat = {}
             for pipeline, passes in times.items():
                 for pass_name, t in passes.items():
@@ -102,8 +113,10 @@ _CHILD = textwrap.dedent(r"""
 
 def _run(cache_dir: str) -> dict:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, check=True,
-                         capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True,
+                         text=True)
+    if out.returncode:
+        raise SystemExit(f"the measuring process failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -116,14 +129,17 @@ def main() -> None:
         cache = args.keep_cache or tmp
         cold = _run(cache)
         warm = _run(cache)
-    print("first calls, cold cache (s)   warm cache (s)")
-    for (label, t_cold), (_, t_warm) in zip(cold["stages"], warm["stages"]):
-        print(f"  {label:<46} {t_cold:8.2f}   {t_warm:8.2f}")
-    total = sum(t for _, t in cold["stages"])
-    print(f"  {'total':<46} {total:8.2f}   {sum(t for _, t in warm['stages']):8.2f}")
-    print("\ncompile time per dispatcher, inclusive of the callees compiled for it (s)")
-    for name, t in sorted(cold["compiles"].items(), key=lambda kv: -kv[1])[:args.top]:
-        print(f"  {t:7.2f}  {name}")
+    print("first calls (s)                                  cold wall  cold CPU  warm wall")
+    for (label, t_cold, c_cold), (_, t_warm, _) in zip(cold["stages"], warm["stages"]):
+        print(f"  {label:<46} {t_cold:8.2f}  {c_cold:8.2f}  {t_warm:8.2f}")
+    print(f"  {'total':<46} {sum(s[1] for s in cold['stages']):8.2f}  "
+          f"{sum(s[2] for s in cold['stages']):8.2f}  {sum(s[1] for s in warm['stages']):8.2f}")
+    print(f"\ncompile time per dispatcher, CPU s (inclusive of the callees compiled for it; "
+          f"exclusive of them; signatures); total exclusive "
+          f"{sum(t[1] for t in cold['compiles'].values()):.2f} s")
+    for name, (incl, excl, nsig) in sorted(cold["compiles"].items(),
+                                           key=lambda kv: -kv[1][1])[:args.top]:
+        print(f"  {incl:7.2f}  {excl:7.2f}  {nsig:3d}  {name}")
     for name, stages in cold["pipelines"].items():
         if stages:
             print(f"\npipeline stages over 0.5 s of dynamics.{name} (s)")

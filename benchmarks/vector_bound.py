@@ -20,13 +20,12 @@ the same way (``bench_physics.py --gait random``: the cost of a physics step wit
 its friction solve). The copy compiles its kernels from scratch (minutes); nothing of
 the installed package is modified.
 
-``--statuses`` instead counts how the friction solve ended, step by step, for 256
-robots with a new uniformly random target every 0.1 s (100 control intervals, seed 0)
-at each physics step H (s): a copy whose dynamic step reports its solver status
-(warm start, first, second or third polish attempt, smoothed fallback) in place of the
-smoothed-step flag. A step that the warm start does not settle costs many times one
-that it does (Newton, then the polish), so the share of warm starts tells how much a
-longer physics step can gain with random actions.
+``--statuses`` instead counts how the friction solve ended (its stages,
+``earthworm_gym.physics.friction.STATUS_NAMES``), step by step, for 256 robots with a new
+uniformly random target every 0.1 s (100 control intervals) at each physics step H (s),
+on the package as installed (``Trajectory.friction_endings``). A step that the warm start
+does not settle costs many times one that it does (Newton, then the polish), so the
+share of warm starts tells how much a longer physics step can gain with random actions.
 """
 
 from __future__ import annotations
@@ -41,11 +40,11 @@ from pathlib import Path
 import earthworm_gym
 
 SOLVE = """    status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
-                            z, code, lam, H3, G3, v3)"""
+                            z, ws.code, ws.lam, ws.solver)"""
 FREE = """    z[0] = zstar[0]  # vector_bound.py: the frictionless minimiser, no solve
     z[1] = zstar[1]
     z[2] = zstar[2]
-    status = 0"""
+    status = 0  # STATUS_WARM"""
 
 
 def patched_copy(dest: Path, old: str = SOLVE, new: str = FREE) -> Path:
@@ -64,52 +63,32 @@ def patched_copy(dest: Path, old: str = SOLVE, new: str = FREE) -> Path:
     return dest
 
 
-STATUS_FLAG = "    smoothed = 1 if status == STATUS_SMOOTHED else 0"
-STATUS_CODE = "    smoothed = 0 if status == 0 else 100 ** (status - 1)  # vector_bound.py --statuses"
+def statuses(hs: list[str], robots: int = 256, intervals: int = 100) -> None:
+    """Count the friction solve's endings per physics step H (s): ``robots`` robots, each
+    with a new uniformly random target every 0.1 s for ``intervals`` intervals (seed =
+    robot index), through :func:`earthworm_gym.simulate` (``Trajectory.friction_endings``)."""
+    import numpy as np
 
-COUNT = """
-import sys
-import numpy as np
-from earthworm_gym import RobotParams
-from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
-from earthworm_gym.physics.terrain import flat_floor
-from earthworm_gym.simulate import relaxed_state
+    from earthworm_gym import RobotParams, simulate
+    from earthworm_gym.physics.friction import STATUS_NAMES
 
-B, T = 256, 100
-for h in map(float, sys.argv[1:]):
-    p = RobotParams.default(physics_dt=h)
-    n = p.n_segments
-    n_sub = p.substeps(0.1)
-    targets = np.random.default_rng(0).uniform(p.length_contracted, p.length_relaxed,
-                                                (T, B, 2 * n))
-    body0, plan0 = relaxed_state(p)
-    phys, body, plan = np.tile(p.to_array(), (B, 1)), np.tile(body0, (B, 1)), np.tile(plan0, (B, 1, 1))
-    diss, code = np.zeros(B), np.zeros(B, dtype=np.int64)
-    contact = make_contact_state(B, n)
-    obs = (np.empty((B, 2 * n)), np.empty((B, 2 * n)), np.empty((B, n + 1)),
-           np.empty((B, n + 1, 2)), np.empty((B, 6)))
-    counts = np.zeros(4, dtype=np.int64)  # statuses 1-4; at most n_sub < 100 per interval
-    for t in range(T):
-        step_batch(phys, body, plan, targets[t], 0.1 / n_sub, n_sub, MODELS["dynamic"], diss,
-                   code, contact, *obs, *flat_floor(B))
-        counts += [((code // 100 ** i) % 100).sum() for i in range(4)]
-    steps = T * B * n_sub
-    cold = counts.sum()
-    print(f"| {1e3 * 0.1 / n_sub:g} | {steps:,} | {100 * (steps - cold) / steps:.2f} % | "
-          + " | ".join(f"{c:,}" for c in counts) + " |", flush=True)
-"""
-
-
-def statuses(hs: list[str]) -> None:
-    with tempfile.TemporaryDirectory(prefix="earthworm_status_") as tmp:
-        root = patched_copy(Path(tmp), STATUS_FLAG, STATUS_CODE)
-        script = root / "count_statuses.py"
-        script.write_text(COUNT)
-        print("friction-solve endings, 256 robots, a random target every 0.1 s, 100 intervals\n")
-        print("| physics step (ms) | steps | warm start | first polish | second | "
-              "Gauss-Seidel | smoothed |")
-        print("|---|---|---|---|---|---|---|")
-        run(script, hs, str(root))
+    print(f"friction-solve endings, {robots} robots, a random target every 0.1 s, "
+          f"{intervals} intervals\n")
+    print("| physics step (ms) | steps | " + " | ".join(STATUS_NAMES) + " |")
+    print("|---|---|" + "---|" * len(STATUS_NAMES))
+    for h in map(float, hs):
+        p = RobotParams.default(physics_dt=h)
+        counts = dict.fromkeys(STATUS_NAMES, 0)
+        for robot in range(robots):
+            targets = np.random.default_rng(robot).uniform(
+                p.length_contracted, p.length_relaxed, (intervals, p.n_segments, 2))
+            traj = simulate(p, targets, 0.1, model="dynamic", record_every=p.substeps(0.1))
+            for name, c in traj.friction_endings.items():
+                counts[name] += c
+        steps = sum(counts.values())
+        print(f"| {1e3 * 0.1 / p.substeps(0.1):g} | {steps:,} | "
+              + " | ".join(f"{100 * c / steps:.2f} %" for c in counts.values()) + " |",
+              flush=True)
 
 
 def run(bench: Path, args: list[str], pythonpath: str | None) -> None:

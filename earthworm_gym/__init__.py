@@ -12,10 +12,11 @@ uniform one are friction fields (:mod:`earthworm_gym.terrain`).
 from . import gaits, metrics, terrain
 from .envs import registration as _registration  # noqa: F401  (registers the Gymnasium ids)
 from .params import RobotParams
+from .physics import CompileNotice
 from .physics import threads as _threads  # noqa: F401  (the fork-safe layer, before any launch)
 from .simulate import Trajectory, simulate
 
 __version__ = "0.1.0"
 
-__all__ = ["RobotParams", "Trajectory", "gaits", "metrics", "simulate", "terrain",
+__all__ = ["CompileNotice", "RobotParams", "Trajectory", "gaits", "metrics", "simulate", "terrain",
            "__version__"]

@@ -17,6 +17,7 @@ from .physics.dynamics import (
     records_to_plates,
     rollout,
 )
+from .physics.friction import STATUS_NAMES, STATUS_SMOOTHED
 from .physics.kinematics import head_frame_shape, inertia_and_shape_momentum
 from .physics.terrain import flat_floor
 from .terrain import FrictionField
@@ -39,6 +40,8 @@ class Trajectory:
     length_rates : (K, n, 2) m/s.
     dissipation : (K,) cumulative friction energy, J.
     smoothed_steps : friction solves that ended on an inexact solution, the solver's last resort (diagnostic).
+    friction_endings : physics steps per friction-solve ending, by stage name
+        (``earthworm_gym.physics.friction.STATUS_NAMES``; empty for the kinematic model).
     """
 
     params: RobotParams
@@ -57,6 +60,7 @@ class Trajectory:
     length_rates: np.ndarray
     dissipation: np.ndarray
     smoothed_steps: int
+    friction_endings: dict[str, int] = dataclasses.field(default_factory=dict)
 
     def angular_momentum(self) -> np.ndarray:
         """(K,) angular momentum about the centre of mass, ``I(s) w + k(s, sdot)`` (kg m^2/s)."""
@@ -198,7 +202,7 @@ def simulate(
         inertia, km = inertia_terms(params, rec_s, rec_sd)
         rec_body[:, 5] = (rec_y[:, 5] - km) / inertia
         rec_diss = rec_y[:, 6].copy()
-        smoothed = 0
+        endings = None
         time = np.arange(K) * dt_control
     else:
         n_sub = params.substeps(dt_control)
@@ -214,8 +218,9 @@ def simulate(
         else:
             grid, geom = np.array(terrain.grid), np.array(terrain.geom)  # writable: one
             # compiled kernel for every caller (Numba types read-only arrays apart)
-        smoothed = int(rollout(p, body, plan, tg2, h, n_sub, MODELS[model], record_every,
-                               rec_body, rec_s, rec_sd, rec_diss, grid, geom))
+        endings = np.zeros(len(STATUS_NAMES), dtype=np.int64)
+        rollout(p, body, plan, tg2, h, n_sub, MODELS[model], record_every, rec_body, rec_s,
+                rec_sd, rec_diss, grid, geom, endings)
         time = np.arange(K) * (record_every * h)
 
     plate_xy = np.empty((K, n + 1, 2))
@@ -237,5 +242,7 @@ def simulate(
         lengths=rec_s.reshape(K, n, 2),
         length_rates=rec_sd.reshape(K, n, 2),
         dissipation=rec_diss,
-        smoothed_steps=smoothed,
+        smoothed_steps=0 if endings is None else int(endings[STATUS_SMOOTHED]),
+        friction_endings={} if endings is None or model != "dynamic"
+        else {name: int(c) for name, c in zip(STATUS_NAMES, endings)},
     )

@@ -20,8 +20,10 @@ from earthworm_gym.physics.friction import (
     CODE_UNKNOWN,
     DIRECT_MIN_GRAM,
     STATUS_SMOOTHED,
+    ZSCALE_FLOOR,
     _active_set,
     _project_few,
+    make_solver_scratch,
     solve_friction,
 )
 
@@ -95,7 +97,7 @@ def kernel_solve(A, b, hi, lo, zstar, code=None, lam=None):
     code = np.full(K, CODE_UNKNOWN) if code is None else code.copy()
     lam = np.zeros(K) if lam is None else lam.copy()
     status = solve_friction(A, b, hi, lo, zstar, 1e-7, 50, 1e-9, z, code, lam,
-                            np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)))
+                            make_solver_scratch())
     return z, status, code, lam
 
 
@@ -185,7 +187,7 @@ def test_direct_projection_equals_the_least_norm_solution():
         code = np.full(len(A), CODE_FORWARD)
         code[S] = CODE_STICK
         z, mu = np.full(3, np.nan), np.full(3, np.nan)
-        ok = _project_few(A, b, code, zf, len(S), z, mu)
+        ok = _project_few(A, b, code, zf, z, mu)
         G = A[S] @ A[S].T
         normalised = np.linalg.det(G) / np.prod(np.diag(G))
         if len(S) > 1 and normalised <= DIRECT_MIN_GRAM:
@@ -231,10 +233,10 @@ def test_a_known_active_set_is_accepted_at_any_conditioning():
         b = -(A @ z_true) + np.where(code == CODE_FORWARD, margin, -margin)
         b[S] = -(A[S] @ z_true)
         zstar = z_true + A.T @ lam
-        z, v3 = np.empty(3), np.empty((8, 3))
+        z, scratch = np.empty(3), make_solver_scratch()
         ok = _active_set(zstar, A, b, hi, lo, code.copy(), rng.uniform(-lo, hi), 1e-9, z,
-                         np.empty((3, 3)), np.empty((3, 3)), v3, v3[5])
-        assert ok, v3[5]
+                         scratch, ZSCALE_FLOOR)
+        assert ok, scratch.fix
         np.testing.assert_allclose(z, z_true, rtol=0, atol=1e-7 * max(np.abs(z_true).max(), np.abs(zstar).max()))
         if len(S) > 1:
             conditioning.append(normalised)
@@ -281,3 +283,31 @@ def test_near_rest_problems_are_solved_exactly(straight):
         assert kkt_violation(z, lam, code, A, b, hi, lo, zstar) < 1e-9
         zd = dual_solution(A, b, hi, lo, zstar)
         assert objective(z, A, b, hi, lo, zstar) <= objective(zd, A, b, hi, lo, zstar) * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("noise", [1e-10, 1e-8, 1e-6, 1e-4, 1e-3, None])
+def test_held_postures_end_every_step_exactly(noise):
+    """Held postures (a random constant target per actuator plus Gaussian command noise of
+    ``noise`` m every 0.1 s; None: uniformly random targets) over 20 robots x 20 s: every
+    physics step's friction solve ends on an exact, KKT-checked solution, and the endings
+    add up to the steps taken. The seeds include postures whose rows slide at 1e-12 m/s,
+    which the solver resolved only through its last stage (STATUS_REPAIRED); before that
+    stage, robot 8 at 1e-10 m ended on the smoothed fallback."""
+    from earthworm_gym import RobotParams, simulate
+    from earthworm_gym.physics.friction import STATUS_NAMES
+
+    p = RobotParams.default()
+    n, lo, hi, T = p.n_segments, p.length_contracted, p.length_relaxed, 200
+    endings = dict.fromkeys(STATUS_NAMES, 0)
+    for robot in range(20):
+        rng = np.random.default_rng(robot)
+        if noise is None:
+            targets = rng.uniform(lo, hi, (T, n, 2))
+        else:
+            posture = rng.uniform(lo, hi, (1, n, 2))
+            targets = np.clip(posture + noise * rng.standard_normal((T, n, 2)), lo, hi)
+        traj = simulate(p, targets, 0.1, model="dynamic", record_every=p.substeps(0.1))
+        for name, count in traj.friction_endings.items():
+            endings[name] += count
+    assert sum(endings.values()) == 20 * T * p.substeps(0.1)
+    assert endings["smoothed"] == 0, endings

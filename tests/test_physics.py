@@ -15,6 +15,7 @@ from earthworm_gym.physics.kinematics import (
     inertia_and_shape_momentum,
     plate_angles,
 )
+from earthworm_gym.physics.friction import STATUS_NAMES
 from earthworm_gym.physics.terrain import flat_floor
 
 P = RobotParams.default()
@@ -288,7 +289,7 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
         rec = np.empty((T + 1, 6))
         rec_s, rec_sd, rec_diss = np.empty((T + 1, 2 * n)), np.empty((T + 1, 2 * n)), np.empty(T + 1)
         rollout(p, body, plan, targets, h, n_sub, MODELS[model], n_sub, rec, rec_s, rec_sd,
-                rec_diss, grids[0], geoms[0])
+                rec_diss, grids[0], geoms[0], np.zeros(len(STATUS_NAMES), dtype=np.int64))
         np.testing.assert_array_equal(rec[1:], ref)
         assert np.abs(ref[-1, :2]).max() > 1e-3  # it moved: the comparison is not of rest states
 

@@ -7,13 +7,18 @@
 * :mod:`.dynamics` -- dynamic and kinematic steps ("Time integration", "Kinematic model"),
   batched stepping, rollouts and the explicit RK4 validation integrator
 * :mod:`.stack` -- scratch arrays on the stack of a compiled kernel
+* :mod:`.compile_notice` -- the one-line notice of the first compilation
 """
+
+from . import compile_notice as _compile_notice  # noqa: F401  (before any kernel runs)
+from .compile_notice import CompileNotice
 
 from .dynamics import (
     BODY_SIZE,
     MODEL_DYNAMIC,
     MODEL_KINEMATIC,
     MODELS,
+    Workspace,
     dynamic_step,
     explicit_rollout,
     kinematic_step,
@@ -25,7 +30,7 @@ from .dynamics import (
 )
 
 __all__ = [
-    "BODY_SIZE", "MODELS", "MODEL_DYNAMIC", "MODEL_KINEMATIC", "dynamic_step",
+    "BODY_SIZE", "CompileNotice", "MODELS", "MODEL_DYNAMIC", "MODEL_KINEMATIC", "dynamic_step",
     "explicit_rollout", "kinematic_step", "make_contact_state", "make_workspace", "rollout", "step_batch",
-    "step_serial",
+    "step_serial", "Workspace",
 ]

@@ -24,20 +24,24 @@ parallel over robots (``numba.prange``). Each robot's arithmetic is
 independent of the others and of the thread count, so results are bit-identical
 for any batch size and any number of threads.
 
-Speed: the per-step functions (:func:`dynamic_step`, :func:`kinematic_step`, ``_step``
-and the friction solve) are inlined by Numba (``inline="always"``): passing the workspace
-tuple of 26 arrays across a call boundary is a large share of a step, and inlining costs
-only compilation time on a fresh cache (about a minute). The kernels take that workspace
-from their own stack (:func:`stack_workspace`, :mod:`.stack`) rather than the heap: the
-compiler can then prove the scratch arrays distinct and keeps the step's values in
-registers, with bit-identical results (``benchmarks/bench_physics.py`` measures it,
-docs/performance.md reports it). :func:`make_workspace` (heap) is for calling the
-per-step functions directly.
+Speed and compile time: one robot's control interval (:func:`_advance_robot`) is compiled
+once and called by both the parallel and the serial kernel. The per-step functions
+(:func:`dynamic_step`, :func:`kinematic_step`, ``_step`` and the friction solve's hot path)
+are inlined into it by LLVM (``forceinline=True``), so that passing the named
+:data:`Workspace` costs nothing at run time; Numba's own IR-level inlining
+(``inline="always"``), which re-runs the callee's front end and copies its IR at every
+call site, is kept only for :func:`stack_workspace`, whose stack reservations must be made
+in the caller's frame. The kernels take the workspace from their own stack (:mod:`.stack`)
+rather than the heap: the compiler can then prove the scratch arrays distinct and keeps
+the step's values in registers, with bit-identical results. :func:`make_workspace` (heap)
+is for calling the per-step functions directly. ``benchmarks/compile_times.py`` and
+``benchmarks/bench_physics.py`` measure both (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -64,7 +68,7 @@ from ..params import (
     P_XI_TP,
 )
 from .actuator import PLAN_TARGET, advance, set_targets, shape_at
-from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
+from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, SolverScratch, solve_friction
 from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
 from .stack import stack_matrix, stack_vector
 from .terrain import G_CELL, GEOM_SIZE, field_factor
@@ -74,39 +78,55 @@ MODEL_KINEMATIC = 1
 MODELS = {"dynamic": MODEL_DYNAMIC, "kinematic": MODEL_KINEMATIC}
 
 BODY_SIZE = 6
-# positions in the workspace tuple of make_workspace: the friction active set and its
-# multipliers, the part of the workspace that carries over between steps
-WS_CODE = 15
-WS_LAM = 16
+
+#: Scratch and carried state of one robot's physics step, by name (n segments, N = n + 1
+#: plates, K = 2N friction rows). Shape: ``s0, sd0`` (2n,) actuator lengths (m) and rates
+#: (m/s) at t; ``s1, sd1`` the same at t + h; ``sm, sdm`` at mid-step (kinematic model);
+#: ``cb, sb, bd`` (N,) cos, sin and rate (rad/s) of the plate angles beta at the step's end;
+#: ``q, qd`` (N, 2) plate offsets (m) and their rates (m/s) in the head frame at the step's
+#: end; ``cb0, sb0, q0`` the same at its start; ``momentum`` (3,) (valid flag, I (kg m^2),
+#: k (kg m^2/s)) at its start, cached from the previous step; ``seg_weight`` (n,) the
+#: kinematic model's segment weights; ``normal`` (3, 3) its normal matrix. The friction
+#: problem (:mod:`.friction`): ``rows`` (K, 3) scaled rows A, ``speed0`` (K,) their speeds b
+#: at z = 0 (m/s), ``hi, lo`` (K,) friction work per unit speed (J s/m), ``zstar, z`` (3,)
+#: frictionless target and solution; ``code, lam`` (K,) the active set and multipliers,
+#: carried from step to step (the warm start); ``solver`` the solver's own scratch
+#: (:class:`.friction.SolverScratch`).
+Workspace = namedtuple("Workspace", (
+    "s0", "sd0", "s1", "sd1", "sm", "sdm", "cb", "sb", "bd", "q", "qd", "cb0", "sb0", "q0",
+    "momentum", "seg_weight", "normal", "rows", "speed0", "hi", "lo", "zstar", "z", "code",
+    "lam", "solver"))
 
 
 @njit(cache=True, error_model="numpy")
-def make_workspace(n: int):
-    """Scratch arrays for one robot with n segments, on the heap: for calling
+def make_workspace(n: int) -> Workspace:
+    """:data:`Workspace` of one robot with n segments on the heap: for calling
     :func:`dynamic_step` or :func:`kinematic_step` directly (the kernels use
     :func:`stack_workspace`, the same arrays on their stack)."""
     npl = n + 1
     K = 2 * npl
-    return (
-        np.empty(2 * n), np.empty(2 * n), np.empty(2 * n), np.empty(2 * n),  # s0 sd0 s1 sd1
-        np.empty(2 * n), np.empty(2 * n),  # sm sdm: shape and rate at mid-step (kinematic model)
-        np.empty(npl), np.empty(npl), np.empty(npl),  # cb sb bd: cos, sin, rate of beta at t+h
-        np.empty((npl, 2)), np.empty((npl, 2)),  # q qd at t + h
-        np.empty((K, 3)), np.empty(K), np.empty(K), np.empty(K),  # friction rows A, b, hi, lo
-        np.full(K, CODE_UNKNOWN), np.zeros(K), np.empty(3), np.empty(3),  # code lam zstar z
-        np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3)),  # friction solver scratch
-        np.zeros(3),  # cache: (valid, I, k) at the start of the step
-        np.empty(npl), np.empty(npl), np.empty((npl, 2)),  # cb0 sb0 q0 at the start of the step
+    return Workspace(
+        np.empty(2 * n), np.empty(2 * n), np.empty(2 * n), np.empty(2 * n),
+        np.empty(2 * n), np.empty(2 * n),
+        np.empty(npl), np.empty(npl), np.empty(npl), np.empty((npl, 2)), np.empty((npl, 2)),
+        np.empty(npl), np.empty(npl), np.empty((npl, 2)),
+        np.zeros(3), np.empty(n), np.empty((3, 3)),
+        np.empty((K, 3)), np.empty(K), np.empty(K), np.empty(K), np.empty(3), np.empty(3),
+        np.full(K, CODE_UNKNOWN), np.zeros(K),
+        SolverScratch(np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
+                      np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+                      np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+                      np.empty(3), np.empty(3)),
     )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def stack_workspace(n: int):
+def stack_workspace(n: int) -> Workspace:
     """:func:`make_workspace` on the calling kernel's stack (:mod:`.stack`): the same
-    arrays, shapes and initial values. For kernels only (inlined into them); n must be at
-    most MAX_SEGMENTS (:func:`check_segments`). Provably distinct scratch arrays let the
-    compiler keep the step's values in registers; the results are bit-identical to the
-    heap workspace's."""
+    arrays, shapes and initial values. Inlined by Numba (its reservations must be made in
+    the frame of the function that uses the arrays); n must be at most MAX_SEGMENTS
+    (:func:`check_segments`). Provably distinct scratch arrays let the compiler keep the
+    step's values in registers; the results are bit-identical to the heap workspace's."""
     npl = n + 1
     K = 2 * npl
     code = stack_vector((K,))
@@ -114,20 +134,23 @@ def stack_workspace(n: int):
     for k in range(K):
         code[k] = CODE_UNKNOWN
         lam[k] = 0.0
-    cache = stack_vector((3,))
+    momentum = stack_vector((3,))
     for i in range(3):
-        cache[i] = 0.0
-    return (
+        momentum[i] = 0.0
+    return Workspace(
         stack_vector((2 * n,)), stack_vector((2 * n,)), stack_vector((2 * n,)),
-        stack_vector((2 * n,)),  # s0 sd0 s1 sd1
-        stack_vector((2 * n,)), stack_vector((2 * n,)),  # sm sdm
-        stack_vector((npl,)), stack_vector((npl,)), stack_vector((npl,)),  # cb sb bd
-        stack_matrix((npl, 2)), stack_matrix((npl, 2)),  # q qd
+        stack_vector((2 * n,)), stack_vector((2 * n,)), stack_vector((2 * n,)),
+        stack_vector((npl,)), stack_vector((npl,)), stack_vector((npl,)),
+        stack_matrix((npl, 2)), stack_matrix((npl, 2)),
+        stack_vector((npl,)), stack_vector((npl,)), stack_matrix((npl, 2)),
+        momentum, stack_vector((n,)), stack_matrix((3, 3)),
         stack_matrix((K, 3)), stack_vector((K,)), stack_vector((K,)), stack_vector((K,)),
-        code, lam, stack_vector((3,)), stack_vector((3,)),  # code lam zstar z
-        stack_matrix((3, 3)), stack_matrix((3, 3)), stack_matrix((8, 3)),
-        cache,
-        stack_vector((npl,)), stack_vector((npl,)), stack_matrix((npl, 2)),  # cb0 sb0 q0
+        stack_vector((3,)), stack_vector((3,)), code, lam,
+        SolverScratch(stack_matrix((3, 3)), stack_matrix((3, 3)), stack_matrix((3, 3)),
+                      stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
+                      stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
+                      stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
+                      stack_vector((3,)), stack_vector((3,)), stack_vector((3,))),
     )
 
 
@@ -159,17 +182,20 @@ def check_segments(n: int) -> None:
         raise ValueError(_SEGMENTS_ERROR)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
     """One semi-implicit momentum step of length h (s) with implicit friction (docs/model.md,
     "Time integration"), on the floor ``grid, geom`` (:mod:`.terrain`): each plate's three
     friction coefficients times the field's factor at its centre at the start of the step.
 
-    Returns the friction energy dissipated in the step (J) and 1 if the friction solve
-    fell back to its smoothed solution (0 otherwise).
+    ``ws``: the robot's :data:`Workspace`. Returns the friction energy dissipated in the
+    step (J) and how the friction solve ended (:data:`.friction.STATUS_NAMES`; only
+    ``STATUS_SMOOTHED`` is inexact).
     """
-    (s0, sd0, s1, sd1, sm, sdm, cb, sb, bd, q, qd, A, bb, hi, lo, code, lam, zstar, z,
-     H3, G3, v3, cache, cb0, sb0, q0) = ws
+    s0, sd0, s1, sd1 = ws.s0, ws.sd0, ws.s1, ws.sd1
+    cb, sb, bd, q, qd, cb0, sb0, q0 = ws.cb, ws.sb, ws.bd, ws.q, ws.qd, ws.cb0, ws.sb0, ws.q0
+    A, bb, hi, lo, zstar, z = ws.rows, ws.speed0, ws.hi, ws.lo, ws.zstar, ws.z
+    cache = ws.momentum
     m = p[P_MASS]
     r = p[P_RADIUS]
     J = p[P_INERTIA]
@@ -256,12 +282,11 @@ def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
         q0[i, 1] = q[i, 1]
     # 4. the convex friction step
     status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
-                            z, code, lam, H3, G3, v3)
+                            z, ws.code, ws.lam, ws.solver)
     diss = 0.0
     for k in range(A.shape[0]):
         u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + bb[k]
         diss += hi[k] * u if u > 0.0 else -lo[k] * u
-    smoothed = 1 if status == STATUS_SMOOTHED else 0
     # 5. positions
     vbx = z[0] * iM
     vby = z[1] * iM
@@ -275,7 +300,7 @@ def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
     body[4] = vy
     body[5] = w
     advance(plan, h)
-    return diss, smoothed
+    return diss, status
 
 
 @njit(cache=True, error_model="numpy")
@@ -295,17 +320,18 @@ def _solve3(N, rhs, out) -> None:
     out[2] = (c02 * rhs[0] + c12 * rhs[1] + c22 * rhs[2]) / det
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def kinematic_step(p, body, plan, h: float, ws) -> float:
     """One midpoint step of the kinematic model (docs/model.md, "Kinematic model").
 
     The rigid velocity minimises the weighted squared speeds of the plates'
     actuator attachment points; the weights mark anchors.
     Returns the friction energy the plates' sliding would dissipate (J), for the
-    cost of transport: the kinematic model itself has no forces.
+    cost of transport: the kinematic model itself has no forces. ``ws``: the robot's
+    :data:`Workspace`.
     """
-    (s0, sd0, s1, sd1, sm, sdm, cb, sb, bd, q, qd, A, bb, hi, lo, code, lam, zstar, z,
-     H3, G3, v3, cache, cb0, sb0, q0) = ws
+    sm, sdm, cb, sb, bd, q, qd = ws.sm, ws.sdm, ws.cb, ws.sb, ws.bd, ws.q, ws.qd
+    zstar, z = ws.zstar, ws.z
     m = p[P_MASS]
     r = p[P_RADIUS]
     lmin = p[P_L_MIN]
@@ -314,7 +340,7 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
     n = npl - 1
     shape_at(plan, 0.5 * h, p[P_A_MAX], sm, sdm)
     head_frame_shape(sm, sdm, r, cb, sb, bd, q, qd)
-    seg_w = lam  # scratch: weight of each segment
+    seg_w = ws.seg_weight
     for j in range(n):
         commanded = plan[2 * j, PLAN_TARGET] <= thresh and plan[2 * j + 1, PLAN_TARGET] <= thresh
         contracted = sm[2 * j] <= thresh and sm[2 * j + 1] <= thresh
@@ -324,7 +350,7 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
             seg_w[j] = p[P_KIN_W_FORMING]
         else:
             seg_w[j] = p[P_KIN_W_FREE]
-    N = A[:3, :]  # scratch 3x3 normal matrix
+    N = ws.normal
     for i in range(3):
         zstar[i] = 0.0
         for j in range(3):
@@ -377,13 +403,6 @@ def kinematic_step(p, body, plan, h: float, ws) -> float:
     return diss
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _step(model: int, p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
-    if model == MODEL_KINEMATIC:  # no friction forces: the floor does not enter
-        return kinematic_step(p, body, plan, h, ws), 0
-    return dynamic_step(p, body, plan, h, ws, grid, geom)
-
-
 def make_contact_state(batch: int, n: int) -> np.ndarray:
     """Friction solver state of ``batch`` robots with ``n`` segments, as after a reset.
 
@@ -426,7 +445,8 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
     for bi in prange(body.shape[0]):
-        _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
+        # the index as int64 (prange's is unsigned): step_serial's signature, one compile
+        _advance_robot(np.int64(bi), phys, body, plan, targets, h, n_sub, model, dissipation,
                        smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
                        field_of)
 
@@ -447,14 +467,16 @@ def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dis
                        field_of)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, model: int,
                    dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
                    geoms, field_of) -> None:
-    """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables."""
+    """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables.
+    Compiled once and called by both :func:`step_batch` and :func:`step_serial` (one call
+    per robot and control interval); the physics steps are inlined into it by LLVM."""
     ws = stack_workspace(plan.shape[1] // 2)
-    code = ws[WS_CODE]
-    lam = ws[WS_LAM]
+    code = ws.code
+    lam = ws.lam
     K = code.shape[0]
     for k in range(K):
         code[k] = contact[bi, k]
@@ -464,10 +486,17 @@ def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, mod
     bad = 0
     grid = grids[field_of[bi]]
     geom = geoms[field_of[bi]]
+    p = phys[bi]
+    body_b = body[bi]
+    plan_b = plan[bi]
     for _ in range(n_sub):
-        de, st = _step(model, phys[bi], body[bi], plan[bi], h, ws, grid, geom)
-        e += de
-        bad += st
+        if model == MODEL_KINEMATIC:  # no friction forces: the floor does not enter
+            e += kinematic_step(p, body_b, plan_b, h, ws)
+        else:
+            de, status = dynamic_step(p, body_b, plan_b, h, ws, grid, geom)
+            e += de
+            if status == STATUS_SMOOTHED:
+                bad += 1
     for k in range(K):
         contact[bi, k] = code[k]
         contact[bi, K + k] = lam[k]
@@ -479,14 +508,14 @@ def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, mod
 
 @njit(cache=True, error_model="numpy")
 def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_every: int,
-            rec_body, rec_s, rec_sd, rec_diss, grid, geom) -> int:
+            rec_body, rec_s, rec_sd, rec_diss, grid, geom, endings) -> None:
     """Run one robot through ``targets`` (T, 2n) on the floor ``grid, geom``
     (:mod:`.terrain`), recording every ``record_every`` steps.
 
     Records (including the initial state) go to rec_body (K, 6), rec_s and rec_sd (K, 2n)
     actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J).
-    Returns the number of steps whose friction solve ended on an inexact solution (its
-    last resort).
+    ``endings`` (len(STATUS_NAMES),) int64 out: the dynamic steps per friction-solve
+    ending (:data:`.friction.STATUS_NAMES`; the kinematic model has none).
     """
     n = plan.shape[0] // 2
     check_segments(n)
@@ -503,13 +532,16 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     kk = 1
     step = 0
     e = 0.0
-    bad = 0
+    endings[:] = 0
     for t in range(targets.shape[0]):
         set_targets(plan, targets[t], vmax, amax)
         for _ in range(n_sub):
-            de, st = _step(model, p, body, plan, h, ws, grid, geom)
-            e += de
-            bad += st
+            if model == MODEL_KINEMATIC:
+                e += kinematic_step(p, body, plan, h, ws)
+            else:
+                de, status = dynamic_step(p, body, plan, h, ws, grid, geom)
+                e += de
+                endings[status] += 1
             step += 1
             if step % record_every == 0:
                 shape_at(plan, 0.0, amax, s, sd)
@@ -518,15 +550,13 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
                 rec_sd[kk] = sd
                 rec_diss[kk] = e
                 kk += 1
-    return bad
 
 
 # --------------------------------------------------------------------------- validation
 @njit(cache=True, error_model="numpy")
 def _explicit_rhs(p, plan, dt: float, y, eps: float, ws, dy) -> None:
     """Right-hand side of the smoothed-friction ODE in (c, theta_1, v_c, L, E)."""
-    (s0, sd0, s1, sd1, sm, sdm, cb, sb, bd, q, qd, A, bb, hi, lo, code, lam, zstar, z,
-     H3, G3, v3, cache, cb0, sb0, q0) = ws
+    s0, sd0, cb, sb, bd, q, qd = ws.s0, ws.sd0, ws.cb, ws.sb, ws.bd, ws.q, ws.qd
     m = p[P_MASS]
     g = p[P_GRAVITY]
     npl = cb.shape[0]
@@ -634,7 +664,7 @@ def records_to_plates(p, rec_body, rec_s, plate_xy, plate_heading) -> None:
             plate_heading[kk, i] = th + beta[i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def _observe_robot(p, body, plan, s, sdot, beta, plate_xy, head) -> None:
     """:func:`observe_batch` for one robot (rows of its arrays)."""
     npl = plan.shape[0] // 2 + 1

@@ -33,6 +33,10 @@ decomposition: their multipliers are unique and come from the small Gram system.
 4. Rarely (nearly parallel rows, where the smoothed minimiser differs from the exact
    one by far more than eps): projected Gauss-Seidel on the dual, whose multipliers
    give the active set.
+5. Last: the polish of the finer minimiser, and of minimisers at two smoothings finer
+   again, each followed by the warm start's repairs (rows sliding slower than even the
+   finer smoothing speed, 1e-12 m/s in held postures, make the polish stick one row too
+   many).
 If no candidate passes, the last Gauss-Seidel iterate is returned (close to the exact
 solution, but not on it) and the status says so; tests assert that this does not happen
 in the presets, in held postures nor under random actions
@@ -43,11 +47,38 @@ count the endings).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
+import numpy as np
 from numba import njit
 
-STATUS_WARM = 0  # exact: the previous step's active set (repaired) passed the KKT check
-STATUS_SMOOTHED = 4  # 1, 2, 3: exact from a later stage (solve_friction)
+#: How :func:`solve_friction` ended, one name per stage. Every status but
+#: ``STATUS_SMOOTHED`` is an exact solution (its active set passed the KKT check).
+STATUS_WARM = 0  # the previous step's active set, repaired
+STATUS_POLISH = 1  # polish of the smoothed minimiser: rows inside the smoothing zone stick
+STATUS_POLISH_WIDE = 2  # the same with a zone ten times wider
+STATUS_FINE = 3  # polish of the minimiser at the finer smoothing (near rest)
+STATUS_DUAL = 4  # the active set of projected Gauss-Seidel on the dual
+STATUS_REPAIRED = 5  # a polish at the finer smoothings, repaired one violation at a time
+STATUS_SMOOTHED = 6  # inexact: no candidate passed; the last Gauss-Seidel iterate
+STATUS_NAMES = ("warm", "polish", "polish_wide", "fine", "dual", "repaired", "smoothed")
+
+#: The solver's scratch, by name (each (3,) unless said): ``gram`` (3, 3) the sticking
+#: rows' Gram matrix A_S^T A_S, ``vecs`` (3, 3) its eigenvectors, ``hessian`` (3, 3)
+#: Newton's; the active-set check's ``zf`` (z* minus the sliding pushes), ``ab``
+#: (A_S^T b_S), ``w`` (multiplier correction), ``vals`` (eigenvalues, or the direct
+#: multipliers), ``rho``, ``fix`` (row, code, multiplier of the proposed repair); Newton's
+#: ``grad``, ``step`` and ``trial``; the candidates ``z_smooth`` (smoothed minimiser),
+#: ``z_fine`` (at the finer smoothing) and ``z_dual`` (the Gauss-Seidel iterate).
+SolverScratch = namedtuple("SolverScratch", (
+    "gram", "vecs", "hessian", "zf", "ab", "w", "vals", "rho", "fix", "grad", "step", "trial",
+    "z_smooth", "z_fine", "z_dual"))
+
+
+def make_solver_scratch() -> SolverScratch:
+    """A :data:`SolverScratch` of heap arrays, for calling the solver from Python."""
+    return SolverScratch(*(np.empty((3, 3)) for _ in range(3)),
+                         *(np.empty(3) for _ in range(len(SolverScratch._fields) - 3)))
 
 
 @njit(cache=True, error_model="numpy")
@@ -202,10 +233,25 @@ DIRECT_MIN_GRAM = 1e-4
 #: smoothed Newton steps stay well conditioned there (curvature hi / eps ~ 5e8).
 FINE_SMOOTHING = 1e-5
 
+#: The floor of the KKT check's speed scale (:func:`_active_set`'s ``zfloor``) in every
+#: stage but the last: far below any physical speed, far above the denormal range (whose
+#: arithmetic is a hundred times slower).
+ZSCALE_FLOOR = 1e-20
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
-    """Sticking sets of one to three rows of full row rank, solved directly.
+#: The last stage (``STATUS_REPAIRED``): at most this many repairs of each polish (the warm
+#: start's repair, one violation at a time), at the finer smoothing and at
+#: ``REPAIR_LEVELS - 1`` smoothings each ``REPAIR_REFINE`` times finer again. A held
+#: posture can have rows sliding at 1e-12 m/s, inside the finer zone: the polish then
+#: sticks one row too many, which the KKT check rejects and one repair lets slide.
+MAX_REPAIRS = 6
+REPAIR_LEVELS = 3
+REPAIR_REFINE = 1e-3
+
+
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _project_few(A, b, code, zf, z_out, mu) -> bool:
+    """Sticking sets (the rows with ``code == CODE_STICK``) of one to three rows of full
+    row rank, solved directly.
 
     z = zf - A_S^T mu with A_S z + b_S = 0, so mu solves the nstick x nstick Gram system
     (A_S A_S^T) mu = A_S zf + b_S; mu (3,) receives the multipliers in row order. This is
@@ -222,14 +268,18 @@ def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
     i0 = -1
     i1 = -1
     i2 = -1
+    nstick = 0
     for k in range(A.shape[0]):
         if code[k] == CODE_STICK:
+            nstick += 1
             if i0 < 0:
                 i0 = k
             elif i1 < 0:
                 i1 = k
             else:
                 i2 = k
+    if nstick == 0 or nstick > 3:
+        return False
     g00 = A[i0, 0] * A[i0, 0] + A[i0, 1] * A[i0, 1] + A[i0, 2] * A[i0, 2]
     r0 = A[i0, 0] * zf[0] + A[i0, 1] * zf[1] + A[i0, 2] * zf[2] + b[i0]
     if nstick == 1:
@@ -272,15 +322,15 @@ def _project_few(A, b, code, zf, nstick: int, z_out, mu) -> bool:
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out) -> None:
     """Sticking sets of any rank: z and the multiplier correction w by eigen decomposition.
 
     z = -G^+ A_S^T b_S (the min-norm point of the sticking set) plus the null-space part
     of zf, with G = A_S^T A_S (overwritten) and Ab = A_S^T b_S given; w = G^+ rho with
     rho = zf - z - A_S^T lam_S, so the multipliers nearest the reference lam_S are
-    lam_k + A_k . w. vals, rho (3,) scratch. Inlined: a call passing these arrays is a
-    noticeable cost for a straight body, which takes this path in most steps.
+    lam_k + A_k . w. vals, rho (3,) scratch. Inlined by LLVM (``forceinline``): a straight
+    body takes this path in most steps.
     """
     K = A.shape[0]
     _eigh3(G, vals, vecs)
@@ -315,9 +365,9 @@ def _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out) 
                 w[i] += coef * vecs[i, e]
 
 
-# inlined (like solve_friction): it runs in every physics step; see physics/dynamics.py
-@njit(cache=True, error_model="numpy", inline="always")
-def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) -> bool:
+# inlined by LLVM (like solve_friction): it runs in every physics step
+@njit(cache=True, error_model="numpy", forceinline=True)
+def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, zfloor) -> bool:
     """Solve F for a guessed active set and check its KKT conditions exactly.
 
     ``code[k]`` says whether row k sticks (u = 0) or slides at its Coulomb bound;
@@ -327,19 +377,24 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     The multipliers of a rank-deficient set are not unique: the candidate nearest to
     the reference is checked against the Coulomb bounds (a sufficient test). On
     success ``lam`` holds the multipliers of the solution and True is returned; on
-    failure ``fix`` (3,) proposes the repair of the worst violation: (row, new code,
-    new reference multiplier), one step of a primal active-set method.
-    G, vecs: (3, 3) scratch; v3: (8, 3) scratch (rows 0-4).
+    failure ``scratch.fix`` (3,) proposes the repair of the worst violation: (row, new
+    code, new reference multiplier), one step of a primal active-set method.
+    ``scratch``: :data:`SolverScratch` (this routine writes ``gram, vecs, zf, ab, w, vals,
+    rho, fix``). ``zfloor``: the least speed scale of the check (:data:`ZSCALE_FLOOR`; the
+    last stage passes the friction pushes' scale, because z = zf - A_S^T mu cancels pushes
+    far larger than z when a body barely moves, and z carries their rounding).
     """
-    # Scalars rather than rows of the scratch array v3 for what the row loops accumulate:
+    # Scalars rather than the scratch arrays for what the row loops accumulate:
     # they stay in registers. The arithmetic, and its order, is that of the array form, so
     # results are bit-identical to it (G is symmetric: its products commute exactly).
     K = A.shape[0]
-    zf = v3[0]  # z* minus the pushes of the sliding rows (written for the callees)
-    Ab = v3[1]
-    w = v3[2]
-    vals = v3[3]
-    rho = v3[4]
+    zf = scratch.zf  # z* minus the pushes of the sliding rows (written for the callees)
+    Ab = scratch.ab
+    w = scratch.w
+    vals = scratch.vals
+    rho = scratch.rho
+    G = scratch.gram
+    fix = scratch.fix
     zf0 = zstar[0]
     zf1 = zstar[1]
     zf2 = zstar[2]
@@ -378,7 +433,7 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
     zf[2] = zf2
     w0 = w1 = w2 = 0.0
     # one to three independent sticking rows: their multipliers (in vals) are unique
-    direct = 0 < nstick <= 3 and _project_few(A, b, code, zf, nstick, z_out, vals)
+    direct = 0 < nstick <= 3 and _project_few(A, b, code, zf, z_out, vals)
     if nstick == 0:
         z_out[0] = zf0
         z_out[1] = zf1
@@ -396,20 +451,18 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
         Ab[0] = ab0
         Ab[1] = ab1
         Ab[2] = ab2
-        _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out)
+        _project_rank_revealing(A, code, lam, G, scratch.vecs, zf, Ab, vals, rho, w, z_out)
         w0 = w[0]
         w1 = w[1]
         w2 = w[2]
     z0 = z_out[0]
     z1 = z_out[1]
     z2 = z_out[2]
-    # KKT conditions of the unsmoothed problem
-    # (a floor far below any physical speed, but far above the denormal range, whose
-    # arithmetic is a hundred times slower)
-    # Speeds are compared with the problem's own speed scale: |z| and the largest
+    # KKT conditions of the unsmoothed problem. Speeds are compared with the problem's own speed scale: |z| and the largest
     # shape-driven speed |b| (b comes from (q(s+) - q(s)) / h and carries rounding of
-    # order 1e-16 |q| / h, so rows that are geometrically identical differ by that much).
-    zscale = max(1e-20, abs(z0), abs(zstar[0]))
+    # order 1e-16 |q| / h, so rows that are geometrically identical differ by that much),
+    # and at least zfloor.
+    zscale = max(zfloor, abs(z0), abs(zstar[0]))
     zscale = max(zscale, abs(z1), abs(zstar[1]))
     zscale = max(zscale, abs(z2), abs(zstar[2]))
     bscale = 0.0
@@ -477,7 +530,7 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, fix) ->
 
 
 @njit(cache=True, error_model="numpy")
-def _polish(z_s, zstar, A, b, hi, lo, eps, width, tol, z_out, code, lam, G, vecs, v3) -> bool:
+def _polish(z_s, zstar, A, b, hi, lo, eps, width, tol, z_out, code, lam, scratch, zfloor) -> bool:
     """Active set from the smoothed minimiser z_s: rows with |u| < width stick (with
     their smoothed multipliers as reference), the others slide at their bound."""
     for k in range(A.shape[0]):
@@ -490,15 +543,16 @@ def _polish(z_s, zstar, A, b, hi, lo, eps, width, tol, z_out, code, lam, G, vecs
             lam[k] = _dpsi(u, hi[k], lo[k], eps)
         else:
             code[k] = CODE_FORWARD if u > 0.0 else CODE_BACKWARD
-    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, G, vecs, v3, v3[5])
+    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, zfloor)
 
 
 @njit(cache=True, error_model="numpy")
-def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
+def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, scratch) -> bool:
     """Projected Gauss-Seidel on the dual of F, then the exact active-set check.
 
     Dual: multipliers lam_k in [-lo_k, hi_k], z = z* - sum lam_k A_k; each update
-    sets one multiplier to its best value given the others. Warm-started at 0.
+    sets one multiplier to its best value given the others. Warm-started at 0. The last
+    iterate is kept in ``scratch.z_dual`` (the solver's answer when no candidate passes).
     """
     K = A.shape[0]
     for i in range(3):
@@ -532,18 +586,19 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, vecs, v3) -> bool:
             code[k] = CODE_BACKWARD
         else:
             code[k] = CODE_STICK
-    zt = v3[7]
+    z_dual = scratch.z_dual
     for i in range(3):
-        zt[i] = z[i]
-    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, vecs, v3, v3[5])
+        z_dual[i] = z[i]
+    return _active_set(zstar, A, b, hi, lo, code, lam, tol, z, scratch, ZSCALE_FLOOR)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z, code, lam,
-                   H, G, v3) -> int:
-    """Minimise F(z) (see module docstring). Writes z (3,); returns a status: 0 exact from
-    the warm start, 1-2 exact from a polish of the smoothed minimiser, 3 exact from the
-    finer smoothing or the dual Gauss-Seidel, STATUS_SMOOTHED otherwise.
+                   scratch) -> int:
+    """Minimise F(z) (see module docstring). Writes z (3,); returns the stage that ended
+    it: ``STATUS_WARM``, ``STATUS_POLISH``, ``STATUS_POLISH_WIDE``, ``STATUS_FINE``,
+    ``STATUS_DUAL`` or ``STATUS_REPAIRED`` (exact), ``STATUS_SMOOTHED`` (inexact, the last
+    resort).
 
     ``code`` and ``lam`` (K,) carry the active set and multipliers from the previous
     step (``code[0] = CODE_UNKNOWN`` for none) and are updated: time stepping
@@ -555,33 +610,33 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     A : (K, 3) scaled rows; b : (K,) speeds (m/s) at z = 0.
     hi, lo : (K,) friction work per unit forward / backward speed (J s/m), >= 0.
     zstar : (3,) frictionless target. eps : smoothing speed (m/s).
-    H, G : (3, 3) and v3 : (8, 3) workspaces.
+    scratch : :data:`SolverScratch`.
     """
     if code[0] != CODE_UNKNOWN:
         # the previous step's active set, repaired one violation at a time
-        fix = v3[5]
+        fix = scratch.fix
         for _repair in range(6):
-            if _active_set(zstar, A, b, hi, lo, code, lam, tol, z, G, H, v3, fix):
+            if _active_set(zstar, A, b, hi, lo, code, lam, tol, z, scratch, ZSCALE_FLOOR):
                 return STATUS_WARM
             k = int(fix[0])
             code[k] = fix[1]
             lam[k] = fix[2]
-    g = v3[5]
-    d = v3[6]
-    zt = v3[7]
+    z_smooth = scratch.z_smooth
     for i in range(3):
         z[i] = zstar[i]
-    _smoothed_newton(A, b, hi, lo, zstar, eps, max_iter, z, H, g, d, zt)
+    _smoothed_newton(A, b, hi, lo, zstar, eps, max_iter, z, scratch.hessian, scratch.grad,
+                     scratch.step, scratch.trial)
     for i in range(3):
-        zt[i] = z[i]
+        z_smooth[i] = z[i]
     # The smoothing zone decides the active set; a truly sticking row can sit a few eps
-    # outside it when many rows share a direction (static indeterminacy), so wider
-    # zones get a second and third chance. Each candidate must pass the KKT check.
-    width = eps
-    for attempt in range(2):
-        if _polish(zt, zstar, A, b, hi, lo, eps, width, tol, z, code, lam, G, H, v3):
-            return attempt + 1
-        width *= 10.0
+    # outside it when many rows share a direction (static indeterminacy), so a wider
+    # zone gets a second chance. Each candidate must pass the KKT check.
+    if _polish(z_smooth, zstar, A, b, hi, lo, eps, eps, tol, z, code, lam, scratch,
+               ZSCALE_FLOOR):
+        return STATUS_POLISH
+    if _polish(z_smooth, zstar, A, b, hi, lo, eps, eps * 10.0, tol, z, code, lam, scratch,
+               ZSCALE_FLOOR):
+        return STATUS_POLISH_WIDE
     # Near rest the true sliding speeds can lie below eps (a robot holding its posture
     # while its targets drift re-plans shape rates of 1e-8 m/s): the smoothed minimiser
     # then blurs rows that slide and rows that stick, and the polish cannot read the set.
@@ -589,26 +644,70 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     # without it such steps reach Gauss-Seidel, which is slow and often fails there.
     fine = eps * FINE_SMOOTHING
     for i in range(3):
-        z[i] = zt[i]
-    _smoothed_newton(A, b, hi, lo, zstar, fine, max_iter, z, H, v3[5], v3[6], v3[2])
-    z_fine = v3[6]  # free after Newton; the polish's own scratch is rows 0-5
+        z[i] = z_smooth[i]
+    _smoothed_newton(A, b, hi, lo, zstar, fine, max_iter, z, scratch.hessian, scratch.grad,
+                     scratch.step, scratch.trial)
+    z_fine = scratch.z_fine
     for i in range(3):
         z_fine[i] = z[i]
-    if _polish(z_fine, zstar, A, b, hi, lo, fine, fine, tol, z, code, lam, G, H, v3):
-        return 3
+    if _polish(z_fine, zstar, A, b, hi, lo, fine, fine, tol, z, code, lam, scratch,
+               ZSCALE_FLOOR):
+        return STATUS_FINE
     # Rare (well under 1 % of steps): nearly parallel rows make the smoothed minimiser
     # differ from the exact one by far more than eps. Projected Gauss-Seidel on the
     # dual (box-constrained multipliers) is slow but exact in the limit; its
     # multipliers give the active set, which must again pass the KKT check.
-    if _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, G, H, v3):
-        return 3
+    if _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, scratch):
+        return STATUS_DUAL
+    # Last: the polish of the finer minimiser, and of minimisers at smoothings finer again,
+    # each repaired like the warm start (rows sliding slower than the smoothing speed make
+    # the polish stick one row too many). It runs only where every stage above failed, so
+    # the steps those stages settle are unchanged by it.
+    push = 0.0  # the largest component of the summed friction pushes, sum_k max(hi, lo) |A_k|
     for i in range(3):
-        z[i] = zt[i]
+        total = 0.0
+        for k in range(A.shape[0]):
+            total += max(hi[k], lo[k]) * abs(A[k, i])
+        push = max(push, total)
+    width = fine
+    for level in range(REPAIR_LEVELS):
+        if level > 0:
+            width *= REPAIR_REFINE
+            for i in range(3):
+                z[i] = z_fine[i]
+            _smoothed_newton(A, b, hi, lo, zstar, width, max_iter, z, scratch.hessian,
+                             scratch.grad, scratch.step, scratch.trial)
+            for i in range(3):
+                z_fine[i] = z[i]
+        if _repaired_polish(z_fine, zstar, A, b, hi, lo, width, tol, z, code, lam, scratch,
+                            push):
+            return STATUS_REPAIRED
+    for i in range(3):
+        z[i] = scratch.z_dual[i]
     code[0] = CODE_UNKNOWN
     return STATUS_SMOOTHED
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
+def _repaired_polish(z_s, zstar, A, b, hi, lo, width, tol, z_out, code, lam, scratch,
+                     push) -> bool:
+    """:func:`_polish` of z_s at smoothing and zone ``width``, then at most
+    :data:`MAX_REPAIRS` repairs of the worst KKT violation (``scratch.fix``). The KKT
+    check compares speeds with the friction pushes' scale ``push`` too (see
+    :func:`_active_set`'s ``zfloor``)."""
+    if _polish(z_s, zstar, A, b, hi, lo, width, width, tol, z_out, code, lam, scratch, push):
+        return True
+    fix = scratch.fix
+    for _repair in range(MAX_REPAIRS):
+        k = int(fix[0])
+        code[k] = fix[1]
+        lam[k] = fix[2]
+        if _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, push):
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
 def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d, zt) -> None:
     """Minimise the Huber-smoothed F from z (overwritten): semismooth Newton steps, each a
     full step when it stays in the same smoothing zones, else an exact line search.
