@@ -1,9 +1,10 @@
 """The typed configuration of a training run (:mod:`agents.train`): one dataclass per YAML section.
 
 A config file (``configs/ppo_*.yaml``, the ``config.yaml`` a run writes) maps section names to
-mappings of keys; :meth:`TrainConfig.from_yaml` reads one, fills the defaults and validates it,
-raising :class:`ConfigError` (a ``ValueError``) that names every unknown section or key, every
-missing required key and every bad value with what is allowed, before anything is built.
+mappings of keys; :meth:`TrainConfig.from_yaml` reads one, fills the defaults and validates it
+once, raising :class:`ConfigError` (a ``ValueError``) that names every unknown section or key,
+every missing required key and every bad value with what is allowed, without building an
+environment.
 :meth:`TrainConfig.to_dict` gives the resolved config back as plain sections (what a run
 saves as its ``config.yaml``, which reads back to an equal config).
 
@@ -161,25 +162,24 @@ class _Section:
         """The section of mapping ``data`` (absent keys take their defaults).
 
         Raises :class:`ConfigError` naming each unknown key, missing required key and bad
-        value of the section."""
+        value of the section (the values are checked once, by the construction)."""
         fields = dataclasses.fields(cls)
         names = [f.name for f in fields]
         errors = [f"unknown key {cls.section}.{key} (allowed: {sorted(names)})"
                   for key in data if key not in names]
-        values = {}
-        for f in fields:
-            if f.name not in data:
-                required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-                if required:
-                    errors.append(f"missing required key {cls.section}.{f.name}")
-                continue
-            try:
-                values[f.name] = cls._checked(f, data[f.name])
-            except ValueError as exc:
-                errors.append(str(exc))
-        if errors:
-            raise ConfigError(errors)
-        return cls(**values)
+        errors += [f"missing required key {cls.section}.{f.name}" for f in fields
+                   if f.name not in data and f.default is dataclasses.MISSING
+                   and f.default_factory is dataclasses.MISSING]
+        values = {k: data[k] for k in names if k in data}
+        if not errors:
+            return cls(**values)  # the one check of the values (ConfigError naming each bad one)
+        for f in fields:  # a key is wrong: name the bad values too
+            if f.name in values:
+                try:
+                    cls._checked(f, values[f.name])
+                except ValueError as exc:
+                    errors.append(str(exc))
+        raise ConfigError(errors)
 
     def to_dict(self) -> dict[str, Any]:
         """The section as a plain mapping, keys in declaration order (deep copies)."""
@@ -204,6 +204,21 @@ class EnvConfig(_Section):
     def control_dt(self) -> float:
         """The control period (s): ``kwargs["dt"]``, else the environments' default 0.1 s."""
         return float(self.kwargs.get("dt", 0.1))
+
+    def check_arguments(self, params: RobotParams) -> None:
+        """Check ``kwargs`` with ``params`` as the environment would, without building it:
+        the common options (:class:`earthworm_gym.envs.options.EnvOptions`) and the task's
+        own arguments (its task class, for one robot; no physics, no compilation).
+        Raises ``ValueError`` (a bad value) or ``TypeError`` (an unknown argument)."""
+        from earthworm_gym.envs.options import EnvOptions
+
+        spec = gym.spec(self.id)
+        options, task_kwargs = EnvOptions.split({**spec.kwargs, **self.kwargs, "params": params})
+        entry = spec.entry_point
+        env_class = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
+        task_class = getattr(env_class, "task_class", None)
+        if task_class is not None:
+            task_class(1, options.params, options.dt, **task_kwargs)
 
     def make_vector_env(self, num_envs: int, params: RobotParams) -> gym.vector.VectorEnv:
         """The native vector environment of ``num_envs`` robots with ``params``, reset in the
@@ -285,9 +300,10 @@ class NormalizeConfig(_Section):
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class FinetuneConfig(_Section):
-    """An optional second stage of the run: from the first stage's best model and its
-    normalisation statistics, ``total_timesteps`` more steps (0: no second stage) with their
-    own learning rate (schedule over this stage) and exploration-noise colour."""
+    """An optional fine-tuning run after the first: initialised from the first run's best
+    model and normalisation statistics, ``total_timesteps`` more steps (0: none) with its own
+    learning rate (schedule over these steps) and exploration-noise colour
+    (:func:`agents.train.stages`)."""
 
     section: ClassVar[str] = "finetune"
     total_timesteps: int = _field(0, checks.non_negative)
@@ -326,8 +342,8 @@ class TrainConfig:
 
     Construction checks the rules across sections (``ppo.batch_size <= n_steps * num_envs``;
     a coloured ``finetune.noise_beta`` needs a coloured first stage; coloured noise excludes
-    gSDE); :meth:`from_dict` and :meth:`from_yaml` also check that the robot and the
-    environment can be built.
+    gSDE); :meth:`from_dict` and :meth:`from_yaml` also check the robot and the
+    environment's arguments (:meth:`EnvConfig.check_arguments`, nothing built).
     """
 
     env: EnvConfig
@@ -368,9 +384,9 @@ class TrainConfig:
         section takes its defaults).
 
         Raises :class:`ConfigError` (``source``, e.g. the file, in its message) naming every
-        unknown section or key, missing required key and bad value; then, for a config
-        whose keys are all valid, a robot or environment that refuses its arguments or the
-        first broken rule across sections.
+        unknown section or key, missing required key and bad value (with what it allows);
+        then, for a config whose keys are all valid, a robot or environment argument that
+        the robot or the task refuses, or the first broken rule across sections.
         """
         sections = cls.sections()
         if not isinstance(data, Mapping):
@@ -391,8 +407,8 @@ class TrainConfig:
         if errors:
             raise ConfigError(errors, source)
         env, robot = typing.cast(EnvConfig, built["env"]), typing.cast(RobotConfig, built["robot"])
-        try:  # the robot and the environment validate their own arguments
-            env.make_vector_env(1, robot.params()).close()
+        try:  # the robot and the environment's arguments, by their own checks
+            env.check_arguments(robot.params())
         except (ValueError, TypeError) as exc:
             raise ConfigError([f"env/robot: {exc}"], source) from None
         try:

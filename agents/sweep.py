@@ -69,7 +69,6 @@ import sys
 import threading
 import time
 import traceback
-import zipfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -77,6 +76,7 @@ from typing import Any
 import yaml
 
 from agents.config import TrainConfig
+from agents.run_folder import DONE_MARKER, SWEEP_STATE_FILE, Evaluation, RunFolder, first_crossing, model_steps
 from agents.tasks import task_for_env_id
 
 __all__ = ["DONE_MARKER", "ERROR_FILE", "FORCED", "LOG_FILE", "REPORT_EVERY_S", "STATE_FILE", "Sweep", "SweepError",
@@ -84,9 +84,9 @@ __all__ = ["DONE_MARKER", "ERROR_FILE", "FORCED", "LOG_FILE", "REPORT_EVERY_S", 
            "trial_rows", "trial_status", "write_reports"]
 
 #: the sweep's state in DIR: the command and the trials with their resolved configs
-STATE_FILE = "sweep.json"
-#: in a trial's folder: written when its training finished, {"steps", "wall_s", "finished"}
-DONE_MARKER = "done.json"
+STATE_FILE = SWEEP_STATE_FILE
+# DONE_MARKER (agents.run_folder), in a trial's folder: written when its training finished,
+# {"steps", "wall_s", "finished"}
 #: in a trial's folder: the traceback of its last failed attempt
 ERROR_FILE = "error.txt"
 #: in a trial's folder: the output of its training (all attempts)
@@ -116,7 +116,8 @@ class Trial:
     name : its folder in the sweep folder, e.g. ``s0_lr1e-4``.
     seed : ``train.seed``.
     params : ``--set`` key -> this trial's value (parsed), in the order given.
-    config : the resolved, validated training config (``agents.train.load_config``).
+    config : the resolved, validated training config as plain sections
+        (``TrainConfig.to_dict()``, as ``sweep.json`` keeps it).
     """
 
     name: str
@@ -246,7 +247,7 @@ def parse_set(option: str) -> tuple[str, list[str], list[Any]]:
 
 
 def _overrides(raw: Mapping[str, Any], params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
-    """The ``load_config`` overrides (section -> key -> value) of ``params`` (dotted key ->
+    """The ``TrainConfig.from_yaml`` overrides (section -> key -> value) of ``params`` (dotted key ->
     value); a ``section.key.sub...`` entry changes a copy of the file's mapping ``section.key``."""
     out: dict[str, dict[str, Any]] = {}
     for dotted, value in params.items():
@@ -307,8 +308,6 @@ def plan_sweep(config_path: str | Path, seeds: Sequence[int], sets: Sequence[str
     ``sets``: the ``--set`` options (:func:`parse_set`). Raises :class:`SweepError` for a
     bad option, seed or value, naming it; for a config that does not validate, with the
     config's own message after the trial that has it."""
-    from agents.train import load_config
-
     path = Path(config_path).resolve()
     if not path.is_file():
         raise SweepError(f"CONFIG {str(config_path)!r}: no such file")
@@ -356,7 +355,7 @@ def plan_sweep(config_path: str | Path, seeds: Sequence[int], sets: Sequence[str
             ov = {**overrides, "train": {**overrides.get("train", {}), **forced["train"], "seed": seed}}
             name = f"s{seed}{suffix}"
             try:
-                cfg = load_config(path, ov)
+                cfg = TrainConfig.from_yaml(path, ov).to_dict()
             except ValueError as exc:
                 given = " ".join(f"{k}={parsed[k][0][i]}" for k, i in zip(keys, combo, strict=True))
                 raise SweepError(f"trial {name} (seed {seed}{', ' + given if given else ''}): {exc}") from None
@@ -370,28 +369,6 @@ def plan_sweep(config_path: str | Path, seeds: Sequence[int], sets: Sequence[str
 
 
 # ----------------------------------------------------------------------------- one trial
-def _read_evaluations(path: Path, metric: str) -> list[tuple[int, float, float]]:
-    """(timesteps, wall s, ``metric``) of each row of an ``evaluations.csv`` ([] without one)."""
-    if not path.is_file():
-        return []
-    with path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    out = []
-    for r in rows:
-        with contextlib.suppress(KeyError, TypeError, ValueError):  # a row being written
-            out.append((int(r["timesteps"]), float(r["wall_s"]), float(r[metric])))
-    return out
-
-
-def _model_steps(path: Path) -> int | None:
-    """The step count saved in a stable-baselines3 model zip (None if unreadable)."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            return int(json.loads(zf.read("data"))["num_timesteps"])
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
-        return None
-
-
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file, so readers never see half of it."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -399,13 +376,10 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _has_checkpoint(out: Path) -> bool:
-    return any((out / "checkpoints").glob("ppo_*_steps.zip"))
-
-
 def run_trial(config: Mapping[str, Mapping[str, Any]], out: Path) -> dict[str, Any]:
-    """Run one trial's training into ``out`` as ``agents.train.train`` does; returns its
-    ``done.json`` record ({"steps", "wall_s", "finished"}).
+    """Run one trial's training (``config``: plain sections) into the run folder ``out`` as
+    ``agents.train.train`` does; returns its ``done.json`` record ({"steps", "wall_s",
+    "finished"}).
 
     A trial already done is not run again. One with a checkpoint continues from it
     (``train(config, out, resume=True)``); one without starts afresh in an emptied ``out``.
@@ -418,33 +392,48 @@ def run_trial(config: Mapping[str, Mapping[str, Any]], out: Path) -> dict[str, A
     done = out / DONE_MARKER
     if done.is_file():
         return json.loads(done.read_text())
-    resume = _has_checkpoint(out)
+    cfg = TrainConfig.from_dict(config, source=str(out))
+    metric = task_for_env_id(cfg.env.id).training_metric[0]
+    run = RunFolder(out)
+    resume = run.resumable()
     if out.exists() and not resume:  # an attempt stopped before its first checkpoint
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / ERROR_FILE).unlink(missing_ok=True)
-    rows = _read_evaluations(out / "evaluations.csv", "wall_s") if resume else []
-    prior_wall = rows[-1][1] if rows else 0.0
+    rows = _evaluations(run, metric) if resume else []
+    prior_wall = rows[-1].wall_s if rows else 0.0
     with (out / LOG_FILE).open("a", buffering=1) as log, \
             contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
         print(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} agents.sweep: "
               f"{'resuming from the last checkpoint' if resume else 'starting'}")
         start = time.perf_counter()
         try:
-            train(config, out, resume=resume)
+            train(cfg, out, resume=resume)
         except BaseException:
             text = traceback.format_exc()
             print(text)
             _write_atomic(out / ERROR_FILE, text)
             raise
-    steps = _model_steps(out / "final_model.zip")
+    steps = model_steps(run.final_model)
     if steps is None:
-        rows = _read_evaluations(out / "evaluations.csv", "wall_s")
-        steps = rows[-1][0] if rows else 0
+        rows = _evaluations(run, metric)
+        steps = rows[-1].timesteps if rows else 0
     record = {"steps": steps, "wall_s": round(prior_wall + time.perf_counter() - start, 1),
               "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
     _write_atomic(done, json.dumps(record) + "\n")
     return record
+
+
+def _evaluations(run: RunFolder, metric: str) -> list[Evaluation]:
+    """The evaluations logged so far by a trial's run (of its first stage while that runs;
+    rows being written skipped)."""
+    log = run.log(metric)
+    if not log.path.is_file():
+        log = run.first_stage.log(metric)
+    try:
+        return log.read(strict=False)
+    except ValueError:  # a log without the metric's column (another task's): none
+        return []
 
 
 def _tune_trial(config: dict[str, Any], trials: dict[str, dict[str, Any]], sweep_dir: str,
@@ -503,18 +492,17 @@ def trial_rows(sweep: Sweep, sweep_dir: Path, running: Iterable[str] = (),
     rows = []
     for t in sweep.trials:
         out = sweep_dir / t.name
-        evals = _read_evaluations(out / "evaluations.csv", metric)
+        evals = _evaluations(RunFolder(out), metric)
         status = trial_status(sweep_dir, t.name, running, failed)
         row = {"trial": t.name, "seed": str(t.seed), **{k: _format(t.params[k]) for k in sweep.keys},
                "status": status, f"best_{metric}": "", "steps_to_threshold": "",
                "wall_s_to_threshold": "", "total_steps": "", "total_wall_s": ""}
         if evals:
-            row[f"best_{metric}"] = f"{max(m for _, _, m in evals):.5g}"
-            row["total_steps"], row["total_wall_s"] = str(evals[-1][0]), f"{evals[-1][1]:.1f}"
-            if threshold is not None:
-                first = next((e for e in evals if e[2] >= threshold), None)
-                if first is not None:
-                    row["steps_to_threshold"], row["wall_s_to_threshold"] = str(first[0]), f"{first[1]:.1f}"
+            row[f"best_{metric}"] = f"{max(e.metric for e in evals):.5g}"
+            row["total_steps"], row["total_wall_s"] = str(evals[-1].timesteps), f"{evals[-1].wall_s:.1f}"
+            first = first_crossing(evals, threshold)
+            if first is not None:
+                row["steps_to_threshold"], row["wall_s_to_threshold"] = str(first.timesteps), f"{first.wall_s:.1f}"
         if status == "done":
             with contextlib.suppress(OSError, ValueError, KeyError):
                 record = json.loads((out / DONE_MARKER).read_text())

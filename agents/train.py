@@ -3,37 +3,35 @@
     python -m agents.train configs/ppo_straight.yaml [--total-timesteps N] [--seed S]
                            [--out DIR] [--resume DIR]
 
-The whole pipeline, top to bottom: read and validate the YAML config
-(:class:`agents.config.TrainConfig`: unknown keys and bad values fail here, before
-anything is built), build the native vector
-environment (all robots advance in one Numba call) behind the SB3 adapter, wrap it in
-``VecMonitor`` and ``VecNormalize`` (its gamma set to PPO's), and learn with periodic
-deterministic evaluation that keeps the best model (``train.eval_episodes`` episodes on
-``min(num_envs, eval_episodes)`` robots seeded from ``seed + 10000``, the same number
-per robot, so that short episodes are not favoured), checkpoints with their
-normalisation statistics, TensorBoard logs and a progress bar. The output folder
-receives ``config.yaml`` (the resolved config), ``final_model.zip`` and
-``final_vecnormalize.pkl``, ``best_model.zip`` and ``best_vecnormalize.pkl``,
-``evaluations.csv`` (timesteps, wall seconds, mean reward, task metric, mean episode
-length in s), ``tb/`` and ``checkpoints/``. ``--resume DIR`` continues the run in DIR from its last checkpoint.
+The pipeline: read and validate the YAML config (:func:`load_config`, a
+:class:`agents.config.TrainConfig`: unknown keys and bad values fail here, before anything
+is built), build the native vector environment (all robots advance in one Numba call)
+behind the SB3 adapter, wrap it in ``VecMonitor`` and ``VecNormalize`` (its gamma set to
+PPO's), and learn with periodic deterministic evaluation that keeps the best model
+(``train.eval_episodes`` episodes on ``min(num_envs, eval_episodes)`` robots seeded from
+``seed + 10000``, the same number per robot, so that short episodes are not favoured),
+checkpoints with their normalisation statistics, TensorBoard logs and a progress bar.
+The output folder is a run folder (:mod:`agents.run_folder`: ``config.yaml``,
+``evaluations.csv``, ``best_model.zip`` and ``best_vecnormalize.pkl``, ``final_model.zip``
+and ``final_vecnormalize.pkl``, ``checkpoints/``, ``tb/``). ``--resume DIR`` continues the
+run in DIR from its last checkpoint.
 
-A ``finetune`` section with ``total_timesteps > 0`` adds a second stage to the run: from
-the first stage's best model and statistics (copied to ``stage1_best_model.zip`` and
-``stage1_best_vecnormalize.pkl``; ``stage2_start.json`` records the step of the switch),
-with the section's learning rate and exploration-noise colour (``ppo.noise_beta``,
-:mod:`earthworm_gym.integrations.colored_noise`). Steps, evaluations and checkpoints run on across the
-stages, and ``--resume`` finds the stage from the marker. A resumed run continues
-correctly but is not bit-identical to an uninterrupted one: a checkpoint does not keep
-the random generators' states.
+A ``finetune`` section with ``total_timesteps > 0`` makes the training two runs
+(:func:`stages`): the first stage, an ordinary run in ``DIR/stage1/``, then the run in
+``DIR`` initialised from the first stage's best model and statistics, with the section's
+learning rate and exploration-noise colour (``ppo.noise_beta``,
+:mod:`earthworm_gym.integrations.colored_noise`); its step count and evaluation log
+continue the first stage's, so that ``DIR/evaluations.csv`` covers the whole training and
+``DIR/best_model.zip`` is the best of both. Each run resumes as a single run does. A
+resumed run continues correctly but is not bit-identical to an uninterrupted one: a
+checkpoint does not keep the random generators' states.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
-import csv
-import json
-import shutil
+import dataclasses
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -44,8 +42,8 @@ import numpy as np
 import yaml
 
 from agents.config import TrainConfig
+from agents.run_folder import Evaluation, RunFolder, best_score, model_steps
 from agents.tasks import task_for_env_id
-from earthworm_gym import RobotParams
 from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
 
 if TYPE_CHECKING:
@@ -53,65 +51,46 @@ if TYPE_CHECKING:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["STAGE2_MARKER", "as_config", "build_ppo", "load_config", "main", "make_vec_env",
-           "robot_params", "run_episodes", "task_metric", "train"]
+__all__ = ["Stage", "build_ppo", "load_config", "main", "make_vec_env", "run_episodes",
+           "stages", "task_metric", "train"]
 
-#: marker file of a run's second stage: {"steps": the step count when it started}
-STAGE2_MARKER = "stage2_start.json"
-#: what the pipeline takes as a config: a :class:`TrainConfig`, or plain sections as
-#: :func:`load_config` returns them (validated into a ``TrainConfig`` first)
-ConfigLike = TrainConfig | Mapping[str, Any]
 #: a task metric: function of one episode's info dicts, in step order, to a float
 Metric = Callable[[Sequence[dict]], float]
 
 
 def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, Any]] | None = None
-                ) -> dict[str, dict[str, Any]]:
-    """Read, complete with defaults and validate a training config: plain sections
-    (section -> key -> value, every key given), ``TrainConfig.from_yaml(path,
-    overrides).to_dict()``.
+                ) -> TrainConfig:
+    """Read, complete with defaults and validate a training config (``overrides``: section
+    -> key -> value replacing keys of the file), nothing built.
 
     Raises ``ValueError`` naming every unknown section or key, every missing required
-    key and every bad value (with the allowed range), before anything is built.
+    key and every bad value (with the allowed range).
     """
-    return TrainConfig.from_yaml(path, overrides).to_dict()
+    return TrainConfig.from_yaml(path, overrides)
 
 
-def as_config(cfg: ConfigLike) -> TrainConfig:
-    """``cfg`` itself if it is a :class:`TrainConfig`, else the validated config of its
-    sections (``ValueError`` as :meth:`TrainConfig.from_dict`)."""
-    return cfg if isinstance(cfg, TrainConfig) else TrainConfig.from_dict(cfg)
-
-
-def robot_params(cfg: ConfigLike) -> RobotParams:
-    """The config's robot: ``robot.config`` (None: the package defaults) with ``robot.overrides``."""
-    return as_config(cfg).robot.params()
-
-
-def make_vec_env(cfg: ConfigLike, num_envs: int, seed: int) -> SB3VecEnvAdapter:
+def make_vec_env(config: TrainConfig, num_envs: int, seed: int) -> SB3VecEnvAdapter:
     """The native vector environment of the config, ``num_envs`` robots, behind the SB3
     adapter; its next reset seeds robot i with ``seed + i``."""
-    config = as_config(cfg)
     adapter = SB3VecEnvAdapter(config.env.make_vector_env(num_envs, config.robot.params()))
     adapter.seed(seed)
     return adapter
 
 
-def task_metric(cfg: ConfigLike) -> tuple[str, Metric]:
+def task_metric(config: TrainConfig) -> tuple[str, Metric]:
     """(name, function of an episode's list of info dicts) of the task's training metric
     (``agents.tasks``: speed in mm/s on Straight, success on Turn and Waypoint)."""
-    config = as_config(cfg)
     name, metric = task_for_env_id(config.env.id).training_metric
     dt = config.env.control_dt
     return name, lambda infos: metric(infos, dt)
 
 
-def build_ppo(cfg: ConfigLike, env: VecEnv, seed: int, out: Path) -> PPO:
+def build_ppo(config: TrainConfig, env: VecEnv, seed: int, out: Path) -> PPO:
     """A new PPO of the ``ppo`` section on ``env``, seeded with ``seed``, logging to ``out/tb``."""
     import torch
     from stable_baselines3 import PPO
 
-    p = as_config(cfg).ppo
+    p = config.ppo
     act = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[p.activation]
     lr0 = p.learning_rate
     # "linear": SB3's progress_remaining runs from 1 to 0 over total_timesteps (rl-zoo's lin_)
@@ -135,19 +114,19 @@ def build_ppo(cfg: ConfigLike, env: VecEnv, seed: int, out: Path) -> PPO:
     )
 
 
-def make_callbacks(config: TrainConfig, out: Path, eval_env: VecEnv, start_wall: float,
+def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_wall: float,
                    wall_offset: float) -> BaseCallback:
-    """Periodic evaluation (keeps the best model + statistics, logs evaluations.csv) and
-    checkpoints. ``start_wall``: ``time.perf_counter()`` at the start of this process's
-    training; ``wall_offset``: the wall seconds of the run before it (s)."""
+    """Periodic evaluation (logs ``run``'s evaluations.csv, keeps its best model and
+    statistics) and checkpoints. ``start_wall``: ``time.perf_counter()`` at the start of this
+    process's training; ``wall_offset``: the wall seconds of the run before it (s)."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     metric_name, metric = task_metric(config)
     t = config.train
-    n_envs = config.env.num_envs
     dt = config.env.control_dt
-    score = _best_score(config)
+    score = best_score(t.best_by, config.env.id)
+    log = run.log(metric_name)
 
     class TaskEval(BaseCallback):
         """Deterministic evaluation on a separate vector env every ``eval_every`` steps."""
@@ -155,16 +134,12 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: VecEnv, start_wall:
         def __init__(self) -> None:
             super().__init__()
             self.best: tuple[float, ...] = (-np.inf,)
-            self.csv = out / "evaluations.csv"
             self.next_eval = 0
 
         def _on_training_start(self) -> None:
             self.next_eval = self.num_timesteps + t.eval_every
-            header = ["timesteps", "wall_s", "mean_reward", metric_name, "mean_episode_s"]
-            if not self.csv.exists():
-                with self.csv.open("w", newline="") as fh:
-                    csv.writer(fh).writerow(header)
-            self.best = _best_so_far(self.csv, header, score)
+            log.start()
+            self.best = max((score(e) for e in log.read()), default=(-np.inf,))
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -175,53 +150,21 @@ def make_callbacks(config: TrainConfig, out: Path, eval_env: VecEnv, start_wall:
         def evaluate(self) -> None:
             sync_envs_normalization(self.training_env, eval_env)
             rewards, metrics, steps = run_episodes(self.model, eval_env, t.eval_episodes, metric)
-            mean_r, mean_m = float(np.mean(rewards)), float(np.mean(metrics))
-            mean_s = float(np.mean(steps)) * dt
-            wall = wall_offset + time.perf_counter() - start_wall
-            with self.csv.open("a", newline="") as fh:
-                csv.writer(fh).writerow([self.num_timesteps, f"{wall:.1f}", f"{mean_r:.5f}",
-                                         f"{mean_m:.5f}", f"{mean_s:.2f}"])
-            self.logger.record("eval/mean_reward", mean_r)
-            self.logger.record(f"eval/{metric_name}", mean_m)
-            self.logger.record("eval/mean_episode_s", mean_s)
-            current = score({"mean_reward": mean_r, metric_name: mean_m, "mean_episode_s": mean_s})
+            e = Evaluation(self.num_timesteps, wall_offset + time.perf_counter() - start_wall,
+                           float(np.mean(rewards)), float(np.mean(metrics)),
+                           float(np.mean(steps)) * dt)
+            log.append(e)
+            self.logger.record("eval/mean_reward", e.mean_reward)
+            self.logger.record(f"eval/{metric_name}", e.metric)
+            self.logger.record("eval/mean_episode_s", e.mean_episode_s)
+            current = score(e)  # the unrounded means (the log's rows are rounded)
             if current > self.best:
                 self.best = current
-                self.model.save(out / "best_model.zip")
-                self.training_env.save(str(out / "best_vecnormalize.pkl"))
+                run.save(self.model, self.training_env, best=True)
 
-    ckpt = CheckpointCallback(max(t.checkpoint_every // n_envs, 1), str(out / "checkpoints"),
-                              name_prefix="ppo", save_vecnormalize=True)
+    ckpt = CheckpointCallback(max(t.checkpoint_every // config.env.num_envs, 1),
+                              str(run.checkpoint_dir), name_prefix="ppo", save_vecnormalize=True)
     return CallbackList([TaskEval(), ckpt])
-
-
-#: an evaluation's rank: function of its means (a mapping with evaluations.csv's column
-#: names; numbers or the logged strings) to a tuple, larger is better
-Score = Callable[[Mapping[str, Any]], tuple[float, ...]]
-
-
-def _best_score(cfg: ConfigLike) -> Score:
-    """The ordering of ``train.best_by``."""
-    config = as_config(cfg)
-    if config.train.best_by == "reward":
-        return lambda row: (float(row["mean_reward"]),)
-    spec = task_for_env_id(config.env.id)
-    name = spec.training_metric[0]
-    if not spec.rank_by_episode_length:
-        return lambda row: (float(row[name]),)
-    # success first, then the shorter episodes (a success ends its episode)
-    return lambda row: (float(row[name]), -float(row["mean_episode_s"]))
-
-
-def _best_so_far(path: Path, header: list[str], score: Score) -> tuple[float, ...]:
-    """The best ``score`` of the rows logged in ``path``, whose columns must be ``header``."""
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        rows = list(reader)
-    if reader.fieldnames != header:  # a run begun by an older train.py, or another task's log
-        raise ValueError(f"{path}: columns {reader.fieldnames}, expected {header}; resume "
-                         "runs with the train.py version that began them")
-    return max((score(r) for r in rows), default=(-np.inf,))
 
 
 def run_episodes(model: Any, venv: Any, n_episodes: int, metric: Metric
@@ -264,155 +207,172 @@ def run_episodes(model: Any, venv: Any, n_episodes: int, metric: Metric
             [L for row in lengths for L in row])
 
 
-def _finetune_model(config: TrainConfig, out: Path, env: VecEnv, seed: int, source: Path) -> PPO:
-    """The second stage's PPO: ``source`` (the first stage's best model, or a checkpoint
-    of the second stage) with the ``finetune`` section's learning rate and noise.
+# ----------------------------------------------------------------------------- runs
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """One run of a training.
 
-    Everything else -- weights, learned log-std, optimiser state, the other PPO
-    hyperparameters -- carries over; the random generators are re-seeded from ``seed``.
+    Attributes
+    ----------
+    run : its folder. config : its config (saved as its ``config.yaml``).
+    end : the step count it trains to (counted from the start of the training).
+    steps : its own share of ``end`` (the steps its learning-rate schedule spans).
+    seed : the seed of its PPO's generators.
+    learning_rate, lr_schedule, noise_beta : its PPO's (``ppo`` or ``finetune`` section).
+    init_from : the finished run whose best model and statistics it starts from, whose
+        step count and evaluation log it continues (None: a new PPO at step 0).
     """
+
+    run: RunFolder
+    config: TrainConfig
+    end: int
+    steps: int
+    seed: int
+    learning_rate: float
+    lr_schedule: str
+    noise_beta: float
+    init_from: RunFolder | None = None
+
+    def schedule(self) -> float | Callable[[float], float]:
+        """The learning rate as SB3 takes it: a constant, or of ``progress_remaining``
+        (1 -> 0 over the whole training), falling linearly from ``learning_rate`` at the
+        start of this run's ``steps`` to 0 at ``end``."""
+        lr0 = self.learning_rate
+        if self.lr_schedule == "constant":
+            return lr0
+        share = self.end / max(self.steps, 1)
+        return lambda remaining: lr0 * min(1.0, remaining * share)
+
+
+def stages(config: TrainConfig, out: Path) -> list[Stage]:
+    """The runs a training of ``config`` in ``out`` makes, in order: one run in ``out``;
+    with a ``finetune`` stage, the first stage in ``out/stage1`` (the config without it),
+    then the run in ``out`` initialised from it (seed ``train.seed + 1``)."""
+    t, p, f = config.train, config.ppo, config.finetune
+    run = RunFolder(Path(out))
+    if f.total_timesteps == 0:
+        return [Stage(run, config, t.total_timesteps, t.total_timesteps, t.seed,
+                      p.learning_rate, p.lr_schedule, p.noise_beta)]
+    first = dataclasses.replace(config, finetune=dataclasses.replace(f, total_timesteps=0))
+    return [Stage(run.first_stage, first, t.total_timesteps, t.total_timesteps, t.seed,
+                  p.learning_rate, p.lr_schedule, p.noise_beta),
+            Stage(run, config, t.total_timesteps + f.total_timesteps, f.total_timesteps,
+                  t.seed + 1, f.learning_rate, f.lr_schedule, f.noise_beta, run.first_stage)]
+
+
+def _load_ppo(stage: Stage, source: Path, env: VecEnv) -> PPO:
+    """``stage``'s PPO from the zip ``source`` (a checkpoint, or the best model of the run
+    it starts from) on ``env``: the stage's learning rate and noise colour, its generators
+    seeded from its seed; weights, learned log-std, optimiser state and the other
+    hyperparameters as saved."""
     from stable_baselines3 import PPO
 
-    f = config.finetune
-    lr0 = f.learning_rate
-    # SB3's progress_remaining runs over the whole run (both stages): "linear" decays from
-    # lr0 at the start of this stage to 0 at its end
-    share = (config.train.total_timesteps + f.total_timesteps) / max(f.total_timesteps, 1)
-    lr = lr0 if f.lr_schedule == "constant" else (
-        lambda remaining: lr0 * min(1.0, remaining * share))
     model = PPO.load(source, env=env, device="cpu",
-                     custom_objects={"learning_rate": lr}, tensorboard_log=str(out / "tb"))
-    if hasattr(model.policy, "set_noise_beta"):  # a coloured-noise policy: its new colour
-        model.policy.set_noise_beta(f.noise_beta)
-        model.policy_kwargs["noise_beta"] = f.noise_beta  # what a saved model rebuilds
+                     custom_objects={"learning_rate": stage.schedule()},
+                     tensorboard_log=str(stage.run.tensorboard))
+    if hasattr(model.policy, "set_noise_beta"):  # a coloured-noise policy: the stage's colour
+        model.policy.set_noise_beta(stage.noise_beta)
+        model.policy_kwargs["noise_beta"] = stage.noise_beta  # what a saved model rebuilds
     # (finetune.noise_beta > 0 with a white first stage is refused by TrainConfig)
-    model.set_random_seed(seed)
+    model.set_random_seed(stage.seed)
     return model
 
 
-def train(cfg: ConfigLike, out: Path, resume: bool = False) -> Path:
-    """Train as configured, writing everything to ``out``; returns ``out``.
+def _write_config(stage: Stage) -> None:
+    with stage.run.config.open("w") as fh:
+        yaml.safe_dump(stage.config.to_dict(), fh, sort_keys=False)
 
-    With ``finetune.total_timesteps > 0`` a second stage follows the first in the same
-    folder: it starts from the first stage's ``best_model.zip`` and
-    ``best_vecnormalize.pkl`` and trains ``finetune.total_timesteps`` more steps with
-    the ``finetune`` learning rate and noise; step counts, evaluations, checkpoints and
-    the best model continue across the stages. ``resume``: continue the run in ``out``
-    from its last checkpoint.
+
+def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) -> None:
+    """Train ``stage`` on the robots of ``train_env`` (a ``VecMonitor``), evaluating on
+    ``eval_env``: from its last checkpoint (``resume``; a finished run is left as it is, a
+    run initialised from another without a checkpoint starts again), from the run it is
+    initialised from, or new."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run, config = stage.run, stage.config
+    if resume and run.finished:
+        print(f"{run.path}: finished already")
+        return
+    checkpoint = run.last_checkpoint() if resume else None
+    if resume and checkpoint is None and stage.init_from is None:
+        raise ValueError(f"--resume {str(run.path)!r}: no checkpoint in {str(run.checkpoint_dir)!r}")
+    run.path.mkdir(parents=True, exist_ok=True)
+    log = run.log(task_metric(config)[0])
+    if checkpoint is not None:  # the run's own resume
+        env = VecNormalize.load(str(checkpoint.vecnormalize), train_env)
+        model = _load_ppo(stage, checkpoint.model, env)
+        log.keep_until(model.num_timesteps)
+        if hasattr(model.policy, "reseed_noise"):  # do not replay the run's first noise
+            model.policy.reseed_noise(model.num_timesteps)
+        print(f"resuming from {checkpoint.model} ({checkpoint.steps} steps)")
+    elif stage.init_from is not None:  # from the other run's best model, at its step count
+        source = stage.init_from
+        run.start_from(source)
+        _write_config(stage)
+        env = VecNormalize.load(str(source.best_vecnormalize), train_env)
+        model = _load_ppo(stage, source.best_model, env)
+        steps = model_steps(source.final_model)
+        if steps is None:
+            raise ValueError(f"{str(source.final_model)!r}: not a finished run to start from")
+        model.num_timesteps = steps
+        print(f"fine-tuning from {source.best_model} at {steps} steps: learning rate "
+              f"{stage.learning_rate:g} ({stage.lr_schedule}), noise beta {stage.noise_beta:g}")
+    else:
+        n = config.normalize
+        env = VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
+                           clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+        model = build_ppo(config, env, stage.seed, run.path)
+        _write_config(stage)
+        run.evaluations.unlink(missing_ok=True)
+    new = checkpoint is None and stage.init_from is None
+    start = time.perf_counter()
+    callbacks = make_callbacks(config, run, eval_env, start, log.last_wall())
+    model.learn(total_timesteps=stage.end - (0 if new else model.num_timesteps),
+                callback=callbacks, progress_bar=config.train.progress_bar,
+                reset_num_timesteps=new, tb_log_name="ppo")
+    run.save(model, env, best=False)
+    if not run.best_model.exists():  # no evaluation: the final model is the best known
+        run.save(model, env, best=True)
+    print(f"trained {model.num_timesteps} steps in {time.perf_counter() - start:.0f} s -> {run.path}")
+
+
+def train(config: TrainConfig, out: Path, resume: bool = False) -> Path:
+    """Train as configured, writing the run folder ``out`` (:mod:`agents.run_folder`);
+    returns ``out``.
+
+    The runs of :func:`stages` in turn, on one training and one evaluation environment;
+    ``config.yaml`` in ``out`` is ``config``. ``resume``: continue from the last checkpoint
+    (each run resumes as a single run does; finished runs are kept).
     """
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    config = as_config(cfg)
     t = config.train
     torch.set_num_threads(t.torch_threads)
     if t.physics_threads is not None:
         import numba
 
         numba.set_num_threads(min(t.physics_threads, numba.config.NUMBA_NUM_THREADS))
+    out = Path(out)
+    if resume and not RunFolder(out).resumable():
+        raise ValueError(f"--resume {str(out)!r}: no checkpoint in {str(out / 'checkpoints')!r}")
     out.mkdir(parents=True, exist_ok=True)
-    seed = t.seed
-    env = VecMonitor(make_vec_env(config, config.env.num_envs, seed))
+    plan = stages(config, out)
+    if len(plan) > 1:  # the whole config, for --resume while the first stage runs
+        _write_config(plan[-1])
+    train_env = VecMonitor(make_vec_env(config, config.env.num_envs, t.seed))
     # one episode per evaluation robot up to num_envs robots (batched), more per robot beyond
     n_eval = min(config.env.num_envs, t.eval_episodes)
-    eval_env = VecNormalize(VecMonitor(make_vec_env(config, n_eval, seed + 10_000)),
+    eval_env = VecNormalize(VecMonitor(make_vec_env(config, n_eval, t.seed + 10_000)),
                             training=False, norm_reward=False, gamma=config.ppo.gamma)
-    wall_offset = 0.0
-    last = None  # the checkpoint resumed from
-    if resume:
-        ckpts = sorted((out / "checkpoints").glob("ppo_*_steps.zip"),
-                       key=lambda p: int(p.stem.split("_")[1]))
-        if not ckpts:
-            raise ValueError(f"--resume {str(out)!r}: no checkpoint in {str(out / 'checkpoints')!r}")
-        last = ckpts[-1]
-        steps = last.stem.split("_")[1]
-        env = VecNormalize.load(str(out / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl"), env)
-        model = PPO.load(last, env=env, device="cpu",
-                         tensorboard_log=str(out / "tb"))
-        wall_offset = _last_wall(out / "evaluations.csv")
-        print(f"resuming from {last} ({steps} steps)")
-    else:
-        n = config.normalize
-        env = VecNormalize(env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
-                           clip_obs=n.clip_obs, gamma=config.ppo.gamma)
-        model = build_ppo(config, env, seed, out)
-        with (out / "config.yaml").open("w") as fh:
-            yaml.safe_dump(config.to_dict(), fh, sort_keys=False)
-        (out / "evaluations.csv").unlink(missing_ok=True)
-    start = time.perf_counter()
-    stage1 = t.total_timesteps
-    total = stage1 + config.finetune.total_timesteps
-    # The switch to the second stage writes STAGE2_MARKER (its first step) beside copies
-    # of the first stage's best model and statistics, so that a resume knows the stage
-    # whatever the step count (a stage-1 rollout can end past stage1) and restarts the
-    # second stage from the same model even if its evaluations replaced best_model.zip.
-    marker = out / STAGE2_MARKER
-    stage2_start = json.loads(marker.read_text())["steps"] if resume and marker.is_file() else None
-    if resume:
-        _trim_evaluations(out / "evaluations.csv", model.num_timesteps)
-        if hasattr(model.policy, "reseed_noise"):  # do not replay the run's first noise
-            model.policy.reseed_noise(model.num_timesteps)
-    if stage2_start is None and model.num_timesteps < stage1:
-        callbacks = make_callbacks(config, out, eval_env, start, wall_offset)
-        model.learn(total_timesteps=stage1 - (model.num_timesteps if resume else 0),
-                    callback=callbacks, progress_bar=t.progress_bar,
-                    reset_num_timesteps=not resume, tb_log_name="ppo")
-    if model.num_timesteps < total:
-        if stage2_start is not None and model.num_timesteps > stage2_start:
-            model = _finetune_model(config, out, env, seed + 1, source=last)  # a stage-2 checkpoint
-            if hasattr(model.policy, "reseed_noise"):
-                model.policy.reseed_noise(model.num_timesteps)
-        else:  # switch: from the first stage's best model and statistics
-            if stage2_start is None:
-                if not (out / "best_model.zip").exists():
-                    model.save(out / "best_model.zip")
-                    env.save(str(out / "best_vecnormalize.pkl"))
-                shutil.copyfile(out / "best_model.zip", out / "stage1_best_model.zip")
-                shutil.copyfile(out / "best_vecnormalize.pkl", out / "stage1_best_vecnormalize.pkl")
-                stage2_start = model.num_timesteps
-                marker.write_text(json.dumps({"steps": stage2_start}))
-            else:  # resumed before the second stage's first checkpoint: start it again
-                _trim_evaluations(out / "evaluations.csv", stage2_start)
-                shutil.copyfile(out / "stage1_best_model.zip", out / "best_model.zip")
-                shutil.copyfile(out / "stage1_best_vecnormalize.pkl", out / "best_vecnormalize.pkl")
-            env = VecNormalize.load(str(out / "stage1_best_vecnormalize.pkl"), env.venv)
-            model = _finetune_model(config, out, env, seed + 1, source=out / "stage1_best_model.zip")
-            model.num_timesteps = stage2_start  # the step count runs on across the stages
-        print(f"fine-tuning from {model.num_timesteps} steps: learning rate "
-              f"{config.finetune.learning_rate:g} ({config.finetune.lr_schedule}), "
-              f"noise beta {config.finetune.noise_beta:g}")
-        callbacks = make_callbacks(config, out, eval_env, start, wall_offset)
-        model.learn(total_timesteps=total - model.num_timesteps, callback=callbacks,
-                    progress_bar=t.progress_bar, reset_num_timesteps=False,
-                    tb_log_name="ppo")
-    model.save(out / "final_model.zip")
-    env.save(str(out / "final_vecnormalize.pkl"))
-    if not (out / "best_model.zip").exists():
-        model.save(out / "best_model.zip")
-        env.save(str(out / "best_vecnormalize.pkl"))
-    print(f"trained {model.num_timesteps} steps in {time.perf_counter() - start:.0f} s -> {out}")
-    env.close()
-    eval_env.close()
+    try:
+        for stage in plan:
+            _run_stage(stage, train_env, eval_env, resume)
+    finally:
+        train_env.close()
+        eval_env.close()
     return out
-
-
-def _trim_evaluations(path: Path, steps: int) -> None:
-    """Drop the evaluation rows logged after ``steps`` (a resume re-runs those steps)."""
-    if not path.exists():
-        return
-    lines = path.read_text().splitlines(keepends=True)
-    kept = lines[:1] + [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= steps]
-    path.write_text("".join(kept))
-
-
-def _last_wall(path: Path) -> float:
-    """The wall seconds of the last evaluation logged in ``path`` (0 without one)."""
-    if not path.exists():
-        return 0.0
-    with path.open() as fh:
-        rows = list(csv.DictReader(fh))
-    return float(rows[-1]["wall_s"]) if rows else 0.0
 
 
 def main(argv: list[str] | None = None) -> None:

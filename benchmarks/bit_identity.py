@@ -211,12 +211,16 @@ def train_tables() -> dict[str, np.ndarray]:
                     _tensors(f"train/{name}/{member}", state, out)
         import pickle
 
-        for pkl in sorted(run.glob("*vecnormalize*.pkl")):
+        pkls = {p.name: p for p in run.glob("*vecnormalize*.pkl")}
+        first = run / "stage1" / "best_vecnormalize.pkl"  # a fine-tuned run's first stage
+        if first.is_file():  # (its table keeps the name of the copy the run kept before)
+            pkls["stage1_best_vecnormalize.pkl"] = first
+        for name, pkl in sorted(pkls.items()):
             with pkl.open("rb") as fh:
                 vn = pickle.load(fh)
-            out[f"train/{pkl.name}/obs_mean"] = vn.obs_rms.mean
-            out[f"train/{pkl.name}/obs_var"] = vn.obs_rms.var
-            out[f"train/{pkl.name}/ret_var"] = np.asarray(vn.ret_rms.var)
+            out[f"train/{name}/obs_mean"] = vn.obs_rms.mean
+            out[f"train/{name}/obs_var"] = vn.obs_rms.var
+            out[f"train/{name}/ret_var"] = np.asarray(vn.ret_rms.var)
         lines = (run / "evaluations.csv").read_text().splitlines()
         header = lines[0].split(",")
         keep = [j for j, h in enumerate(header) if h not in ("wall_s",)]

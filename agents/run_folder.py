@@ -1,0 +1,352 @@
+"""A training run's folder: what :mod:`agents.train` writes, :mod:`agents.sweep` reports and
+:mod:`agents.evaluate` reads, in one place (layout: ``docs/sweeps.md``, "The run folder").
+
+A run folder holds ``config.yaml`` (the resolved :class:`~agents.config.TrainConfig`),
+``evaluations.csv`` (one row per evaluation, :func:`evaluation_columns`), the best model so
+far (``best_model.zip``, ``best_vecnormalize.pkl``), the final one (``final_model.zip``,
+``final_vecnormalize.pkl``), ``checkpoints/`` (``ppo_<N>_steps.zip`` with
+``ppo_vecnormalize_<N>_steps.pkl``) and ``tb/``. A fine-tuned run (a config with a
+``finetune`` stage) keeps its first stage in ``stage1/``, a run folder of its own, and is
+itself a run initialised from ``stage1/``'s best model: its log starts with the first stage's
+rows, so that one ``evaluations.csv`` covers the whole training.
+
+A shipped task folder (``earthworm_gym/pretrained/<task>``) is read as runs too
+(:func:`shipped_seed_runs`): each ``seeds/s<k>/`` (``model.zip``, ``vecnormalize.pkl``) is a
+run of the folder's ``config.yaml`` with ``train.seed = k``; the folder's ``evaluations.csv``
+is the log of the seed its ``config.yaml`` names.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import re
+import shutil
+import zipfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from agents.tasks import task_for_env_id
+
+if TYPE_CHECKING:
+    from agents.config import TrainConfig
+
+__all__ = ["BEST_MODEL", "BEST_VECNORMALIZE", "CHECKPOINTS", "CONFIG", "DONE_MARKER",
+           "EVALUATIONS", "FINAL_MODEL", "FINAL_VECNORMALIZE", "FIRST_STAGE", "RUN_FILES",
+           "SWEEP_STATE_FILE", "Checkpoint", "Evaluation", "EvaluationLog", "RunFolder",
+           "RunSource", "Score", "best_score", "best_so_far", "evaluation_columns",
+           "first_crossing", "model_steps", "shipped_seed_runs"]
+
+CONFIG = "config.yaml"
+EVALUATIONS = "evaluations.csv"
+BEST_MODEL = "best_model.zip"
+BEST_VECNORMALIZE = "best_vecnormalize.pkl"
+FINAL_MODEL = "final_model.zip"
+FINAL_VECNORMALIZE = "final_vecnormalize.pkl"
+CHECKPOINTS = "checkpoints"
+TENSORBOARD = "tb"
+#: the first stage of a fine-tuned run, a run folder inside it
+FIRST_STAGE = "stage1"
+#: the files a finished run holds for evaluation
+RUN_FILES = (CONFIG, BEST_MODEL, BEST_VECNORMALIZE, EVALUATIONS)
+#: a sweep trial's marker in its run folder, written once its training finished
+DONE_MARKER = "done.json"
+#: a sweep folder's state file (``agents.sweep``)
+SWEEP_STATE_FILE = "sweep.json"
+#: a shipped task folder's seeds (``earthworm_gym.pretrained.seed_paths``)
+SHIPPED_SEEDS = "seeds"
+SHIPPED_MODEL = "model.zip"
+SHIPPED_VECNORMALIZE = "vecnormalize.pkl"
+
+_CHECKPOINT = re.compile(r"ppo_(\d+)_steps\.zip")
+
+
+# ----------------------------------------------------------------------------- evaluations.csv
+def evaluation_columns(metric: str) -> list[str]:
+    """The columns of ``evaluations.csv`` for a task whose training metric is ``metric``:
+    steps, wall seconds, mean undiscounted return, mean metric, mean episode length (s)."""
+    return ["timesteps", "wall_s", "mean_reward", metric, "mean_episode_s"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """One evaluation: ``timesteps`` (steps), ``wall_s`` (s since the run began),
+    ``mean_reward``, ``metric`` (the task's training metric) and ``mean_episode_s`` (s),
+    means over the evaluation episodes. Read from a log, the values are the logged
+    (rounded) ones."""
+
+    timesteps: int
+    wall_s: float
+    mean_reward: float
+    metric: float
+    mean_episode_s: float
+
+    def cells(self) -> list[Any]:
+        """The row as written (wall to 0.1 s, means to 5 decimals, episode to 0.01 s)."""
+        return [self.timesteps, f"{self.wall_s:.1f}", f"{self.mean_reward:.5f}",
+                f"{self.metric:.5f}", f"{self.mean_episode_s:.2f}"]
+
+
+class EvaluationLog:
+    """A run's ``evaluations.csv`` for the training metric ``metric`` (its column name)."""
+
+    def __init__(self, path: Path, metric: str) -> None:
+        self.path = Path(path)
+        self.metric = metric
+        self.columns = evaluation_columns(metric)
+
+    def start(self) -> None:
+        """Write the header if the file does not exist yet."""
+        if not self.path.exists():
+            with self.path.open("w", newline="") as fh:
+                csv.writer(fh).writerow(self.columns)
+
+    def append(self, evaluation: Evaluation) -> None:
+        """Add one row."""
+        with self.path.open("a", newline="") as fh:
+            csv.writer(fh).writerow(evaluation.cells())
+
+    def read(self, strict: bool = True) -> list[Evaluation]:
+        """The logged evaluations, in order ([] without a file).
+
+        ``strict``: the columns must be :attr:`columns` (``ValueError`` naming the file
+        otherwise, e.g. a run begun by an older ``agents.train``); else only ``timesteps``,
+        ``wall_s`` and the metric are needed (others read as NaN) and unreadable rows (one
+        being written) are skipped."""
+        if not self.path.is_file():
+            return []
+        with self.path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows = list(reader)
+        columns = reader.fieldnames or []
+        if strict and columns != self.columns:
+            raise ValueError(f"{self.path}: columns {columns}, expected {self.columns}; resume "
+                             "runs with the train.py version that began them")
+        if not {"timesteps", "wall_s", self.metric} <= set(columns):
+            raise ValueError(f"{str(self.path)!r}: columns {columns}, expected timesteps, wall_s "
+                             f"and the task's training metric {self.metric!r}")
+        out = []
+        for r in rows:
+            try:
+                out.append(Evaluation(int(r["timesteps"]), float(r["wall_s"]),
+                                      float(r.get("mean_reward") or math.nan), float(r[self.metric]),
+                                      float(r.get("mean_episode_s") or math.nan)))
+            except (TypeError, ValueError):
+                if strict:
+                    raise ValueError(f"{str(self.path)!r}: unreadable row {r}") from None
+        return out
+
+    def keep_until(self, steps: int) -> None:
+        """Drop the rows logged after ``steps`` (a resumed run runs those steps again)."""
+        if not self.path.exists():
+            return
+        lines = self.path.read_text().splitlines(keepends=True)
+        kept = lines[:1] + [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= steps]
+        self.path.write_text("".join(kept))
+
+    def last_wall(self) -> float:
+        """The wall seconds of the last row (0 without one)."""
+        rows = self.read(strict=False)
+        return rows[-1].wall_s if rows else 0.0
+
+
+# ----------------------------------------------------------------------------- best so far
+#: an evaluation's rank: a tuple, larger is better
+Score = Callable[[Evaluation], tuple[float, ...]]
+
+
+def best_score(best_by: str, env_id: str) -> Score:
+    """The ordering of ``train.best_by``: "reward", the mean return; "task", the task's
+    training metric (``agents.tasks``), then, for a task that ranks by episode length
+    (success ends an episode), the shorter mean episode."""
+    if best_by == "reward":
+        return lambda e: (e.mean_reward,)
+    if best_by != "task":
+        raise ValueError(f"best_by = {best_by!r}: must be reward or task")
+    if not task_for_env_id(env_id).rank_by_episode_length:
+        return lambda e: (e.metric,)
+    return lambda e: (e.metric, -e.mean_episode_s)
+
+
+def best_so_far(evaluations: Sequence[Evaluation], score: Score) -> tuple[float, ...]:
+    """The best ``score`` of ``evaluations`` (``(-inf,)`` without one)."""
+    return max((score(e) for e in evaluations), default=(-math.inf,))
+
+
+def first_crossing(evaluations: Sequence[Evaluation], threshold: float | None
+                   ) -> Evaluation | None:
+    """The first evaluation whose metric reaches ``threshold`` (None: none, or no threshold)."""
+    if threshold is None:
+        return None
+    return next((e for e in evaluations if e.metric >= threshold), None)
+
+
+# ----------------------------------------------------------------------------- the folder
+@dataclasses.dataclass(frozen=True)
+class Checkpoint:
+    """A checkpoint: its step count, model zip and normalisation statistics."""
+
+    steps: int
+    model: Path
+    vecnormalize: Path
+
+
+def model_steps(path: Path) -> int | None:
+    """The step count saved in a stable-baselines3 model zip (None if unreadable)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            return int(json.loads(zf.read("data"))["num_timesteps"])
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class RunFolder:
+    """The files of the run in folder ``path`` (none of them need exist)."""
+
+    path: Path
+
+    @property
+    def config(self) -> Path:
+        return self.path / CONFIG
+
+    @property
+    def evaluations(self) -> Path:
+        return self.path / EVALUATIONS
+
+    @property
+    def best_model(self) -> Path:
+        return self.path / BEST_MODEL
+
+    @property
+    def best_vecnormalize(self) -> Path:
+        return self.path / BEST_VECNORMALIZE
+
+    @property
+    def final_model(self) -> Path:
+        return self.path / FINAL_MODEL
+
+    @property
+    def final_vecnormalize(self) -> Path:
+        return self.path / FINAL_VECNORMALIZE
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.path / CHECKPOINTS
+
+    @property
+    def tensorboard(self) -> Path:
+        return self.path / TENSORBOARD
+
+    @property
+    def first_stage(self) -> RunFolder:
+        """The first stage of a fine-tuned run (``stage1/``)."""
+        return RunFolder(self.path / FIRST_STAGE)
+
+    @property
+    def finished(self) -> bool:
+        """Its training ended (``final_model.zip`` written)."""
+        return self.final_model.is_file()
+
+    def log(self, metric: str) -> EvaluationLog:
+        """Its ``evaluations.csv`` for the training metric ``metric``."""
+        return EvaluationLog(self.evaluations, metric)
+
+    def checkpoints(self) -> list[Checkpoint]:
+        """Its checkpoints, by step count."""
+        found = []
+        for p in self.checkpoint_dir.glob("ppo_*_steps.zip"):
+            m = _CHECKPOINT.fullmatch(p.name)
+            if m:
+                n = int(m.group(1))
+                found.append(Checkpoint(n, p, self.checkpoint_dir / f"ppo_vecnormalize_{n}_steps.pkl"))
+        return sorted(found, key=lambda c: c.steps)
+
+    def last_checkpoint(self) -> Checkpoint | None:
+        """The checkpoint with the most steps (None without one)."""
+        found = self.checkpoints()
+        return found[-1] if found else None
+
+    def resumable(self) -> bool:
+        """A checkpoint to resume from, in the run or in its first stage."""
+        return bool(self.checkpoints() or self.first_stage.checkpoints())
+
+    def save(self, model: Any, venv: Any, best: bool) -> None:
+        """Save ``model`` (SB3) and ``venv``'s statistics (``VecNormalize``) as the best
+        model so far (``best``) or as the final one."""
+        model.save(self.best_model if best else self.final_model)
+        venv.save(str(self.best_vecnormalize if best else self.final_vecnormalize))
+
+    def start_from(self, source: RunFolder) -> None:
+        """Begin this run where the finished run ``source`` ended: its log and its best
+        model and statistics become this run's (copies), replacing any of a previous attempt."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        for src, dst in ((source.evaluations, self.evaluations), (source.best_model, self.best_model),
+                         (source.best_vecnormalize, self.best_vecnormalize)):
+            shutil.copyfile(src, dst)
+
+    def load_config(self) -> TrainConfig:
+        """Its validated ``config.yaml``."""
+        from agents.config import TrainConfig
+
+        return TrainConfig.from_yaml(self.config)
+
+
+# ----------------------------------------------------------------------------- runs to evaluate
+@dataclasses.dataclass(frozen=True)
+class RunSource:
+    """A run as evaluation reads it: ``path`` (its folder), ``config`` (its ``config.yaml``;
+    ``seed`` replaces its ``train.seed`` where not None), its best ``model`` (with its
+    statistics beside it) and its ``evaluations`` log (None: none kept)."""
+
+    path: Path
+    config: Path
+    model: Path
+    evaluations: Path | None
+    seed: int | None = None
+
+    @classmethod
+    def of_run(cls, folder: Path) -> RunSource:
+        """A run folder written by ``agents.train``."""
+        run = RunFolder(folder)
+        return cls(folder, run.config, run.best_model, run.evaluations)
+
+    def missing(self) -> list[str]:
+        """The names of the files it lacks."""
+        stats = self.model.with_name(BEST_VECNORMALIZE if self.model.name == BEST_MODEL
+                                     else SHIPPED_VECNORMALIZE)
+        files = [self.config, self.model, stats] + ([self.evaluations] if self.evaluations else [])
+        return [p.name for p in files if not p.is_file()]
+
+    def load_config(self) -> TrainConfig:
+        """Its validated config, with :attr:`seed` as ``train.seed`` where set."""
+        from agents.config import TrainConfig
+
+        return TrainConfig.from_yaml(self.config, None if self.seed is None
+                                     else {"train": {"seed": self.seed}})
+
+
+def shipped_seed_runs(folder: Path) -> list[RunSource] | None:
+    """The seeds of a shipped task folder as runs (``seeds/s<k>``, by k), or None if
+    ``folder`` is not one (no ``config.yaml`` with a ``seeds/`` folder of ``s<k>`` runs)."""
+    config = folder / CONFIG
+    seeds = folder / SHIPPED_SEEDS
+    if not (config.is_file() and seeds.is_dir()):
+        return None
+    found = []
+    for d in seeds.iterdir():
+        m = re.fullmatch(r"s(\d+)", d.name)
+        if m and (d / SHIPPED_MODEL).is_file():
+            found.append((int(m.group(1)), d))
+    if not found:
+        return None
+    from agents.config import TrainConfig
+
+    logged = TrainConfig.from_yaml(config).train.seed  # the seed whose log the folder keeps
+    log = folder / EVALUATIONS
+    return [RunSource(d, config, d / SHIPPED_MODEL,
+                      log if k == logged and log.is_file() else None, k)
+            for k, d in sorted(found)]
