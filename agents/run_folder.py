@@ -33,12 +33,13 @@ from agents.tasks import task_for_env_id
 
 if TYPE_CHECKING:
     from agents.config import TrainConfig
+    from agents.tasks import TaskSpec
 
 __all__ = ["BEST_MODEL", "BEST_VECNORMALIZE", "CHECKPOINTS", "CONFIG", "DONE_MARKER",
            "EVALUATIONS", "FINAL_MODEL", "FINAL_VECNORMALIZE", "FIRST_STAGE", "RUN_FILES",
            "SWEEP_STATE_FILE", "Checkpoint", "Evaluation", "EvaluationLog", "RunFolder",
-           "RunSource", "Score", "best_score", "best_so_far", "evaluation_columns",
-           "first_crossing", "model_steps", "shipped_seed_runs"]
+           "RunSource", "Score", "best_score", "best_so_far", "crossing_threshold",
+           "evaluation_columns", "first_crossing", "model_steps", "shipped_seed_runs"]
 
 CONFIG = "config.yaml"
 EVALUATIONS = "evaluations.csv"
@@ -176,6 +177,13 @@ def best_so_far(evaluations: Sequence[Evaluation], score: Score) -> tuple[float,
     return max((score(e) for e in evaluations), default=(-math.inf,))
 
 
+def crossing_threshold(spec: TaskSpec) -> float | None:
+    """The level of ``spec``'s training metric whose first crossing reports give (the
+    task's ``threshold``, on the metric's scale; None: the task sets none)."""
+    threshold = getattr(spec, "threshold", None)
+    return None if threshold is None else float(threshold)
+
+
 def first_crossing(evaluations: Sequence[Evaluation], threshold: float | None
                    ) -> Evaluation | None:
     """The first evaluation whose metric reaches ``threshold`` (None: none, or no threshold)."""
@@ -246,10 +254,9 @@ class RunFolder:
         """The first stage of a fine-tuned run (``stage1/``)."""
         return RunFolder(self.path / FIRST_STAGE)
 
-    @property
-    def finished(self) -> bool:
-        """Its training ended (``final_model.zip`` written)."""
-        return self.final_model.is_file()
+    def final_steps(self) -> int | None:
+        """The step count of its final model (None: none saved, its training has not ended)."""
+        return model_steps(self.final_model)
 
     def log(self, metric: str) -> EvaluationLog:
         """Its ``evaluations.csv`` for the training metric ``metric``."""
@@ -271,8 +278,10 @@ class RunFolder:
         return found[-1] if found else None
 
     def resumable(self) -> bool:
-        """A checkpoint to resume from, in the run or in its first stage."""
-        return bool(self.checkpoints() or self.first_stage.checkpoints())
+        """Something to resume from: a checkpoint of the run, or a first stage
+        (``stage1/``) with a checkpoint or finished."""
+        stage = self.first_stage
+        return bool(self.checkpoints() or stage.checkpoints()) or stage.final_steps() is not None
 
     def save(self, model: Any, venv: Any, best: bool) -> None:
         """Save ``model`` (SB3) and ``venv``'s statistics (``VecNormalize``) as the best
@@ -299,12 +308,13 @@ class RunFolder:
 @dataclasses.dataclass(frozen=True)
 class RunSource:
     """A run as evaluation reads it: ``path`` (its folder), ``config`` (its ``config.yaml``;
-    ``seed`` replaces its ``train.seed`` where not None), its best ``model`` (with its
-    statistics beside it) and its ``evaluations`` log (None: none kept)."""
+    ``seed`` replaces its ``train.seed`` where not None), its best ``model`` with its
+    ``vecnormalize`` statistics, and its ``evaluations`` log (None: none kept)."""
 
     path: Path
     config: Path
     model: Path
+    vecnormalize: Path
     evaluations: Path | None
     seed: int | None = None
 
@@ -312,14 +322,13 @@ class RunSource:
     def of_run(cls, folder: Path) -> RunSource:
         """A run folder written by ``agents.train``."""
         run = RunFolder(folder)
-        return cls(folder, run.config, run.best_model, run.evaluations)
+        return cls(folder, run.config, run.best_model, run.best_vecnormalize, run.evaluations)
 
     def missing(self) -> list[str]:
         """The names of the files it lacks."""
-        stats = self.model.with_name(BEST_VECNORMALIZE if self.model.name == BEST_MODEL
-                                     else SHIPPED_VECNORMALIZE)
-        files = [self.config, self.model, stats] + ([self.evaluations] if self.evaluations else [])
-        return [p.name for p in files if not p.is_file()]
+        files = [self.config, self.model, self.vecnormalize]
+        return [p.name for p in files + ([self.evaluations] if self.evaluations else [])
+                if not p.is_file()]
 
     def load_config(self) -> TrainConfig:
         """Its validated config, with :attr:`seed` as ``train.seed`` where set."""
@@ -347,6 +356,6 @@ def shipped_seed_runs(folder: Path) -> list[RunSource] | None:
 
     logged = TrainConfig.from_yaml(config).train.seed  # the seed whose log the folder keeps
     log = folder / EVALUATIONS
-    return [RunSource(d, config, d / SHIPPED_MODEL,
+    return [RunSource(d, config, d / SHIPPED_MODEL, d / SHIPPED_VECNORMALIZE,
                       log if k == logged and log.is_file() else None, k)
             for k, d in sorted(found)]

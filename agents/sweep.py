@@ -76,17 +76,24 @@ from typing import Any
 import yaml
 
 from agents.config import TrainConfig
-from agents.run_folder import DONE_MARKER, SWEEP_STATE_FILE, Evaluation, RunFolder, first_crossing, model_steps
+from agents.run_folder import (
+    DONE_MARKER,
+    SWEEP_STATE_FILE,
+    Evaluation,
+    RunFolder,
+    crossing_threshold,
+    first_crossing,
+    model_steps,
+)
 from agents.tasks import task_for_env_id
 
-__all__ = ["DONE_MARKER", "ERROR_FILE", "FORCED", "LOG_FILE", "REPORT_EVERY_S", "STATE_FILE", "Sweep", "SweepError",
+__all__ = ["ERROR_FILE", "FORCED", "LOG_FILE", "REPORT_EVERY_S", "Sweep", "SweepError",
            "Trial", "main", "parse_set", "plan_sweep", "resume_sweep", "run_sweep", "run_trial",
            "trial_rows", "trial_status", "write_reports"]
 
-#: the sweep's state in DIR: the command and the trials with their resolved configs
-STATE_FILE = SWEEP_STATE_FILE
-# DONE_MARKER (agents.run_folder), in a trial's folder: written when its training finished,
-# {"steps", "wall_s", "finished"}
+# The sweep's state in DIR, SWEEP_STATE_FILE (the command and the trials with their resolved
+# configs), and a trial's DONE_MARKER ({"steps", "wall_s", "finished"}, written once its
+# training finished) are named by agents.run_folder, which evaluation reads them through.
 #: in a trial's folder: the traceback of its last failed attempt
 ERROR_FILE = "error.txt"
 #: in a trial's folder: the output of its training (all attempts)
@@ -392,22 +399,22 @@ def run_trial(config: Mapping[str, Mapping[str, Any]], out: Path) -> dict[str, A
     done = out / DONE_MARKER
     if done.is_file():
         return json.loads(done.read_text())
-    cfg = TrainConfig.from_dict(config, source=str(out))
-    metric = task_for_env_id(cfg.env.id).training_metric[0]
     run = RunFolder(out)
     resume = run.resumable()
     if out.exists() and not resume:  # an attempt stopped before its first checkpoint
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / ERROR_FILE).unlink(missing_ok=True)
-    rows = _evaluations(run, metric) if resume else []
-    prior_wall = rows[-1].wall_s if rows else 0.0
     with (out / LOG_FILE).open("a", buffering=1) as log, \
             contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
         print(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} agents.sweep: "
               f"{'resuming from the last checkpoint' if resume else 'starting'}")
         start = time.perf_counter()
         try:
+            cfg = TrainConfig.from_dict(config, source=str(out))
+            metric = task_for_env_id(cfg.env.id).training_metric[0]
+            rows = _evaluations(run, metric) if resume else []
+            prior_wall = rows[-1].wall_s if rows else 0.0
             train(cfg, out, resume=resume)
         except BaseException:
             text = traceback.format_exc()
@@ -470,8 +477,7 @@ def trial_status(sweep_dir: Path, name: str, running: Iterable[str] = (),
 def _task_metric_and_threshold(env_id: str) -> tuple[str, float | None]:
     """The task's training metric (``evaluations.csv`` column) and its threshold (None: none)."""
     spec = task_for_env_id(env_id)
-    threshold = getattr(spec, "threshold", None)  # a TaskSpec field on the training metric's scale
-    return spec.training_metric[0], None if threshold is None else float(threshold)
+    return spec.training_metric[0], crossing_threshold(spec)
 
 
 def _format(value: Any) -> str:
@@ -617,7 +623,7 @@ def _start_ray(address: str | None) -> bool:
 
 
 def _save_state(sweep: Sweep, sweep_dir: Path) -> None:
-    _write_atomic(sweep_dir / STATE_FILE, json.dumps(sweep.to_json(), indent=1) + "\n")
+    _write_atomic(sweep_dir / SWEEP_STATE_FILE, json.dumps(sweep.to_json(), indent=1) + "\n")
 
 
 def run_sweep(sweep: Sweep, sweep_dir: Path, max_concurrent: int | None = None,
@@ -776,11 +782,11 @@ def resume_sweep(sweep_dir: Path, command: str = "", max_concurrent: int | None 
     trials are kept, the others run (from their last checkpoint where they have one).
     Raises :class:`SweepError` for a folder without a sweep, or a stored config that no
     longer validates."""
-    state = sweep_dir / STATE_FILE
+    state = sweep_dir / SWEEP_STATE_FILE
     if not sweep_dir.is_dir():
         raise SweepError(f"--resume {str(sweep_dir)!r}: no such folder")
     if not state.is_file():
-        raise SweepError(f"--resume {str(sweep_dir)!r}: no {STATE_FILE} in it (not a sweep folder)")
+        raise SweepError(f"--resume {str(sweep_dir)!r}: no {SWEEP_STATE_FILE} in it (not a sweep folder)")
     try:
         sweep = Sweep.from_json(json.loads(state.read_text()), str(state))
     except json.JSONDecodeError as exc:
@@ -799,7 +805,7 @@ def resume_sweep(sweep_dir: Path, command: str = "", max_concurrent: int | None 
 # ----------------------------------------------------------------------------- command line
 def _check_out(out: Path) -> None:
     """``SweepError`` if ``out`` holds a sweep or other files already."""
-    if (out / STATE_FILE).is_file():
+    if (out / SWEEP_STATE_FILE).is_file():
         raise SweepError(f"--out {str(out)!r}: holds a sweep already; continue it with --resume "
                          f"{str(out)!r}, or give another --out")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):

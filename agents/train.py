@@ -42,7 +42,7 @@ import numpy as np
 import yaml
 
 from agents.config import TrainConfig
-from agents.run_folder import Evaluation, RunFolder, best_score, model_steps
+from agents.run_folder import Evaluation, RunFolder, best_score, best_so_far, model_steps
 from agents.tasks import task_for_env_id
 from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
 
@@ -139,7 +139,7 @@ def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_
         def _on_training_start(self) -> None:
             self.next_eval = self.num_timesteps + t.eval_every
             log.start()
-            self.best = max((score(e) for e in log.read()), default=(-np.inf,))
+            self.best = best_so_far(log.read(), score)
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -291,8 +291,9 @@ def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) 
     from stable_baselines3.common.vec_env import VecNormalize
 
     run, config = stage.run, stage.config
-    if resume and run.finished:
-        print(f"{run.path}: finished already")
+    trained = run.final_steps()
+    if resume and trained is not None and trained >= stage.end:
+        print(f"{run.path}: trained to {trained} steps already")
         return
     checkpoint = run.last_checkpoint() if resume else None
     if resume and checkpoint is None and stage.init_from is None:
@@ -391,12 +392,12 @@ def main(argv: list[str] | None = None) -> None:
         overrides["train"]["seed"] = args.seed
     try:
         if args.resume is not None:
-            config = TrainConfig.from_yaml(args.resume / "config.yaml", overrides)
+            config = load_config(args.resume / "config.yaml", overrides)
             out = args.resume
         else:
             if args.config is None:
                 ap.error("a config file (or --resume DIR) is required")
-            config = TrainConfig.from_yaml(args.config, overrides)
+            config = load_config(args.config, overrides)
             out = args.out or Path("runs") / f"{args.config.stem}_s{config.train.seed}"
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

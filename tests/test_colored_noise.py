@@ -3,7 +3,8 @@ explores with it, as agents.train configures it."""
 
 from __future__ import annotations
 
-import json
+import pickle
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,16 +13,28 @@ import torch
 import yaml
 
 from agents import train
+from agents.config import TrainConfig
+from agents.run_folder import RunFolder
 from earthworm_gym.integrations.colored_noise import ColoredNoisePolicy, powerlaw_noise
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _config(tmp_path: Path, **ppo) -> dict:
+#: a tiny run: 192 steps of 3 robots, evaluated and checkpointed every 96
+TINY = {"env": {"max_episode_steps": 20},
+        "train": {"total_timesteps": 192, "eval_every": 96, "eval_episodes": 3,
+                  "checkpoint_every": 96, "progress_bar": False}}
+
+
+def _config(tmp_path: Path, sections: dict | None = None, **ppo) -> TrainConfig:
+    """The Straight config on 3 robots, without a finetune stage, with ``ppo`` keys and
+    ``sections`` (section -> keys) replaced."""
     cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight.yaml").read_text())
     cfg["env"]["num_envs"] = 3
     cfg["ppo"].update({"batch_size": 96, "n_steps": 32, "noise_beta": 0.0, **ppo})
     cfg["finetune"] = {"total_timesteps": 0}
+    for section, values in (sections or {}).items():
+        cfg[section].update(values)
     path = tmp_path / "cfg.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return train.load_config(path)
@@ -94,37 +107,12 @@ def test_coloured_noise_run_saves_and_reloads(tmp_path):
     policy class, noise settings and weights."""
     from stable_baselines3 import PPO
 
-    cfg = _config(tmp_path, noise_beta=1.0, noise_steps=64, n_epochs=1)
-    cfg["env"]["max_episode_steps"] = 20
-    cfg["train"].update(total_timesteps=192, eval_every=96, eval_episodes=3,
-                        checkpoint_every=96, progress_bar=False)
+    cfg = _config(tmp_path, TINY, noise_beta=1.0, noise_steps=64, n_epochs=1)
     out = train.train(cfg, tmp_path / "run")
     model = PPO.load(out / "final_model.zip", device="cpu")
     assert isinstance(model.policy, ColoredNoisePolicy)
     assert (model.policy.noise_beta, model.policy.noise_steps) == (1.0, 64)
-    assert train.load_config(out / "config.yaml")["ppo"]["noise_beta"] == 1.0
-
-
-def test_finetune_stage_continues_the_run_with_its_own_rate_and_noise(tmp_path):
-    """With a finetune section the run goes on from the first stage's best model: the
-    step count, the evaluation log and the checkpoints continue, the final model has the
-    second stage's learning rate and noise colour and the first stage's architecture."""
-    from stable_baselines3 import PPO
-
-    cfg = _config(tmp_path, noise_beta=1.0, noise_steps=64, n_epochs=1)
-    cfg["env"]["max_episode_steps"] = 20
-    cfg["train"].update(total_timesteps=192, eval_every=96, eval_episodes=3,
-                        checkpoint_every=96, progress_bar=False)
-    cfg["finetune"].update(total_timesteps=192, learning_rate=2e-5, noise_beta=0.0)
-    out = train.train(cfg, tmp_path / "run")
-    final = PPO.load(out / "final_model.zip", device="cpu")
-    assert final.num_timesteps == 384
-    assert final.policy.noise_beta == 0.0 and final.learning_rate == pytest.approx(2e-5)
-    assert final.lr_schedule(0.5) == pytest.approx(2e-5)
-    steps = [int(r.split(",")[0]) for r in (out / "evaluations.csv").read_text().split()[1:]]
-    assert steps == [96, 192, 288, 384]
-    assert {int(p.stem.split("_")[1]) for p in (out / "checkpoints").glob("ppo_*_steps.zip")} \
-        == {96, 192, 288, 384}
+    assert train.load_config(out / "config.yaml").ppo.noise_beta == 1.0
 
 
 @pytest.mark.parametrize("ppo, finetune, match", [
@@ -144,38 +132,135 @@ def test_finetune_settings_are_validated(tmp_path, ppo, finetune, match):
         train.load_config(path)
 
 
-def _two_stage_config(tmp_path: Path) -> dict:
-    cfg = _config(tmp_path, noise_beta=1.0, noise_steps=64, n_epochs=1)
-    cfg["env"]["max_episode_steps"] = 20
-    cfg["train"].update(total_timesteps=192, eval_every=96, eval_episodes=3,
-                        checkpoint_every=96, progress_bar=False)
-    cfg["finetune"].update(total_timesteps=192, learning_rate=2e-5, lr_schedule="linear",
-                           noise_beta=0.0)
-    return cfg
+def _two_stage_config(tmp_path: Path) -> TrainConfig:
+    """The tiny pink-noise run, then 192 steps of fine-tuning with white noise and a
+    linear rate from 2e-5."""
+    return _config(tmp_path, {**TINY, "finetune": {"total_timesteps": 192, "learning_rate": 2e-5,
+                                                  "lr_schedule": "linear", "noise_beta": 0.0}},
+                   noise_beta=1.0, noise_steps=64, n_epochs=1)
 
 
-@pytest.mark.parametrize("lost", [[384], [288, 384]])
-def test_resume_into_and_within_the_second_stage(tmp_path, lost):
-    """A run that stopped in its second stage resumes there: from its last stage-2
-    checkpoint, or, if it stopped before the first one, from the first stage's best model
-    again (not from a best_model.zip that stage-2 evaluations replaced); the evaluation
-    log stays one row per evaluation step and the run ends at the full step count with
-    the second stage's settings. The linear rate runs from lr0 down over that stage."""
+def _steps(log: Path) -> list[int]:
+    return [int(r.split(",")[0]) for r in log.read_text().split()[1:]]
+
+
+def _checkpoint_steps(run: RunFolder) -> list[int]:
+    return [c.steps for c in run.checkpoints()]
+
+
+@pytest.fixture(scope="module")
+def two_stage_run(tmp_path_factory) -> tuple[TrainConfig, Path]:
+    """(config, folder) of an uninterrupted two-stage training; tests work on copies."""
+    tmp = tmp_path_factory.mktemp("two_stage")
+    cfg = _two_stage_config(tmp)
+    return cfg, train.train(cfg, tmp / "run")
+
+
+def _copy(two_stage_run, tmp_path: Path) -> tuple[TrainConfig, Path]:
+    cfg, out = two_stage_run
+    shutil.copytree(out, tmp_path / "run")
+    return cfg, tmp_path / "run"
+
+
+def test_finetune_is_a_run_initialised_from_the_first_stage(two_stage_run):
+    """With a finetune section the training is two runs: the first stage, an ordinary run
+    in ``stage1/`` (the config without the finetune stage), then the run in the folder
+    itself, initialised from the first stage's best model and statistics: its step count
+    and evaluation log continue the first stage's, its checkpoints are its own, its final
+    model has the finetune learning rate and noise colour and the first stage's
+    architecture. The linear rate runs from lr0 down over the fine-tuning steps."""
     from stable_baselines3 import PPO
 
-    cfg = _two_stage_config(tmp_path)
-    out = train.train(cfg, tmp_path / "run")
-    assert json.loads((out / train.STAGE2_MARKER).read_text()) == {"steps": 192}
-    final = PPO.load(out / "final_model.zip", device="cpu")
+    cfg, out = two_stage_run
+    run = RunFolder(out)
+    first = run.first_stage
+    assert [s.run for s in train.stages(cfg, out)] == [first, run]
+    assert train.stages(cfg, out)[1].init_from == first
+    assert train.load_config(run.config) == cfg
+    assert train.load_config(first.config).finetune.total_timesteps == 0
+    assert _steps(first.evaluations) == [96, 192] and _steps(run.evaluations) == [96, 192, 288, 384]
+    assert run.evaluations.read_text().splitlines()[:3] == first.evaluations.read_text().splitlines()
+    assert _checkpoint_steps(first) == [96, 192] and _checkpoint_steps(run) == [288, 384]
+    stage1 = PPO.load(first.final_model, device="cpu")
+    assert stage1.num_timesteps == 192 and stage1.policy.noise_beta == 1.0
+    final = PPO.load(run.final_model, device="cpu")
+    assert final.num_timesteps == 384 and final.policy.noise_beta == 0.0
+    assert isinstance(final.policy, ColoredNoisePolicy) and final.policy.noise_steps == 64
     total = 384
     assert final.lr_schedule(1.0 - 192 / total) == pytest.approx(2e-5)  # the stage's start
     assert final.lr_schedule(1.0 - 288 / total) == pytest.approx(1e-5)  # half way
-    for steps in lost:  # as if the run had stopped before these checkpoints
-        (out / "checkpoints" / f"ppo_{steps}_steps.zip").unlink()
-        (out / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl").unlink()
-    (out / "final_model.zip").unlink()
-    train.train(train.load_config(out / "config.yaml"), out, resume=True)
-    resumed = PPO.load(out / "final_model.zip", device="cpu")
-    assert resumed.num_timesteps == total and resumed.policy.noise_beta == 0.0
-    steps = [int(r.split(",")[0]) for r in (out / "evaluations.csv").read_text().split()[1:]]
-    assert steps == [96, 192, 288, 384]
+
+
+def _model_arrays(run: RunFolder) -> dict[str, np.ndarray]:
+    """The final policy's weights and the final normalisation statistics of ``run``."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    model = PPO.load(run.final_model, device="cpu")
+    arrays = {k: v.numpy() for k, v in model.policy.state_dict().items()}
+    with run.final_vecnormalize.open("rb") as fh:
+        stats = pickle.load(fh)
+    assert isinstance(stats, VecNormalize)
+    arrays.update(obs_mean=stats.obs_rms.mean, obs_var=stats.obs_rms.var,
+                  ret_var=np.asarray(stats.ret_rms.var))
+    return arrays
+
+
+def _without_wall(log: Path) -> list[list[str]]:
+    return [row[:1] + row[2:] for row in (r.split(",") for r in log.read_text().splitlines())]
+
+
+def _drop_second_stage(run: RunFolder) -> None:
+    """The folder as a training stopped before the second stage's first checkpoint leaves it."""
+    shutil.rmtree(run.checkpoint_dir)
+    for path in (run.final_model, run.final_vecnormalize, run.best_model, run.best_vecnormalize):
+        path.unlink()
+    lines = run.evaluations.read_text().splitlines(keepends=True)
+    run.evaluations.write_text("".join(lines[:-1]))  # its first evaluation (288) logged
+
+
+def test_resume_before_the_second_stage_checkpoints_equals_the_uninterrupted_run(
+        two_stage_run, tmp_path):
+    """A training stopped after its first stage (before the fine-tuning run's first
+    checkpoint) resumes by starting the fine-tuning run again from the first stage's best
+    model, the ordinary start of a run initialised from another: the same evaluation log
+    (wall clock aside), final weights and normalisation statistics as without the stop."""
+    cfg, out = _copy(two_stage_run, tmp_path)
+    run = RunFolder(out)
+    _drop_second_stage(run)
+    train.train(train.load_config(run.config), out, resume=True)
+    assert _checkpoint_steps(run) == [288, 384]
+    assert _without_wall(run.evaluations) == _without_wall(RunFolder(two_stage_run[1]).evaluations)
+    want, got = _model_arrays(RunFolder(two_stage_run[1])), _model_arrays(run)
+    assert want.keys() == got.keys()
+    for key in want:
+        np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+
+
+@pytest.mark.parametrize("stopped", ["second stage", "first stage"])
+def test_resume_within_either_run(two_stage_run, tmp_path, stopped):
+    """A training stopped within a run resumes that run from its last checkpoint, as a
+    single run does (not bit-identical: a checkpoint does not keep the generators' states),
+    then goes on with the next one; the log stays one row per evaluation step and the
+    training ends at the full step count with the fine-tuning settings."""
+    from stable_baselines3 import PPO
+
+    _, out = _copy(two_stage_run, tmp_path)
+    run = RunFolder(out)
+    if stopped == "second stage":  # after its checkpoint at 288
+        lost = [run]
+    else:  # after the first stage's checkpoint at 96
+        _drop_second_stage(run)
+        run.evaluations.unlink()
+        lost = [run.first_stage]
+    for r in lost:
+        last = r.last_checkpoint()
+        last.model.unlink()
+        last.vecnormalize.unlink()
+        r.final_model.unlink()
+    train.train(train.load_config(run.config), out, resume=True)
+    resumed = PPO.load(run.final_model, device="cpu")
+    assert resumed.num_timesteps == 384 and resumed.policy.noise_beta == 0.0
+    assert _steps(run.evaluations) == [96, 192, 288, 384]
+    assert _steps(run.first_stage.evaluations) == [96, 192]
+    assert PPO.load(run.first_stage.final_model, device="cpu").num_timesteps == 192

@@ -22,10 +22,10 @@ def straight_speed(policy, physics_dt_factor: float = 1.0, seeds: int = 2) -> np
     """Centre-of-mass speed along the goal (mm/s) of ``seeds`` episodes of STEPS steps."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    cfg = train.load_config(pretrained.policy_dir("straight") / "config.yaml")
-    params = train.robot_params(cfg)
-    cfg["robot"]["overrides"] = {"physics_dt": params.physics_dt / physics_dt_factor}
-    cfg["env"]["max_episode_steps"] = STEPS + 1
+    path = pretrained.policy_dir("straight") / "config.yaml"
+    params = train.load_config(path).robot.params()
+    cfg = train.load_config(path, {"robot": {"overrides": {"physics_dt": params.physics_dt / physics_dt_factor}},
+                                   "env": {"max_episode_steps": STEPS + 1}})
     venv = train.make_vec_env(cfg, seeds, seed=0)
     if policy == "learned":
         from stable_baselines3 import PPO
@@ -57,7 +57,7 @@ def test_pretrained_files_are_shipped(task):
     folder = pretrained.policy_dir(task)
     for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "TRAINING.md", "evaluations.csv"):
         assert (folder / name).is_file(), name
-    assert train.load_config(folder / "config.yaml")["env"]["id"] == task_spec(task).env_id
+    assert train.load_config(folder / "config.yaml").env.id == task_spec(task).env_id
 
 
 @pytest.mark.parametrize("task", pretrained.TASKS)
@@ -67,13 +67,12 @@ def test_pretrained_policies_come_from_the_committed_configs(task):
     chosen from a sweep (the median seed) and the progress bar, which a sweep turns off."""
     shipped = train.load_config(pretrained.policy_dir(task) / "config.yaml")
     committed = train.load_config(ROOT / "configs" / f"ppo_{task}.yaml", {"train": {
-        "seed": shipped["train"]["seed"], "progress_bar": shipped["train"]["progress_bar"]}})
+        "seed": shipped.train.seed, "progress_bar": shipped.train.progress_bar}})
     assert shipped == committed
 
 
 def test_pretrained_straight_beats_the_rectilinear_preset(learned_speed):
-    cfg = train.load_config(pretrained.policy_dir("straight") / "config.yaml")
-    params = train.robot_params(cfg)
+    params = train.load_config(pretrained.policy_dir("straight") / "config.yaml").robot.params()
     preset = straight_speed(GaitPolicy(gaits.preset("rectilinear", params), params, 0.1))
     assert np.all(preset > 30.0)  # the preset itself crawls (38 mm/s in steady state)
     assert np.all(learned_speed > 2.0 * preset)

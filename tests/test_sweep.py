@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents import sweep
+from agents import run_folder, sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 TURN = ROOT / "configs" / "ppo_turn.yaml"
@@ -140,7 +140,7 @@ def test_reports_take_best_metric_threshold_and_status_from_the_trial_folders(tm
     for d in (a, b):
         d.mkdir()
     (a / "evaluations.csv").write_text(header + "100,1.5,0.1,0.25,30\n200,3.0,0.2,0.75,20\n300,4.5,0.3,0.5,25\n")
-    (a / sweep.DONE_MARKER).write_text(json.dumps({"steps": 320, "wall_s": 5.25, "finished": "x"}))
+    (a / run_folder.DONE_MARKER).write_text(json.dumps({"steps": 320, "wall_s": 5.25, "finished": "x"}))
     (b / "evaluations.csv").write_text(header + "100,2.0,0.1,0.0,30\n")
     (b / sweep.ERROR_FILE).write_text("Traceback ...")
     sweep.write_reports(plan, tmp_path)
@@ -199,7 +199,7 @@ def test_tiny_sweep_runs_each_seed_and_resume_skips_finished_trials(tmp_path, lo
         assert r["total_steps"] == "512" and float(r["total_wall_s"]) > 0
     summary = (out / "summary.md").read_text()
     assert "python -m agents.sweep" in summary and "| s1 | 1 |" in summary and "median" in summary
-    state = json.loads((out / sweep.STATE_FILE).read_text())
+    state = json.loads((out / run_folder.SWEEP_STATE_FILE).read_text())
     assert [t["name"] for t in state["trials"]] == ["s0", "s1"]
 
     # resuming a finished sweep runs nothing
@@ -210,7 +210,7 @@ def test_tiny_sweep_runs_each_seed_and_resume_skips_finished_trials(tmp_path, lo
     assert not list((out / sweep.TUNE_DIR).glob("attempt1"))  # no Tune run at all
 
     # an unfinished trial continues from its own checkpoints; the finished one is left alone
-    (out / "s1" / sweep.DONE_MARKER).unlink()
+    (out / "s1" / run_folder.DONE_MARKER).unlink()
     (out / "s1" / "final_model.zip").unlink()
     s0 = {p: m for p, m in mtimes.items() if p.relative_to(out).parts[0] == "s0"}
     sweep.main(["--resume", str(out)])

@@ -13,6 +13,7 @@ import yaml
 
 from agents import train
 from agents.config import ConfigError, EnvConfig, PPOConfig, TrainConfig, TrainLoopConfig
+from agents.run_folder import Evaluation, EvaluationLog, best_score, best_so_far
 from earthworm_gym import RobotParams
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,11 +29,32 @@ def write_config(tmp_path: Path, **sections) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["ppo_straight.yaml", "ppo_turn.yaml", "ppo_waypoint.yaml"])
+COMMITTED = sorted(p.name for p in (ROOT / "configs").glob("ppo_*.yaml"))
+
+
+@pytest.mark.parametrize("name", COMMITTED)
 def test_committed_configs_are_valid(name):
     cfg = train.load_config(ROOT / "configs" / name)
-    assert cfg["env"]["id"].startswith("earthworm_gym/")
-    assert cfg["ppo"]["batch_size"] <= cfg["ppo"]["n_steps"] * cfg["env"]["num_envs"]
+    assert isinstance(cfg, TrainConfig)
+    assert cfg.env.id.startswith("earthworm_gym/")
+    assert cfg.ppo.batch_size <= cfg.ppo.n_steps * cfg.env.num_envs
+
+
+def test_load_config_builds_no_environment(monkeypatch):
+    """Validation checks the environment's arguments without making one: no gymnasium
+    environment, vector environment or physics is built while a config loads."""
+    import gymnasium as gym
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("load_config built an environment")
+
+    monkeypatch.setattr(gym, "make", refuse)
+    monkeypatch.setattr(gym, "make_vec", refuse)
+    monkeypatch.setattr(EnvConfig, "make_vector_env", refuse)
+    for name in COMMITTED:
+        assert isinstance(train.load_config(ROOT / "configs" / name), TrainConfig)
+    with pytest.raises(ValueError, match="dt"):  # the task's own checks still run
+        train.load_config(ROOT / "configs" / "ppo_straight.yaml", {"env": {"kwargs": {"dt": -0.1}}})
 
 
 @pytest.mark.parametrize(
@@ -67,9 +89,8 @@ def test_typed_config_reads_writes_and_equals_the_plain_sections():
     assert config.ppo.gamma == 0.995 and config.env.num_envs == 64 and config.train.seed == 1
     plain = config.to_dict()
     assert list(plain) == ["env", "robot", "ppo", "normalize", "finetune", "train"]
-    assert plain == train.load_config(path)
+    assert train.load_config(path) == config
     assert TrainConfig.from_dict(plain) == config  # a saved config.yaml reads back equal
-    assert train.as_config(plain) == config and train.as_config(config) is config
     plain["env"]["kwargs"]["dt"] = 0.2  # the config keeps its own copies
     assert TrainConfig.from_dict(plain).env.kwargs["dt"] == 0.2 and config.env.kwargs["dt"] == 0.1
     assert config.env.control_dt == 0.1
@@ -91,7 +112,7 @@ def test_sections_built_in_code_are_validated():
     with pytest.raises(ValueError, match=r"ppo.batch_size = 512: must be <= n_steps \* num_envs = 256"):
         dataclasses.replace(config, ppo=PPOConfig(batch_size=512))
     by_task = dataclasses.replace(config, train=dataclasses.replace(loop, best_by="task"))
-    assert train._best_score(by_task)({"speed_mm_s": "2.0"}) == (2.0,)
+    assert best_score(by_task.train.best_by, by_task.env.id)(Evaluation(8, 1.0, 5.0, 2.0, 3.0)) == (2.0,)
 
 
 @pytest.mark.parametrize("sections, match", [
@@ -114,13 +135,13 @@ def test_robot_config_null_is_the_package_default_and_paths_are_from_the_cwd(tmp
     path = tmp_path / "cfg.yaml"
     path.write_text(yaml.safe_dump(raw))
     cfg = train.load_config(path)
-    assert cfg["robot"] == {"config": None, "overrides": {}}
-    assert train.robot_params(cfg) == RobotParams.default()
+    assert cfg.robot.to_dict() == {"config": None, "overrides": {}}
+    assert cfg.robot.params() == RobotParams.default()
     light = {**raw, "robot": {"config": "robot.yaml", "overrides": {"plate_mass": 0.01}}}
     (tmp_path / "robot.yaml").write_text((ROOT / "configs" / "robot.yaml").read_text())
     path.write_text(yaml.safe_dump(light))
     monkeypatch.chdir(tmp_path)  # "robot.yaml" is tmp_path's
-    assert train.robot_params(train.load_config(path)) == RobotParams.default(plate_mass=0.01)
+    assert train.load_config(path).robot.params() == RobotParams.default(plate_mass=0.01)
     monkeypatch.chdir(ROOT)
     with pytest.raises(ValueError, match="robot.config = 'robot.yaml': no such file"):
         train.load_config(path)
@@ -224,32 +245,32 @@ def test_training_evaluation_is_not_biased_to_short_episodes(n_episodes, per_rob
 @pytest.mark.parametrize("task", ["straight", "turn", "waypoint"])
 def test_best_model_ordering(task):
     cfg = train.load_config(ROOT / "configs" / f"ppo_{task}.yaml")
-    metric = train.task_metric(cfg)[0]
-    a = {"mean_reward": "5.0", metric: "0.9", "mean_episode_s": "20.00"}
-    b = {"mean_reward": "4.0", metric: "1.0", "mean_episode_s": "30.00"}  # higher metric
-    c = {"mean_reward": "4.0", metric: "1.0", "mean_episode_s": "25.00"}  # and shorter
-    by_reward = train._best_score({**cfg, "train": {**cfg["train"], "best_by": "reward"}})
-    by_task = train._best_score({**cfg, "train": {**cfg["train"], "best_by": "task"}})
+    a = Evaluation(40000, 10.0, mean_reward=5.0, metric=0.9, mean_episode_s=20.0)
+    b = Evaluation(80000, 20.0, mean_reward=4.0, metric=1.0, mean_episode_s=30.0)  # higher metric
+    c = Evaluation(120000, 30.0, mean_reward=4.0, metric=1.0, mean_episode_s=25.0)  # and shorter
+    by_reward = best_score("reward", cfg.env.id)
+    by_task = best_score("task", cfg.env.id)
     assert max([a, b, c], key=by_reward) is a
     if task == "straight":  # speed alone: b and c tie, the first stays best
         assert by_task(b) == by_task(c) > by_task(a)
     else:  # success first, then the shorter episodes
         assert by_task(c) > by_task(b) > by_task(a)
-    # floats (the in-run means) order as the logged strings do
-    assert by_task({k: float(v) for k, v in c.items()}) == by_task(c)
+    with pytest.raises(ValueError, match="best_by = 'speed': must be reward or task"):
+        best_score("speed", cfg.env.id)
 
 
 def test_best_so_far_reads_the_log_with_the_configured_ordering(tmp_path):
     cfg = train.load_config(ROOT / "configs" / "ppo_waypoint.yaml")
-    log = tmp_path / "evaluations.csv"
-    log.write_text("timesteps,wall_s,mean_reward,success_rate,mean_episode_s\n"
-                   "40000,10.0,5.2,0.9375,20.00\n"
-                   "80000,20.0,5.1,1.0,18.00\n"
-                   "120000,30.0,5.0,1.0,16.50\n")
-    header = ["timesteps", "wall_s", "mean_reward", "success_rate", "mean_episode_s"]
-    assert train._best_so_far(log, header, train._best_score(cfg)) == (1.0, -16.5)
-    by_reward = {**cfg, "train": {**cfg["train"], "best_by": "reward"}}
-    assert train._best_so_far(log, header, train._best_score(by_reward)) == (5.2,)
+    path = tmp_path / "evaluations.csv"
+    path.write_text("timesteps,wall_s,mean_reward,success_rate,mean_episode_s\n"
+                    "40000,10.0,5.2,0.9375,20.00\n"
+                    "80000,20.0,5.1,1.0,18.00\n"
+                    "120000,30.0,5.0,1.0,16.50\n")
+    evaluations = EvaluationLog(path, train.task_metric(cfg)[0]).read()
+    assert [e.timesteps for e in evaluations] == [40000, 80000, 120000]
+    assert best_so_far(evaluations, best_score("task", cfg.env.id)) == (1.0, -16.5)
+    assert best_so_far(evaluations, best_score("reward", cfg.env.id)) == (5.2,)
+    assert best_so_far([], best_score("reward", cfg.env.id)) == (-np.inf,)
 
 
 def test_resume_refuses_a_log_with_other_columns(tmp_path):

@@ -243,7 +243,7 @@ def test_task_registry_and_default_policy(tmp_path, monkeypatch):
     assert "turn" in pretrained.TASKS and "turn_v0" in pretrained.TASKS
     for task in ("turn", "turn_v0"):
         assert learned.default_policy_path(task) == pretrained.model_path(task)
-    assert train.load_config(pretrained.policy_dir("turn") / "config.yaml")["env"]["id"] == V1
+    assert train.load_config(pretrained.policy_dir("turn") / "config.yaml").env.id == V1
     with pytest.raises(ValueError, match="task = 'crawl'"):
         pretrained.policy_dir("crawl")
 
