@@ -103,7 +103,7 @@ def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
             cfg = ev.policy_config_path(first)
             if cfg is None:
                 raise SystemExit(f"--learned {source!r}: no config.yaml beside {str(first)!r}")
-            task = task_for_env_id(load_config(cfg)["env"]["id"]).name
+            task = task_for_env_id(load_config(cfg).env.id).name
             label = f"learned: {path.name} ({task})"
         policies = {}
         for run, zip_path in zips.items():

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from agents import evaluate as ev
+from agents import run_folder
 from agents.evaluate import runs as ev_runs
 from agents.evaluate import seeds as ev_seeds
 from agents.evaluate.aggregate import (
@@ -24,6 +25,7 @@ from agents.evaluate.aggregate import (
     probability_of_improvement_ci,
 )
 from agents.tasks import task_spec
+from earthworm_gym import pretrained
 
 STEPS = 30  # control steps per evaluation episode in these tests
 K = 2  # evaluation episodes
@@ -342,7 +344,7 @@ def test_runs_evaluate_as_the_single_policy_path(tiny_runs) -> None:
 
 
 def _fake_run(folder: Path, config: dict | None = None,
-              files: tuple[str, ...] = ev_runs.RUN_FILES) -> Path:
+              files: tuple[str, ...] = run_folder.RUN_FILES) -> Path:
     folder.mkdir(parents=True)
     for f in files:
         (folder / f).write_text("")
@@ -356,8 +358,8 @@ def test_find_runs_and_bad_folders(tmp_path) -> None:
     for name in ("s10", "s2", "s1"):
         _fake_run(sweep / name)
     (sweep / "_tune").mkdir()
-    assert [p.name for p in ev.find_runs([sweep])] == ["s1", "s2", "s10"]
-    assert ev.find_runs([sweep / "s2", sweep / "s1"]) == [sweep / "s2", sweep / "s1"]
+    assert [r.path.name for r in ev.find_runs([sweep])] == ["s1", "s2", "s10"]
+    assert [r.path for r in ev.find_runs([sweep / "s2", sweep / "s1"])] == [sweep / "s2", sweep / "s1"]
     with pytest.raises(ValueError, match="given twice"):
         ev.find_runs([sweep, sweep / "s1"])
     empty = tmp_path / "empty"
@@ -370,19 +372,67 @@ def test_find_runs_and_bad_folders(tmp_path) -> None:
     with pytest.raises(ValueError, match=f"'{partial}' has no best_model.zip, best_vecnormalize"):
         ev.find_runs([partial])
     # a folder of agents.sweep: every trial must have finished
-    (sweep / ev_runs.SWEEP_STATE_FILE).write_text("{}")
+    (sweep / run_folder.SWEEP_STATE_FILE).write_text("{}")
     for name in ("s1", "s2"):
-        (sweep / name / ev_runs.SWEEP_DONE_MARKER).write_text("{}")
+        (sweep / name / run_folder.DONE_MARKER).write_text("{}")
     with pytest.raises(ValueError, match="trial\\(s\\) s10 not finished"):
         ev.find_runs([sweep])
-    (sweep / "s10" / ev_runs.SWEEP_DONE_MARKER).write_text("{}")
+    (sweep / "s10" / run_folder.DONE_MARKER).write_text("{}")
     assert len(ev.find_runs([sweep])) == 3
 
 
-def test_sweep_file_names_match_agents_sweep() -> None:
-    sweep = pytest.importorskip("agents.sweep")
-    assert ev_runs.SWEEP_STATE_FILE == sweep.STATE_FILE
-    assert ev_runs.SWEEP_DONE_MARKER == sweep.DONE_MARKER
+def test_a_shipped_task_folder_is_the_runs_of_its_seeds() -> None:
+    """``--runs earthworm_gym/pretrained/turn``: the five shipped seeds, each a run of the
+    folder's config with its own training seed; the folder's evaluation log is the seed
+    its config names (the others' logs are not shipped)."""
+    folder = pretrained.policy_dir("turn")
+    runs = ev.find_runs([folder])
+    assert [r.path.name for r in runs] == ["s0", "s1", "s2", "s3", "s4"]
+    assert [r.seed for r in runs] == [0, 1, 2, 3, 4]
+    assert [r.evaluations for r in runs] == [folder / "evaluations.csv"] + [None] * 4
+    for r in runs:
+        assert (r.model, r.vecnormalize) == pretrained.seed_paths("turn")[r.path.name]
+        assert r.load_config().train.seed == r.seed
+        assert r.load_config().env.id == task_spec("turn").env_id
+    seed0 = ev_runs._read_run(task_spec("turn"), runs[0], "s0")
+    assert len(seed0.evaluations) == seed0.timesteps.size == 50  # its training log
+    assert ev_runs._read_run(task_spec("turn"), runs[1], "s1").timesteps.size == 0
+
+
+def test_runs_cli_aggregates_the_shipped_turn_seeds(tmp_path) -> None:
+    """``--runs earthworm_gym/pretrained/turn`` evaluates every shipped seed's own model
+    (its per-seed row equals ``--policy seeds/s<k>/model.zip``, episode for episode) and
+    aggregates them; the learning curves hold the one shipped log."""
+    out = tmp_path / "out"
+    status = ev.main(["--task", "turn", "--runs", str(pretrained.policy_dir("turn")),
+                      "--episodes", "1", "--max-episode-steps", str(STEPS), "--no-search",
+                      "--out", str(out), "--bootstrap-reps", "100", "--processes", "1"])
+    assert status == 0
+    res = json.loads((out / "runs_turn.json").read_text())
+    seeds = pretrained.seed_paths("turn")
+    assert [(r["run"], r["seed"]) for r in res["per_seed"]] == [(f"s{k}", k) for k in range(5)]
+    assert [r["learned"]["path"] for r in res["runs"]] == [str(m) for m, _ in seeds.values()]
+    assert [r["learned"]["vecnormalize"] for r in res["runs"]] == [str(v) for _, v in seeds.values()]
+    # each seed's row is its model evaluated on its own, on the same episode
+    for row in res["per_seed"]:
+        single = ev.evaluate_task("turn", seeds[row["run"]][0], 1, search=False,
+                                  max_episode_steps=STEPS, log=_quiet, command="test")
+        assert row["per_episode"] == ev.json_safe(single["rows"][0])["per_episode"], row["run"]
+    # ... and the seeds' models differ (a row read from the wrong model would show)
+    heading = [r["per_episode"]["final_heading_error_deg"][0] for r in res["per_seed"]]
+    assert len(set(heading)) == 5, heading
+    agg = res["aggregates"]["dynamic"]["metrics"]["final_heading_error_deg"]
+    assert agg["n"] == 5 and agg["iqm"] == pytest.approx(iqm(heading), rel=1e-12)
+    # success is defined on every episode (30 steps are too short for a time to goal)
+    assert res["aggregates"]["dynamic"]["metrics"]["success_rate"]["n"] == 5
+    curves = res["learning_curves"]  # seed 0's shipped log: 50 evaluations
+    assert [len(c["wall_s"]) for c in curves["runs"]] == [50, 0, 0, 0, 0]
+    md = (out / "runs_turn.md").read_text()
+    assert [c[:2] for c in _per_seed_table(md, "dynamic")] == [[f"s{k}", str(k)] for k in range(5)]
+    first = next(i for i, r in enumerate(curves["runs"][0]["values"]) if r >= 0.95)
+    assert curves["runs"][0]["steps_to_threshold"] == curves["runs"][0]["timesteps"][first]
+    assert f"| s0 | 0 | 1 | {curves['runs'][0]['timesteps'][first]:g} |" in md
+    assert all(f"| s{k} | {k} | no log | | |" in md for k in range(1, 5))
 
 
 def test_runs_of_another_task_or_environment_are_refused(tiny_runs, tmp_path) -> None:

@@ -91,7 +91,8 @@ reports the relative change ``|m_4 - m_1| / |m_1|``, which must stay below
 
 Results over seeds (``--runs``, :mod:`agents.evaluate.seeds`): every run's
 ``best_model.zip`` (run folders of ``agents.train``; a sweep folder of ``agents.sweep``
-stands for its runs) and the baselines on the same episodes as above; per model a per-seed
+stands for its runs, a shipped task folder ``earthworm_gym/pretrained/<task>`` for its
+``seeds/s<k>/model.zip``) and the baselines on the same episodes as above; per model a per-seed
 table (each run's mean of every metric over the episodes), the mean, median, IQM and the
 95 % stratified bootstrap interval of the IQM over the seeds, and the probability that the
 learned policy beats each baseline (per episode, paired by episode seed; for a "lower is

@@ -75,8 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--refresh-search", action="store_true",
                     help="re-run the gait search even if cached")
     ap.add_argument("--runs", type=Path, nargs="+", default=None, metavar="DIR",
-                    help="evaluate every run's best_model.zip (run folders of agents.train, "
-                         "or sweep folders of agents.sweep: their runs) and aggregate over "
+                    help="evaluate every run's best_model.zip (run folders of agents.train; "
+                         "sweep folders of agents.sweep and shipped task folders such as "
+                         "earthworm_gym/pretrained/turn: their runs) and aggregate over "
                          "the seeds: runs_<task>.md/.json, learning_curves_<task>.png, "
                          "intervals_<task>.png (not with --policy, --video, "
                          "--check-physics-dt)")

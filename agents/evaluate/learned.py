@@ -122,19 +122,19 @@ def load_learned_policy(task: str, policy_path: str | Path,
     env_kwargs: dict[str, Any] = {}
     cfg_path = policy_config_path(path)
     if cfg_path is not None:
-        from agents.train import load_config, robot_params
+        from agents.config import TrainConfig
 
-        cfg = load_config(cfg_path)
-        if cfg["env"]["id"] != env_id:
-            raise ValueError(f"policy config {str(cfg_path)!r} is for {cfg['env']['id']!r}, "
+        cfg = TrainConfig.from_yaml(cfg_path)
+        if cfg.env.id != env_id:
+            raise ValueError(f"policy config {str(cfg_path)!r} is for {cfg.env.id!r}, "
                              f"not {env_id!r} (task {task!r})")
-        env_kwargs = dict(cfg["env"]["kwargs"])
+        env_kwargs = dict(cfg.env.kwargs)
         info["trained_model"] = env_kwargs.get("model", "dynamic")
         info["dropped_env_kwargs"] = {k: env_kwargs.pop(k) for k in DROPPED_ENV_KWARGS
                                       if k in env_kwargs}
-        env_kwargs["params"] = robot_params(cfg)
+        env_kwargs["params"] = cfg.robot.params()
         info["config"] = str(cfg_path)
-        info["max_episode_steps"] = cfg["env"]["max_episode_steps"]
+        info["max_episode_steps"] = cfg.env.max_episode_steps
     else:
         log(f"note: no config.yaml beside {path}: default environment arguments")
     normalizer = None

@@ -219,6 +219,9 @@ def format_runs_markdown(result: Mapping[str, Any]) -> str:
               "| run | seed | best | steps to threshold | wall min to threshold |",
               "|---|---|---|---|---|"]
     for c in curves["runs"]:
+        if not len(c["wall_s"]):  # a shipped seed whose log the folder does not keep
+            lines.append(f"| {c['run']} | {c['seed']} | no log | | |")
+            continue
         w = c["wall_s_to_threshold"]
         lines.append(f"| {c['run']} | {c['seed']} | {fmt(c['best'], '.4g')} "
                      f"| {c['steps_to_threshold'] if c['steps_to_threshold'] is not None else '-'} "

@@ -1,21 +1,23 @@
 """Finding and loading the runs of ``python -m agents.evaluate --task T --runs DIR [DIR ...]``
 (evaluated and aggregated over their training seeds by :mod:`agents.evaluate.seeds`).
 
-Runs. A DIR with a ``config.yaml`` is one run (a folder written by ``agents.train``); any
-other DIR is a sweep folder (``agents.sweep``), whose subfolders with a ``config.yaml``
-are its runs (in name order, ``s2`` before ``s10``; ``_tune/`` and other folders are
-ignored). Each run needs ``config.yaml`` (for this task), ``best_model.zip``,
-``best_vecnormalize.pkl`` and ``evaluations.csv``; in a folder of ``agents.sweep``
-(``sweep.json``) every trial must be finished (``done.json``): a seed left out silently
-would bias the aggregate. Missing files, a folder that is neither, a run of another
-task, a run given twice, or runs whose evaluation environments differ in what defines an
-episode (robot, control period, task arguments; the observation and reward arguments of
-:data:`NOT_EPISODE_KWARGS` may differ) raise ``ValueError`` naming the path.
+Runs (layouts: :mod:`agents.run_folder`). A DIR with a ``config.yaml`` and a
+``best_model.zip`` is one run (a folder written by ``agents.train``); a shipped task folder
+(``earthworm_gym/pretrained/<task>``: ``config.yaml`` and ``seeds/s<k>/``) is the runs of its
+seeds; any other DIR is a sweep folder (``agents.sweep``), whose subfolders with a
+``config.yaml`` are its runs (in name order, ``s2`` before ``s10``; ``_tune/`` and other
+folders are ignored). Each run needs its config, its best model with its statistics and,
+but for a shipped seed whose log the folder does not keep, its ``evaluations.csv``; in a
+folder of ``agents.sweep`` (``sweep.json``) every trial must be finished (``done.json``): a
+seed left out silently would bias the aggregate. Missing files, a folder that is none of
+these, a run of another task, a run given twice, or runs whose evaluation environments
+differ in what defines an episode (robot, control period, task arguments; the observation
+and reward arguments of :data:`NOT_EPISODE_KWARGS` may differ) raise ``ValueError`` naming
+the path.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import re
 from collections.abc import Mapping, Sequence
@@ -27,19 +29,21 @@ import numpy as np
 from agents.evaluate.learned import LearnedPolicy, load_learned_policy
 from agents.evaluate.reports import Log, json_safe
 from agents.evaluate.rollouts import observation_names
+from agents.run_folder import (
+    CONFIG,
+    DONE_MARKER,
+    SWEEP_STATE_FILE,
+    Evaluation,
+    EvaluationLog,
+    RunSource,
+    shipped_seed_runs,
+)
 from agents.tasks import TaskSpec
 from earthworm_gym.params import RobotParams
 
-__all__ = ["NOT_EPISODE_KWARGS", "RUN_FILES", "LoadedRun", "Run", "config_differences",
+__all__ = ["NOT_EPISODE_KWARGS", "LoadedRun", "Run", "config_differences",
            "find_runs", "load_runs"]
 
-#: Files a run folder must hold.
-RUN_FILES = ("config.yaml", "best_model.zip", "best_vecnormalize.pkl", "evaluations.csv")
-#: ``agents.sweep``'s state file in a sweep folder and finished-trial marker
-#: (``agents.sweep.STATE_FILE``, ``DONE_MARKER``; not imported, so that evaluating does
-#: not depend on the sweep module).
-SWEEP_STATE_FILE = "sweep.json"
-SWEEP_DONE_MARKER = "done.json"
 #: Environment arguments that change only what a policy observes or is rewarded, not the
 #: episodes or their metrics: runs may differ in them and still share the baselines.
 NOT_EPISODE_KWARGS = ("gait_clock_period", "include_pose", "ctrl_cost_weight",
@@ -50,9 +54,10 @@ NOT_EPISODE_KWARGS = ("gait_clock_period", "include_pose", "ctrl_cost_weight",
 
 @dataclasses.dataclass
 class Run:
-    """One run folder: ``path``, its table ``label``, training ``seed``, resolved
-    ``config`` (sections) and the rows of its ``evaluations.csv`` (``timesteps`` steps,
-    ``wall_s`` s, ``values`` of the training metric), each (E,)."""
+    """One run: ``path`` (its folder), its table ``label``, training ``seed``, resolved
+    ``config`` (sections), its best ``model`` zip and the rows of its ``evaluations.csv``
+    (``timesteps`` steps, ``wall_s`` s, ``values`` of the training metric), each (E,), and
+    as ``evaluations``; E = 0 for a shipped seed whose log is not kept."""
 
     path: Path
     label: str
@@ -61,6 +66,8 @@ class Run:
     timesteps: np.ndarray
     wall_s: np.ndarray
     values: np.ndarray
+    model: Path
+    evaluations: list[Evaluation]
 
 
 @dataclasses.dataclass
@@ -82,97 +89,91 @@ def _natural_key(path: Path) -> list[Any]:
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
 
 
-def _check_run(run: Path) -> None:
+def _check_run(run: RunSource) -> None:
     """``ValueError`` naming ``run`` and the files it lacks."""
-    missing = [f for f in RUN_FILES if not (run / f).is_file()]
+    missing = run.missing()
     if missing:
-        raise ValueError(f"run folder {str(run)!r} has no {', '.join(missing)} (a run "
+        raise ValueError(f"run folder {str(run.path)!r} has no {', '.join(missing)} (a run "
                          "written by agents.train holds them all)")
 
 
-def find_runs(dirs: Sequence[str | Path]) -> list[Path]:
-    """The run folders of ``dirs``: a run folder itself, or a sweep folder's runs.
+def find_runs(dirs: Sequence[str | Path]) -> list[RunSource]:
+    """The runs of ``dirs``: a run folder itself, a shipped task folder's seeds, or a sweep
+    folder's runs.
 
     Parameters
     ----------
-    dirs : folders; one with a ``config.yaml`` is a run, any other a sweep folder whose
-        subfolders with a ``config.yaml`` are its runs (natural name order).
+    dirs : folders; one with a ``config.yaml`` and a ``best_model.zip`` is a run, a shipped
+        task folder (``config.yaml``, ``seeds/s<k>/model.zip``) the runs of its seeds (by k),
+        any other a sweep folder whose subfolders with a ``config.yaml`` are its runs
+        (natural name order).
 
     Returns
     -------
-    list of Path
-        The runs, in the order given, each holding :data:`RUN_FILES`.
+    list of RunSource
+        The runs, in the order given, each with its files (:data:`agents.run_folder.RUN_FILES`).
 
-    Raises ``ValueError`` naming the path: not a folder, neither a run nor a sweep folder,
-    a run lacking a file, an unfinished trial of an ``agents.sweep`` folder (no
-    ``done.json``), the same run twice.
+    Raises ``ValueError`` naming the path: not a folder, none of these, a run lacking a
+    file, an unfinished trial of an ``agents.sweep`` folder (no ``done.json``), the same
+    run twice.
     """
     if not dirs:
         raise ValueError("no run folders given")
-    runs: list[Path] = []
+    runs: list[RunSource] = []
     seen: dict[Path, Path] = {}
     for d in map(Path, dirs):
         if not d.is_dir():
             raise ValueError(f"runs: {str(d)!r} is not a folder")
-        if (d / "config.yaml").is_file():
-            found = [d]
+        shipped = shipped_seed_runs(d)
+        if shipped is not None:
+            found = shipped
+        elif (d / CONFIG).is_file():
+            found = [RunSource.of_run(d)]
         else:
-            found = sorted((p for p in d.iterdir() if p.is_dir() and (p / "config.yaml").is_file()),
-                           key=_natural_key)
-            if not found:
+            folders = sorted((p for p in d.iterdir() if p.is_dir() and (p / CONFIG).is_file()),
+                             key=_natural_key)
+            if not folders:
                 raise ValueError(f"{str(d)!r} is neither a run folder (no config.yaml) nor a "
-                                 "sweep folder (no subfolder with a config.yaml)")
+                                 "sweep folder (no subfolder with a config.yaml) nor a shipped "
+                                 "task folder (config.yaml and seeds/s<k>/model.zip)")
             if (d / SWEEP_STATE_FILE).is_file():
-                unfinished = [p.name for p in found if not (p / SWEEP_DONE_MARKER).is_file()]
+                unfinished = [p.name for p in folders if not (p / DONE_MARKER).is_file()]
                 if unfinished:
                     raise ValueError(
                         f"sweep folder {str(d)!r}: trial(s) {', '.join(unfinished)} not finished "
-                        f"(no {SWEEP_DONE_MARKER}); resume the sweep, or pass the finished run "
+                        f"(no {DONE_MARKER}); resume the sweep, or pass the finished run "
                         "folders one by one")
+            found = [RunSource.of_run(p) for p in folders]
         for run in found:
             _check_run(run)
-            key = run.resolve()
+            key = run.path.resolve()
             if key in seen:
-                raise ValueError(f"run {str(run)!r} given twice (also as {str(seen[key])!r})")
-            seen[key] = run
+                raise ValueError(f"run {str(run.path)!r} given twice (also as {str(seen[key])!r})")
+            seen[key] = run.path
             runs.append(run)
     return runs
 
 
-def _labels(runs: Sequence[Path]) -> list[str]:
+def _labels(runs: Sequence[RunSource]) -> list[str]:
     """Table labels: the folder names, ``parent/name`` where names repeat."""
-    names = [r.name for r in runs]
-    return [f"{r.parent.name}/{r.name}" if names.count(r.name) > 1 else r.name for r in runs]
+    names = [r.path.name for r in runs]
+    return [f"{r.path.parent.name}/{r.path.name}" if names.count(r.path.name) > 1 else r.path.name
+            for r in runs]
 
 
-def _read_evaluations(path: Path, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(timesteps, wall_s, ``metric``) of the rows of an ``evaluations.csv``, each (E,)."""
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        rows = list(reader)
-    cols = reader.fieldnames or []
-    if "timesteps" not in cols or "wall_s" not in cols or metric not in cols:
-        raise ValueError(f"{str(path)!r}: columns {cols}, expected timesteps, wall_s and the "
-                         f"task's training metric {metric!r}")
-    try:
-        data = np.array([[float(r["timesteps"]), float(r["wall_s"]), float(r[metric])]
-                         for r in rows], dtype=np.float64).reshape(-1, 3)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{str(path)!r}: unreadable row ({exc})") from None
-    return data[:, 0], data[:, 1], data[:, 2]
-
-
-def _read_run(spec: TaskSpec, path: Path, label: str) -> Run:
-    """The config and learning curve of the run ``path``; ``ValueError`` naming it when
+def _read_run(spec: TaskSpec, source: RunSource, label: str) -> Run:
+    """The config and learning curve of the run ``source``; ``ValueError`` naming it when
     its config is for another task."""
-    from agents.train import load_config
-
-    cfg = load_config(path / "config.yaml")
-    if cfg["env"]["id"] != spec.env_id:
-        raise ValueError(f"run {str(path)!r} is for {cfg['env']['id']!r}, not {spec.env_id!r} "
+    cfg = source.load_config()
+    if cfg.env.id != spec.env_id:
+        raise ValueError(f"run {str(source.path)!r} is for {cfg.env.id!r}, not {spec.env_id!r} "
                          f"(task {spec.name!r}): evaluate each task's runs separately")
-    steps, wall, values = _read_evaluations(path / "evaluations.csv", spec.training_metric[0])
-    return Run(path, label, int(cfg["train"]["seed"]), cfg, steps, wall, values)
+    evals = [] if source.evaluations is None else \
+        EvaluationLog(source.evaluations, spec.training_metric[0]).read(strict=False)
+    data = np.array([[e.timesteps, e.wall_s, e.metric] for e in evals],
+                    dtype=np.float64).reshape(-1, 3)
+    return Run(source.path, label, cfg.train.seed, cfg.to_dict(), data[:, 0], data[:, 1],
+               data[:, 2], source.model, evals)
 
 
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -213,7 +214,7 @@ def _check_observations(loaded: LoadedRun, spec: TaskSpec, model: str) -> None:
     names = observation_names(spec.name, {**kw, "params": params, "model": model})
     want = tuple(loaded.learned.model.observation_space.shape)
     if want != (len(names),):
-        raise ValueError(f"policy {str(loaded.run.path / 'best_model.zip')!r} takes "
+        raise ValueError(f"policy {str(loaded.run.model)!r} takes "
                          f"observations of shape {want}, its config's environment gives "
                          f"({len(names)},)")
 
@@ -243,8 +244,7 @@ def load_runs(spec: TaskSpec, run_dirs: Sequence[str | Path], model: str,
     runs = [_read_run(spec, p, lab) for p, lab in zip(paths, _labels(paths), strict=True)]
     loaded = []
     for r in runs:
-        learned, env_kwargs, info = load_learned_policy(spec.name, r.path / "best_model.zip",
-                                                        log=log)
+        learned, env_kwargs, info = load_learned_policy(spec.name, r.model, log=log)
         loaded.append(LoadedRun(r, learned, env_kwargs, info))
         _check_observations(loaded[-1], spec, model)
     first_env = _episode_env(loaded[0].env_kwargs)

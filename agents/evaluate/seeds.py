@@ -6,8 +6,9 @@ Agarwal et al. 2021 recommend (:mod:`agents.evaluate.aggregate`); the report:
 :func:`~agents.evaluate.reports.format_runs_markdown`.
 
 Evaluation. As :func:`~agents.evaluate.evaluate_task` with ``--policy
-RUN/best_model.zip``: each run's policy with its ``best_vecnormalize.pkl`` and the
-environment arguments of its ``config.yaml`` (without the domain randomisation), K
+RUN/best_model.zip`` (a shipped seed: ``seeds/s<k>/model.zip``): each run's policy with
+its statistics and the environment arguments of its config (without the domain
+randomisation), K
 episodes seeded ``seed .. seed + K - 1``; the baselines once, in the first run's
 environment, on the same episodes. A run's value of a metric ("per seed") is its mean
 over the K episodes (episodes where it is undefined left out; undefined when no episode
@@ -33,8 +34,9 @@ headline metric (Turn, Waypoint: successes), then the best mean of it.
 
 Learning curves: each run's training metric (``evaluations.csv``) against wall-clock
 minutes, linearly interpolated on 100 points between the latest first evaluation and the
-earliest last one (the span every run covers), with the IQM across runs and its pointwise
-bootstrap band (whole curves resampled).
+earliest last one (the span every run covers), with the IQM across the runs that have a
+log (a shipped task folder keeps one seed's) and its pointwise bootstrap band (whole
+curves resampled).
 
 Outputs in ``--out``: ``runs_<task>.md``, ``runs_<task>.json``,
 ``learning_curves_<task>.png``, ``intervals_<task>.png``.
@@ -69,6 +71,7 @@ from agents.evaluate.reports import (
 )
 from agents.evaluate.rollouts import observation_names
 from agents.evaluate.runs import Run, config_differences, load_runs
+from agents.run_folder import crossing_threshold, first_crossing
 from agents.tasks import TaskSpec
 
 __all__ = ["CURVE_POINTS", "evaluate_runs"]
@@ -129,19 +132,19 @@ def _curves(spec: TaskSpec, runs: Sequence[Run], reps: int, confidence: float,
     """The learning curves of the runs, with the IQM and its band on the common grid
     (``grid_min`` etc. None when the runs' spans do not overlap)."""
     metric = spec.training_metric[0]
-    threshold = getattr(spec, "threshold", None)
+    threshold = crossing_threshold(spec)
     per_run = []
     for r in runs:
-        reach = np.flatnonzero(r.values >= threshold) if threshold is not None else []
-        first = int(reach[0]) if len(reach) else None
+        first = first_crossing(r.evaluations, threshold)
         per_run.append({"run": r.label, "seed": r.seed, "timesteps": r.timesteps,
                         "wall_s": r.wall_s, "values": r.values,
                         "best": float(np.max(r.values)) if r.values.size else math.nan,
-                        "steps_to_threshold": None if first is None else int(r.timesteps[first]),
-                        "wall_s_to_threshold": None if first is None else r.wall_s[first]})
+                        "steps_to_threshold": None if first is None else first.timesteps,
+                        "wall_s_to_threshold": None if first is None else first.wall_s})
     out: dict[str, Any] = {"metric": metric, "threshold": threshold, "runs": per_run,
                            "grid_min": None, "iqm": None, "low": None, "high": None}
-    if any(r.wall_s.size == 0 for r in runs):
+    runs = [r for r in runs if r.wall_s.size]  # a shipped seed may have no log
+    if not runs:
         return out
     t_lo = max(float(r.wall_s[0]) for r in runs)
     t_hi = min(float(r.wall_s[-1]) for r in runs)
@@ -227,7 +230,7 @@ def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
     for lr in loaded:
         r, setup = lr.run, setup_of(lr.env_kwargs)
         period = setup.env_kwargs.get("gait_clock_period")
-        b = Baseline("learned", f"PPO {r.label}/best_model.zip", lr.learned, period)
+        b = Baseline("learned", f"PPO {r.label}/{r.model.name}", lr.learned, period)
         log(f"run {r.label} (training seed {r.seed}):")
         rows, _ = run_all(setup, {m: [b] for m in models}, factor, log)
         for row in rows:
