@@ -13,29 +13,28 @@ threshold). Default ``--out``: ``learning_curves.png`` in the current directory.
 from __future__ import annotations
 
 import argparse
-import csv
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
-
+from agents.run_folder import Evaluation, RunFolder, first_crossing
 from agents.tasks import task_for_env_id
 from earthworm_gym import pretrained
 
 __all__ = ["main", "read_run"]
 
 
-def read_run(run: Path) -> tuple[str, str, list[dict[str, str]]]:
-    """(task, metric name, rows of ``evaluations.csv``) of a run folder (with its
-    ``config.yaml``)."""
-    csv_path = run / "evaluations.csv"
-    if not csv_path.is_file():
-        raise ValueError(f"{str(csv_path)!r} does not exist")
-    with csv_path.open() as fh:
-        rows = list(csv.DictReader(fh))
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
-    spec = task_for_env_id(cfg["env"]["id"])
-    return spec.name, spec.training_metric[0], rows
+def read_run(run: Path) -> tuple[str, str, list[Evaluation]]:
+    """(task, training metric name, evaluations of ``evaluations.csv``) of a run folder
+    (:mod:`agents.run_folder`; its ``config.yaml`` names the task). ``ValueError`` naming
+    the file when the log is missing or empty."""
+    folder = RunFolder(Path(run))
+    if not folder.evaluations.is_file():
+        raise ValueError(f"{str(folder.evaluations)!r} does not exist")
+    spec = task_for_env_id(folder.load_config().env.id)
+    evaluations = folder.log(spec.training_metric[0]).read(strict=False)
+    if not evaluations:
+        raise ValueError(f"{str(folder.evaluations)!r}: no evaluations logged")
+    return spec.name, spec.training_metric[0], evaluations
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -59,23 +58,21 @@ def main(argv: Sequence[str] | None = None) -> None:
     fig, axes = plt.subplots(1, len(runs), figsize=(4.6 * len(runs), 3.6), squeeze=False)
     for ax, run in zip(axes[0], runs, strict=True):
         task, metric, rows = read_run(run)
-        wall = [float(r["wall_s"]) / 60 for r in rows]
-        val = [float(r[metric]) for r in rows]
-        ax.plot(wall, val, marker=".", lw=1)
+        ax.plot([e.wall_s / 60 for e in rows], [e.metric for e in rows], marker=".", lw=1)
         ax.set_xlabel("wall clock (min)")
         ax.set_ylabel(metric)
-        ax.set_title(f"{task}: {rows[-1]['timesteps']} steps")
+        ax.set_title(f"{task}: {rows[-1].timesteps} steps")
         ax.grid(alpha=0.3)
         if task in thresholds:
             level = thresholds[task]
             ax.axhline(level, color="k", ls="--", lw=0.8, label=f"threshold {level:g}")
             ax.legend(loc="lower right")
-            hit = next((r for r in rows if float(r[metric]) >= level), None)
+            hit = first_crossing(rows, level)
             if hit is None:
                 print(f"{task}: threshold {level:g} not reached")
             else:
-                print(f"{task}: {metric} >= {level:g} first at {hit['timesteps']} steps, "
-                      f"{float(hit['wall_s']) / 60:.1f} min wall clock")
+                print(f"{task}: {metric} >= {level:g} first at {hit.timesteps} steps, "
+                      f"{hit.wall_s / 60:.1f} min wall clock")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=100)
