@@ -382,12 +382,11 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = None,
 
 
 def _unbatch_infos(infos: dict[str, Any], n: int) -> list[dict[str, Any]]:
-    """Split a Gymnasium vector info dict (``key`` + ``_key`` mask) into ``n`` per-env dicts.
+    """Split a Gymnasium vector info dict (``key`` + ``_key`` mask) into ``n`` per-env dicts,
+    column by column (one ``tolist`` per numeric array; its cost: ``docs/performance.md``).
 
-    Column by column (one ``tolist`` per numeric array) rather than env by env: with a
-    few dozen reward and pose terms and 64 robots, the per-element version cost as much
-    as the physics in a PPO rollout. Per-env entries are Python scalars for 1-D numeric
-    arrays and copied rows for wider ones; a value that is not per-env is shared.
+    Per-env entries are Python scalars for 1-D numeric arrays and copied rows for wider
+    ones; a value that is not per-env is shared.
     """
     out: list[dict[str, Any]] = [{} for _ in range(n)]
     for key, value in infos.items():
