@@ -25,16 +25,20 @@ independent of the others and of the thread count, so results are bit-identical
 for any batch size and any number of threads.
 
 Speed and compile time: one robot's control interval (:func:`_advance_robot`) is compiled
-once and called by both the parallel and the serial kernel. The per-step functions
-(:func:`dynamic_step`, :func:`kinematic_step`, ``_step`` and the friction solve's hot path)
-are inlined into it by LLVM (``forceinline=True``), so that passing the named
-:data:`Workspace` costs nothing at run time; Numba's own IR-level inlining
-(``inline="always"``), which re-runs the callee's front end and copies its IR at every
-call site, is kept only for :func:`stack_workspace`, whose stack reservations must be made
-in the caller's frame. The kernels take the workspace from their own stack (:mod:`.stack`)
-rather than the heap: the compiler can then prove the scratch arrays distinct and keeps
-the step's values in registers, with bit-identical results. :func:`make_workspace` (heap)
-is for calling the per-step functions directly. ``benchmarks/compile_times.py`` and
+once and called by both the parallel and the serial kernel; :func:`rollout` calls the
+per-step functions itself. :func:`dynamic_step` and :func:`kinematic_step` are inlined
+into their callers by LLVM (``forceinline=True``), so that passing the named
+:data:`Workspace` costs nothing at run time, and each is compiled once. Numba's own
+IR-level inlining (``inline="always"``) copies the callee's IR into every caller, at a
+cost that grows with the square of the callee's size, and each compiled caller links and
+re-optimises the machine code of all its callees; so it is kept for the small
+:func:`stack_workspace` (its stack reservations must be made in the caller's frame) and
+for the friction solve's entry (:func:`.friction.solve_friction`, one caller), and the
+fallback stages of the solve are ordinary calls. The kernels take the workspace from
+their own stack (:mod:`.stack`) rather than the heap: the compiler can then prove the
+scratch arrays distinct and keeps the step's values in registers, with bit-identical
+results. :func:`make_workspace` (heap) is for calling the per-step functions directly.
+``benchmarks/compile_times.py`` and
 ``benchmarks/bench_physics.py`` measure both (docs/performance.md).
 """
 

@@ -365,7 +365,7 @@ def _project_rank_revealing(A, code, lam, G, vecs, zf, Ab, vals, rho, w, z_out) 
                 w[i] += coef * vecs[i, e]
 
 
-# inlined by LLVM (like solve_friction): it runs in every physics step
+# inlined by LLVM into every caller (``forceinline``): it runs in every physics step
 @njit(cache=True, error_model="numpy", forceinline=True)
 def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, zfloor) -> bool:
     """Solve F for a guessed active set and check its KKT conditions exactly.
