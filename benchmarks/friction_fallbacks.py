@@ -1,6 +1,7 @@
 """How often does the exact friction solve fall back to its smoothed solution, and at what cost?
 
     python benchmarks/friction_fallbacks.py [--robots 8] [--steps 200]
+    python benchmarks/friction_fallbacks.py --endings [--robots 200] [--steps 200]
 
 ``earthworm_gym.physics.friction.solve_friction`` is exact when one of its candidate active
 sets passes the KKT check: the previous step's set, repaired one violation at a time; a
@@ -22,6 +23,13 @@ Held postures are the hard case: tiny target changes, each re-planned, give shap
 below the smoothing speed, where the first polish misreads the active set; the finer
 smoothing resolves them. The first evaluations of a PPO run on Straight (a deterministic
 policy that has not learned to crawl yet) are such postures.
+
+``--endings`` counts how every physics step's friction solve ended (its stages,
+``earthworm_gym.physics.friction.STATUS_NAMES``) through ``simulate()``
+(``Trajectory.friction_endings``): ``--robots`` robots (seed = robot index) for
+``--steps`` control steps of 0.1 s, in held postures (a random constant target per
+actuator plus Gaussian command noise of 1e-10 to 1e-3 m every control step, clipped to the
+actuator range) and with uniformly random targets (docs/model.md, "Solving it").
 """
 
 from __future__ import annotations
@@ -54,13 +62,55 @@ def run(env, actions_fn, steps: int) -> tuple[float, float]:
     return fallbacks / (steps * env.num_envs * robots.n_sub), seconds
 
 
+#: command noise of the held postures of ``--endings`` (m)
+ENDING_NOISE = (1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
+
+
+def endings(robots: int, steps: int) -> None:
+    """Print the friction-solve endings per drive (see the module docstring)."""
+    from earthworm_gym import RobotParams, simulate
+    from earthworm_gym.physics.friction import STATUS_NAMES
+
+    p = RobotParams.default()
+    n, lo, hi = p.n_segments, p.length_contracted, p.length_relaxed
+    print(f"{robots} robots x {steps} control steps of 0.1 s, {p.substeps(0.1)} physics steps "
+          "each: share of physics steps per friction-solve ending\n")
+    print("| drive | steps | " + " | ".join(STATUS_NAMES) + " |")
+    print("|---|---|" + "---|" * len(STATUS_NAMES))
+    for noise in (*ENDING_NOISE, None):
+        counts = dict.fromkeys(STATUS_NAMES, 0)
+        for robot in range(robots):
+            rng = np.random.default_rng(robot)
+            if noise is None:
+                targets = rng.uniform(lo, hi, (steps, n, 2))
+            else:
+                posture = rng.uniform(lo, hi, (1, n, 2))
+                targets = np.clip(posture + noise * rng.standard_normal((steps, n, 2)), lo, hi)
+            traj = simulate(p, targets, 0.1, model="dynamic", record_every=p.substeps(0.1))
+            for name, c in traj.friction_endings.items():
+                counts[name] += c
+        total = sum(counts.values())
+        drive = "random targets" if noise is None else f"held posture, noise {noise:g} m"
+        print(f"| {drive} | {total:,} | "
+              + " | ".join(f"{100 * c / total:.3f} % ({c:,})" if c else "0"
+                           for c in counts.values()) + " |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--robots", type=int, default=8)
+    ap.add_argument("--robots", type=int, default=None,
+                    help="robots (default 8; 200 with --endings)")
     ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--endings", action="store_true",
+                    help="count the solver's endings in held postures via simulate()")
     args = ap.parse_args()
+    if args.robots is None:
+        args.robots = 200 if args.endings else 8
     if args.robots < 1 or args.steps < 1:
         ap.error("--robots and --steps must be >= 1")
+    if args.endings:
+        endings(args.robots, args.steps)
+        return
     numba.set_num_threads(1)
     n = args.robots
     env = gym.make_vec("earthworm_gym/Straight-v0", num_envs=n,
