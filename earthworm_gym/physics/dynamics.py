@@ -120,7 +120,7 @@ def make_workspace(n: int) -> Workspace:
         SolverScratch(np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
                       np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
                       np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
-                      np.empty(3), np.empty(3)),
+                      np.empty(3), np.empty(3), np.empty(K), np.empty(K)),
     )
 
 
@@ -154,7 +154,8 @@ def stack_workspace(n: int) -> Workspace:
                       stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
                       stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
                       stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
-                      stack_vector((3,)), stack_vector((3,)), stack_vector((3,))),
+                      stack_vector((3,)), stack_vector((3,)), stack_vector((3,)),
+                      stack_vector((K,)), stack_vector((K,))),
     )
 
 

@@ -52,6 +52,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from ..params import MAX_SEGMENTS
+
 #: How :func:`solve_friction` ended, one name per stage. Every status but
 #: ``STATUS_SMOOTHED`` is an exact solution (its active set passed the KKT check).
 STATUS_WARM = 0  # the previous step's active set, repaired
@@ -69,16 +71,20 @@ STATUS_NAMES = ("warm", "polish", "polish_wide", "fine", "dual", "repaired", "sm
 #: (A_S^T b_S), ``w`` (multiplier correction), ``vals`` (eigenvalues, or the direct
 #: multipliers), ``rho``, ``fix`` (row, code, multiplier of the proposed repair); Newton's
 #: ``grad``, ``step`` and ``trial``; the candidates ``z_smooth`` (smoothed minimiser),
-#: ``z_fine`` (at the finer smoothing) and ``z_dual`` (the Gauss-Seidel iterate).
+#: ``z_fine`` (at the finer smoothing) and ``z_dual`` (the Gauss-Seidel iterate); per row
+#: (K,) or longer, Newton's ``row_speed`` (u_k at its iterate, m/s) and ``row_slope``
+#: (A_k . d along its direction).
 SolverScratch = namedtuple("SolverScratch", (
     "gram", "vecs", "hessian", "zf", "ab", "w", "vals", "rho", "fix", "grad", "step", "trial",
-    "z_smooth", "z_fine", "z_dual"))
+    "z_smooth", "z_fine", "z_dual", "row_speed", "row_slope"))
 
 
-def make_solver_scratch() -> SolverScratch:
-    """A :data:`SolverScratch` of heap arrays, for calling the solver from Python."""
+def make_solver_scratch(rows: int = 2 * (MAX_SEGMENTS + 1)) -> SolverScratch:
+    """A :data:`SolverScratch` of heap arrays for problems of up to ``rows`` friction rows
+    (default: the most the kernels allow), for calling the solver from Python."""
     return SolverScratch(*(np.empty((3, 3)) for _ in range(3)),
-                         *(np.empty(3) for _ in range(len(SolverScratch._fields) - 3)))
+                         *(np.empty(3) for _ in range(len(SolverScratch._fields) - 5)),
+                         np.empty(rows), np.empty(rows))
 
 
 @njit(cache=True, error_model="numpy")
@@ -97,27 +103,29 @@ def _ddpsi(u: float, hi: float, lo: float, eps: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def _line_slope(alpha: float, z, d, zstar, A, b, hi, lo, eps) -> float:
-    """d/dalpha of the smoothed F at z + alpha d."""
+def _line_slope(alpha: float, z, d, zstar, speed, slope, hi, lo, eps) -> float:
+    """d/dalpha of the smoothed F at z + alpha d; ``speed[k]`` = A_k . z + b_k and
+    ``slope[k]`` = A_k . d (computed once per line search)."""
     val = 0.0
     for j in range(3):
         val += d[j] * (z[j] + alpha * d[j] - zstar[j])
-    for k in range(A.shape[0]):
-        c = A[k, 0] * d[0] + A[k, 1] * d[1] + A[k, 2] * d[2]
+    for k in range(hi.shape[0]):
+        c = slope[k]
         if c != 0.0:
-            u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k] + alpha * c
+            u = speed[k] + alpha * c
             val += c * _dpsi(u, hi[k], lo[k], eps)
     return val
 
 
 @njit(cache=True, error_model="numpy")
-def _line_curvature(alpha: float, z, d, A, b, hi, lo, eps) -> float:
-    """d^2/dalpha^2 of the smoothed F at z + alpha d (right-sided at kinks); > 0."""
+def _line_curvature(alpha: float, d, speed, slope, hi, lo, eps) -> float:
+    """d^2/dalpha^2 of the smoothed F at z + alpha d (right-sided at kinks); > 0.
+    ``speed``, ``slope``: as for :func:`_line_slope`."""
     val = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-    for k in range(A.shape[0]):
-        c = A[k, 0] * d[0] + A[k, 1] * d[1] + A[k, 2] * d[2]
+    for k in range(hi.shape[0]):
+        c = slope[k]
         if c != 0.0:
-            u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k] + alpha * c
+            u = speed[k] + alpha * c
             if c < 0.0:
                 u -= 1e-300  # right-sided: the side toward which alpha grows
             val += c * c * _ddpsi(u, hi[k], lo[k], eps)
@@ -125,18 +133,23 @@ def _line_curvature(alpha: float, z, d, A, b, hi, lo, eps) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def _exact_line_search(z, d, zstar, A, b, hi, lo, eps) -> float:
+def _exact_line_search(z, d, zstar, A, hi, lo, eps, speed, slope) -> float:
     """Root alpha > 0 of the monotone piecewise-linear slope of F along d.
 
     Safeguarded Newton on the slope: on a linear piece one Newton step lands on the
     root, so it ends after a few pieces; bisection keeps it inside the bracket.
+    ``speed`` (K,): the rows' speeds A_k . z + b_k at z (given); ``slope`` (K,) receives
+    A_k . d. Each trial alpha then costs one multiply-add per row, with the same
+    arithmetic as forming A_k . (z + alpha d) + b_k term by term in that order.
     """
-    s0 = _line_slope(0.0, z, d, zstar, A, b, hi, lo, eps)
+    for k in range(hi.shape[0]):
+        slope[k] = A[k, 0] * d[0] + A[k, 1] * d[1] + A[k, 2] * d[2]
+    s0 = _line_slope(0.0, z, d, zstar, speed, slope, hi, lo, eps)
     lo_a = 0.0
     hi_a = -1.0  # no upper bracket yet
     a = 1.0
     for _ in range(100):
-        sa = _line_slope(a, z, d, zstar, A, b, hi, lo, eps)
+        sa = _line_slope(a, z, d, zstar, speed, slope, hi, lo, eps)
         if sa == 0.0 or abs(sa) <= 1e-13 * abs(s0):
             return a
         if sa > 0.0:
@@ -145,7 +158,7 @@ def _exact_line_search(z, d, zstar, A, b, hi, lo, eps) -> float:
             lo_a = a
         if hi_a > 0.0 and hi_a - lo_a <= 1e-15 * hi_a:
             return hi_a
-        cur = _line_curvature(a, z, d, A, b, hi, lo, eps)
+        cur = _line_curvature(a, d, speed, slope, hi, lo, eps)
         a_new = a - sa / cur
         if hi_a > 0.0:
             if not (lo_a < a_new < hi_a):
@@ -625,7 +638,7 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     for i in range(3):
         z[i] = zstar[i]
     _smoothed_newton(A, b, hi, lo, zstar, eps, max_iter, z, scratch.hessian, scratch.grad,
-                     scratch.step, scratch.trial)
+                     scratch.step, scratch.trial, scratch.row_speed, scratch.row_slope)
     for i in range(3):
         z_smooth[i] = z[i]
     # The smoothing zone decides the active set; a truly sticking row can sit a few eps
@@ -646,7 +659,7 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     for i in range(3):
         z[i] = z_smooth[i]
     _smoothed_newton(A, b, hi, lo, zstar, fine, max_iter, z, scratch.hessian, scratch.grad,
-                     scratch.step, scratch.trial)
+                     scratch.step, scratch.trial, scratch.row_speed, scratch.row_slope)
     z_fine = scratch.z_fine
     for i in range(3):
         z_fine[i] = z[i]
@@ -676,7 +689,8 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
             for i in range(3):
                 z[i] = z_fine[i]
             _smoothed_newton(A, b, hi, lo, zstar, width, max_iter, z, scratch.hessian,
-                             scratch.grad, scratch.step, scratch.trial)
+                             scratch.grad, scratch.step, scratch.trial, scratch.row_speed,
+                             scratch.row_slope)
             for i in range(3):
                 z_fine[i] = z[i]
         if _repaired_polish(z_fine, zstar, A, b, hi, lo, width, tol, z, code, lam, scratch,
@@ -708,10 +722,11 @@ def _repaired_polish(z_s, zstar, A, b, hi, lo, width, tol, z_out, code, lam, scr
 
 
 @njit(cache=True, error_model="numpy")
-def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d, zt) -> None:
+def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d, zt, speed,
+                     slope) -> None:
     """Minimise the Huber-smoothed F from z (overwritten): semismooth Newton steps, each a
     full step when it stays in the same smoothing zones, else an exact line search.
-    H (3, 3), g, d, zt (3,): scratch."""
+    H (3, 3), g, d, zt (3,), speed, slope (K,): scratch."""
     for _it in range(max_iter):
         for i in range(3):
             g[i] = z[i] - zstar[i]
@@ -719,6 +734,7 @@ def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d,
                 H[i, j] = 1.0 if i == j else 0.0
         for k in range(A.shape[0]):
             u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k]
+            speed[k] = u
             dp = _dpsi(u, hi[k], lo[k], eps)
             ddp = _ddpsi(u, hi[k], lo[k], eps)
             for i in range(3):
@@ -736,7 +752,7 @@ def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d,
         # full Newton step if it stays in the same smoothing zones (the model is then exact)
         same = True
         for k in range(A.shape[0]):
-            u0 = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + b[k]
+            u0 = speed[k]
             u1 = u0 + A[k, 0] * d[0] + A[k, 1] * d[1] + A[k, 2] * d[2]
             if _zone(u0, eps) != _zone(u1, eps):
                 same = False
@@ -745,7 +761,7 @@ def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d,
             for i in range(3):
                 z[i] += d[i]
             break
-        alpha = _exact_line_search(z, d, zstar, A, b, hi, lo, eps)
+        alpha = _exact_line_search(z, d, zstar, A, hi, lo, eps, speed, slope)
         for i in range(3):
             zt[i] = z[i] + alpha * d[i]
         moved = False
