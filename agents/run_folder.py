@@ -5,7 +5,10 @@ A run folder holds ``config.yaml`` (the resolved :class:`~agents.config.TrainCon
 ``evaluations.csv`` (one row per evaluation, :func:`evaluation_columns`), the best model so
 far (``best_model.zip``, ``best_vecnormalize.pkl``), the final one (``final_model.zip``,
 ``final_vecnormalize.pkl``), ``checkpoints/`` (``ppo_<N>_steps.zip`` with
-``ppo_vecnormalize_<N>_steps.pkl``) and ``tb/``. A fine-tuned run (a config with a
+``ppo_vecnormalize_<N>_steps.pkl``, and ``best_<N>_steps.zip`` with
+``best_vecnormalize_<N>_steps.pkl``, the best model so far at step N, which a resume from
+that checkpoint restores, so that ``best_model.zip`` stays the best of the rows the resumed
+log keeps) and ``tb/``. A fine-tuned run (a config with a
 ``finetune`` stage) keeps its first stage in ``stage1/``, a run folder of its own, and is
 itself a run initialised from ``stage1/``'s best model: its log starts with the first stage's
 rows, so that one ``evaluations.csv`` covers the whole training.
@@ -195,11 +198,23 @@ def first_crossing(evaluations: Sequence[Evaluation], threshold: float | None
 # ----------------------------------------------------------------------------- the folder
 @dataclasses.dataclass(frozen=True)
 class Checkpoint:
-    """A checkpoint: its step count, model zip and normalisation statistics."""
+    """A checkpoint: its step count, model zip and normalisation statistics, and the copies
+    of the run's best model so far and its statistics at that step (``best_model``,
+    ``best_vecnormalize``: absent where the run had no best model yet, or was begun by an
+    ``agents.train`` that kept none), which a resume from it restores
+    (:meth:`RunFolder.restore_best`). The names pair each zip with its statistics as
+    ``agents.evaluate --policy`` does (``<x>_<N>_steps.zip`` <->
+    ``<x>_vecnormalize_<N>_steps.pkl``)."""
 
     steps: int
     model: Path
     vecnormalize: Path
+    best_model: Path
+    best_vecnormalize: Path
+
+    def has_best(self) -> bool:
+        """Whether both copies of the best model so far exist."""
+        return self.best_model.is_file() and self.best_vecnormalize.is_file()
 
 
 def model_steps(path: Path) -> int | None:
@@ -262,14 +277,19 @@ class RunFolder:
         """Its ``evaluations.csv`` for the training metric ``metric``."""
         return EvaluationLog(self.evaluations, metric)
 
+    def checkpoint(self, steps: int) -> Checkpoint:
+        """The files of its checkpoint at ``steps`` (none of them need exist)."""
+        d = self.checkpoint_dir
+        return Checkpoint(steps, d / f"ppo_{steps}_steps.zip", d / f"ppo_vecnormalize_{steps}_steps.pkl",
+                          d / f"best_{steps}_steps.zip", d / f"best_vecnormalize_{steps}_steps.pkl")
+
     def checkpoints(self) -> list[Checkpoint]:
-        """Its checkpoints, by step count."""
+        """Its checkpoints (those with a model zip), by step count."""
         found = []
         for p in self.checkpoint_dir.glob("ppo_*_steps.zip"):
             m = _CHECKPOINT.fullmatch(p.name)
             if m:
-                n = int(m.group(1))
-                found.append(Checkpoint(n, p, self.checkpoint_dir / f"ppo_vecnormalize_{n}_steps.pkl"))
+                found.append(self.checkpoint(int(m.group(1))))
         return sorted(found, key=lambda c: c.steps)
 
     def last_checkpoint(self) -> Checkpoint | None:
@@ -288,6 +308,33 @@ class RunFolder:
         model so far (``best``) or as the final one."""
         model.save(self.best_model if best else self.final_model)
         venv.save(str(self.best_vecnormalize if best else self.final_vecnormalize))
+
+    def keep_best(self, steps: int) -> None:
+        """Copy the best model so far and its statistics beside the checkpoint at ``steps``
+        (nothing while there is no best model yet): the best model of the evaluations up to
+        that step, which a resume from the checkpoint restores."""
+        if not (self.best_model.is_file() and self.best_vecnormalize.is_file()):
+            return
+        ckpt = self.checkpoint(steps)
+        ckpt.best_model.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(self.best_model, ckpt.best_model)
+        shutil.copyfile(self.best_vecnormalize, ckpt.best_vecnormalize)
+
+    def restore_best(self, checkpoint: Checkpoint) -> None:
+        """Make the best model the one of ``checkpoint``'s step, for a resume that keeps the
+        evaluations up to that step (:meth:`EvaluationLog.keep_until`): its copies
+        (:meth:`keep_best`) where it has them; without them, a best model saved after the
+        checkpoint (by an evaluation whose row the resume drops) is removed and an earlier
+        one kept (it is the best of the kept rows: a later row that beat it would have
+        replaced it)."""
+        if checkpoint.has_best():
+            shutil.copyfile(checkpoint.best_model, self.best_model)
+            shutil.copyfile(checkpoint.best_vecnormalize, self.best_vecnormalize)
+            return
+        steps = model_steps(self.best_model)
+        if steps is not None and steps > checkpoint.steps:
+            self.best_model.unlink()
+            self.best_vecnormalize.unlink(missing_ok=True)
 
     def start_from(self, source: RunFolder) -> None:
         """Begin this run where the finished run ``source`` ended: its log and its best

@@ -7,14 +7,26 @@ The pipeline: read and validate the YAML config (:func:`load_config`, a
 :class:`agents.config.TrainConfig`: unknown keys and bad values fail here, before anything
 is built), build the native vector environment (all robots advance in one Numba call)
 behind the SB3 adapter, wrap it in ``VecMonitor`` and ``VecNormalize`` (its gamma set to
-PPO's), and learn with periodic deterministic evaluation that keeps the best model
-(``train.eval_episodes`` episodes on ``min(num_envs, eval_episodes)`` robots seeded from
-``seed + 10000``, the same number per robot, so that short episodes are not favoured),
+PPO's), and learn with periodic deterministic evaluation that keeps the best model,
 checkpoints with their normalisation statistics, TensorBoard logs and a progress bar.
 The output folder is a run folder (:mod:`agents.run_folder`: ``config.yaml``,
 ``evaluations.csv``, ``best_model.zip`` and ``best_vecnormalize.pkl``, ``final_model.zip``
 and ``final_vecnormalize.pkl``, ``checkpoints/``, ``tb/``). ``--resume DIR`` continues the
 run in DIR from its last checkpoint.
+
+Evaluation. Every ``train.eval_every`` steps the policy runs ``train.eval_episodes``
+deterministic episodes on ``min(num_envs, eval_episodes)`` robots of a separate vector
+environment (the training one's arguments), the same number per robot, so that short
+episodes are not favoured (:func:`run_episodes`). Every evaluation runs the SAME episodes:
+its reset is seeded with :func:`evaluation_seed` (``train.seed + 10000``), robot i
+starting its first episode with seed ``S + i``, as ``agents.evaluate`` seeds its episodes
+``S .. S + K - 1`` (one reset of the vector environment seeded S); a robot's further
+episodes follow from its generator. Two evaluations of the same policy therefore give the
+same numbers, and the best model is the best policy, not the one that met the easiest
+episodes. The observations are normalised with the training environment's statistics at
+that moment, frozen (``training=False``; rewards unnormalised), as SB3's ``EvalCallback``
+does. A checkpoint keeps a copy of the best model at its step, which a resume restores with
+the evaluation rows up to that step (:meth:`agents.run_folder.RunFolder.restore_best`).
 
 A ``finetune`` section with ``total_timesteps > 0`` makes the training two runs
 (:func:`stages`): the first stage, an ordinary run in ``DIR/stage1/``, then the run in
@@ -22,9 +34,19 @@ A ``finetune`` section with ``total_timesteps > 0`` makes the training two runs
 learning rate and exploration-noise colour (``ppo.noise_beta``,
 :mod:`earthworm_gym.integrations.colored_noise`); its step count and evaluation log
 continue the first stage's, so that ``DIR/evaluations.csv`` covers the whole training and
-``DIR/best_model.zip`` is the best of both. Each run resumes as a single run does. A
-resumed run continues correctly but is not bit-identical to an uninterrupted one: a
-checkpoint does not keep the random generators' states.
+``DIR/best_model.zip`` is the best of both; both stages are evaluated on the same
+episodes. Each run resumes as a single run does. A resumed run continues correctly but is
+not bit-identical to an uninterrupted one: a checkpoint does not keep the random
+generators' states.
+
+Exploration noise across restarts. A run that starts at step N > 0 (a resume from a
+checkpoint at N, or the fine-tuning run after a first stage that ended at N) does not
+restart its exploration noise: coloured noise (``ppo.noise_beta > 0``) continues the
+training's stream keyed by the step count, its generator seeded ``(train.seed, N)``
+(:meth:`~earthworm_gym.integrations.colored_noise.ColoredNoisePolicy.reseed_noise`; the
+first stage starts from ``train.seed``), so the fine-tuning run's first noise is not a
+replay of the first stage's; SB3's white noise (torch's generator) is seeded with the
+run's seed (``train.seed + 1`` for the fine-tuning run).
 """
 
 from __future__ import annotations
@@ -51,11 +73,19 @@ if TYPE_CHECKING:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["Stage", "build_ppo", "load_config", "main", "make_vec_env", "run_episodes",
-           "stages", "task_metric", "train"]
+__all__ = ["EVAL_SEED_OFFSET", "Stage", "build_ppo", "evaluation_seed", "load_config", "main",
+           "make_callbacks", "make_eval_env", "make_vec_env", "run_episodes", "stages",
+           "task_metric", "train"]
 
 #: a task metric: function of one episode's info dicts, in step order, to a float
 Metric = Callable[[Sequence[dict]], float]
+
+#: the training evaluation's reset seed is ``train.seed + EVAL_SEED_OFFSET``
+#: (:func:`evaluation_seed`): its robots' seeds ``train.seed + EVAL_SEED_OFFSET + i`` are
+#: not the training robots' (``train.seed + i``, i < ``num_envs`` <= EVAL_SEED_OFFSET) nor,
+#: for ``train.seed`` >= 0, ``agents.evaluate``'s default episodes' (``0 .. K - 1``,
+#: K <= EVAL_SEED_OFFSET)
+EVAL_SEED_OFFSET = 10_000
 
 
 def load_config(path: str | Path, overrides: Mapping[str, Mapping[str, Any]] | None = None
@@ -75,6 +105,31 @@ def make_vec_env(config: TrainConfig, num_envs: int, seed: int) -> SB3VecEnvAdap
     adapter = SB3VecEnvAdapter(config.env.make_vector_env(num_envs, config.robot.params()))
     adapter.seed(seed)
     return adapter
+
+
+def evaluation_seed(config: TrainConfig) -> int:
+    """The reset seed S of every training evaluation of ``config``: ``train.seed +``
+    :data:`EVAL_SEED_OFFSET`. Robot i of the evaluation environment starts its first
+    episode with seed ``S + i`` (the environments' and SB3's rule for one seed, by which
+    ``agents.evaluate`` seeds its episodes ``S .. S + K - 1``). The same for both stages of
+    a fine-tuned training, so that its evaluation log compares like with like."""
+    return config.train.seed + EVAL_SEED_OFFSET
+
+
+def make_eval_env(config: TrainConfig) -> VecEnv:
+    """The training evaluation's vector environment: ``min(num_envs, eval_episodes)``
+    robots of the config's environment (one episode per robot up to ``num_envs`` robots,
+    batched; more per robot beyond), in ``VecMonitor`` and a frozen ``VecNormalize``
+    (``training=False``, rewards unnormalised; observations normalised and clipped as the
+    training environment's, ``normalize.norm_obs`` and ``normalize.clip_obs``) whose
+    statistics each evaluation takes from the training environment."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    n = config.normalize
+    n_eval = min(config.env.num_envs, config.train.eval_episodes)
+    return VecNormalize(VecMonitor(make_vec_env(config, n_eval, evaluation_seed(config))),
+                        training=False, norm_obs=n.norm_obs, norm_reward=False,
+                        clip_obs=n.clip_obs, gamma=config.ppo.gamma)
 
 
 def task_metric(config: TrainConfig) -> tuple[str, Metric]:
@@ -116,9 +171,16 @@ def build_ppo(config: TrainConfig, env: VecEnv, seed: int, out: Path) -> PPO:
 
 def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_wall: float,
                    wall_offset: float) -> BaseCallback:
-    """Periodic evaluation (logs ``run``'s evaluations.csv, keeps its best model and
-    statistics) and checkpoints. ``start_wall``: ``time.perf_counter()`` at the start of this
-    process's training; ``wall_offset``: the wall seconds of the run before it (s)."""
+    """Periodic evaluation on ``eval_env`` (:func:`make_eval_env`; logs ``run``'s
+    evaluations.csv, keeps its best model and statistics) and checkpoints, each with a copy
+    of the best model so far (:meth:`~agents.run_folder.RunFolder.keep_best`).
+    ``start_wall``: ``time.perf_counter()`` at the start of this process's training;
+    ``wall_offset``: the wall seconds of the run before it (s).
+
+    Every evaluation resets ``eval_env`` with :func:`evaluation_seed`, so that it runs the
+    same episodes; the evaluation callback is the first of the returned ``CallbackList``
+    (an evaluation and a checkpoint at the same step: the checkpoint's best copy includes
+    the evaluation)."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
@@ -127,9 +189,11 @@ def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_
     dt = config.env.control_dt
     score = best_score(t.best_by, config.env.id)
     log = run.log(metric_name)
+    seed = evaluation_seed(config)
 
     class TaskEval(BaseCallback):
-        """Deterministic evaluation on a separate vector env every ``eval_every`` steps."""
+        """Deterministic evaluation on a separate vector env every ``eval_every`` steps,
+        on the same seeded episodes every time."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -139,7 +203,9 @@ def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_
         def _on_training_start(self) -> None:
             self.next_eval = self.num_timesteps + t.eval_every
             log.start()
-            self.best = best_so_far(log.read(), score)
+            # the logged rows' best, whose model best_model.zip is (a resume restores it);
+            # without a best model the next evaluation saves one
+            self.best = best_so_far(log.read(), score) if run.best_model.is_file() else (-np.inf,)
 
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next_eval:
@@ -148,8 +214,11 @@ def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_
             return True
 
         def evaluate(self) -> None:
+            """Evaluate the current policy with the training environment's current
+            statistics on the fixed episodes; log the row; save a new best model."""
             sync_envs_normalization(self.training_env, eval_env)
-            rewards, metrics, steps = run_episodes(self.model, eval_env, t.eval_episodes, metric)
+            rewards, metrics, steps = run_episodes(self.model, eval_env, t.eval_episodes, metric,
+                                                   seed=seed)
             e = Evaluation(self.num_timesteps, wall_offset + time.perf_counter() - start_wall,
                            float(np.mean(rewards)), float(np.mean(metrics)),
                            float(np.mean(steps)) * dt)
@@ -162,14 +231,29 @@ def make_callbacks(config: TrainConfig, run: RunFolder, eval_env: VecEnv, start_
                 self.best = current
                 run.save(self.model, self.training_env, best=True)
 
-    ckpt = CheckpointCallback(max(t.checkpoint_every // config.env.num_envs, 1),
-                              str(run.checkpoint_dir), name_prefix="ppo", save_vecnormalize=True)
+    class Checkpoints(CheckpointCallback):
+        """SB3's checkpoints (``ppo_<N>_steps.zip``, ``ppo_vecnormalize_<N>_steps.pkl``),
+        each with a copy of the best model so far (``run.checkpoint(N)``)."""
+
+        def _on_step(self) -> bool:
+            saving = self.n_calls % self.save_freq == 0
+            result = super()._on_step()
+            if saving:
+                run.keep_best(self.num_timesteps)
+            return result
+
+    ckpt = Checkpoints(max(t.checkpoint_every // config.env.num_envs, 1),
+                       str(run.checkpoint_dir), name_prefix="ppo", save_vecnormalize=True)
     return CallbackList([TaskEval(), ckpt])
 
 
-def run_episodes(model: Any, venv: Any, n_episodes: int, metric: Metric
-                 ) -> tuple[list[float], list[float], list[int]]:
+def run_episodes(model: Any, venv: Any, n_episodes: int, metric: Metric,
+                 seed: int | None = None) -> tuple[list[float], list[float], list[int]]:
     """Run ``n_episodes`` deterministic episodes on an SB3 vec env of n robots.
+
+    ``seed``: the reset's seed (robot i's first episode seeded ``seed + i``, SB3's
+    ``VecEnv.seed``), so that every call runs the same episodes; None: the robots'
+    generators go on from where they are (new episodes every call).
 
     Robot i contributes exactly ``(n_episodes + i) // n`` episodes (SB3's
     ``evaluate_policy`` rule), its first ones after the reset. Taking the first
@@ -179,6 +263,8 @@ def run_episodes(model: Any, venv: Any, n_episodes: int, metric: Metric
     Returns (undiscounted original rewards, ``metric`` values, lengths in steps), robot
     by robot. ``model`` has SB3's ``predict``, ``venv`` is an SB3 vec env.
     """
+    if seed is not None:
+        venv.seed(seed)
     obs = venv.reset()
     n = venv.num_envs
     targets = np.array([(n_episodes + i) // n for i in range(n)])
@@ -217,7 +303,9 @@ class Stage:
     run : its folder. config : its config (saved as its ``config.yaml``).
     end : the step count it trains to (counted from the start of the training).
     steps : its own share of ``end`` (the steps its learning-rate schedule spans).
-    seed : the seed of its PPO's generators.
+    seed : the seed of its PPO's generators (a coloured-noise policy keeps the first
+        stage's noise seed, its generator keyed to the step count a later run starts at:
+        the module docstring).
     learning_rate, lr_schedule, noise_beta : its PPO's (``ppo`` or ``finetune`` section).
     init_from : the finished run whose best model and statistics it starts from, whose
         step count and evaluation log it continues (None: a new PPO at step 0).
@@ -278,6 +366,15 @@ def _load_ppo(stage: Stage, source: Path, env: VecEnv) -> PPO:
     return model
 
 
+def _continue_noise(model: PPO) -> None:
+    """Key a coloured-noise policy's generator to the step count ``model`` starts at (a
+    run resumed or initialised from another at ``model.num_timesteps``), so that it does
+    not replay the noise its run, or the run it continues, began with; SB3's white noise
+    is left to the seed :func:`_load_ppo` set."""
+    if hasattr(model.policy, "reseed_noise"):
+        model.policy.reseed_noise(model.num_timesteps)
+
+
 def _write_config(stage: Stage) -> None:
     with stage.run.config.open("w") as fh:
         yaml.safe_dump(stage.config.to_dict(), fh, sort_keys=False)
@@ -304,8 +401,7 @@ def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) 
         env = VecNormalize.load(str(checkpoint.vecnormalize), train_env)
         model = _load_ppo(stage, checkpoint.model, env)
         log.keep_until(model.num_timesteps)
-        if hasattr(model.policy, "reseed_noise"):  # do not replay the run's first noise
-            model.policy.reseed_noise(model.num_timesteps)
+        run.restore_best(checkpoint)  # the best model of the rows kept
         print(f"resuming from {checkpoint.model} ({checkpoint.steps} steps)")
     elif stage.init_from is not None:  # from the other run's best model, at its step count
         source = stage.init_from
@@ -325,8 +421,11 @@ def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) 
                            clip_obs=n.clip_obs, gamma=config.ppo.gamma)
         model = build_ppo(config, env, stage.seed, run.path)
         _write_config(stage)
-        run.evaluations.unlink(missing_ok=True)
+        for stale in (run.evaluations, run.best_model, run.best_vecnormalize):  # an earlier attempt's
+            stale.unlink(missing_ok=True)
     new = checkpoint is None and stage.init_from is None
+    if not new:
+        _continue_noise(model)
     start = time.perf_counter()
     callbacks = make_callbacks(config, run, eval_env, start, log.last_wall())
     model.learn(total_timesteps=stage.end - (0 if new else model.num_timesteps),
@@ -347,7 +446,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False) -> Path:
     (each run resumes as a single run does; finished runs are kept).
     """
     import torch
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecMonitor
 
     t = config.train
     torch.set_num_threads(t.torch_threads)
@@ -363,10 +462,7 @@ def train(config: TrainConfig, out: Path, resume: bool = False) -> Path:
     if len(plan) > 1:  # the whole config, for --resume while the first stage runs
         _write_config(plan[-1])
     train_env = VecMonitor(make_vec_env(config, config.env.num_envs, t.seed))
-    # one episode per evaluation robot up to num_envs robots (batched), more per robot beyond
-    n_eval = min(config.env.num_envs, t.eval_episodes)
-    eval_env = VecNormalize(VecMonitor(make_vec_env(config, n_eval, t.seed + 10_000)),
-                            training=False, norm_reward=False, gamma=config.ppo.gamma)
+    eval_env = make_eval_env(config)
     try:
         for stage in plan:
             _run_stage(stage, train_env, eval_env, resume)

@@ -39,7 +39,7 @@ train:
   total_timesteps: 2000000
   seed: 0
   eval_every: 40000
-  eval_episodes: 32       # one episode on each of 32 robots (seeds from seed + 10000)
+  eval_episodes: 32       # one episode on each of 32 robots, the same every evaluation (seeds seed + 10000 + i)
   best_by: task           # best_model.zip: highest success rate, then shortest episodes
   checkpoint_every: 100000
   torch_threads: 1

@@ -264,3 +264,62 @@ def test_resume_within_either_run(two_stage_run, tmp_path, stopped):
     assert _steps(run.evaluations) == [96, 192, 288, 384]
     assert _steps(run.first_stage.evaluations) == [96, 192]
     assert PPO.load(run.first_stage.final_model, device="cpu").num_timesteps == 192
+
+
+def _first_rollout_noise(monkeypatch) -> list[np.ndarray]:
+    """Record, for every run ``agents.train`` trains, the exploration noise of its first
+    rollout, ``(n_steps, n_envs, action_dim)``: ``(action - mean) / std`` of the rollout
+    buffer's actions under the policy that sampled them (white or coloured alike)."""
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    found: list[np.ndarray] = []
+
+    class FirstNoise(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.done = False
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self.done:
+                return
+            self.done = True
+            buf = self.model.rollout_buffer
+            obs = torch.as_tensor(buf.observations.reshape(-1, buf.observations.shape[-1]))
+            with torch.no_grad():
+                gaussian = self.model.policy.get_distribution(obs).distribution
+            eps = (buf.actions.reshape(-1, buf.actions.shape[-1]) - gaussian.mean.numpy()) \
+                / gaussian.stddev.numpy()
+            found.append(eps.reshape(buf.actions.shape))
+
+    make = train.make_callbacks
+    monkeypatch.setattr(train, "make_callbacks",
+                        lambda *a, **k: CallbackList([make(*a, **k), FirstNoise()]))
+    return found
+
+
+@pytest.mark.parametrize("finetune_beta", [1.0, 0.0])
+def test_finetuning_continues_the_noise_stream(tmp_path, monkeypatch, finetune_beta):
+    """The fine-tuning run's first exploration noise differs from the first stage's (the
+    same colour too: its generator is not restarted from the run's seed): the first stage
+    draws from the seed, the fine-tuning run, starting at the first stage's last step count
+    N, from ``(seed, N)``, as a resume at N does."""
+    found = _first_rollout_noise(monkeypatch)
+    cfg = _config(tmp_path, {**TINY, "finetune": {"total_timesteps": 96,
+                                                 "noise_beta": finetune_beta}},
+                  noise_beta=1.0, noise_steps=64, n_epochs=1)
+    train.train(cfg, tmp_path / "run")
+    first, fine = found
+    n_steps, n_envs, dim = first.shape
+    seed = cfg.train.seed
+
+    def coloured(beta: float, rng: np.random.Generator) -> np.ndarray:
+        block = powerlaw_noise(beta, n_envs * dim, 64, rng).reshape(n_envs, dim, 64)
+        return block.transpose(2, 0, 1)[:n_steps]  # (step, robot, dimension)
+
+    np.testing.assert_allclose(first, coloured(1.0, np.random.default_rng(seed)), atol=1e-4)
+    np.testing.assert_allclose(fine, coloured(finetune_beta, np.random.default_rng([seed, 192])),
+                               atol=1e-4)
+    assert not np.allclose(fine, coloured(finetune_beta, np.random.default_rng(seed)), atol=0.1)
+    assert not np.allclose(fine, first, atol=0.1)

@@ -107,3 +107,43 @@ def test_plot_learning_curves_reads_the_run_folder(tmp_path, capsys) -> None:
             f"{float(hit['wall_s']) / 60:.1f} min wall clock") in capsys.readouterr().out
     with pytest.raises(ValueError, match="evaluations.csv' does not exist"):
         plot_learning_curves.read_run(tmp_path)
+
+
+def _fake_model(path, steps: int) -> None:
+    """A zip that reads as a stable-baselines3 model saved at ``steps`` (``model_steps``)."""
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("data", json.dumps({"num_timesteps": steps}))
+
+
+def test_checkpoints_keep_and_restore_the_best_model(tmp_path) -> None:
+    """A checkpoint's copy of the best model is restored; without one (no best model yet
+    at its step, or a run begun before checkpoints kept one), a best model saved after the
+    checkpoint is removed and an earlier one kept."""
+    from agents.run_folder import RunFolder, model_steps
+
+    run = RunFolder(tmp_path)
+    run.keep_best(32)  # no best model yet: nothing kept
+    assert not run.checkpoint(32).has_best()
+    _fake_model(run.best_model, 64)
+    run.best_vecnormalize.write_bytes(b"stats at 64")
+    run.keep_best(96)
+    assert run.checkpoint(96).has_best()
+    _fake_model(run.best_model, 160)  # a later evaluation's best
+    run.best_vecnormalize.write_bytes(b"stats at 160")
+    run.restore_best(run.checkpoint(96))
+    assert model_steps(run.best_model) == 64 and run.best_vecnormalize.read_bytes() == b"stats at 64"
+    run.restore_best(run.checkpoint(128))  # no copy; the best model (64) is older: kept
+    assert model_steps(run.best_model) == 64
+    run.restore_best(run.checkpoint(32))  # no copy; the best model (64) is newer: removed
+    assert not run.best_model.exists() and not run.best_vecnormalize.exists()
+    # the copies are not checkpoints; agents.evaluate pairs them as they are paired here
+    _fake_model(run.checkpoint(96).model, 96)
+    assert [c.steps for c in run.checkpoints()] == [96]
+    from agents.evaluate import vecnormalize_path
+
+    for c in (run.checkpoint(96), run.checkpoint(7)):
+        assert vecnormalize_path(c.model) == c.vecnormalize
+        assert vecnormalize_path(c.best_model) == c.best_vecnormalize

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +14,14 @@ import yaml
 
 from agents import train
 from agents.config import ConfigError, EnvConfig, PPOConfig, TrainConfig, TrainLoopConfig
-from agents.run_folder import Evaluation, EvaluationLog, best_score, best_so_far
+from agents.run_folder import (
+    Evaluation,
+    EvaluationLog,
+    RunFolder,
+    best_score,
+    best_so_far,
+    model_steps,
+)
 from earthworm_gym import RobotParams
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -323,3 +331,137 @@ def test_tiny_training_run_writes_everything_and_reloads(tmp_path):
     assert steps == [20] * 4  # Straight never terminates: every episode is truncated
     np.testing.assert_allclose(venv.obs_rms.mean, VecNormalize.load(
         str(out / "final_vecnormalize.pkl"), train.make_vec_env(cfg, 1, 0)).obs_rms.mean)
+
+
+# ----------------------------------------------------------------------------- fixed evaluation episodes
+def _tiny_turn(tmp_path: Path, **sections) -> TrainConfig:
+    """Turn-v1 (a random target heading, friction and mass every episode: episodes differ
+    with their seeds) on 2 robots, 16-step episodes, rollouts of 64 steps."""
+    cfg = yaml.safe_load((ROOT / "configs" / "ppo_turn.yaml").read_text())
+    cfg["env"].update(num_envs=2, max_episode_steps=16)
+    cfg["ppo"].update(n_steps=32, batch_size=64, n_epochs=1, net_arch=[8, 8])
+    cfg["finetune"] = {"total_timesteps": 0}
+    cfg["train"].update(eval_episodes=2, checkpoint_every=100_000, progress_bar=False)
+    for sec, vals in sections.items():
+        cfg[sec].update(vals)
+    path = tmp_path / "turn.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return train.load_config(path)
+
+
+def _rows(run: Path) -> list[list[str]]:
+    """evaluations.csv's rows without the header, as cells."""
+    return [r.split(",") for r in (run / "evaluations.csv").read_text().split()[1:]]
+
+
+def test_evaluations_of_an_unchanged_policy_in_a_training_run_are_identical(tmp_path):
+    """Four evaluations within the first rollout (every 16 of its 64 steps), when neither
+    the weights (updated after the rollout) nor the statistics (no observation
+    normalisation) have changed: every evaluation runs the same seeded episodes, so the
+    four rows agree in every number but the step count and the wall clock."""
+    cfg = _tiny_turn(tmp_path, normalize={"norm_obs": False},
+                     train={"total_timesteps": 64, "eval_every": 16})
+    rows = _rows(train.train(cfg, tmp_path / "run"))
+    assert [r[0] for r in rows] == ["16", "32", "48", "64"]
+    numbers = [r[2:] for r in rows]  # mean_reward, success_rate, mean_episode_s
+    assert numbers == [numbers[0]] * 4
+
+
+def _reevaluate(cfg: TrainConfig, model_path: Path, stats_path: Path) -> Evaluation:
+    """The model and statistics evaluated as the training evaluates (its environment, its
+    seeded episodes, its code path), as the log would write it (wall clock 0)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = train.make_eval_env(cfg)
+    venv.obs_rms = VecNormalize.load(str(stats_path), train.make_vec_env(cfg, 1, 0)).obs_rms
+    model = PPO.load(model_path, device="cpu")
+    rewards, metrics, steps = train.run_episodes(model, venv, cfg.train.eval_episodes,
+                                                 train.task_metric(cfg)[1],
+                                                 seed=train.evaluation_seed(cfg))
+    venv.close()
+    return Evaluation(model.num_timesteps, 0.0, float(np.mean(rewards)), float(np.mean(metrics)),
+                      float(np.mean(steps)) * cfg.env.control_dt)
+
+
+def test_saved_models_reproduce_their_evaluation_rows(tmp_path):
+    """Every checkpoint (saved at the step of an evaluation, after it: the same weights and
+    statistics) evaluated again on the training evaluation's episodes gives its row of
+    evaluations.csv, the later ones too (not only the first evaluation's episodes); two
+    evaluations of one model give identical numbers."""
+    cfg = _tiny_turn(tmp_path, train={"total_timesteps": 128, "eval_every": 64,
+                                      "checkpoint_every": 64})
+    out = train.train(cfg, tmp_path / "run")
+    run = RunFolder(out)
+    rows = {int(r[0]): r for r in _rows(out)}
+    assert sorted(rows) == [c.steps for c in run.checkpoints()] == [64, 128]
+    for c in run.checkpoints():
+        again = _reevaluate(cfg, c.model, c.vecnormalize)
+        cells = [str(x) for x in again.cells()]
+        assert cells[:1] + cells[2:] == rows[c.steps][:1] + rows[c.steps][2:], c.steps
+        assert _reevaluate(cfg, c.model, c.vecnormalize) == again
+
+
+def test_run_episodes_with_a_seed_seeds_the_reset(tmp_path):
+    """``seed`` goes to the vec env's ``seed`` before its reset (robot i: seed + i);
+    without it the robots' generators go on."""
+    calls = []
+
+    class Seeded(_EpisodeLengthsVecEnv):
+        def seed(self, seed):
+            calls.append(seed)
+
+    venv = Seeded([2, 3])
+    train.run_episodes(_ZeroModel(), venv, 2, lambda infos: 0.0, seed=10_007)
+    train.run_episodes(_ZeroModel(), venv, 2, lambda infos: 0.0)
+    assert calls == [10_007]
+    cfg = _tiny_turn(tmp_path, train={"total_timesteps": 64, "seed": 7})
+    assert train.evaluation_seed(cfg) == 7 + train.EVAL_SEED_OFFSET
+
+
+def test_evaluation_environment_normalises_as_the_training_one(tmp_path):
+    """The evaluation's VecNormalize is frozen, leaves rewards raw and normalises and
+    clips observations as the config's training environment does."""
+    for norm_obs, clip in ((True, 5.0), (False, 10.0)):
+        cfg = _tiny_turn(tmp_path, normalize={"norm_obs": norm_obs, "clip_obs": clip},
+                         train={"total_timesteps": 64, "eval_episodes": 3})
+        venv = train.make_eval_env(cfg)
+        assert (venv.training, venv.norm_reward, venv.norm_obs, venv.clip_obs) == (
+            False, False, norm_obs, clip)
+        assert venv.num_envs == 2  # min(num_envs, eval_episodes)
+        venv.close()
+
+
+# ----------------------------------------------------------------------------- resume and the best model
+def test_resume_restores_the_best_model_of_the_rows_it_keeps(tmp_path):
+    """A training stopped after an evaluation that saved a new best model (at 128) but
+    before the checkpoint at that step resumes from the checkpoint at 64 and drops the
+    row at 128: best_model.zip is then the best model of the rows kept (the checkpoint's
+    copy), not the dropped row's."""
+    from stable_baselines3 import PPO
+
+    cfg = _tiny_turn(tmp_path, train={"total_timesteps": 128, "eval_every": 64,
+                                      "checkpoint_every": 64})
+    out = train.train(cfg, tmp_path / "run")
+    run = RunFolder(out)
+    at64, at128 = run.checkpoints()
+    assert at64.has_best() and at128.has_best()
+    # the stop: the evaluation at 128 saved its model as the best; no checkpoint at 128 yet
+    shutil.copyfile(at128.model, run.best_model)
+    shutil.copyfile(at128.vecnormalize, run.best_vecnormalize)
+    for path in (at128.model, at128.vecnormalize, at128.best_model, at128.best_vecnormalize,
+                 run.final_model, run.final_vecnormalize):
+        path.unlink()
+    # the row at 64 ranks first (best_by reward), so the rerun evaluation cannot replace it
+    rows = run.evaluations.read_text().splitlines()
+    cells = rows[1].split(",")
+    cells[2] = "1000000.00000"
+    run.evaluations.write_text("\n".join([rows[0], ",".join(cells), *rows[2:]]) + "\n")
+    train.train(cfg, out, resume=True)
+    assert [r[0] for r in _rows(out)] == ["64", "128"]  # the row at 128 evaluated again
+    assert model_steps(run.best_model) == 64
+    best = PPO.load(run.best_model, device="cpu").policy.state_dict()
+    kept = PPO.load(at64.best_model, device="cpu").policy.state_dict()
+    for key in kept:
+        np.testing.assert_array_equal(best[key].numpy(), kept[key].numpy(), err_msg=key)
+    assert run.best_vecnormalize.read_bytes() == at64.best_vecnormalize.read_bytes()

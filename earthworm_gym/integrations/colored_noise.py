@@ -93,9 +93,13 @@ class ColoredNoisePolicy(ActorCriticPolicy):
         self._block = None
 
     def reseed_noise(self, steps: int) -> None:
-        """Restart the noise generator from ``(noise_seed, steps)``: a run resumed at
-        ``steps`` does not replay the noise its start used (it is still not bit-identical
-        to an uninterrupted run, whose generator states a checkpoint does not keep)."""
+        """Key the noise generator to the step count ``steps`` (a training's control steps
+        so far, all robots): seed it from ``(noise_seed, steps)`` and start a new block. A
+        run that starts at ``steps`` (resumed from a checkpoint, or a fine-tuning run
+        initialised from another run that ended there) thus continues the training's noise
+        stream instead of replaying the noise drawn from ``noise_seed`` at step 0 (it is
+        still not bit-identical to an uninterrupted run, whose generator states a checkpoint
+        does not keep)."""
         self._rng = np.random.default_rng([self.noise_seed, int(steps)])
         self._block = None
 
