@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from ..params import RobotParams
-from .core import RobotBatch, Task, check_actions, render_fps_for
+from .core import RobotBatch, Task, check_actions, check_reset_options, render_fps_for
 from .options import EnvOptions, options_table
 from .rendering import RobotRenderer
 
@@ -167,10 +167,12 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode; ``options`` may hold task overrides (see the task's docs)."""
+        """Start an episode; ``options`` may hold the task's overrides (the keys of its
+        ``reset_options``, see the task's docs; another key raises ``ValueError``)."""
+        options = check_reset_options(options, self.task_class.reset_options)
         super().reset(seed=seed)
         self._robots.rngs[0] = self.np_random
-        obs, info = self._robots.reset(np.zeros(1, dtype=np.int64), options)
+        obs, info = self._robots.reset(np.zeros(1, dtype=np.int64), options or None)
         if self.render_mode == "human":
             self.render()
         return obs[0], {k: v.item() for k, v in info.items()}

@@ -58,6 +58,7 @@ __all__ = [
     "RobotBatch",
     "Task",
     "check_actions",
+    "check_reset_options",
     "nonfinite_action_error",
     "render_fps_for",
     "resolve_params",
@@ -129,6 +130,25 @@ def nonfinite_action_error(actions: np.ndarray) -> ValueError:
     )
 
 
+def check_reset_options(options: Mapping[str, Any] | None, allowed: Sequence[str]
+                        ) -> dict[str, Any]:
+    """The ``options`` of a ``reset`` as a fresh dict (``None`` gives ``{}``).
+
+    ``allowed``: the keys the environment reads (its task's :attr:`Task.reset_options`,
+    plus ``reset_mask`` for a vector environment). A key outside them, or ``options``
+    that is not a mapping, raises ``ValueError`` naming the key and the allowed ones.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}; "
+                         f"allowed keys: {list(allowed)}")
+    unknown = [key for key in options if key not in allowed]
+    if unknown:
+        raise ValueError(f"reset options {unknown} unknown: the allowed keys are {list(allowed)}")
+    return dict(options)
+
+
 # ----------------------------------------------------------------------------- tasks
 #: Info value of a task: (key, Python type of its value: float, int or bool).
 InfoColumn = tuple[str, type]
@@ -148,13 +168,15 @@ class Task(abc.ABC):
       (:attr:`info_columns`, in order; ints and bools stored exactly as floats).
 
     Subclasses set :attr:`obs_columns`, :attr:`reward_terms` (the info keys of their
-    reward terms, in summation order) and :attr:`info_columns`, and implement the
-    abstract methods.
+    reward terms, in summation order), :attr:`info_columns` and :attr:`reset_options`
+    (the keys :meth:`reset` reads from ``options``; the environments refuse any other key,
+    :func:`check_reset_options`), and implement the abstract methods.
     """
 
     obs_columns: ClassVar[tuple[ObsColumn, ...]] = ()
     reward_terms: ClassVar[tuple[str, ...]] = ()
     info_columns: ClassVar[tuple[InfoColumn, ...]] = ()
+    reset_options: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float) -> None:
         self.num_robots = B = int(num_robots)

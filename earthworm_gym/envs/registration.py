@@ -1,11 +1,11 @@
-"""Registration of the environments with Gymnasium (done when this module is imported,
-that is on ``import earthworm_gym``).
+"""The task registry: one :class:`EnvEntry` per environment id, registered with Gymnasium
+when this module is imported (that is on ``import earthworm_gym``).
 
-| id | entry point | vector entry point | max_episode_steps |
+| id | single environment | vector environment | max_episode_steps |
 |---|---|---|---|
 | ``earthworm_gym/Straight-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
-| ``earthworm_gym/Turn-v0`` | ``TurnEnv`` | ``TurnVectorEnv`` | 600 (60 s) |
 | ``earthworm_gym/Turn-v1`` | ``TurnV1Env`` | ``TurnV1VectorEnv`` | 600 (60 s) |
+| ``earthworm_gym/Turn-v0`` | ``TurnEnv`` | ``TurnVectorEnv`` | 600 (60 s) |
 | ``earthworm_gym/Waypoint-v0`` | ``WaypointEnv`` | ``WaypointVectorEnv`` | 1000 (100 s) |
 | ``earthworm_gym/StraightTerrain-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
 
@@ -16,55 +16,362 @@ each robot draws a field of friction patches or of stripes across its path
 (:data:`STRAIGHT_TERRAIN`, :mod:`earthworm_gym.terrain`), for training robust gaits; its
 ``terrain`` keyword argument replaces that default.
 
+A task is its module (Numba kernels, a :class:`~earthworm_gym.envs.core.Task`, an
+:class:`~earthworm_gym.envs.base.EarthwormEnv` subclass) plus one :class:`EnvEntry` given
+to :func:`register_task`, which
+
+* registers the id with Gymnasium (entry points derived from the classes);
+* builds the vector class (:func:`~earthworm_gym.envs.vector.vector_env_class`, e.g.
+  ``StraightVectorEnv``, bound in the task's module);
+* records the entry in :data:`REGISTRY`, where ``agents`` reads what it evaluates and
+  trains by (:class:`Evaluation`: metrics, training metric and its threshold, baselines,
+  the goal the plots draw). The package itself never reads ``evaluation``.
+
 ``gym.make(id, **kwargs)`` wraps the single environment in ``TimeLimit``;
 ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)``
 builds the native vector environment, which receives ``max_episode_steps`` (from the
-spec, or from the caller's kwargs) and handles truncation itself.
+spec, or from the caller's kwargs) and handles truncation itself. docs/environments.md
+shows how to add a task.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
 import gymnasium as gym
 
+from .. import checks
 from . import straight, turn, waypoint
+from .base import EarthwormEnv
+from .vector import EarthwormVectorEnv, vector_env_class
 
-__all__ = ["ENV_IDS", "STRAIGHT_TERRAIN", "register_envs"]
+__all__ = ["BUILTIN_ENTRIES", "CONTROLLERS", "ENV_IDS", "GOALS", "REGISTRY", "STRAIGHT_TERRAIN",
+           "BaselineSpec", "EnvEntry", "Evaluation", "Threshold", "entry_for", "register_envs",
+           "register_task"]
 
 #: StraightTerrain-v0's terrain: per episode, random patches (factors 0.2 to 2) or stripes
 #: (0.3 and 1.5, 0.3 m wide) across the path, with equal probability.
 STRAIGHT_TERRAIN = {"kind": "mixture", "of": [{"kind": "patches"}, {"kind": "stripes"}]}
 
-# id -> (module of the single environment, its class, vector class, max_episode_steps,
-# default keyword arguments)
-_SPECS = {
-    "earthworm_gym/Straight-v0": ("straight", "StraightEnv", "StraightVectorEnv",
-                                  straight.MAX_EPISODE_STEPS, {}),
-    "earthworm_gym/Turn-v0": ("turn", "TurnEnv", "TurnVectorEnv", turn.MAX_EPISODE_STEPS, {}),
-    "earthworm_gym/Turn-v1": ("turn", "TurnV1Env", "TurnV1VectorEnv", turn.MAX_EPISODE_STEPS,
-                              {}),
-    "earthworm_gym/Waypoint-v0": ("waypoint", "WaypointEnv", "WaypointVectorEnv",
-                                  waypoint.MAX_EPISODE_STEPS, {}),
-    "earthworm_gym/StraightTerrain-v0": ("straight", "StraightEnv", "StraightVectorEnv",
-                                         straight.MAX_EPISODE_STEPS,
-                                         {"terrain": STRAIGHT_TERRAIN}),
-}
+#: Hand-designed controllers a baseline can use (``earthworm_gym.policies``) -> the number
+#: of gaits each takes: ``gait`` (``GaitPolicy``, one open-loop gait), ``turn``
+#: (``TurnController``, a left-turning gait and its mirror), ``waypoint``
+#: (``WaypointController``, a straight gait, a left-turning gait and its mirror).
+CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2})
+#: Kinds of goal a task sets, as the evaluation's trajectory plot draws them: ``axis``
+#: (move along the start heading), ``heading`` (turn to a target heading), ``waypoints``
+#: (reach a sequence of waypoints).
+GOALS = ("axis", "heading", "waypoints")
 
-#: The registered ids.
-ENV_IDS = tuple(_SPECS)
+
+@dataclasses.dataclass(frozen=True)
+class BaselineSpec:
+    """One hand-designed baseline of a task (plain data, read by ``agents``).
+
+    Attributes
+    ----------
+    name : its key in the evaluation's tables.
+    controller : a key of :data:`CONTROLLERS`.
+    gaits : the gaits the controller gets, as many as :data:`CONTROLLERS` says: preset
+        names (``earthworm_gym.gaits.preset``) or, with ``searched``, gait-search
+        results: ``discrete`` / ``phase`` (the fastest straight gait of that family),
+        ``straight`` (the faster of the two), ``turn`` (the fastest left-turning gait).
+    searched : the gaits come from the gait search; the baseline is left out when the
+        search did not run or found none of them.
+    optimized : the gaits are the CMA-ES results of ``agents.optimize_gait``
+        (``straight``, ``turn``: ``agents/data/optimized_gaits/<name>.json``); the
+        baseline is left out for a robot with another number of segments.
+    score : its value of the task's training metric on the registered environment (the
+        default robot and options), where a :class:`Threshold` refers to it; None: not
+        recorded (docs/results.md has the measured tables).
+    """
+
+    name: str
+    controller: str
+    gaits: tuple[str, ...]
+    searched: bool = False
+    optimized: bool = False
+    score: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"BaselineSpec.controller = {self.controller!r}: must be one of "
+                             f"{tuple(CONTROLLERS)}")
+        if self.searched and self.optimized:
+            raise ValueError(f"BaselineSpec {self.name!r}: searched or optimized, not both")
+        if len(self.gaits) != CONTROLLERS[self.controller]:
+            raise ValueError(f"BaselineSpec.gaits = {self.gaits!r}: the {self.controller!r} "
+                             f"controller takes {CONTROLLERS[self.controller]} gait(s)")
+        if self.score is not None:
+            object.__setattr__(self, "score", checks.finite_real(
+                f"BaselineSpec {self.name!r}: score", self.score))
+
+
+@dataclasses.dataclass(frozen=True)
+class Threshold:
+    """The level of a task's training metric a run must reach: ``fraction`` of the
+    ``score`` of the baseline named ``of`` (e.g. 95 % of the best gait's speed), or, with
+    ``of=None``, ``fraction`` itself (e.g. a success rate of 0.95)."""
+
+    fraction: float
+    of: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "fraction", checks.finite_real("Threshold.fraction",
+                                                                self.fraction))
+
+    def value(self, baselines: tuple[BaselineSpec, ...]) -> float:
+        """The level, on the training metric's scale (the baseline's ``score`` times
+        ``fraction``)."""
+        if self.of is None:
+            return self.fraction
+        found = [b for b in baselines if b.name == self.of]
+        if not found or found[0].score is None:
+            raise ValueError(f"Threshold.of = {self.of!r}: must name a baseline with a score, "
+                             f"one of {[b.name for b in baselines if b.score is not None]}")
+        return self.fraction * found[0].score
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """What ``agents`` evaluates and trains a task by (plain data; the callables that
+    compute the metrics live in ``agents``, keyed by the metric keys).
+
+    Attributes
+    ----------
+    metrics : ``[(key, table header, format)]`` the evaluation reports, in table order.
+    headline : ``(key, label, higher is better)`` of the metric results are judged by.
+    training_metric : the key of the metric ``agents.train`` logs per evaluation (the
+        mean over episodes; the keys ``agents.tasks.TRAINING_METRICS`` computes).
+    rank_by_episode_length : break ties of ``training_metric`` by the shorter mean
+        episode (tasks whose success ends the episode).
+    search_kinds : the gait-search kinds (``agents.gait_search``) whose best gaits drive
+        the hand-designed baselines.
+    goal : a key of :data:`GOALS`: what the evaluation's trajectory plot draws.
+    baselines : the hand-designed baselines, in table order.
+    period_metrics : metrics that need the gait period (s).
+    threshold : the level of ``training_metric`` a run must reach (sweeps and learning
+        curves report the steps and wall time to it); None: none.
+    """
+
+    metrics: tuple[tuple[str, str, str], ...]
+    headline: tuple[str, str, bool]
+    training_metric: str
+    rank_by_episode_length: bool
+    search_kinds: tuple[str, ...]
+    goal: str
+    baselines: tuple[BaselineSpec, ...]
+    period_metrics: tuple[str, ...] = ()
+    threshold: Threshold | None = None
+
+    def __post_init__(self) -> None:
+        keys = [key for key, _, _ in self.metrics]
+        if self.goal not in GOALS:
+            raise ValueError(f"Evaluation.goal = {self.goal!r}: must be one of {GOALS}")
+        for field, names in (("headline", (self.headline[0],)),
+                             ("period_metrics", self.period_metrics)):
+            unknown = sorted(set(names) - set(keys))
+            if unknown:
+                raise ValueError(f"Evaluation.{field}: {unknown} are not among the metrics "
+                                 f"{keys}")
+        names = [b.name for b in self.baselines]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Evaluation.baselines: names must be distinct, got {names}")
+        if self.threshold is not None:
+            self.threshold.value(self.baselines)  # names a baseline with a score
+
+    @property
+    def threshold_value(self) -> float | None:
+        """:attr:`threshold` on the training metric's scale (None: no threshold)."""
+        return None if self.threshold is None else self.threshold.value(self.baselines)
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvEntry:
+    """One registered environment id: everything the package and ``agents`` need of it.
+
+    Attributes
+    ----------
+    id : the Gymnasium id (``namespace/Name-vN``).
+    env : the single environment class (an :class:`EarthwormEnv` subclass; its
+        ``task_class`` is the task). Its vector class is built from it.
+    max_episode_steps : the registered time limit (control steps), >= 1.
+    kwargs : default keyword arguments of the id (a caller's keywords override them).
+    name : the task's short name in ``agents`` (``earthworm-evaluate --task``); None: not
+        evaluated by ``agents``.
+    evaluation : what ``agents`` reports and trains by (needs ``name``); None: nothing.
+    """
+
+    id: str
+    env: type[EarthwormEnv]
+    max_episode_steps: int
+    kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    name: str | None = None
+    evaluation: Evaluation | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or "-v" not in self.id:
+            raise ValueError(f"EnvEntry.id = {self.id!r}: must be a Gymnasium id "
+                             "'namespace/Name-vN'")
+        if not (isinstance(self.env, type) and issubclass(self.env, EarthwormEnv)):
+            raise ValueError(f"EnvEntry.env = {self.env!r}: must be an EarthwormEnv subclass")
+        object.__setattr__(self, "max_episode_steps", checks.integer(
+            "EnvEntry.max_episode_steps", self.max_episode_steps, low=1))
+        if not isinstance(self.kwargs, Mapping):
+            raise ValueError(f"EnvEntry.kwargs = {self.kwargs!r}: must be a mapping")
+        if self.evaluation is not None and not self.name:
+            raise ValueError(f"EnvEntry {self.id!r}: an evaluation needs a name")
+
+    @property
+    def vector_env(self) -> type[EarthwormVectorEnv]:
+        """The native vector class (built on registration)."""
+        return vector_env_class(self.env, self.max_episode_steps)
+
+    @property
+    def task_class(self) -> type:
+        """The task class (``env.task_class``)."""
+        return self.env.task_class
+
+
+#: The registered entries by id (read-only; :func:`register_task` adds to it).
+_ENTRIES: dict[str, EnvEntry] = {}
+REGISTRY: Mapping[str, EnvEntry] = MappingProxyType(_ENTRIES)
+
+
+def _address(cls: type) -> str:
+    """``module:qualname``, the entry-point string of ``cls``."""
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def register_task(entry: EnvEntry) -> EnvEntry:
+    """Register ``entry``: its Gymnasium id (entry points from its classes), its vector
+    class and its :data:`REGISTRY` record. Registering the same entry again does nothing;
+    another entry under a registered id raises ``ValueError``."""
+    if not isinstance(entry, EnvEntry):
+        raise ValueError(f"register_task needs an EnvEntry, got {type(entry).__name__}")
+    known = _ENTRIES.get(entry.id)
+    if known is not None:
+        if known != entry:
+            raise ValueError(f"{entry.id!r} is registered already, with another entry")
+        return known
+    if entry.name is not None:
+        taken = [e.id for e in _ENTRIES.values() if e.name == entry.name]
+        if taken:
+            raise ValueError(f"EnvEntry.name = {entry.name!r} is taken by {taken[0]!r}")
+    vector = entry.vector_env
+    if entry.id not in gym.registry:
+        gym.register(
+            id=entry.id,
+            entry_point=_address(entry.env),
+            vector_entry_point=_address(vector),
+            max_episode_steps=entry.max_episode_steps,
+            kwargs=dict(entry.kwargs),
+        )
+    _ENTRIES[entry.id] = entry
+    return entry
+
+
+def entry_for(env_id: str) -> EnvEntry:
+    """The :class:`EnvEntry` of ``env_id``."""
+    if env_id not in _ENTRIES:
+        raise ValueError(f"env id {env_id!r} is not registered; registered: {list(_ENTRIES)}")
+    return _ENTRIES[env_id]
+
+
+# ----------------------------------------------------------------------------- the tasks
+_STRAIGHT_EVALUATION = Evaluation(
+    metrics=(
+        ("speed_mm_s", "speed (mm/s)", ".2f"),
+        ("speed_bl_per_period", "speed (BL/period)", ".4f"),
+        ("speed_bl_per_s", "speed (BL/s)", ".4f"),
+        ("lateral_drift_pct", "lateral drift (%)", ".2f"),
+        ("cost_of_transport", "CoT", ".3f"),
+    ),
+    headline=("speed_mm_s", "speed (mm/s)", True),
+    training_metric="speed_mm_s",
+    rank_by_episode_length=False,
+    search_kinds=("straight",),
+    goal="axis",
+    baselines=(
+        BaselineSpec("rectilinear", "gait", ("rectilinear",)),
+        BaselineSpec("sidewinding", "gait", ("sidewinding",)),
+        BaselineSpec("search_discrete", "gait", ("discrete",), searched=True),
+        # the best grid-searched gait (0.8 s square wave, all segments together; the
+        # CMA-ES search finds the same), mm/s over a 30 s episode
+        BaselineSpec("search_phase", "gait", ("phase",), searched=True, score=145.63),
+        BaselineSpec("cmaes", "gait", ("straight",), optimized=True),
+    ),
+    period_metrics=("speed_bl_per_period",),
+    threshold=Threshold(0.95, of="search_phase"),
+)
+
+# Turn-v1 and Turn-v0: judged by the same metrics and baselines
+_TURN_EVALUATION = Evaluation(
+    metrics=(
+        ("success_rate", "success rate", ".2f"),
+        ("time_to_goal_s", "time to goal (s)", ".1f"),
+        ("turning_radius_m", "turning radius (m)", ".3f"),
+        ("final_heading_error_deg", "final heading error (deg)", ".2f"),
+    ),
+    headline=("time_to_goal_s", "time to goal (s)", False),
+    training_metric="success_rate",
+    rank_by_episode_length=True,
+    search_kinds=("turn",),
+    goal="heading",
+    baselines=(
+        BaselineSpec("circular_left", "turn", ("circular_left",)),
+        BaselineSpec("search_turn", "turn", ("turn",), searched=True),
+        BaselineSpec("cmaes_turn", "turn", ("turn",), optimized=True),
+    ),
+    threshold=Threshold(0.95),  # the success rate the recipe aims at
+)
+
+_WAYPOINT_EVALUATION = Evaluation(
+    metrics=(
+        ("success_rate", "success rate", ".2f"),
+        ("waypoints_reached", "waypoints reached", ".2f"),
+        ("time_per_waypoint_s", "time per waypoint (s)", ".1f"),
+        ("path_ratio", "path / straight-line", ".3f"),
+    ),
+    headline=("time_per_waypoint_s", "time per waypoint (s)", False),
+    training_metric="success_rate",
+    rank_by_episode_length=True,
+    search_kinds=("straight", "turn"),
+    goal="waypoints",
+    baselines=(
+        BaselineSpec("presets", "waypoint", ("rectilinear", "circular_left")),
+        BaselineSpec("search", "waypoint", ("straight", "turn"), searched=True),
+        BaselineSpec("cmaes", "waypoint", ("straight", "turn"), optimized=True),
+    ),
+    threshold=Threshold(0.9),  # the success rate the recipe aims at
+)
+
+#: The package's own entries, in the order of the table above.
+BUILTIN_ENTRIES = (
+    EnvEntry("earthworm_gym/Straight-v0", straight.StraightEnv, straight.MAX_EPISODE_STEPS,
+             name="straight", evaluation=_STRAIGHT_EVALUATION),
+    EnvEntry("earthworm_gym/Turn-v1", turn.TurnV1Env, turn.MAX_EPISODE_STEPS,
+             name="turn", evaluation=_TURN_EVALUATION),
+    EnvEntry("earthworm_gym/Turn-v0", turn.TurnEnv, turn.MAX_EPISODE_STEPS,
+             name="turn_v0", evaluation=_TURN_EVALUATION),
+    EnvEntry("earthworm_gym/Waypoint-v0", waypoint.WaypointEnv, waypoint.MAX_EPISODE_STEPS,
+             name="waypoint", evaluation=_WAYPOINT_EVALUATION),
+    EnvEntry("earthworm_gym/StraightTerrain-v0", straight.StraightEnv,
+             straight.MAX_EPISODE_STEPS, kwargs={"terrain": STRAIGHT_TERRAIN},
+             name="straight_terrain", evaluation=_STRAIGHT_EVALUATION),
+)
+
+#: The package's registered ids.
+ENV_IDS = tuple(entry.id for entry in BUILTIN_ENTRIES)
 
 
 def register_envs() -> None:
-    """Register the ids of :data:`ENV_IDS` (idempotent)."""
-    for env_id, (module, single, vector, steps, kwargs) in _SPECS.items():
-        if env_id in gym.registry:
-            continue
-        gym.register(
-            id=env_id,
-            entry_point=f"earthworm_gym.envs.{module}:{single}",
-            vector_entry_point=f"earthworm_gym.envs.vector:{vector}",
-            max_episode_steps=steps,
-            kwargs=kwargs,
-        )
+    """Register the package's entries (:data:`BUILTIN_ENTRIES`; idempotent)."""
+    for entry in BUILTIN_ENTRIES:
+        register_task(entry)
 
 
 register_envs()

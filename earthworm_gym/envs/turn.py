@@ -8,10 +8,9 @@ count as turning.
 
 from __future__ import annotations
 
-import abc
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numba import njit
@@ -21,8 +20,13 @@ from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
 from .core import RobotBatch, Task
 
-__all__ = ["MAX_EPISODE_STEPS", "BodyTurnTask", "TurnEnv", "TurnTask", "TurnV1Env",
-           "body_heading_batch"]
+__all__ = ["BODY_HEADING", "HEAD_HEADING", "MAX_EPISODE_STEPS", "BodyTurnTask", "TurnEnv",
+           "TurnTask", "TurnV1Env", "body_heading_batch", "turn_refresh", "turn_step"]
+
+#: Heading modes of :func:`turn_step` and :func:`turn_refresh` (the heading scored):
+#: Turn-v0's head plate heading ``theta_1``, Turn-v1's body heading (the plates' mean).
+HEAD_HEADING = 0
+BODY_HEADING = 1
 
 #: Registered time limit: 600 steps = 60 s at dt = 0.1 s: the circular presets turn about
 #: 1.3 deg/s (180 degrees in about 140 s would not fit, 45 degrees does), the fastest
@@ -64,36 +68,6 @@ def _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms
     terminated[i] = success[i]
 
 
-@njit(cache=True, error_model="numpy")
-def turn_step(head, target, error, abs_error, hold, success, constants, hold_steps: int,
-              terms, terminated, goal, info) -> None:
-    """One step of B robots' Turn task (arrays as the attributes of ``TurnTask``).
-
-    ``constants`` (3,): ``heading_reward_weight`` (1/rad), the success tolerance (rad),
-    ``success_bonus``. Writes ``terms`` (B, 2): heading, success; ``terminated`` (B,) (the
-    robot has succeeded); the goal columns ``goal`` (B, 2) and info values ``info`` (B, 3).
-    """
-    if terms.shape[1] != 2 or goal.shape[1] != 2 or info.shape[1] != 3:
-        raise ValueError("turn_step: terms (B, 2), goal (B, 2) and info (B, 3) expected")
-    for i in range(head.shape[0]):
-        err = _heading_error(target[i], head[i, 2])
-        _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms,
-               terminated)
-        _goal_and_info(i, target, error, success, goal, info)
-
-
-@njit(cache=True, error_model="numpy")
-def turn_refresh(rows, head, target, error, abs_error, success, goal, info) -> None:
-    """After a reset of robots ``rows``: their heading errors, goal columns and info
-    values (``head`` as in :func:`turn_step`)."""
-    if goal.shape[1] != 2 or info.shape[1] != 3:
-        raise ValueError("turn_refresh: goal (B, 2) and info (B, 3) expected")
-    for i in rows:
-        error[i] = _heading_error(target[i], head[i, 2])
-        abs_error[i] = abs(error[i])
-        _goal_and_info(i, target, error, success, goal, info)
-
-
 @njit(cache=True, error_model="numpy", inline="always")
 def _body_heading(head_heading: float, beta_row) -> float:
     """``theta_1 + mean_k beta_k`` (rad, unwrapped): the arithmetic mean of the N plate
@@ -116,55 +90,86 @@ def body_heading_batch(head, beta, out) -> None:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _body_goal_and_info(i, head, beta, target, error, success, body, goal, info) -> None:
-    """Goal columns and info values of robot i (see ``BodyTurnTask.info_columns``); ``body``
-    its body heading (rad)."""
-    _goal_and_info(i, target, error, success, goal, info)
+def _scored_heading(mode: int, i, head, beta) -> float:
+    """Robot i's heading that ``mode`` scores (rad, unwrapped): the head plate's
+    (:data:`HEAD_HEADING`) or the body's (:data:`BODY_HEADING`)."""
+    if mode == BODY_HEADING:
+        return _body_heading(head[i, 2], beta[i])
+    return head[i, 2]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _body_info(i, head, beta, target, body, info) -> None:
+    """The info values only the body heading mode has (columns 3 .. 5 of
+    ``BodyTurnTask.info_columns``); ``body`` robot i's body heading (rad)."""
     info[i, 3] = _heading_error(target[i], head[i, 2])
     info[i, 4] = body
     info[i, 5] = beta[i, 0] - beta[i, beta.shape[1] - 1]  # sum of the bends: theta_1 - theta_N
 
 
 @njit(cache=True, error_model="numpy")
-def body_turn_step(head, beta, target, error, abs_error, hold, success, constants,
-                   hold_steps: int, terms, terminated, goal, info) -> None:
-    """One step of B robots' Turn-v1 task (arrays as the attributes of ``BodyTurnTask``):
-    :func:`turn_step` with the body heading (:func:`body_heading_batch`) in place of the
-    head plate's. ``beta`` (B, N): plate heading offsets from the head plate (rad).
-    Writes ``terms`` (B, 2), ``terminated`` (B,), ``goal`` (B, 2) and ``info`` (B, 6).
-    """
-    if terms.shape[1] != 2 or goal.shape[1] != 2 or info.shape[1] != 6:
-        raise ValueError("body_turn_step: terms (B, 2), goal (B, 2) and info (B, 6) expected")
-    if beta.shape[0] != head.shape[0]:
-        raise ValueError("body_turn_step: head (B, 6) and beta (B, N) expected")
-    for i in range(head.shape[0]):
-        body = _body_heading(head[i, 2], beta[i])
-        err = _heading_error(target[i], body)
-        _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms,
-               terminated)
-        _body_goal_and_info(i, head, beta, target, error, success, body, goal, info)
+def _check_shapes(mode: int, head, beta, goal, info) -> None:
+    """``ValueError`` unless ``mode`` is a heading mode and ``head`` (B, 6), ``beta`` (B, N),
+    ``goal`` (B, 2) and ``info`` (B, 3) (head heading) or (B, 6) (body heading)."""
+    if mode != HEAD_HEADING and mode != BODY_HEADING:
+        raise ValueError("turn kernels: mode must be HEAD_HEADING (0) or BODY_HEADING (1)")
+    columns = 6 if mode == BODY_HEADING else 3
+    if goal.shape[1] != 2 or info.shape[1] != columns or beta.shape[0] != head.shape[0]:
+        raise ValueError("turn kernels: head (B, 6), beta (B, N), goal (B, 2) and info (B, 3) "
+                         "(head heading) or (B, 6) (body heading) expected")
 
 
 @njit(cache=True, error_model="numpy")
-def body_turn_refresh(rows, head, beta, target, error, abs_error, success, goal,
-                      info) -> None:
-    """After a reset of robots ``rows``: their body heading errors, goal columns and info
-    values (arrays as in :func:`body_turn_step`)."""
-    if goal.shape[1] != 2 or info.shape[1] != 6:
-        raise ValueError("body_turn_refresh: goal (B, 2) and info (B, 6) expected")
+def turn_step(mode: int, head, beta, target, error, abs_error, hold, success, constants,
+              hold_steps: int, terms, terminated, goal, info) -> None:
+    """One step of B robots' Turn task (arrays as the attributes of ``TurnTask``).
+
+    ``mode``: the heading scored, :data:`HEAD_HEADING` (Turn-v0, the head plate's
+    ``theta_1 = head[i, 2]``) or :data:`BODY_HEADING` (Turn-v1, the plates' mean heading,
+    :func:`body_heading_batch`; ``beta`` (B, N) the plate heading offsets from the head
+    plate, rad). ``constants`` (3,): ``heading_reward_weight`` (1/rad), the success
+    tolerance (rad), ``success_bonus``. Writes ``terms`` (B, 2): heading, success;
+    ``terminated`` (B,) (the robot has succeeded); the goal columns ``goal`` (B, 2) and
+    info values ``info`` (B, 3) (head heading) or (B, 6) (body heading).
+    """
+    _check_shapes(mode, head, beta, goal, info)
+    if terms.shape[1] != 2:
+        raise ValueError("turn_step: terms (B, 2) expected")
+    for i in range(head.shape[0]):
+        heading = _scored_heading(mode, i, head, beta)
+        err = _heading_error(target[i], heading)
+        _score(i, err, abs_error, error, hold, success, constants, hold_steps, terms,
+               terminated)
+        _goal_and_info(i, target, error, success, goal, info)
+        if mode == BODY_HEADING:
+            _body_info(i, head, beta, target, heading, info)
+
+
+@njit(cache=True, error_model="numpy")
+def turn_refresh(mode: int, rows, head, beta, target, error, abs_error, success, goal,
+                 info) -> None:
+    """After a reset of robots ``rows``: their heading errors, goal columns and info
+    values (``mode`` and the arrays as in :func:`turn_step`)."""
+    _check_shapes(mode, head, beta, goal, info)
     for i in rows:
-        body = _body_heading(head[i, 2], beta[i])
-        error[i] = _heading_error(target[i], body)
+        heading = _scored_heading(mode, i, head, beta)
+        error[i] = _heading_error(target[i], heading)
         abs_error[i] = abs(error[i])
-        _body_goal_and_info(i, head, beta, target, error, success, body, goal, info)
+        _goal_and_info(i, target, error, success, goal, info)
+        if mode == BODY_HEADING:
+            _body_info(i, head, beta, target, heading, info)
 
 
 class _TargetHeadingTask(Task):
     """What Turn-v0 and Turn-v1 share: the arguments, the per-robot state (target, error,
-    hold count, success) and the target draw. Subclasses set the columns and implement
-    :meth:`step` and :meth:`_refresh` (the heading errors after a reset)."""
+    hold count, success), the target draw and the kernels :func:`turn_step` and
+    :func:`turn_refresh`. Subclasses set the columns and :attr:`heading_mode`, the heading
+    scored."""
 
     reward_terms = ("reward_heading", "reward_success")
+    reset_options = ("target_heading",)
+    #: :data:`HEAD_HEADING` or :data:`BODY_HEADING`, the kernels' ``mode``.
+    heading_mode: ClassVar[int]
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  turn_range_deg: tuple[float, float] = (45.0, 180.0),
@@ -210,11 +215,13 @@ class _TargetHeadingTask(Task):
             self.target[i] = robots.body[i, 2] + sign * angle
         self.hold[idx] = 0
         self.success[idx] = False
-        self._refresh(robots, idx)
+        turn_refresh(self.heading_mode, idx, robots.head, robots.beta, self.target, self._error,
+                     self._abs_error, self.success, self.goal_obs, self.info_values)
 
-    @abc.abstractmethod
-    def _refresh(self, robots: RobotBatch, idx: np.ndarray) -> None:
-        """The heading errors, goal columns and info values of robots ``idx`` after a reset."""
+    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
+        turn_step(self.heading_mode, robots.head, robots.beta, self.target, self._error,
+                  self._abs_error, self.hold, self.success, self._constants, self.hold_steps,
+                  terms, terminated, self.goal_obs, self.info_values)
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         return {"heading": float(self.target[i])}
@@ -226,7 +233,8 @@ class TurnTask(_TargetHeadingTask):
     The heading error is ``e = wrap(target - theta_1)`` in ``[-pi, pi)`` (``theta_1`` the
     head heading; ``e > 0``: turn left). A robot succeeds when ``|e| <
     success_tolerance_deg`` for ``hold_steps = max(1, ceil(success_hold_time / dt))``
-    consecutive steps. The step is the Numba kernel :func:`turn_step`.
+    consecutive steps. The step is the Numba kernel :func:`turn_step` with ``mode =
+    HEAD_HEADING``.
     """
 
     obs_columns = (
@@ -234,15 +242,7 @@ class TurnTask(_TargetHeadingTask):
         ("target_heading_error_cos", -1.0, 1.0),
     )
     info_columns = (("heading_error", float), ("target_heading", float), ("is_success", bool))
-
-    def _refresh(self, robots: RobotBatch, idx: np.ndarray) -> None:
-        turn_refresh(idx, robots.head, self.target, self._error, self._abs_error, self.success,
-                     self.goal_obs, self.info_values)
-
-    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
-        turn_step(robots.head, self.target, self._error, self._abs_error, self.hold,
-                  self.success, self._constants, self.hold_steps, terms, terminated,
-                  self.goal_obs, self.info_values)
+    heading_mode = HEAD_HEADING
 
 
 class BodyTurnTask(_TargetHeadingTask):
@@ -253,7 +253,7 @@ class BodyTurnTask(_TargetHeadingTask):
     (continuous, unwrapped; see :class:`TurnV1Env` for why this mean). The heading error
     is ``e = wrap(target - theta_bar)`` in ``[-pi, pi)`` (``e > 0``: turn left); success,
     arguments, targets and draws are those of :class:`TurnTask`. The step is the Numba
-    kernel :func:`body_turn_step`.
+    kernel :func:`turn_step` with ``mode = BODY_HEADING``.
     """
 
     obs_columns = (
@@ -263,15 +263,7 @@ class BodyTurnTask(_TargetHeadingTask):
     info_columns = (("heading_error", float), ("target_heading", float), ("is_success", bool),
                     ("head_heading_error", float), ("body_heading", float),
                     ("total_bend", float))
-
-    def _refresh(self, robots: RobotBatch, idx: np.ndarray) -> None:
-        body_turn_refresh(idx, robots.head, robots.beta, self.target, self._error,
-                          self._abs_error, self.success, self.goal_obs, self.info_values)
-
-    def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
-        body_turn_step(robots.head, robots.beta, self.target, self._error, self._abs_error,
-                       self.hold, self.success, self._constants, self.hold_steps, terms,
-                       terminated, self.goal_obs, self.info_values)
+    heading_mode = BODY_HEADING
 
 
 #: The task-argument table of both versions' docstrings (their arguments are the same).

@@ -32,6 +32,7 @@ returns a tuple with one frame per robot (as ``SyncVectorEnv`` does).
 
 from __future__ import annotations
 
+import sys
 from typing import Any, ClassVar
 
 import numpy as np
@@ -41,19 +42,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import checks
-from . import straight, turn, waypoint
-from .base import draw_robot, make_robot_batch
-from .core import RobotBatch, Task, check_actions, render_fps_for, seeds_for
+from .base import EarthwormEnv, draw_robot, make_robot_batch
+from .core import RobotBatch, Task, check_actions, check_reset_options, render_fps_for, seeds_for
 from .options import EnvOptions
 from .rendering import RobotRenderer
 
-__all__ = [
-    "EarthwormVectorEnv",
-    "StraightVectorEnv",
-    "TurnV1VectorEnv",
-    "TurnVectorEnv",
-    "WaypointVectorEnv",
-]
+__all__ = ["EarthwormVectorEnv", "vector_env_class"]
 
 
 class EarthwormVectorEnv(VectorEnv):
@@ -152,12 +146,13 @@ class EarthwormVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all robots, or those of ``options["reset_mask"]`` ((num_envs,) bool).
 
-        Other ``options`` go to the task of every robot reset (e.g. Turn's
-        ``target_heading``).
+        Other ``options`` go to the task of every robot reset (the keys of its
+        ``reset_options``, e.g. Turn's ``target_heading``); another key raises
+        ``ValueError``.
         """
         B = self.num_envs
+        options = check_reset_options(options, ("reset_mask", *self.task.reset_options))
         seeds = seeds_for(seed, B)
-        options = dict(options) if options else {}
         mask = options.pop("reset_mask", None)
         if mask is None:
             mask = np.ones(B, dtype=bool)
@@ -307,30 +302,63 @@ def _merge_reset_infos(infos: dict[str, Any], info: dict[str, np.ndarray],
             infos[f"_{key}"] = alive
 
 
-class StraightVectorEnv(EarthwormVectorEnv):
-    """Vector version of :class:`~earthworm_gym.envs.straight.StraightEnv`."""
-
-    task_class = straight.StraightTask
-    default_max_episode_steps = straight.MAX_EPISODE_STEPS
+# ----------------------------------------------------------------------------- per task
+#: single environment class -> its vector class (built once, by :func:`vector_env_class`)
+_VECTOR_CLASSES: dict[type[EarthwormEnv], type[EarthwormVectorEnv]] = {}
 
 
-class TurnVectorEnv(EarthwormVectorEnv):
-    """Vector version of :class:`~earthworm_gym.envs.turn.TurnEnv`."""
+def vector_env_class(env_class: type[EarthwormEnv],
+                     max_episode_steps: int | None = None) -> type[EarthwormVectorEnv]:
+    """The native vector class of the single environment class ``env_class``.
 
-    task_class = turn.TurnTask
-    default_max_episode_steps = turn.MAX_EPISODE_STEPS
+    Built once per ``env_class`` (the registry, :mod:`.registration`, builds it for every
+    entry): an :class:`EarthwormVectorEnv` subclass with the same ``task_class``, named
+    after ``env_class`` (``StraightEnv`` -> ``StraightVectorEnv``) and bound in
+    ``env_class``'s module under that name, so that it imports, pickles and serves as a
+    ``vector_entry_point`` as a class written there would. ``max_episode_steps``: its
+    default truncation when constructed directly (``gym.make_vec`` passes the registered
+    one); every call for the same class must give the same value.
+    """
+    cls = _VECTOR_CLASSES.get(env_class)
+    if cls is not None:
+        if cls.default_max_episode_steps != max_episode_steps:
+            raise ValueError(
+                f"{cls.__name__}: max_episode_steps = {max_episode_steps!r} differs from the "
+                f"{cls.default_max_episode_steps!r} it was built with (one per single "
+                f"environment class)")
+        return cls
+    if not (isinstance(env_class, type) and issubclass(env_class, EarthwormEnv)
+            and isinstance(getattr(env_class, "task_class", None), type)
+            and issubclass(env_class.task_class, Task)):
+        raise ValueError(f"env_class = {env_class!r}: must be an EarthwormEnv subclass with a "
+                         "task_class (a Task subclass)")
+    base = env_class.__name__
+    name = (base[:-3] if base.endswith("Env") else base) + "VectorEnv"
+    module = sys.modules[env_class.__module__]
+    if hasattr(module, name):
+        raise ValueError(f"{env_class.__module__}.{name} exists already: the vector class of "
+                         f"{base} is built by the registry, not written")
+    task = env_class.task_class
+    intro, _, rest = (EarthwormVectorEnv.__doc__ or "").partition("\n\n")
+    doc = (f"Vector version of :class:`~{env_class.__module__}.{base}`: ``num_envs`` robots "
+           f"doing :class:`~{task.__module__}.{task.__qualname__}` (built by "
+           f":func:`~earthworm_gym.envs.vector.vector_env_class`).\n\n{rest}")
+    cls = type(name, (EarthwormVectorEnv,), {
+        "__module__": env_class.__module__,
+        "__qualname__": name,
+        "__doc__": doc,
+        "task_class": task,
+        "default_max_episode_steps": max_episode_steps,
+    })
+    setattr(module, name, cls)
+    _VECTOR_CLASSES[env_class] = cls
+    return cls
 
 
-class TurnV1VectorEnv(EarthwormVectorEnv):
-    """Vector version of :class:`~earthworm_gym.envs.turn.TurnV1Env` (Turn-v1: the body
-    heading is scored)."""
-
-    task_class = turn.BodyTurnTask
-    default_max_episode_steps = turn.MAX_EPISODE_STEPS
-
-
-class WaypointVectorEnv(EarthwormVectorEnv):
-    """Vector version of :class:`~earthworm_gym.envs.waypoint.WaypointEnv`."""
-
-    task_class = waypoint.WaypointTask
-    default_max_episode_steps = waypoint.MAX_EPISODE_STEPS
+def __getattr__(name: str) -> type[EarthwormVectorEnv]:
+    """The vector classes under their former address (``earthworm_gym.envs.vector.<Name>``):
+    imports and pickles written before they moved to their task's module."""
+    for cls in _VECTOR_CLASSES.values():
+        if cls.__name__ == name:
+            return cls
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

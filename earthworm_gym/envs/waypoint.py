@@ -109,6 +109,7 @@ class WaypointTask(Task):
         ("waypoint_distance", 0.0, math.inf),
     )
     reward_terms = ("reward_progress", "reward_reach")
+    reset_options = ("waypoints",)
     info_columns = (("waypoints_reached", int), ("distance_to_waypoint", float),
                     ("waypoint_x", float), ("waypoint_y", float), ("is_success", bool))
 
