@@ -1,13 +1,17 @@
-"""The task registry: what ``agents`` and ``benchmarks`` know about each task, in one place.
+"""The tasks as ``agents`` and ``benchmarks`` see them, read from the package's registry.
 
-One :class:`TaskSpec` per task (``straight``, ``turn``, ``turn_v0``, ``waypoint``; ``turn`` is
-Turn-v1, which scores the body heading, ``turn_v0`` the head plate's Turn-v0, kept for the
-policies trained on it): its environment id,
-the metrics its evaluation reports (in table order), its headline metric, the metric that
-training logs and ranks its evaluations by, the kind of goal it sets, and the
-hand-designed baselines it is compared with (:class:`BaselineSpec`, and the gait-search
-kinds whose best gaits drive them). Code that differs by task reads these fields instead
-of branching on the task's name.
+Each registered environment with an evaluation
+(:class:`earthworm_gym.envs.registration.EnvEntry`, its
+:class:`~earthworm_gym.envs.registration.Evaluation`) is one :class:`TaskSpec` here, under
+the entry's name (``straight``, ``turn``, ``turn_v0``, ``waypoint``, ``straight_terrain``;
+``turn`` is Turn-v1, which scores the body heading, ``turn_v0`` the head plate's Turn-v0,
+kept for the policies trained on it): its environment id, the metrics its evaluation
+reports (in table order), its headline metric, the metric that training logs and ranks its
+evaluations by (with the function that computes it, :data:`TRAINING_METRICS`) and its
+threshold, the kind of goal it sets, and the hand-designed baselines it is compared with
+(:class:`BaselineSpec`, and the gait-search kinds whose best gaits drive them). Code that
+differs by task reads these fields instead of branching on the task's name; a task is
+added by its registry entry, not here.
 """
 
 from __future__ import annotations
@@ -16,8 +20,17 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["CONTROLLERS", "GOALS", "TASKS", "BaselineSpec", "TaskSpec", "task_for_env_id",
-           "task_spec"]
+import earthworm_gym  # noqa: F401  (registers the environments)
+from earthworm_gym.envs.registration import (
+    CONTROLLERS,
+    GOALS,
+    REGISTRY,
+    BaselineSpec,
+    EnvEntry,
+)
+
+__all__ = ["CONTROLLERS", "GOALS", "TASKS", "TRAINING_METRICS", "BaselineSpec", "TaskSpec",
+           "task_for_env_id", "task_spec"]
 
 
 def _speed_mm_s(infos: Sequence[dict[str, Any]], dt: float) -> float:
@@ -30,50 +43,12 @@ def _success(infos: Sequence[dict[str, Any]], dt: float) -> float:
     return float(bool(infos[-1].get("is_success", False)))
 
 
-#: Hand-designed controllers a baseline can use (``earthworm_gym.policies``) -> the number
-#: of gaits each takes: ``gait`` (``GaitPolicy``, one open-loop gait), ``turn``
-#: (``TurnController``, a left-turning gait and its mirror), ``waypoint``
-#: (``WaypointController``, a straight gait, a left-turning gait and its mirror).
-CONTROLLERS = {"gait": 1, "turn": 1, "waypoint": 2}
-#: Kinds of goal a task sets: ``axis`` (move along the start heading), ``heading`` (turn
-#: to a target heading), ``waypoints`` (reach a sequence of waypoints).
-GOALS = ("axis", "heading", "waypoints")
-
-
-@dataclasses.dataclass(frozen=True)
-class BaselineSpec:
-    """One hand-designed baseline of a task.
-
-    Attributes
-    ----------
-    name : its key in the evaluation's tables.
-    controller : a key of :data:`CONTROLLERS`.
-    gaits : the gaits the controller gets, as many as :data:`CONTROLLERS` says: preset
-        names (``earthworm_gym.gaits.preset``) or, with ``searched``, gait-search
-        results: ``discrete`` / ``phase`` (the fastest straight gait of that family),
-        ``straight`` (the faster of the two), ``turn`` (the fastest left-turning gait).
-    searched : the gaits come from the gait search; the baseline is left out when the
-        search did not run or found none of them.
-    optimized : the gaits are the CMA-ES results of :mod:`agents.optimize_gait`
-        (``straight``, ``turn``: ``agents/data/optimized_gaits/<name>.json``); the
-        baseline is left out for a robot with another number of segments.
-    """
-
-    name: str
-    controller: str
-    gaits: tuple[str, ...]
-    searched: bool = False
-    optimized: bool = False
-
-    def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise ValueError(f"BaselineSpec.controller = {self.controller!r}: must be one of "
-                             f"{tuple(CONTROLLERS)}")
-        if self.searched and self.optimized:
-            raise ValueError(f"BaselineSpec {self.name!r}: searched or optimized, not both")
-        if len(self.gaits) != CONTROLLERS[self.controller]:
-            raise ValueError(f"BaselineSpec.gaits = {self.gaits!r}: the {self.controller!r} "
-                             f"controller takes {CONTROLLERS[self.controller]} gait(s)")
+#: Training metric key (``Evaluation.training_metric``) -> ``function(infos of one episode,
+#: dt) -> value``, what ``agents.train`` logs per evaluation (the mean over episodes).
+TRAINING_METRICS: dict[str, Callable[[Sequence[dict[str, Any]], float], float]] = {
+    "speed_mm_s": _speed_mm_s,
+    "success_rate": _success,
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,9 +73,11 @@ class TaskSpec:
     period_metrics : metrics that need the gait period (s); a learned policy without a
         ``gait_clock_period`` gets the cycle measured from its actions instead.
     threshold : the level of ``training_metric`` a run must reach (sweeps and learning
-        curves report the steps and wall time to it): Straight, 95 % of the best
-        grid-searched gait's 145.63 mm/s; Turn and Waypoint, the success rates the
-        recipes aim at (0.95, 0.9).
+        curves report the steps and wall time to it), from the entry's
+        :class:`~earthworm_gym.envs.registration.Threshold` (e.g. Straight: 95 % of the
+        ``search_phase`` baseline's score).
+
+    Built from a registry entry by :meth:`from_entry`.
     """
 
     name: str
@@ -123,94 +100,48 @@ class TaskSpec:
             raise ValueError(f"TaskSpec.period_metrics: {sorted(unknown)} are not metrics of "
                              f"task {self.name!r}")
 
+    @classmethod
+    def from_entry(cls, entry: EnvEntry) -> TaskSpec:
+        """The task of registry entry ``entry`` (which has an evaluation)."""
+        ev = entry.evaluation
+        if ev is None or entry.name is None:
+            raise ValueError(f"{entry.id!r} has no evaluation in its registry entry")
+        if ev.training_metric not in TRAINING_METRICS:
+            raise ValueError(f"{entry.id!r}: training metric {ev.training_metric!r} has no "
+                             f"function; known: {sorted(TRAINING_METRICS)}")
+        return cls(
+            name=entry.name, env_id=entry.id, metrics=ev.metrics, headline=ev.headline,
+            training_metric=(ev.training_metric, TRAINING_METRICS[ev.training_metric]),
+            rank_by_episode_length=ev.rank_by_episode_length, search_kinds=ev.search_kinds,
+            goal=ev.goal, baselines=ev.baselines, period_metrics=ev.period_metrics,
+            threshold=ev.threshold_value,
+        )
+
     @property
     def metric_keys(self) -> tuple[str, ...]:
         """The metric keys, in table order."""
         return tuple(key for key, _, _ in self.metrics)
 
 
-#: Turn-v1: the body heading (the plates' mean heading) is scored.
-_TURN = TaskSpec(
-    name="turn",
-    env_id="earthworm_gym/Turn-v1",
-    metrics=(
-        ("success_rate", "success rate", ".2f"),
-        ("time_to_goal_s", "time to goal (s)", ".1f"),
-        ("turning_radius_m", "turning radius (m)", ".3f"),
-        ("final_heading_error_deg", "final heading error (deg)", ".2f"),
-    ),
-    headline=("time_to_goal_s", "time to goal (s)", False),
-    training_metric=("success_rate", _success),
-    rank_by_episode_length=True,
-    search_kinds=("turn",),
-    goal="heading",
-    baselines=(
-        BaselineSpec("circular_left", "turn", ("circular_left",)),
-        BaselineSpec("search_turn", "turn", ("turn",), searched=True),
-        BaselineSpec("cmaes_turn", "turn", ("turn",), optimized=True),
-    ),
-    threshold=0.95,
-)
+#: The tasks of the registry's entries that have an evaluation, by name, in registration
+#: order (:func:`task_spec` and :func:`task_for_env_id` add the entries registered later).
+TASKS: dict[str, TaskSpec] = {}
 
-TASKS: dict[str, TaskSpec] = {
-    "straight": TaskSpec(
-        name="straight",
-        env_id="earthworm_gym/Straight-v0",
-        metrics=(
-            ("speed_mm_s", "speed (mm/s)", ".2f"),
-            ("speed_bl_per_period", "speed (BL/period)", ".4f"),
-            ("speed_bl_per_s", "speed (BL/s)", ".4f"),
-            ("lateral_drift_pct", "lateral drift (%)", ".2f"),
-            ("cost_of_transport", "CoT", ".3f"),
-        ),
-        headline=("speed_mm_s", "speed (mm/s)", True),
-        training_metric=("speed_mm_s", _speed_mm_s),
-        rank_by_episode_length=False,
-        search_kinds=("straight",),
-        goal="axis",
-        baselines=(
-            BaselineSpec("rectilinear", "gait", ("rectilinear",)),
-            BaselineSpec("sidewinding", "gait", ("sidewinding",)),
-            BaselineSpec("search_discrete", "gait", ("discrete",), searched=True),
-            BaselineSpec("search_phase", "gait", ("phase",), searched=True),
-            BaselineSpec("cmaes", "gait", ("straight",), optimized=True),
-        ),
-        period_metrics=("speed_bl_per_period",),
-        threshold=0.95 * 145.63,
-    ),
-    "turn": _TURN,
-    # Turn-v0 (the head plate's heading scored), judged by the same metrics and baselines:
-    # for the policies trained on it (the shipped ``turn_v0`` policy)
-    "turn_v0": dataclasses.replace(_TURN, name="turn_v0", env_id="earthworm_gym/Turn-v0"),
-    "waypoint": TaskSpec(
-        name="waypoint",
-        env_id="earthworm_gym/Waypoint-v0",
-        metrics=(
-            ("success_rate", "success rate", ".2f"),
-            ("waypoints_reached", "waypoints reached", ".2f"),
-            ("time_per_waypoint_s", "time per waypoint (s)", ".1f"),
-            ("path_ratio", "path / straight-line", ".3f"),
-        ),
-        headline=("time_per_waypoint_s", "time per waypoint (s)", False),
-        training_metric=("success_rate", _success),
-        rank_by_episode_length=True,
-        search_kinds=("straight", "turn"),
-        goal="waypoints",
-        baselines=(
-            BaselineSpec("presets", "waypoint", ("rectilinear", "circular_left")),
-            BaselineSpec("search", "waypoint", ("straight", "turn"), searched=True),
-            BaselineSpec("cmaes", "waypoint", ("straight", "turn"), optimized=True),
-        ),
-        threshold=0.9,
-    ),
-}
-# Straight on random terrain (StraightTerrain-v0): the same metrics, baselines and bar
-TASKS["straight_terrain"] = dataclasses.replace(
-    TASKS["straight"], name="straight_terrain", env_id="earthworm_gym/StraightTerrain-v0")
+
+def _sync() -> None:
+    """Add the registry's entries with an evaluation that :data:`TASKS` lacks."""
+    for entry in REGISTRY.values():
+        if entry.evaluation is not None and entry.name is not None and entry.name not in TASKS:
+            TASKS[entry.name] = TaskSpec.from_entry(entry)
+
+
+_sync()
 
 
 def task_spec(name: str) -> TaskSpec:
     """The :class:`TaskSpec` of task ``name``."""
+    if name not in TASKS:
+        _sync()
     if name not in TASKS:
         raise ValueError(f"task = {name!r}: must be one of {tuple(TASKS)}")
     return TASKS[name]
@@ -218,6 +149,7 @@ def task_spec(name: str) -> TaskSpec:
 
 def task_for_env_id(env_id: str) -> TaskSpec:
     """The :class:`TaskSpec` whose environment is ``env_id``."""
+    _sync()
     for spec in TASKS.values():
         if spec.env_id == env_id:
             return spec
