@@ -1,15 +1,18 @@
 """Figures of an evaluation (head paths, headline bars), the rendered video, and the
 figures of an evaluation over training seeds (learning curves, interval chart).
 
-What the trajectory figure draws for a task's goal follows its registry entry
-(:attr:`agents.tasks.TaskSpec.goal`): ``axis`` (the start heading), ``heading`` (the
-target heading) or ``waypoints`` (the waypoints and their reach circles).
+What the trajectory figure draws for a task's goal follows the goal kind of its registry
+entry (``Evaluation.goal``, :attr:`agents.tasks.TaskSpec.goal`), drawn as
+:data:`GOAL_PLOTS` says: ``axis`` (the start heading), ``heading`` (the target heading) or
+``waypoints`` (the waypoints and their reach circles). A new task names one of these
+kinds; nothing here changes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +22,8 @@ import numpy as np
 from agents.evaluate.rollouts import Policy, Rollout
 from agents.tasks import task_spec
 
-__all__ = ["plot_headline", "plot_intervals", "plot_learning_curves", "plot_trajectories",
-           "record_video"]
+__all__ = ["GOAL_PLOTS", "GoalPlot", "plot_headline", "plot_intervals", "plot_learning_curves",
+           "plot_trajectories", "record_video"]
 
 
 def _pyplot() -> Any:
@@ -42,43 +45,77 @@ def _start_frame(x: np.ndarray, y: np.ndarray, x0: float, y0: float, psi0: float
     return c * dx + s * dy, -s * dx + c * dy
 
 
-def _progress(goal: str, ax_t: Any, t: np.ndarray, x: np.ndarray, data: Mapping[str, np.ndarray],
-              n: int, psi0: float, style: Mapping[str, Any]) -> None:
-    """Bottom panel, one policy against time ``t`` (s): the head's displacement along the
-    start heading (m, ``axis``), its heading change (deg, ``heading``) or the waypoints
-    reached (``waypoints``), first episode, ``n`` steps."""
-    if goal == "axis":
-        ax_t.plot(t, x, **style)
-    elif goal == "heading":
-        ax_t.plot(t, np.degrees(data["head_heading"][:n + 1, 0] - psi0), **style)
-    else:
-        ax_t.step(t, data["waypoints_reached"][:n + 1, 0], where="post", **style)
+def _axis_progress(ax_t: Any, t: np.ndarray, x: np.ndarray, data: Mapping[str, np.ndarray],
+                   n: int, psi0: float, style: Mapping[str, Any]) -> None:
+    ax_t.plot(t, x, **style)
 
 
-def _draw_goal(goal: str, ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0: float,
+def _axis_goal(ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0: float,
                env_kwargs: Mapping[str, Any], plt: Any) -> None:
-    """The goal of the first episode on the path panel ``ax`` (start frame) and the
-    bottom panel ``ax_t``'s y label."""
-    if goal == "axis":
-        ax.axhline(0.0, color="0.6", lw=0.8, zorder=0)
-        ax_t.set_ylabel("head displacement along the start heading (m)")
-    elif goal == "heading":
-        target = float(ro.data["target_heading"][0, 0] - psi0)
-        r = 0.15
-        ax.annotate("", xy=(r * math.cos(target), r * math.sin(target)), xytext=(0, 0),
-                    arrowprops={"arrowstyle": "->", "color": "green", "lw": 1.5})
-        ax.plot([], [], color="green", label=f"target heading ({math.degrees(target):+.0f} deg)")
-        ax_t.axhline(math.degrees(target), color="green", lw=1.0)
-        ax_t.set_ylabel("head heading change (deg)")
-    else:
-        if ro.waypoints is not None:
-            wx, wy = _start_frame(ro.waypoints[0, :, 0], ro.waypoints[0, :, 1], x0, y0, psi0)
-            ax.plot(wx, wy, "g*", ms=12, label="waypoints")
-            radius = env_kwargs.get("reach_radius", 0.05)
-            for k, (a, b) in enumerate(zip(wx, wy, strict=True)):
-                ax.add_patch(plt.Circle((a, b), radius, color="green", fill=False, lw=0.8))
-                ax.annotate(str(k + 1), (a, b), textcoords="offset points", xytext=(6, 6))
-        ax_t.set_ylabel("waypoints reached")
+    ax.axhline(0.0, color="0.6", lw=0.8, zorder=0)
+
+
+def _heading_progress(ax_t: Any, t: np.ndarray, x: np.ndarray,
+                      data: Mapping[str, np.ndarray], n: int, psi0: float,
+                      style: Mapping[str, Any]) -> None:
+    ax_t.plot(t, np.degrees(data["head_heading"][:n + 1, 0] - psi0), **style)
+
+
+def _heading_goal(ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0: float,
+                  env_kwargs: Mapping[str, Any], plt: Any) -> None:
+    target = float(ro.data["target_heading"][0, 0] - psi0)
+    r = 0.15
+    ax.annotate("", xy=(r * math.cos(target), r * math.sin(target)), xytext=(0, 0),
+                arrowprops={"arrowstyle": "->", "color": "green", "lw": 1.5})
+    ax.plot([], [], color="green", label=f"target heading ({math.degrees(target):+.0f} deg)")
+    ax_t.axhline(math.degrees(target), color="green", lw=1.0)
+
+
+def _waypoints_progress(ax_t: Any, t: np.ndarray, x: np.ndarray,
+                        data: Mapping[str, np.ndarray], n: int, psi0: float,
+                        style: Mapping[str, Any]) -> None:
+    ax_t.step(t, data["waypoints_reached"][:n + 1, 0], where="post", **style)
+
+
+def _waypoints_goal(ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0: float,
+                    env_kwargs: Mapping[str, Any], plt: Any) -> None:
+    if ro.waypoints is not None:
+        wx, wy = _start_frame(ro.waypoints[0, :, 0], ro.waypoints[0, :, 1], x0, y0, psi0)
+        ax.plot(wx, wy, "g*", ms=12, label="waypoints")
+        radius = env_kwargs.get("reach_radius", 0.05)
+        for k, (a, b) in enumerate(zip(wx, wy, strict=True)):
+            ax.add_patch(plt.Circle((a, b), radius, color="green", fill=False, lw=0.8))
+            ax.annotate(str(k + 1), (a, b), textcoords="offset points", xytext=(6, 6))
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalPlot:
+    """How the trajectory figure draws one kind of goal
+    (:data:`earthworm_gym.envs.registration.GOALS`, a task's ``Evaluation.goal``).
+
+    ``progress(ax_t, t, x, data, n, psi0, style)``: one policy's curve on the bottom
+    panel against time ``t`` (s), first episode, ``n`` steps (``x`` the head's
+    displacement along the start heading, m; ``data`` the rollout's; ``psi0`` the start
+    heading, rad). ``goal(ax, ax_t, rollout, x0, y0, psi0, env_kwargs, plt)``: the goal of
+    the first episode on the path panel ``ax`` (start frame) and on ``ax_t``.
+    ``ylabel``: the bottom panel's y label.
+    """
+
+    progress: Callable[..., None]
+    goal: Callable[..., None]
+    ylabel: str
+
+
+#: goal kind (each of :data:`earthworm_gym.envs.registration.GOALS`) -> how it is drawn:
+#: the head's displacement along the start heading and the start heading's axis
+#: (``axis``), the heading change and the target heading (``heading``), the waypoints
+#: reached and the waypoints with their reach circles (``waypoints``).
+GOAL_PLOTS: dict[str, GoalPlot] = {
+    "axis": GoalPlot(_axis_progress, _axis_goal,
+                     "head displacement along the start heading (m)"),
+    "heading": GoalPlot(_heading_progress, _heading_goal, "head heading change (deg)"),
+    "waypoints": GoalPlot(_waypoints_progress, _waypoints_goal, "waypoints reached"),
+}
 
 
 def plot_trajectories(result: Mapping[str, Any], rollouts: Mapping[tuple[str, str], Rollout],
@@ -87,11 +124,11 @@ def plot_trajectories(result: Mapping[str, Any], rollouts: Mapping[tuple[str, st
 
     Top row: the paths in the start frame (x along the initial heading, y to its left,
     m), with the task's goal drawn. Bottom row against time (s): the progress toward it
-    (see :func:`_progress`). ``rollouts``: ``{(policy, model): Rollout}``.
+    (see :class:`GoalPlot`). ``rollouts``: ``{(policy, model): Rollout}``.
     """
     plt = _pyplot()
     task, models = result["task"], result["models"]
-    goal = task_spec(task).goal
+    goal = GOAL_PLOTS[task_spec(task).goal]
     fig, axes = plt.subplots(2, len(models), figsize=(6.6 * len(models), 9.0), squeeze=False,
                              gridspec_kw={"height_ratios": [3, 2]})
     names = list(dict.fromkeys(r["policy"] for r in result["rows"]))
@@ -115,12 +152,13 @@ def plot_trajectories(result: Mapping[str, Any], rollouts: Mapping[tuple[str, st
                      "ls": "-" if learned else styles[k % len(styles)]}
             ax.plot(x, y, label=f"{name}: {labels[(name, model)]}"[:110], **style)
             ax.plot(x[-1], y[-1], "o", color=colours[name], ms=4)
-            _progress(goal, ax_t, t, x, d, n, psi0, style)
+            goal.progress(ax_t, t, x, d, n, psi0, style)
             if ref is None:
                 ref = (ro, x0, y0, psi0)
         ax.plot(0, 0, "k^", ms=8, label="start (head)")
         if ref is not None:
-            _draw_goal(goal, ax, ax_t, *ref, result["env_kwargs"], plt)
+            goal.goal(ax, ax_t, *ref, result["env_kwargs"], plt)
+            ax_t.set_ylabel(goal.ylabel)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("forward of the start heading (m)")
         ax.set_ylabel("left of the start heading (m)")

@@ -47,7 +47,7 @@ def _task_classes() -> dict[str, type]:
 _TASK_CLASSES = _task_classes()
 globals().update(_TASK_CLASSES)
 
-__all__ = sorted([
+__all__ = [
     "ENV_IDS",
     "REGISTRY",
     "EarthwormEnv",
@@ -59,5 +59,5 @@ __all__ = sorted([
     "Task",
     "register_envs",
     "register_task",
-    *_TASK_CLASSES,
-])
+]
+__all__ += sorted(_TASK_CLASSES)
