@@ -28,10 +28,8 @@ __all__ = ["BODY_HEADING", "HEAD_HEADING", "MAX_EPISODE_STEPS", "BodyTurnTask", 
 HEAD_HEADING = 0
 BODY_HEADING = 1
 
-#: Registered time limit: 600 steps = 60 s at dt = 0.1 s: the circular presets turn about
-#: 1.3 deg/s (180 degrees in about 140 s would not fit, 45 degrees does), the fastest
-#: grid-searched hand-designed gait (agents/gait_search.py: "112200", nP = 2, 0.1 s steps)
-#: turns about 28 deg/s once settled.
+#: Registered time limit: 600 steps = 60 s at dt = 0.1 s (docs/environments.md, "Episode
+#: end", says how it compares with the gaits' turning rates).
 MAX_EPISODE_STEPS = 600
 
 
@@ -315,9 +313,7 @@ class TurnEnv(EarthwormEnv):
     Success: `|e| < success_tolerance_deg` for `success_hold_time` s (that many
     consecutive steps, at least one).
     ### Truncation
-    `gym.make("earthworm_gym/Turn-v0")` truncates after 600 steps (60 s at dt = 0.1 s;
-    the circular presets turn at about 1.3 deg/s, the fastest grid-searched
-    hand-designed gait at about 28 deg/s).
+    `gym.make("earthworm_gym/Turn-v0")` truncates after 600 steps (60 s at dt = 0.1 s).
 """ + _TASK_ARGUMENTS
     task_class = TurnTask
 
@@ -330,24 +326,16 @@ class TurnV1Env(EarthwormEnv):
     random heading and a target heading 45 to 180 degrees to its left or right (drawn
     each episode); the goal is to bring the body heading, the mean heading of the plates,
     to the target and hold it there. Bending alone turns the head plate but hardly the
-    body (holding one side's actuators contracted turns the head plate by about 51
-    degrees and the body by about 4), so a bent posture no longer counts as a turn.
+    body, so a bent posture does not count as a turn.
 
     The body heading is the arithmetic mean of the N = n + 1 plate headings along the
     chain, `theta_bar = theta_1 + mean_k beta_k = theta_1 - sum_j (N - j) phi_j / N`
-    (`beta_k` the plate heading offsets from the head plate, `phi_j` the bends), rather
-    than their circular mean `atan2(sum_k sin theta_k, sum_k cos theta_k)`:
-    - it is continuous and unwrapped for every posture and linear in the bends, whereas
-      the circular mean is undefined when the plates' directions cancel (a body coiled
-      into a circle) and jumps near there;
-    - it equals the circular mean up to third order in the plates' spread `delta_k =
-      theta_k - theta_bar` (the difference is `sum_k delta_k^3 / (6 N)` plus higher
-      orders; zero for a posture symmetric about its middle plate, about 0.1 degree with
-      only the head segment bent by 30 degrees);
-    - it is what the hand-designed controllers steer by (`TurnController`,
-      `WaypointController`, `earthworm_gym.policies`).
-    A rigid rotation of the robot changes it by the rotation angle; bending symmetrically
-    about the middle plate (n even) leaves it at the middle plate's heading.
+    (`beta_k` the plate heading offsets from the head plate, `phi_j` the bends): continuous
+    and unwrapped for every posture, linear in the bends, equal to the plates' circular
+    mean up to third order in their spread, and the heading the hand-designed controllers
+    steer by (`TurnController`, `WaypointController`). A rigid rotation of the robot
+    changes it by the rotation angle. docs/environments.md ("Turn-v1: the body heading")
+    compares it with the circular mean and with Turn-v0's head plate heading.
 """ + COMMON_DOC + r"""
     ## Task Observation (indices 5n+3, 5n+4, i.e. 33, 34 with n = 6)
 
@@ -382,14 +370,7 @@ class TurnV1Env(EarthwormEnv):
     Turn-v0.
 """ + _TASK_ARGUMENTS + r"""
     ## Version History
-    - v1: the heading that is scored (observation goal columns, reward, success, `info`
-      `heading_error`) is the body's, the mean heading of the plates, instead of the head
-      plate's. In v0 bending alone turns the head plate: v0's shipped PPO policy ends its
-      episodes bent by 64 to 74 degrees in total with the plates' mean heading 32 to 35
-      degrees short of the target, about half of each "turn" being posture. The goal
-      columns are renamed `target_body_heading_error_sin`, `_cos`; `info` adds
-      `head_heading_error`, `body_heading` and `total_bend`. Arguments, start state,
-      target draws and time limit are unchanged.
-    - v0: initial version (the head plate's heading).
+    See docs/environments.md ("Turn-v1: the body heading"): v1 scores the body heading
+    where v0 scores the head plate's.
     """
     task_class = BodyTurnTask
