@@ -21,12 +21,16 @@ import earthworm_gym  # noqa: E402  (registers the ids)
 from earthworm_gym import RobotParams  # noqa: E402
 from earthworm_gym.envs import (  # noqa: E402
     ENV_IDS,
+    EarthwormVectorEnv,
     StraightEnv,
+    StraightVectorEnv,
     TurnEnv,
     TurnV1Env,
+    TurnV1VectorEnv,
+    TurnVectorEnv,
     WaypointEnv,
+    WaypointVectorEnv,
 )
-from earthworm_gym.envs import vector as vector_envs  # noqa: E402
 from earthworm_gym.envs.base import EarthwormEnv  # noqa: E402
 from earthworm_gym.envs.core import wrap_angle  # noqa: E402
 from earthworm_gym.envs.options import EnvOptions  # noqa: E402
@@ -211,7 +215,7 @@ def test_info_value_types():
             assert type(value) is want, (cls.__name__, key, type(value))
             if key in info0:
                 assert type(info0[key]) is want
-    venv = vector_envs.WaypointVectorEnv(num_envs=3)
+    venv = WaypointVectorEnv(num_envs=3)
     venv.reset(seed=0)
     *_, infos = venv.step(np.zeros((3, N_ACT), np.float32))
     assert infos["is_success"].dtype == np.bool_ and infos["waypoints_reached"].dtype == np.int64
@@ -394,7 +398,7 @@ def test_nonfinite_action_error_names_the_indices():
         env.step(bad)
     with pytest.raises(ValueError, match=r"index \[\(3,\), \(7,\)\]"):
         env.step(bad.tolist())  # the list path too
-    venv = vector_envs.StraightVectorEnv(num_envs=2)
+    venv = StraightVectorEnv(num_envs=2)
     venv.reset(seed=0)
     with pytest.raises(ValueError, match=r"index \[\(1, 3\), \(1, 7\)\]"):
         venv.step(np.vstack([np.zeros(N_ACT, np.float32), bad]))
@@ -712,8 +716,8 @@ def _arguments(fn) -> list[str]:
 
 
 @pytest.mark.parametrize("single, vector", [
-    (StraightEnv, vector_envs.StraightVectorEnv), (TurnEnv, vector_envs.TurnVectorEnv),
-    (TurnV1Env, vector_envs.TurnV1VectorEnv), (WaypointEnv, vector_envs.WaypointVectorEnv),
+    (StraightEnv, StraightVectorEnv), (TurnEnv, TurnVectorEnv),
+    (TurnV1Env, TurnV1VectorEnv), (WaypointEnv, WaypointVectorEnv),
 ])
 def test_every_constructor_argument_is_tabled_and_the_twins_agree(single, vector):
     """Each environment's docstring names every argument it takes (the common options of
@@ -728,7 +732,7 @@ def test_every_constructor_argument_is_tabled_and_the_twins_agree(single, vector
     extra = _arguments(vector.__init__)
     assert extra == ["num_envs", "max_episode_steps", "autoreset_mode", "options"]
     for name in extra[:3] + ["render_mode"]:
-        assert f"`{name}`" in vector_envs.EarthwormVectorEnv.__doc__
+        assert f"`{name}`" in EarthwormVectorEnv.__doc__
     kwargs = dict(dt=0.05, ctrl_cost_weight=0.25, include_pose=True, randomize_mass=(0.9, 1.1))
     env, vec = single(**kwargs), vector(2, **kwargs)
     assert env.options == vec.options == EnvOptions(**kwargs)

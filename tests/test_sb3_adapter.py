@@ -342,8 +342,3 @@ def test_unbatch_infos_equals_element_by_element_split() -> None:
     assert "fell" in split[0] and "fell" not in split[1]
     assert split[2]["episode"] == {"r": infos["episode"]["r"][2], "l": 7}
 
-
-def test_old_import_path_is_an_alias() -> None:
-    from earthworm_gym.envs import sb3 as old
-
-    assert old.SB3VecEnvAdapter is SB3VecEnvAdapter

@@ -354,11 +354,3 @@ def vector_env_class(env_class: type[EarthwormEnv],
     _VECTOR_CLASSES[env_class] = cls
     return cls
 
-
-def __getattr__(name: str) -> type[EarthwormVectorEnv]:
-    """The vector classes under their former address (``earthworm_gym.envs.vector.<Name>``):
-    imports and pickles written before they moved to their task's module."""
-    for cls in _VECTOR_CLASSES.values():
-        if cls.__name__ == name:
-            return cls
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
