@@ -19,7 +19,7 @@ from .physics.dynamics import (
 )
 from .physics.kinematics import head_frame_shape, inertia_and_shape_momentum
 from .physics.terrain import flat_floor
-from .terrain import FrictionField
+from .terrain import FrictionField, terrain_model_error
 
 MODEL_NAMES = ("dynamic", "kinematic", "explicit")
 
@@ -162,9 +162,9 @@ def simulate(
             raise ValueError(f"terrain must be a FrictionField or None, got "
                              f"{type(terrain).__name__} (a generator: draw a field with "
                              "its .sample(rng))")
-        if model != "dynamic":
-            raise ValueError(f"terrain needs model = 'dynamic' (got {model!r}): a friction "
-                             "field scales friction forces, which only the dynamic model has")
+        error = terrain_model_error(model, terrain)
+        if error is not None:
+            raise ValueError(error)
     tg = validate_targets(params, targets)
     T = tg.shape[0]
     n = params.n_segments

@@ -58,9 +58,22 @@ __all__ = [
     "Stripes",
     "TerrainGenerator",
     "terrain_from_spec",
+    "terrain_model_error",
 ]
 
 ORIENTATIONS = ("across", "along", "random")
+#: The models a terrain runs on: a friction field scales friction forces, which only the
+#: dynamic model has.
+TERRAIN_MODELS = ("dynamic",)
+
+
+def terrain_model_error(model: str, terrain: Any) -> str | None:
+    """Why ``model`` cannot run on ``terrain`` (any non-None terrain or terrain spec), as
+    the message of the ``ValueError`` that refuses it; None: it can (or no terrain)."""
+    if terrain is None or model in TERRAIN_MODELS:
+        return None
+    return (f"terrain needs model = 'dynamic' (got {model!r}): a friction field scales "
+            "friction forces, which only the dynamic model has")
 
 
 def _factor_array(name: str, factors: Any) -> np.ndarray:

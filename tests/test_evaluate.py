@@ -243,6 +243,27 @@ def test_cli_baselines_only_kinematic(tmp_path, capsys) -> None:
     assert "| rectilinear | kinematic |" in printed
 
 
+def test_cli_both_models_on_terrain_reports_kinematic_not_applicable(tmp_path, capsys) -> None:
+    """``--model both`` on a terrain task runs the dynamic model and reports the kinematic
+    rows as not applicable, with the reason (a terrain needs the dynamic model); the
+    kinematic model alone is an error naming it."""
+    status = ev.main(["--task", "straight_terrain", "--episodes", "1", "--model", "both",
+                      "--no-search", "--max-episode-steps", "3", "--out", str(tmp_path),
+                      "--policy", str(_untrained("straight_terrain", tmp_path / "p"))])
+    assert status == 0
+    res = json.loads((tmp_path / "straight_terrain_both.json").read_text())
+    assert res["models"] == ["dynamic"] and {r["model"] for r in res["rows"]} == {"dynamic"}
+    reason = res["not_applicable"]["kinematic"]
+    assert "terrain needs model = 'dynamic'" in reason
+    table = (tmp_path / "straight_terrain_both.md").read_text()
+    assert f"| every policy | kinematic | not applicable: {reason} |" in table
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        ev.main(["--task", "straight_terrain", "--model", "kinematic", "--no-search"])
+    assert exc.value.code == 2
+    assert "terrain needs model = 'dynamic' (got 'kinematic')" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv, words", [
     (["--task", "crawl"], ["--task", "crawl"]),
     (["--task", "straight", "--episodes", "0"], ["--episodes", "0"]),

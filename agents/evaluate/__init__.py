@@ -18,7 +18,9 @@ SAME environment arguments: those of the ``config.yaml`` beside the policy (so t
 learned policy sees exactly its training observation layout, control period and robot),
 minus the domain randomisation (``randomize_friction``, ``randomize_mass``,
 ``randomize_actuator_speed``: evaluation is on the nominal robot) and with ``model`` set
-to the model evaluated. Observations of the learned policy are normalised with the
+to the model evaluated (``--model both``: each model the environment runs; the
+kinematic model on a terrain task is reported as not applicable, with the reason, since a
+friction field needs the dynamic model). Observations of the learned policy are normalised with the
 ``VecNormalize`` statistics saved beside it (``best_model.zip`` <->
 ``best_vecnormalize.pkl``, ``final_model.zip`` <-> ``final_vecnormalize.pkl``,
 ``model.zip`` <-> ``vecnormalize.pkl``, ``ppo_N_steps.zip`` <->

@@ -2,7 +2,11 @@
 the same episodes, with the report files; and what the evaluation over training seeds
 (:mod:`agents.evaluate.seeds`) shares with it: the checked arguments
 (:func:`check_arguments`), the setup of the episodes (:class:`EvaluationSetup`), the policies of each model
-(:func:`policies_by_model`) and running them all (:func:`run_all`)."""
+(:func:`policies_by_model`) and running them all (:func:`run_all`).
+
+A model the task's environment cannot run (the kinematic model on a terrain: a friction
+field needs the dynamic model) is left out of ``--model both`` and reported as not
+applicable, with the reason (:func:`split_models`); asked for alone, it is an error."""
 
 from __future__ import annotations
 
@@ -31,9 +35,10 @@ from agents.evaluate.rollouts import Rollout, action_cycle, observation_names, r
 from agents.tasks import TaskSpec, task_spec
 from earthworm_gym import checks
 from earthworm_gym.params import RobotParams
+from earthworm_gym.terrain import terrain_model_error
 
 __all__ = ["MODELS", "EvaluationSetup", "check_arguments", "evaluate_task", "policies_by_model",
-           "run_all"]
+           "run_all", "split_models"]
 
 #: Models an evaluation may run (``--model both``: all of them).
 MODELS = ("dynamic", "kinematic")
@@ -48,14 +53,30 @@ def _check_models(model: Any) -> tuple[str, ...]:
     return (model,)
 
 
+def split_models(spec: TaskSpec, models: Sequence[str], env_kwargs: Mapping[str, Any]
+                 ) -> tuple[tuple[str, ...], dict[str, str]]:
+    """``(the models of models that spec's environment runs, {model: why not} for the
+    others)``, the environment built with ``env_kwargs`` over its registered keyword
+    arguments (a terrain runs on the dynamic model only). ``ValueError`` with the reasons
+    if it runs none of them."""
+    kwargs = {**gym.spec(spec.env_id).kwargs, **env_kwargs}
+    reasons = {m: error for m in models
+               if (error := terrain_model_error(m, kwargs.get("terrain"))) is not None}
+    runnable = tuple(m for m in models if m not in reasons)
+    if not runnable:
+        raise ValueError(f"task {spec.name!r}: " + "; ".join(reasons.values()))
+    return runnable, reasons
+
+
 def check_arguments(task: str, model: str, episodes: int, seed: int, physics_dt_factor: float,
                     max_episode_steps: int | None
                     ) -> tuple[TaskSpec, tuple[str, ...], int, int, float, int]:
-    """The checked arguments of an evaluation: (the task's spec, its models, episodes >= 1,
-    seed >= 0, physics_dt_factor > 0, max_episode_steps >= 1, None: the registered limit of
-    the task). ``ValueError`` naming the first that is not."""
+    """The checked arguments of an evaluation: (the task's spec, the models of ``model``
+    its registered environment runs (:func:`split_models`), episodes >= 1, seed >= 0,
+    physics_dt_factor > 0, max_episode_steps >= 1, None: the registered limit of the
+    task). ``ValueError`` naming the first that is not."""
     spec = task_spec(task)
-    models = _check_models(model)
+    models, _ = split_models(spec, _check_models(model), {})
     episodes = checks.integer("episodes", episodes, 1)
     seed = checks.integer("seed", seed, 0)
     factor = checks.positive("physics_dt_factor", physics_dt_factor)
@@ -220,7 +241,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
     policy_path : SB3 PPO zip; ``None``: :func:`default_policy_path` if it exists, else
         the baselines only (with a message). A path given that does not exist raises.
     episodes : K >= 1 episodes, seeds ``seed .. seed + K - 1``.
-    model : ``'dynamic'``, ``'kinematic'`` or ``'both'``.
+    model : ``'dynamic'``, ``'kinematic'`` or ``'both'`` (the models the environment runs:
+        a model it cannot run is reported in ``not_applicable``, an error if asked alone).
     out_dir : folder for the report files and the search cache (``None``: none written).
     search : add the grid-searched baselines (cached in ``out_dir``).
     physics_dt_factor : the robot runs with ``physics_dt / factor``.
@@ -235,7 +257,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
     Returns
     -------
     dict
-        The JSON written to ``<out>/<task>_<model>.json``: ``task``, ``models``,
+        The JSON written to ``<out>/<task>_<model>.json``: ``task``, ``models`` (those
+        run), ``not_applicable`` (model -> why the environment cannot run it),
         ``episodes``, ``seeds``, ``max_episode_steps``, ``dt`` (s), ``physics_dt`` (s),
         ``physics_dt_factor``, ``env_kwargs``, ``learned`` (policy info or None),
         ``search`` (searched gaits per model), ``metrics`` (key -> header), ``headline``,
@@ -259,6 +282,9 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
         p = overrides.pop("params")
         base_params = p if isinstance(p, RobotParams) else base_params.replace(**dict(p))
     env_kwargs.update(overrides)
+    models, not_applicable = split_models(spec, _check_models(model), env_kwargs)
+    for m, reason in not_applicable.items():
+        log(f"model {m!r} not applicable to {task}: {reason}")
     setup = EvaluationSetup(spec, models, episodes, seed, max_episode_steps, env_kwargs,
                             base_params)
 
@@ -287,7 +313,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
                 by_factor[f] = _headline_means(spec, run_all(setup, policies, f, log)[0])
         check = physics_dt_check(by_factor[1.0], by_factor[4.0])
 
-    result = json_result({**setup.episode_fields(factor), "learned": learned_info,
+    result = json_result({**setup.episode_fields(factor), "not_applicable": not_applicable,
+                          "learned": learned_info,
                           **setup.metric_fields(search_info), "rows": rows,
                           "physics_dt_check": check}, command)
     files = None

@@ -79,8 +79,9 @@ def _cell(mean: float | None, std: float | None, n_valid: int, n: int, spec: str
 
 def format_markdown(result: Mapping[str, Any]) -> str:
     """The markdown report of an :func:`~agents.evaluate.evaluate_task` result: a header,
-    the metrics table (one row per policy and model, cells ``mean ± std``) and, if run, the
-    physics-dt check table."""
+    the metrics table (one row per policy and model, cells ``mean ± std``; one row per
+    model not applicable to the task, with the reason) and, if run, the physics-dt check
+    table."""
     spec = task_spec(result["task"])
     cols = spec.metrics
     lines = [
@@ -104,6 +105,9 @@ def format_markdown(result: Mapping[str, Any]) -> str:
         label = row["label"].replace("|", "\\|")
         lines.append(f"| {row['policy']} | {row['model']} | {label} | "
                      + " | ".join(cells) + " |")
+    for model, reason in result["not_applicable"].items():
+        lines.append(f"| every policy | {model} | not applicable: {reason.replace('|', '/')} | "
+                     + " | ".join("-" for _ in cols) + " |")
     check = result.get("physics_dt_check")
     if check:
         label = spec.headline[1]

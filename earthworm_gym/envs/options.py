@@ -17,7 +17,7 @@ from typing import Any
 from .. import checks
 from ..params import RobotParams
 from ..physics.dynamics import MODELS
-from ..terrain import terrain_from_spec
+from ..terrain import terrain_from_spec, terrain_model_error
 
 __all__ = ["EnvOptions", "FRICTION_COEFFICIENTS", "options_table", "resolve_params"]
 
@@ -123,9 +123,9 @@ class EnvOptions:
             if value is not None:
                 set_(self, name, checks.real_range(name, value, positive_low=True))
         set_(self, "terrain", terrain_from_spec(self.terrain))
-        if self.terrain is not None and self.model != "dynamic":
-            raise ValueError(f"terrain needs model = 'dynamic' (got {self.model!r}): a friction "
-                             "field scales friction forces, which only the dynamic model has")
+        error = terrain_model_error(self.model, self.terrain)
+        if error is not None:
+            raise ValueError(error)
         set_(self, "ctrl_cost_weight", checks.non_negative("ctrl_cost_weight",
                                                            self.ctrl_cost_weight))
         if self.gait_clock_period is not None:
