@@ -15,7 +15,12 @@ Fixed fields::
 
 Generators draw a new field from a NumPy generator (:meth:`TerrainGenerator.sample`);
 given as an environment's ``terrain``, one is drawn per robot and episode from the
-robot's seeded generator (domain randomisation). Each generator covers the square of
+robot's seeded generator (domain randomisation). The environments keep each robot's draw
+(:meth:`TerrainGenerator.draw`, a :class:`FieldDraw`) as the kernels read it, a header of
+:data:`~earthworm_gym.physics.terrain.GEOM_SIZE` numbers from which the node factors are
+computed (patches add 4 numbers a disc and a table of the discs by region), never as a
+grid: at 256 robots the default gaps take 29 kB instead of 740 MB, patches 2.1 MB instead
+of 119 MB (docs/terrain.md, "Memory"). Each generator covers the square of
 half-size ``half_size`` m around the start (the robot's head plate starts at the origin)
 on a grid of ``cell_size`` m, with ``background`` outside it; directions are relative to
 the robot's start heading: ``orientation="across"`` puts bands across its path,
@@ -47,9 +52,30 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import checks
-from .physics.terrain import G_CELL, G_INV_CELL, G_OUTSIDE, G_X0, G_Y0, GEOM_SIZE, sample_points
+from .physics.terrain import (
+    G_CELL,
+    G_COS,
+    G_INV_CELL,
+    G_KIND,
+    G_NODES,
+    G_OUTSIDE,
+    G_P0,
+    G_SIN,
+    G_X0,
+    G_Y0,
+    GEOM_SIZE,
+    KIND_GAP,
+    KIND_GRADIENT,
+    KIND_PATCHES,
+    KIND_STRIPES,
+    PATCH_COLUMNS,
+    patch_bins,
+    patch_payload,
+    sample_points,
+)
 
 __all__ = [
+    "FieldDraw",
     "FrictionField",
     "Gap",
     "Gradient",
@@ -218,6 +244,46 @@ def _orientation(name: str, value: Any) -> str:
     return value
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class FieldDraw:
+    """One draw of a :class:`TerrainGenerator`, as the kernels read it.
+
+    ``geom`` (GEOM_SIZE,) is the field's header and ``payload`` (R,) what its kind reads
+    beyond it (:mod:`earthworm_gym.physics.terrain`; one unread number for stripes,
+    gradients and gaps, the discs and their table for patches). The node factors are
+    computed from them, equal bit for bit to the grid of :meth:`field`, which builds the
+    :class:`FrictionField` (its ``(ny, nx)`` grid) only when asked. ``draw(x, y)`` gives
+    the factors at points (m; arrays broadcast) without building it.
+    """
+
+    generator: TerrainGenerator
+    values: tuple[Any, ...]
+    geom: np.ndarray
+    payload: np.ndarray
+
+    def field(self) -> FrictionField:
+        """The drawn field with its grid (:meth:`TerrainGenerator.sample`'s result)."""
+        return self.generator._field(self.generator._grid(self.values))
+
+    def __call__(self, x: Any, y: Any) -> np.ndarray:
+        xb, yb = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
+                                     np.asarray(y, dtype=np.float64))
+        out = np.empty(xb.size)
+        sample_points(self.payload[:, None], self.geom, np.ascontiguousarray(xb).ravel(),
+                      np.ascontiguousarray(yb).ravel(), out)
+        return out.reshape(xb.shape)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of ``geom`` and ``payload``: what a robot's field costs the kernels."""
+        return self.geom.nbytes + self.payload.nbytes
+
+
+#: The payload of the kinds whose nodes come from the header alone.
+_NO_PAYLOAD = np.zeros(1)
+_NO_PAYLOAD.flags.writeable = False
+
+
 @dataclasses.dataclass(frozen=True)
 class TerrainGenerator(abc.ABC):
     """A seeded source of :class:`FrictionField` s on a fixed grid around the start.
@@ -226,6 +292,9 @@ class TerrainGenerator(abc.ABC):
     cell_size + 1`` nodes a side (:attr:`grid_shape`), node (0, 0) at ``(-half_size,
     -half_size)``; ``background`` (>= 0) is the factor of the floor around and outside
     the features.
+
+    Subclasses implement :meth:`draw` (the random draws, and the draw's header for the
+    kernels) and :meth:`_grid` (the node factors of a draw).
     """
 
     kind: ClassVar[str] = ""
@@ -265,16 +334,42 @@ class TerrainGenerator(abc.ABC):
         return FrictionField(factors, self.cell_size, (-self.half_size, -self.half_size),
                              self.background)
 
+    def _header(self, kind: int, angle: float | None = None, *params: float) -> np.ndarray:
+        """The kernels' header of a draw of ``kind`` (``earthworm_gym.physics.terrain``):
+        this generator's lattice, the band normal's ``angle`` (rad; its cos and sin) and
+        the kind's ``params`` (``G_P0`` ...)."""
+        geom = np.zeros(GEOM_SIZE)
+        geom[G_X0] = geom[G_Y0] = -self.half_size
+        geom[G_CELL] = self.cell_size
+        geom[G_OUTSIDE] = self.background
+        geom[G_INV_CELL] = 1.0 / self.cell_size
+        geom[G_KIND] = kind
+        geom[G_NODES] = self.grid_shape[0]
+        if angle is not None:
+            geom[G_COS], geom[G_SIN] = math.cos(angle), math.sin(angle)
+        geom[G_P0:G_P0 + len(params)] = params
+        geom.flags.writeable = False
+        return geom
+
     def _direction(self, rng: np.random.Generator, orientation: str, heading: float) -> float:
         """The unit normal's angle (rad) of bands with ``orientation`` to ``heading``."""
         if orientation == "random":
             return float(rng.uniform(-math.pi, math.pi))
         return heading if orientation == "across" else heading + 0.5 * math.pi
 
-    @abc.abstractmethod
     def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
         """A new field from ``rng``, for a robot starting at the origin with start heading
-        ``heading`` rad (the reference of ``orientation``)."""
+        ``heading`` rad (the reference of ``orientation``): :meth:`draw`'s field."""
+        return self.draw(rng, heading).field()
+
+    @abc.abstractmethod
+    def draw(self, rng: np.random.Generator, heading: float = 0.0) -> FieldDraw:
+        """A new field from ``rng`` as :meth:`sample` draws it (the same draws from
+        ``rng``), as the kernels read it: its header and payload, no grid."""
+
+    @abc.abstractmethod
+    def _grid(self, values: tuple[Any, ...]) -> np.ndarray:
+        """The (ny, nx) node factors of the draw of ``values`` (:attr:`FieldDraw.values`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -294,27 +389,54 @@ class Patches(TerrainGenerator):
         set_(self, "radius", checks.real_range("Patches.radius", self.radius, positive_low=True))
         set_(self, "factor", checks.real_range("Patches.factor", self.factor, lo_bound=0.0))
 
-    def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
+    def draw(self, rng: np.random.Generator, heading: float = 0.0) -> FieldDraw:
         L = self.half_size
         count = int(rng.poisson(self.density * (2.0 * L) ** 2))
         centres = rng.uniform(-L, L, size=(count, 2))
         radii = rng.uniform(*self.radius, size=count)
         factors = rng.uniform(*self.factor, size=count)
-        grid = np.full(self.grid_shape, self.background)
-        h = self.cell_size
-        n = grid.shape[0]
-        for (cx, cy), r, f in zip(centres, radii, factors, strict=True):
+        return self.of_discs(np.column_stack([centres, radii, factors]))
+
+    def of_discs(self, discs: Any) -> FieldDraw:
+        """The draw of given ``discs`` (K, 4): centre x, y (m), radius (m), factor, in draw
+        order (a later disc covers an earlier one), on this generator's lattice."""
+        discs = np.asarray(discs, dtype=np.float64).reshape(-1, PATCH_COLUMNS)
+        ranges = self._ranges(discs)
+        covering = ranges[:, 0] >= 0  # the discs that cover a node (no other shows)
+        discs, ranges = discs[covering], ranges[covering]
+        nodes = self.grid_shape[0]
+        header = self._header(KIND_PATCHES, None, discs.shape[0], patch_bins(nodes))
+        payload = patch_payload(discs, ranges, nodes)
+        payload.flags.writeable = False
+        # the draw's values are the payload's discs (a view: no second copy)
+        return FieldDraw(self, (payload[:discs.size].reshape(discs.shape),), header, payload)
+
+    def _ranges(self, discs: np.ndarray) -> np.ndarray:
+        """Each disc's node index ranges ``(i0, i1, j0, j1)`` (K, 4) int64, inclusive and
+        within the lattice; a row of -1: the disc covers no node's index range."""
+        L, h, n = self.half_size, self.cell_size, self.grid_shape[0]
+        out = np.full((discs.shape[0], 4), -1, dtype=np.int64)
+        for k, (cx, cy, r, _) in enumerate(discs):
             i0 = max(int(math.ceil((cx - r + L) / h)), 0)
             i1 = min(int(math.floor((cx + r + L) / h)), n - 1)
             j0 = max(int(math.ceil((cy - r + L) / h)), 0)
             j1 = min(int(math.floor((cy + r + L) / h)), n - 1)
-            if i0 > i1 or j0 > j1:
+            if i0 <= i1 and j0 <= j1:
+                out[k] = i0, i1, j0, j1
+        return out
+
+    def _grid(self, values: tuple[Any, ...]) -> np.ndarray:
+        (discs,) = values
+        L, h = self.half_size, self.cell_size
+        grid = np.full(self.grid_shape, self.background)
+        for (cx, cy, r, f), (i0, i1, j0, j1) in zip(discs, self._ranges(discs), strict=True):
+            if i0 < 0:
                 continue
             xs = -L + h * np.arange(i0, i1 + 1)
             ys = -L + h * np.arange(j0, j1 + 1)
             inside = (xs[None, :] - cx) ** 2 + (ys[:, None] - cy) ** 2 <= r * r
             grid[j0:j1 + 1, i0:i1 + 1][inside] = f
-        return self._field(grid)
+        return grid
 
 
 @dataclasses.dataclass(frozen=True)
@@ -333,13 +455,18 @@ class Stripes(TerrainGenerator):
         set_(self, "factors", _factor_pair("Stripes.factors", self.factors))
         _orientation("Stripes.orientation", self.orientation)
 
-    def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
+    def draw(self, rng: np.random.Generator, heading: float = 0.0) -> FieldDraw:
         angle = self._direction(rng, self.orientation, heading)
         offset = rng.uniform(0.0, 2.0 * self.width)
+        header = self._header(KIND_STRIPES, angle, offset, self.width, *self.factors)
+        return FieldDraw(self, (angle, offset), header, _NO_PAYLOAD)
+
+    def _grid(self, values: tuple[Any, ...]) -> np.ndarray:
+        angle, offset = values
         x, y = self._nodes()
         s = x * math.cos(angle) + y * math.sin(angle) + offset
         band = np.floor(s / self.width).astype(np.int64) % 2
-        return self._field(np.where(band == 0, self.factors[0], self.factors[1]))
+        return np.where(band == 0, self.factors[0], self.factors[1])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -358,12 +485,17 @@ class Gradient(TerrainGenerator):
         set_(self, "length", checks.positive("Gradient.length", self.length))
         _orientation("Gradient.orientation", self.orientation)
 
-    def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
+    def draw(self, rng: np.random.Generator, heading: float = 0.0) -> FieldDraw:
         angle = self._direction(rng, self.orientation, heading)
+        header = self._header(KIND_GRADIENT, angle, self.length, *self.factor)
+        return FieldDraw(self, (angle,), header, _NO_PAYLOAD)
+
+    def _grid(self, values: tuple[Any, ...]) -> np.ndarray:
+        (angle,) = values
         x, y = self._nodes()
         t = np.clip((x * math.cos(angle) + y * math.sin(angle)) / self.length, 0.0, 1.0)
         f0, f1 = self.factor
-        return self._field(f0 + t * (f1 - f0))
+        return f0 + t * (f1 - f0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -386,14 +518,18 @@ class Gap(TerrainGenerator):
         set_(self, "distance", checks.real_range("Gap.distance", self.distance))
         _orientation("Gap.orientation", self.orientation)
 
-    def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
+    def draw(self, rng: np.random.Generator, heading: float = 0.0) -> FieldDraw:
         angle = self._direction(rng, self.orientation, heading)
         width = rng.uniform(*self.width)
         near = rng.uniform(*self.distance)
+        header = self._header(KIND_GAP, angle, near, width)
+        return FieldDraw(self, (angle, width, near), header, _NO_PAYLOAD)
+
+    def _grid(self, values: tuple[Any, ...]) -> np.ndarray:
+        angle, width, near = values
         x, y = self._nodes()
         s = x * math.cos(angle) + y * math.sin(angle)
-        grid = np.where((s >= near) & (s <= near + width), 0.0, self.background)
-        return self._field(grid)
+        return np.where((s >= near) & (s <= near + width), 0.0, self.background)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -433,9 +569,13 @@ class Mixture(TerrainGenerator):
             object.__setattr__(self, "weights", tuple(w))
         object.__setattr__(self, "_p", p)
 
-    def sample(self, rng: np.random.Generator, heading: float = 0.0) -> FrictionField:
+    def draw(self, rng: np.random.Generator, heading: float = 0.0) -> FieldDraw:
+        """The draw of one of :attr:`generators` (its own :class:`FieldDraw`)."""
         k = int(rng.choice(len(self.generators), p=self._p))
-        return self.generators[k].sample(rng, heading)
+        return self.generators[k].draw(rng, heading)
+
+    def _grid(self, values: tuple[Any, ...]) -> np.ndarray:
+        raise NotImplementedError("a Mixture's draws are its generators' (FieldDraw.generator)")
 
 
 GENERATORS: dict[str, type[TerrainGenerator]] = {

@@ -236,5 +236,5 @@ def draw_robot(renderer: RobotRenderer, robots: RobotBatch, i: int, title: str
     return renderer.draw(
         plate_xy, plate_heading, lengths, trail=robots.trail_of(i),
         goal=robots.task.render_goal(robots, i), text=f"{title}   t = {t:.1f} s",
-        floor=robots.floor_fields[i],
+        floor=robots.floor_of(i),
     )

@@ -48,7 +48,7 @@ from ..physics.dynamics import (
 )
 from ..physics.terrain import flat_floor, plate_factors
 from ..simulate import relaxed_state
-from ..terrain import FrictionField
+from ..terrain import FieldDraw, FrictionField
 from .kernels import INFO_POSE, assemble
 from .options import EnvOptions, resolve_params
 
@@ -233,10 +233,13 @@ class RobotBatch:
     and ``plan`` (B, 2n, .) kernel states, ``last_action`` (B, 2n) clipped actions of the
     last step, ``targets`` (B, 2n) m, ``dissipation`` (B,) J of the last step; observables
     of the current instant ``s``, ``sdot`` (B, 2n), ``beta`` (B, N), ``plate_xy``
-    (B, N, 2), ``head`` (B, 6) (see ``observe_batch``). The floor: ``floor_fields[i]``
-    the :class:`~earthworm_gym.terrain.FrictionField` under robot i (None: flat), as the
-    kernels' ``grids``, ``geoms``, ``field_of`` (:mod:`earthworm_gym.physics.terrain`),
-    and ``plate_friction`` (B, N) the factors under the plates (with a terrain only).
+    (B, N, 2), ``head`` (B, 6) (see ``observe_batch``). The floor: :meth:`floor_of`
+    robot i's (a fixed :class:`~earthworm_gym.terrain.FrictionField`, shared by all, or a
+    generator's draw, a :class:`~earthworm_gym.terrain.FieldDraw` per robot; None: flat),
+    as the kernels' ``grids``, ``geoms``, ``field_of`` (:mod:`earthworm_gym.physics.terrain`;
+    a draw is its header and payload, never a grid: a robot's floor costs
+    ``FieldDraw.nbytes``), and ``plate_friction`` (B, N) the factors under the plates
+    (with a terrain only).
     """
 
     def __init__(self, num_robots: int, task: Task, options: EnvOptions) -> None:
@@ -295,7 +298,8 @@ class RobotBatch:
         self._terminated = np.zeros(B, dtype=bool)
         self.smoothed_steps = np.zeros(B, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * B
-        # the floor: one field for all (flat or fixed) or one per robot (a generator)
+        # the floor: one field for all (flat or fixed), or one draw per robot (a
+        # generator): its header row in geoms and its payload in grids[i, :, 0], no grid
         self.terrain = terrain = options.terrain
         self._terrain_generator = terrain is not None and not isinstance(terrain, FrictionField)
         if terrain is None:
@@ -303,11 +307,10 @@ class RobotBatch:
         elif isinstance(terrain, FrictionField):
             self.grids, self.geoms = np.array(terrain.grid)[None], np.array(terrain.geom)[None]
         else:  # flat until each robot's first reset draws its field
-            self.grids = np.ones((B, *terrain.grid_shape))
+            self.grids = np.ones((B, 1, 1))
             self.geoms = np.tile(flat_floor()[1][0], (B, 1))
         self.field_of = np.arange(B) if self._terrain_generator else np.zeros(B, dtype=np.int64)
-        self.floor_fields: list[FrictionField | None] = [
-            None if self._terrain_generator else terrain] * B
+        self._floor_draws: list[FieldDraw | None] = [None] * B
         self.plate_friction = np.ones((B, n + 1)) if terrain is not None else None
         if terrain is not None:  # kernels.assemble's task_info: task values, plate factors
             self._task_and_floor_info = np.empty((B, task.info_values.shape[1] + n + 1))
@@ -504,10 +507,7 @@ class RobotBatch:
             heading = self.start_heading if self.start_heading is not None \
                 else rng.uniform(-math.pi, math.pi)
             if self._terrain_generator:
-                field = self.terrain.sample(rng, heading)
-                self.floor_fields[i] = field
-                self.grids[i] = field.grid
-                self.geoms[i] = field.geom
+                self._set_floor(i, self.terrain.draw(rng, heading))
             body, plan = relaxed_state(self.params, (0.0, 0.0, heading))
             self.phys[i] = row
             self.body[i] = body
@@ -531,6 +531,25 @@ class RobotBatch:
             self._push_trail(idx)
         obs, info, _ = self._assemble(idx)
         return obs, self._info_arrays(info, self._reset_columns)
+
+    def _set_floor(self, i: int, draw: FieldDraw) -> None:
+        """Robot i's floor becomes ``draw``: its header in ``geoms[i]``, its payload in
+        ``grids[i, :, 0]`` (``grids`` grown to the longest payload drawn so far)."""
+        size = draw.payload.shape[0]
+        if size > self.grids.shape[1]:
+            grids = np.ones((self.num_robots, size, 1))
+            grids[:, :self.grids.shape[1]] = self.grids
+            self.grids = grids
+        self.grids[i, :size, 0] = draw.payload
+        self.geoms[i] = draw.geom
+        self._floor_draws[i] = draw
+
+    def floor_of(self, i: int) -> FrictionField | FieldDraw | None:
+        """The floor under robot i: the fixed field, the draw of its episode (a
+        generator's; :meth:`FieldDraw.field` builds its grid) or None (flat)."""
+        if self._terrain_generator:
+            return self._floor_draws[i]
+        return self.terrain
 
     # ----------------------------------------------------------------- step
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,

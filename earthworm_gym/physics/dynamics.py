@@ -67,7 +67,7 @@ from .actuator import PLAN_TARGET, advance, set_targets, shape_at
 from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, solve_friction
 from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
 from .stack import stack_matrix, stack_vector
-from .terrain import G_CELL, GEOM_SIZE, field_factor
+from .terrain import G_CELL, GEOM_SIZE, field_factor, field_fits
 
 MODEL_DYNAMIC = 0
 MODEL_KINEMATIC = 1
@@ -137,7 +137,8 @@ _SEGMENTS_ERROR = (f"n_segments (from the plan's 2n rows) must be in [1, {MAX_SE
 
 
 _FLOOR_ERROR = ("floor arrays: grids (F, ny, nx), geoms (F, GEOM_SIZE) and field_of (B,) "
-                "with every entry in [0, F) expected (earthworm_gym.physics.terrain)")
+                "with every entry in [0, F), and each field's header within its grid "
+                "(terrain.field_fits), expected (earthworm_gym.physics.terrain)")
 
 
 @njit(cache=True, error_model="numpy")
@@ -149,6 +150,9 @@ def check_floor(grids, geoms, field_of, num_robots: int) -> None:
         raise ValueError(_FLOOR_ERROR)
     for b in range(num_robots):
         if field_of[b] < 0 or field_of[b] >= F:
+            raise ValueError(_FLOOR_ERROR)
+    for f in range(F):
+        if not field_fits(grids[f], geoms[f]):
             raise ValueError(_FLOOR_ERROR)
 
 

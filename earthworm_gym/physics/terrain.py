@@ -1,16 +1,29 @@
 """Friction fields in the kernels: the bilinear lookup and its array layout.
 
-A field is a grid of factors ``f >= 0`` that scale all three friction coefficients of a
-plate at its centre (:class:`earthworm_gym.terrain.FrictionField` builds and validates
-it). In the kernels it is two plain arrays:
+A field is a factor ``f >= 0`` that scales all three friction coefficients of a plate at
+its centre (:class:`earthworm_gym.terrain.FrictionField` builds and validates it),
+bilinear between the nodes of a square lattice: node (j, i) lies at
+``(x0 + i cell, y0 + j cell)`` (rows along y, columns along x). In the kernels it is two
+plain arrays:
 
-* ``grid`` (ny, nx): the factor at node (j, i), which lies at
-  ``(x0 + i cell, y0 + j cell)`` (rows along y, columns along x);
-* ``geom`` (GEOM_SIZE,): ``x0, y0`` (m), ``cell`` (m), the factor ``outside`` the
-  nodes' rectangle and ``1 / cell`` (1/m). ``cell = 0`` marks the flat floor: no lookup,
-  factor 1.
+* ``geom`` (GEOM_SIZE,), the field's header: ``x0, y0`` (m), ``cell`` (m), the factor
+  ``outside`` the nodes' rectangle, ``1 / cell`` (1/m), the ``kind`` of field and the
+  kind's parameters. ``cell = 0`` marks the flat floor: no lookup, factor 1.
+* ``grid``, what the kind reads beyond its header:
 
-Batched kernels take a stack of fields ``grids`` (F, ny, nx), ``geoms`` (F, GEOM_SIZE)
+  - :data:`KIND_GRID`: ``grid`` (ny, nx) holds the node factors (a fixed field);
+  - :data:`KIND_STRIPES`, :data:`KIND_GRADIENT`, :data:`KIND_GAP`: the node factors are
+    computed from the header (``nodes`` a side; the band normal's ``cos``, ``sin``;
+    the parameters :data:`G_P0` ...), ``grid`` is not read;
+  - :data:`KIND_PATCHES`: ``grid[:, 0]`` holds the discs and a table of the discs over
+    each bin of :data:`PATCH_BIN` x :data:`PATCH_BIN` nodes (:func:`patch_payload`).
+
+  The drawn kinds (a :class:`earthworm_gym.terrain.TerrainGenerator`'s fields) give
+  exactly the node factors of the generator's grid (``FrictionField.grid``) without
+  storing it: a robot's field costs its header plus, for patches, 4 numbers a disc
+  and the bin table, however fine the lattice.
+
+Batched kernels take a stack of fields ``grids`` (F, R, C), ``geoms`` (F, GEOM_SIZE)
 and the field of each robot, ``field_of`` (B,) int64.
 """
 
@@ -21,15 +34,43 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["GEOM_SIZE", "G_CELL", "G_INV_CELL", "G_OUTSIDE", "G_X0", "G_Y0", "field_factor", "flat_floor",
-           "plate_factors"]
+__all__ = ["GEOM_SIZE", "G_CELL", "G_COS", "G_INV_CELL", "G_KIND", "G_NODES", "G_OUTSIDE",
+           "G_P0", "G_P1", "G_P2", "G_P3", "G_SIN", "G_X0", "G_Y0", "KIND_GAP", "KIND_GRADIENT",
+           "KIND_GRID", "KIND_PATCHES", "KIND_STRIPES", "PATCH_BIN", "PATCH_COLUMNS",
+           "field_factor", "field_fits", "flat_floor", "node_factors", "patch_bins", "patch_payload", "plate_factors",
+           "sample_points"]
 
 G_X0 = 0
 G_Y0 = 1
 G_CELL = 2
 G_OUTSIDE = 3
 G_INV_CELL = 4
-GEOM_SIZE = 5
+G_KIND = 5
+#: drawn kinds: the nodes a side of the square lattice
+G_NODES = 6
+#: stripes, gradient, gap: cos and sin of the band normal's angle
+G_COS = 7
+G_SIN = 8
+#: the kind's parameters: stripes (offset m, width m, factor of even bands, of odd
+#: bands); gradient (length m, factor at 0, at length); gap (near edge m, width m);
+#: patches (discs, bins a side)
+G_P0 = 9
+G_P1 = 10
+G_P2 = 11
+G_P3 = 12
+GEOM_SIZE = 13
+
+KIND_GRID = 0
+KIND_STRIPES = 1
+KIND_GRADIENT = 2
+KIND_GAP = 3
+KIND_PATCHES = 4
+
+#: nodes a side of a patches field's bins (the discs over a node are looked up in its bin;
+#: at the default 5 cm cells a bin is 1.6 m square and holds about 3 discs)
+PATCH_BIN = 32
+#: numbers per disc in a patches payload: centre x, y (m), radius (m), factor
+PATCH_COLUMNS = 4
 
 
 def flat_floor(num_robots: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -39,6 +80,127 @@ def flat_floor(num_robots: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     geoms = np.zeros((1, GEOM_SIZE))
     geoms[0, G_OUTSIDE] = 1.0
     return grids, geoms, np.zeros(num_robots, dtype=np.int64)
+
+
+@njit(cache=True, error_model="numpy")
+def patch_bins(nodes: int) -> int:
+    """Bins a side of a patches field of ``nodes`` nodes a side (``G_P1`` of its header)."""
+    return -(-nodes // PATCH_BIN)
+
+
+def patch_payload(discs: np.ndarray, ranges: np.ndarray, nodes: int) -> np.ndarray:
+    """The ``grid[:, 0]`` of a :data:`KIND_PATCHES` field, (R,) float64.
+
+    ``discs`` (K, :data:`PATCH_COLUMNS`) are the discs that cover a node, in draw order (a
+    later disc covers an earlier one), ``ranges`` (K, 4) int their node index ranges
+    ``i0, i1, j0, j1`` (inclusive, within the lattice of ``nodes`` a side). The payload is
+    the discs (row-major), then for each of the ``nb x nb`` bins (``nb =``
+    :func:`patch_bins`, row-major) the start of its list (``nb * nb + 1`` offsets into the
+    lists, the last one their end), then the lists: the indices of the discs whose node
+    ranges reach into the bin, latest first.
+    """
+    nb = patch_bins(nodes)
+    lists: list[list[int]] = [[] for _ in range(nb * nb)]
+    for k in range(discs.shape[0] - 1, -1, -1):
+        i0, i1, j0, j1 = (int(v) for v in ranges[k])
+        for bj in range(j0 // PATCH_BIN, j1 // PATCH_BIN + 1):
+            for bi in range(i0 // PATCH_BIN, i1 // PATCH_BIN + 1):
+                lists[bj * nb + bi].append(k)
+    offsets = np.cumsum([0] + [len(entry) for entry in lists])
+    entries = [k for entry in lists for k in entry]
+    return np.concatenate([np.asarray(discs, dtype=np.float64).ravel(),
+                           offsets.astype(np.float64), np.asarray(entries, dtype=np.float64)])
+
+
+@njit(cache=True, error_model="numpy")
+def field_fits(grid, geom) -> bool:
+    """Whether a field's header keeps the lookup within its ``grid`` (the kernels index
+    it without bounds checks): the flat floor; a stored grid of at least one node; a drawn
+    kind with at least one node a side; for patches, a payload as long as its header and
+    bin table say (:func:`patch_payload` builds one)."""
+    if geom[G_CELL] <= 0.0:
+        return True
+    kind = geom[G_KIND]
+    if kind == KIND_GRID:
+        return grid.shape[0] >= 1 and grid.shape[1] >= 1
+    if not (geom[G_NODES] >= 1.0 and kind in (KIND_STRIPES, KIND_GRADIENT, KIND_GAP,
+                                               KIND_PATCHES)):
+        return False
+    if kind != KIND_PATCHES:
+        return True
+    count = geom[G_P0]
+    nb = int(geom[G_P1])
+    if not (count >= 0.0 and nb == patch_bins(int(geom[G_NODES])) and grid.shape[1] >= 1):
+        return False
+    lists = PATCH_COLUMNS * int(count) + nb * nb + 1
+    return lists <= grid.shape[0] and lists + grid[lists - 1, 0] <= grid.shape[0]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _in_range(centre: float, radius: float, origin: float, cell: float, k: int) -> bool:
+    """Whether node index k lies in a disc's index range along one axis,
+    ``ceil((centre - radius - origin) / cell) <= k <= floor((centre + radius - origin) /
+    cell)`` (centre, radius, the lattice's origin and cell in m): with ``origin =
+    -half_size`` the generator's own range, whose clipping to the lattice is moot (k
+    lies on it). A node just within the radius can lie outside it (rounding); the grid
+    leaves such a node uncovered, and so does the lookup."""
+    return (math.ceil((centre - radius - origin) / cell) <= k
+            and k <= math.floor((centre + radius - origin) / cell))
+
+
+@njit(cache=True, error_model="numpy")
+def _patches_node(grid, geom, j: int, i: int) -> float:
+    """Node (j, i) of a patches field: the factor of the latest disc that covers it (the
+    node is within its radius and its index ranges), else ``outside``."""
+    count = int(geom[G_P0])
+    nb = int(geom[G_P1])
+    offsets = PATCH_COLUMNS * count
+    lists = offsets + nb * nb + 1
+    b = (j // PATCH_BIN) * nb + i // PATCH_BIN
+    x0 = geom[G_X0]
+    y0 = geom[G_Y0]
+    cell = geom[G_CELL]
+    x = x0 + cell * i
+    y = y0 + cell * j
+    for e in range(int(grid[offsets + b, 0]), int(grid[offsets + b + 1, 0])):
+        d = PATCH_COLUMNS * int(grid[lists + e, 0])
+        cx = grid[d, 0]
+        cy = grid[d + 1, 0]
+        r = grid[d + 2, 0]
+        dx = x - cx
+        dy = y - cy
+        if (dx * dx + dy * dy <= r * r and _in_range(cx, r, x0, cell, i)
+                and _in_range(cy, r, y0, cell, j)):
+            return grid[d + 3, 0]
+    return geom[G_OUTSIDE]
+
+
+@njit(cache=True, error_model="numpy")
+def _drawn_node(grid, geom, j: int, i: int) -> float:
+    """Node (j, i) of a drawn field (kinds other than :data:`KIND_GRID`), with the
+    arithmetic of its generator's grid (``earthworm_gym.terrain``), bit for bit."""
+    kind = geom[G_KIND]
+    if kind == KIND_PATCHES:
+        return _patches_node(grid, geom, j, i)
+    x = geom[G_X0] + geom[G_CELL] * i
+    y = geom[G_Y0] + geom[G_CELL] * j
+    s = x * geom[G_COS] + y * geom[G_SIN]
+    if kind == KIND_STRIPES:
+        band = int(math.floor((s + geom[G_P0]) / geom[G_P1])) % 2
+        return geom[G_P2] if band == 0 else geom[G_P3]
+    if kind == KIND_GRADIENT:
+        t = min(max(s / geom[G_P0], 0.0), 1.0)
+        return geom[G_P1] + t * (geom[G_P2] - geom[G_P1])
+    # KIND_GAP: no support (factor 0) on the band
+    return 0.0 if s >= geom[G_P0] and s <= geom[G_P0] + geom[G_P1] else geom[G_OUTSIDE]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _node(grid, geom, drawn: bool, j: int, i: int) -> float:
+    """The factor at node (j, i): stored (:data:`KIND_GRID`) or computed (drawn)."""
+    if drawn:
+        return _drawn_node(grid, geom, j, i)
+    return grid[j, i]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -51,8 +213,12 @@ def field_factor(grid, geom, x: float, y: float) -> float:
     """
     if geom[G_CELL] <= 0.0:
         return 1.0
-    ny = grid.shape[0]
-    nx = grid.shape[1]
+    drawn = geom[G_KIND] != KIND_GRID
+    if drawn:
+        ny = nx = int(geom[G_NODES])
+    else:
+        ny = grid.shape[0]
+        nx = grid.shape[1]
     u = (x - geom[G_X0]) * geom[G_INV_CELL]
     v = (y - geom[G_Y0]) * geom[G_INV_CELL]
     if not (u >= 0.0 and v >= 0.0 and u <= nx - 1 and v <= ny - 1):  # NaN: outside
@@ -63,8 +229,12 @@ def field_factor(grid, geom, x: float, y: float) -> float:
     ty = v - j
     i1 = min(i + 1, nx - 1)
     j1 = min(j + 1, ny - 1)
-    a = grid[j, i] + tx * (grid[j, i1] - grid[j, i])
-    b = grid[j1, i] + tx * (grid[j1, i1] - grid[j1, i])
+    g00 = _node(grid, geom, drawn, j, i)
+    g01 = _node(grid, geom, drawn, j, i1)
+    g10 = _node(grid, geom, drawn, j1, i)
+    g11 = _node(grid, geom, drawn, j1, i1)
+    a = g00 + tx * (g01 - g00)
+    b = g10 + tx * (g11 - g10)
     return a + ty * (b - a)
 
 
@@ -83,3 +253,13 @@ def sample_points(grid, geom, x, y, out) -> None:
     """``out[k] = field_factor(grid, geom, x[k], y[k])`` for flat arrays x, y (m)."""
     for k in range(x.shape[0]):
         out[k] = field_factor(grid, geom, x[k], y[k])
+
+
+@njit(cache=True, error_model="numpy")
+def node_factors(grid, geom, out) -> None:
+    """``out[j, i]``: the factor at node (j, i) of the field (``out`` (ny, nx), the
+    lattice of a drawn field or the shape of a stored grid)."""
+    drawn = geom[G_KIND] != KIND_GRID
+    for j in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            out[j, i] = _node(grid, geom, drawn, j, i)
