@@ -13,6 +13,16 @@ from earthworm_gym.envs import StraightEnv
 from earthworm_gym.params import P_INERTIA
 from earthworm_gym.physics.dynamics import dynamic_step, make_workspace
 from earthworm_gym.physics.kinematics import head_frame_shape, inertia_and_shape_momentum
+from earthworm_gym.physics.terrain import (
+    G_INV_CELL,
+    G_KIND,
+    G_NODES,
+    G_P0,
+    G_P1,
+    GEOM_SIZE,
+    field_fits,
+    node_factors,
+)
 from earthworm_gym.simulate import relaxed_state
 from earthworm_gym.terrain import (
     FrictionField,
@@ -217,6 +227,196 @@ def test_generators_put_their_features_where_they_say():
     assert 0.05 < (pa.grid < 1.0).mean() < 0.6
 
 
+#: the generators whose draws the kernels compute on the fly, each kind and orientation,
+#: dense and sparse patches, coarse and fine lattices, a background other than 1
+DRAWN = (Patches(), Patches(density=3.0, radius=(0.02, 0.6), half_size=2.0, cell_size=0.03),
+         Patches(density=0.2, radius=(0.3, 1.5), half_size=1.0, cell_size=0.11, background=0.6),
+         Stripes(), Stripes(width=0.17, orientation="random", half_size=2.0, cell_size=0.013),
+         Gradient(), Gradient(orientation="along", factor=(0.2, 1.7), background=0.4),
+         Gap(), Gap(orientation="random", width=(0.05, 0.3), half_size=1.5),
+         terrain_from_spec({"kind": "mixture", "of": ["patches", "stripes"]}))
+
+
+def _bilinear_on_grid(field: FrictionField, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The lookup on an explicit grid, in NumPy, with the kernels' arithmetic before the
+    fields were computed on the fly (``physics.terrain.field_factor`` on a stored grid):
+    the reference the on-the-fly nodes must reproduce bit for bit."""
+    grid, geom = field.grid, field.geom
+    ny, nx = grid.shape
+    x0, y0 = field.origin
+    u = (x - x0) * (1.0 / field.cell_size)
+    v = (y - y0) * (1.0 / field.cell_size)
+    assert geom[G_INV_CELL] == 1.0 / field.cell_size  # the header's 1 / cell, as read
+    inside = (u >= 0.0) & (v >= 0.0) & (u <= nx - 1) & (v <= ny - 1)
+    ui, vi = np.where(inside, u, 0.0), np.where(inside, v, 0.0)
+    i = np.minimum(np.floor(ui).astype(np.int64), max(nx - 2, 0))
+    j = np.minimum(np.floor(vi).astype(np.int64), max(ny - 2, 0))
+    tx, ty = ui - i, vi - j
+    i1, j1 = np.minimum(i + 1, nx - 1), np.minimum(j + 1, ny - 1)
+    a = grid[j, i] + tx * (grid[j, i1] - grid[j, i])
+    b = grid[j1, i] + tx * (grid[j1, i1] - grid[j1, i])
+    return np.where(inside, a + ty * (b - a), field.outside)
+
+
+def _probe_points(gen, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points over and around the lattice: uniform ones, the nodes themselves, points
+    along the edges and just outside them (m)."""
+    rng = np.random.default_rng(seed)
+    L, h = gen.half_size, gen.cell_size
+    x, y = rng.uniform(-1.2 * L, 1.2 * L, (2, 20_000))
+    nodes = -L + h * rng.integers(0, gen.grid_shape[0], (2, 2000))
+    edge = np.full(500, L)
+    along = rng.uniform(-L, L, 500)
+    xs = np.concatenate([x, nodes[0], edge, -edge, along, along, edge + 1e-9])
+    ys = np.concatenate([y, nodes[1], along, along, edge, -edge, along])
+    return xs, ys
+
+
+@pytest.mark.parametrize("gen", DRAWN, ids=lambda g: type(g).__name__)
+def test_a_draw_computes_its_grid_bit_for_bit(gen):
+    """The kernels' factors of a draw (its header and payload, no grid) equal, bit for
+    bit, the bilinear lookup on the explicit grid of the same draw (``sample``'s field,
+    ``FrictionField.grid``) at many points, and its nodes equal that grid."""
+    featured = 0
+    for seed in range(4):
+        draw = gen.draw(np.random.default_rng(seed), 0.7 * seed)
+        field = gen.sample(np.random.default_rng(seed), 0.7 * seed)
+        assert draw.nbytes < 64_000
+        nodes = np.empty(field.grid.shape)
+        node_factors(draw.payload[:, None], draw.geom, nodes)
+        assert np.array_equal(nodes, field.grid)
+        assert np.array_equal(draw.field().grid, field.grid)
+        x, y = _probe_points(gen, seed + 10)
+        on_the_fly = draw(x, y)
+        assert np.array_equal(on_the_fly, _bilinear_on_grid(field, x, y))
+        assert np.array_equal(on_the_fly, field(x, y))
+        featured += len(np.unique(on_the_fly)) > 2  # features, not only the background
+    assert featured >= 2
+
+
+#: Discs of the default Patches lattice (5 cm cells from -6 m) whose edge passes through
+#: node (NODE_ROW, i) so closely that the node is within the radius but outside the
+#: disc's node index range (rounding): the grid leaves it the background.
+EDGE_DISCS = ((18, -4.887345952159945, 0.21265404784005448),
+              (121, 0.2458993121968004, 0.19589931219679968),
+              (86, -1.8143738782151886, 0.11437387821518843))
+NODE_ROW = 100
+
+
+def test_patches_keep_the_grids_node_ranges_at_a_discs_edge():
+    gen = Patches()
+    L, h = gen.half_size, gen.cell_size
+    y = -L + h * NODE_ROW
+    discs = [(cx, y, r, 0.5) for _, cx, r in EDGE_DISCS]
+    draw = gen.of_discs(discs)
+    grid = draw.field().grid
+    nodes = np.empty(gen.grid_shape)
+    node_factors(draw.payload[:, None], draw.geom, nodes)
+    assert np.array_equal(nodes, grid)
+    for i, cx, r in EDGE_DISCS:
+        x = -L + h * i
+        assert (x - cx) ** 2 <= r * r  # within the radius ...
+        assert grid[NODE_ROW, i] == gen.background  # ... outside the range: not covered
+        assert (grid[NODE_ROW] == 0.5).any()  # the disc covers its other nodes
+        probe = np.array([x, x + 0.3 * h, x - 0.3 * h])
+        assert np.array_equal(draw(probe, np.full(3, y)), _bilinear_on_grid(draw.field(), probe, np.full(3, y)))
+
+
+def test_a_header_that_reads_past_its_payload_is_refused():
+    """The kernels index a draw's payload as its header says, without bounds checks: the
+    step refuses a header whose discs or bin table do not fit (field_fits)."""
+    env = StraightEnv(terrain=Patches())
+    env.reset(seed=0)
+    robots = env._robots
+    good = robots.geoms.copy()
+    assert field_fits(robots.grids[0], robots.geoms[0])
+    for column, change in ((G_P0, 1000.0), (G_P1, 1.0), (G_KIND, 9.0), (G_NODES, 100.0)):
+        robots.geoms[:] = good
+        robots.geoms[0, column] += change
+        assert not field_fits(robots.grids[0], robots.geoms[0])
+        with pytest.raises(ValueError, match="field_fits"):
+            env.step(np.zeros(2 * P.n_segments))
+    robots.geoms[:] = good
+    env.step(np.zeros(2 * P.n_segments))
+    env.close()
+
+
+#: A terrain generator's floor: the vector environment's ``grids`` and ``geoms`` (the
+#: kernels' floor arrays) take at most this many bytes a robot with every built-in
+#: generator (defaults). A robot's draw is a header of GEOM_SIZE numbers (104 bytes);
+#: patches add 4 numbers a disc (the default draws about 144 on its 12 m square) and the
+#: table of the discs by bin, about 7 kB; every robot's row is as long as the longest
+#: draw. A grid per robot took 2.9 MB a robot with the gap (601 x 601 nodes), 740 MB at
+#: 256 robots, and 0.46 MB with the others (241 x 241 nodes), 119 MB at 256.
+FLOOR_BYTES_PER_ROBOT = 12_000
+#: ... and with the kinds computed from the header alone (gap, stripes, gradient): the
+#: header and one unread payload number
+HEADER_BYTES_PER_ROBOT = (GEOM_SIZE + 1) * 8
+
+
+@pytest.mark.parametrize("terrain", ["gap", "stripes", "gradient", "patches", "StraightTerrain-v0"])
+def test_terrain_memory_at_256_robots_stays_within_its_bound(terrain):
+    """256 robots on a generator's draws: the floor arrays stay within their bound (no
+    grid per robot), and the factors under every robot's plates are those of the explicit
+    grid of its draw."""
+    B = 256
+    if terrain == "StraightTerrain-v0":
+        vec = gym.make_vec("earthworm_gym/StraightTerrain-v0", B,
+                           vectorization_mode="vector_entry_point")
+    else:
+        vec = gym.make_vec("earthworm_gym/Straight-v0", B, vectorization_mode="vector_entry_point",
+                           terrain=terrain)
+    vec.reset(seed=0)
+    robots = vec.unwrapped._robots
+    used = robots.grids.nbytes + robots.geoms.nbytes
+    bound = HEADER_BYTES_PER_ROBOT if terrain in ("gap", "stripes", "gradient") \
+        else FLOOR_BYTES_PER_ROBOT
+    assert used <= B * bound, (used, B * bound)
+    gens = getattr(robots.terrain, "generators", (robots.terrain,))
+    grid_bytes = 8 * min(int(np.prod(g.grid_shape)) for g in gens)
+    assert used * 30 < B * grid_bytes  # a grid per robot: 30 times more at least
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        _, _, _, _, infos = vec.step(rng.uniform(-1.0, 1.0, (B, 2 * P.n_segments)))
+    factors = np.stack([infos[f"friction_factor_{k}"] for k in range(1, P.n_segments + 2)], 1)
+    for i in range(0, B, 17):
+        field = robots.floor_of(i).field()
+        xy = robots.plate_xy[i]
+        assert np.array_equal(robots.plate_friction[i], _bilinear_on_grid(field, xy[:, 0], xy[:, 1]))
+        assert np.array_equal(factors[i], robots.plate_friction[i])
+    vec.close()
+
+
+#: draws whose features lie under the plates from the first steps
+UNDER_THE_PLATES = (Patches(density=40.0, radius=(0.01, 0.05)), Stripes(width=0.04),
+                    Gradient(length=0.1, factor=(1.0, 0.1), orientation="random"),
+                    Gap(width=(0.02, 0.04), distance=(0.01, 0.02)))
+
+
+@pytest.mark.parametrize("gen", UNDER_THE_PLATES, ids=lambda g: type(g).__name__)
+def test_a_drawn_floor_moves_the_robot_as_its_explicit_grid_does(gen):
+    """An environment on a generator (each episode's draw computed on the fly in the
+    dynamics kernels) steps bit for bit as one on the explicit grid of the same draw."""
+    drawn = StraightEnv(terrain=gen)
+    obs_a, _ = drawn.reset(seed=3)
+    explicit = StraightEnv(terrain=drawn._robots.floor_of(0).field())
+    obs_b, _ = explicit.reset(seed=3)
+    assert np.array_equal(obs_a, obs_b)
+    rng = np.random.default_rng(1)
+    seen = set()
+    for _ in range(30):
+        action = rng.uniform(-1.0, 1.0, 2 * P.n_segments)
+        obs_a, reward_a, *_, info_a = drawn.step(action)
+        obs_b, reward_b, *_, info_b = explicit.step(action)
+        assert np.array_equal(obs_a, obs_b) and reward_a == reward_b
+        assert info_a.keys() == info_b.keys()
+        assert all(np.array_equal(info_a[key], info_b[key]) for key in info_a)
+        seen.update(info_a[f"friction_factor_{k}"] for k in range(1, P.n_segments + 2))
+    assert len(seen) > 3  # the plates met the features
+    drawn.close()
+    explicit.close()
+
+
 # ----------------------------------------------------------------------------- environments
 def test_seeded_terrain_resampling_is_repeatable_and_vector_equals_single():
     """Each robot draws its field per episode from its own seeded generator: the vector
@@ -236,9 +436,10 @@ def test_seeded_terrain_resampling_is_repeatable_and_vector_equals_single():
             assert infos["friction_factor_1"][i] == info["friction_factor_1"]
         ends = step_alongside(vec, singles, limit, steps=25)
         assert ends["truncated"] == 2 * n  # two resets each: new fields drawn
-        fields.append([f.grid.copy() for f in vec.unwrapped._robots.floor_fields])
+        robots = vec.unwrapped._robots
+        fields.append([robots.floor_of(i).field().grid for i in range(n)])
         for i, env in enumerate(singles):
-            np.testing.assert_array_equal(env._robots.floor_fields[0].grid, fields[-1][i])
+            np.testing.assert_array_equal(env._robots.floor_of(0).field().grid, fields[-1][i])
             env.close()
         vec.close()
     for a, b in zip(*fields, strict=True):
