@@ -117,7 +117,7 @@ def main() -> None:
         cold = _run(cache)
         warm = _run(cache)
     print("first calls, cold cache (s)   warm cache (s)")
-    for (label, t_cold), (_, t_warm) in zip(cold["stages"], warm["stages"]):
+    for (label, t_cold), (_, t_warm) in zip(cold["stages"], warm["stages"], strict=True):
         print(f"  {label:<46} {t_cold:8.2f}   {t_warm:8.2f}")
     total = sum(t for _, t in cold["stages"])
     print(f"  {'total':<46} {total:8.2f}   {sum(t for _, t in warm['stages']):8.2f}")
