@@ -19,7 +19,7 @@ robot's seeded generator (domain randomisation). The environments keep each robo
 (:meth:`TerrainGenerator.draw`, a :class:`FieldDraw`) as the kernels read it, a header of
 :data:`~earthworm_gym.physics.terrain.GEOM_SIZE` numbers from which the node factors are
 computed (patches add 4 numbers a disc and a table of the discs by region), never as a
-grid: at 256 robots the default gaps take 29 kB instead of 740 MB, patches 2.1 MB instead
+grid: at 256 robots the default gaps take 29 kB instead of 740 MB, patches 2.6 MB instead
 of 119 MB (docs/terrain.md, "Memory"). Each generator covers the square of
 half-size ``half_size`` m around the start (the robot's head plate starts at the origin)
 on a grid of ``cell_size`` m, with ``background`` outside it; directions are relative to

@@ -67,8 +67,9 @@ KIND_GAP = 3
 KIND_PATCHES = 4
 
 #: nodes a side of a patches field's bins (the discs over a node are looked up in its bin;
-#: at the default 5 cm cells a bin is 1.6 m square and holds about 3 discs)
-PATCH_BIN = 32
+#: at the default 5 cm cells a bin is 0.8 m square and lists about one disc: smaller bins
+#: list fewer discs and cost a longer table)
+PATCH_BIN = 16
 #: numbers per disc in a patches payload: centre x, y (m), radius (m), factor
 PATCH_COLUMNS = 4
 
@@ -148,45 +149,92 @@ def _in_range(centre: float, radius: float, origin: float, cell: float, k: int) 
             and k <= math.floor((centre + radius - origin) / cell))
 
 
-@njit(cache=True, error_model="numpy")
-def _patches_node(grid, geom, j: int, i: int) -> float:
-    """Node (j, i) of a patches field: the factor of the latest disc that covers it (the
-    node is within its radius and its index ranges), else ``outside``."""
-    count = int(geom[G_P0])
+@njit(cache=True, error_model="numpy", inline="always")
+def _covers(grid, d: int, x0: float, y0: float, cell: float, j: int, i: int) -> bool:
+    """Whether the disc at row ``d`` of a patches payload covers node (j, i) of the
+    lattice from ``(x0, y0)`` (m) in steps of ``cell`` (m): the node is within its radius
+    and its index ranges."""
+    cx = grid[d, 0]
+    cy = grid[d + 1, 0]
+    r = grid[d + 2, 0]
+    dx = x0 + cell * i - cx
+    dy = y0 + cell * j - cy
+    return (dx * dx + dy * dy <= r * r and _in_range(cx, r, x0, cell, i)
+            and _in_range(cy, r, y0, cell, j))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _bin_list(grid, geom, j: int, i: int) -> tuple[int, int, int]:
+    """The list of the discs over node (j, i)'s bin in a patches payload: the payload
+    index of its entries (disc indices, latest first), the first entry and the end."""
     nb = int(geom[G_P1])
-    offsets = PATCH_COLUMNS * count
-    lists = offsets + nb * nb + 1
+    offsets = PATCH_COLUMNS * int(geom[G_P0])
     b = (j // PATCH_BIN) * nb + i // PATCH_BIN
-    x0 = geom[G_X0]
-    y0 = geom[G_Y0]
-    cell = geom[G_CELL]
-    x = x0 + cell * i
-    y = y0 + cell * j
-    for e in range(int(grid[offsets + b, 0]), int(grid[offsets + b + 1, 0])):
+    return offsets + nb * nb + 1, int(grid[offsets + b, 0]), int(grid[offsets + b + 1, 0])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _patches_node(grid, geom, j: int, i: int) -> float:
+    """Node (j, i) of a patches field: the factor of the latest disc that covers it, else
+    ``outside``."""
+    lists, first, end = _bin_list(grid, geom, j, i)
+    for e in range(first, end):
         d = PATCH_COLUMNS * int(grid[lists + e, 0])
-        cx = grid[d, 0]
-        cy = grid[d + 1, 0]
-        r = grid[d + 2, 0]
-        dx = x - cx
-        dy = y - cy
-        if (dx * dx + dy * dy <= r * r and _in_range(cx, r, x0, cell, i)
-                and _in_range(cy, r, y0, cell, j)):
+        if _covers(grid, d, geom[G_X0], geom[G_Y0], geom[G_CELL], j, i):
             return grid[d + 3, 0]
     return geom[G_OUTSIDE]
 
 
-@njit(cache=True, error_model="numpy")
-def _drawn_node(grid, geom, j: int, i: int) -> float:
-    """Node (j, i) of a drawn field (kinds other than :data:`KIND_GRID`), with the
-    arithmetic of its generator's grid (``earthworm_gym.terrain``), bit for bit."""
-    kind = geom[G_KIND]
-    if kind == KIND_PATCHES:
-        return _patches_node(grid, geom, j, i)
+@njit(cache=True, error_model="numpy", inline="always")
+def _patches_corners(grid, geom, j: int, i: int, j1: int, i1: int
+                     ) -> tuple[float, float, float, float]:
+    """Nodes (j, i), (j, i1), (j1, i), (j1, i1) of a patches field, as
+    :func:`_patches_node` gives them: from one pass over their bin's discs where the four
+    share a bin (most cells), else node by node."""
+    if i // PATCH_BIN != i1 // PATCH_BIN or j // PATCH_BIN != j1 // PATCH_BIN:
+        g00 = g01 = g10 = g11 = 0.0
+        for corner in range(4):  # a loop: one copy of the node code
+            g = _patches_node(grid, geom, j1 if corner >= 2 else j, i1 if corner % 2 else i)
+            if corner == 0:
+                g00 = g
+            elif corner == 1:
+                g01 = g
+            elif corner == 2:
+                g10 = g
+            else:
+                g11 = g
+        return g00, g01, g10, g11
+    x0 = geom[G_X0]
+    y0 = geom[G_Y0]
+    cell = geom[G_CELL]
+    g00 = g01 = g10 = g11 = geom[G_OUTSIDE]
+    open00 = open01 = open10 = open11 = True  # no disc has covered the node yet
+    lists, first, end = _bin_list(grid, geom, j, i)
+    for e in range(first, end):
+        d = PATCH_COLUMNS * int(grid[lists + e, 0])
+        f = grid[d + 3, 0]
+        if open00 and _covers(grid, d, x0, y0, cell, j, i):
+            g00, open00 = f, False
+        if open01 and _covers(grid, d, x0, y0, cell, j, i1):
+            g01, open01 = f, False
+        if open10 and _covers(grid, d, x0, y0, cell, j1, i):
+            g10, open10 = f, False
+        if open11 and _covers(grid, d, x0, y0, cell, j1, i1):
+            g11, open11 = f, False
+        if not (open00 or open01 or open10 or open11):
+            break
+    return g00, g01, g10, g11
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _band_node(geom, kind: float, j: int, i: int) -> float:
+    """Node (j, i) of a field of bands (stripes, a gradient, a gap: the header alone),
+    with the arithmetic of its generator's grid (``earthworm_gym.terrain``), bit for bit."""
     x = geom[G_X0] + geom[G_CELL] * i
     y = geom[G_Y0] + geom[G_CELL] * j
     s = x * geom[G_COS] + y * geom[G_SIN]
-    if kind == KIND_STRIPES:
-        band = int(math.floor((s + geom[G_P0]) / geom[G_P1])) % 2
+    if kind == KIND_STRIPES:  # the band's parity: n & 1 is Python's n % 2, and cheaper
+        band = int(math.floor((s + geom[G_P0]) / geom[G_P1])) & 1
         return geom[G_P2] if band == 0 else geom[G_P3]
     if kind == KIND_GRADIENT:
         t = min(max(s / geom[G_P0], 0.0), 1.0)
@@ -196,29 +244,31 @@ def _drawn_node(grid, geom, j: int, i: int) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _node(grid, geom, drawn: bool, j: int, i: int) -> float:
-    """The factor at node (j, i): stored (:data:`KIND_GRID`) or computed (drawn)."""
-    if drawn:
-        return _drawn_node(grid, geom, j, i)
-    return grid[j, i]
+def _drawn_node(grid, geom, j: int, i: int) -> float:
+    """Node (j, i) of a drawn field (kinds other than :data:`KIND_GRID`)."""
+    kind = geom[G_KIND]
+    if kind == KIND_PATCHES:
+        return _patches_node(grid, geom, j, i)
+    return _band_node(geom, kind, j, i)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def field_factor(grid, geom, x: float, y: float) -> float:
     """The field's factor at world point (x, y) m: bilinear between the four nodes around
-    it, ``geom[G_OUTSIDE]`` outside the nodes' rectangle, 1 on the flat floor.
+    it (stored, :data:`KIND_GRID`, or computed, the drawn kinds), ``geom[G_OUTSIDE]``
+    outside the nodes' rectangle, 1 on the flat floor.
 
     Written as two nested linear blends, ``a + t (b - a)``, so that four equal nodes give
     exactly their value (a field of ones gives exactly 1: the flat floor bit for bit).
     """
     if geom[G_CELL] <= 0.0:
         return 1.0
-    drawn = geom[G_KIND] != KIND_GRID
-    if drawn:
-        ny = nx = int(geom[G_NODES])
-    else:
+    kind = geom[G_KIND]
+    if kind == KIND_GRID:
         ny = grid.shape[0]
         nx = grid.shape[1]
+    else:
+        ny = nx = int(geom[G_NODES])
     u = (x - geom[G_X0]) * geom[G_INV_CELL]
     v = (y - geom[G_Y0]) * geom[G_INV_CELL]
     if not (u >= 0.0 and v >= 0.0 and u <= nx - 1 and v <= ny - 1):  # NaN: outside
@@ -229,10 +279,23 @@ def field_factor(grid, geom, x: float, y: float) -> float:
     ty = v - j
     i1 = min(i + 1, nx - 1)
     j1 = min(j + 1, ny - 1)
-    g00 = _node(grid, geom, drawn, j, i)
-    g01 = _node(grid, geom, drawn, j, i1)
-    g10 = _node(grid, geom, drawn, j1, i)
-    g11 = _node(grid, geom, drawn, j1, i1)
+    if kind == KIND_GRID:
+        g00, g01, g10, g11 = grid[j, i], grid[j, i1], grid[j1, i], grid[j1, i1]
+    elif kind == KIND_PATCHES:
+        g00, g01, g10, g11 = _patches_corners(grid, geom, j, i, j1, i1)
+    else:  # node by node, in a loop: the kernels that inline the lookup hold one copy
+        # of the node code (a call per node would cost more than the node)
+        g00 = g01 = g10 = g11 = 0.0
+        for corner in range(4):
+            g = _band_node(geom, kind, j1 if corner >= 2 else j, i1 if corner % 2 else i)
+            if corner == 0:
+                g00 = g
+            elif corner == 1:
+                g01 = g
+            elif corner == 2:
+                g10 = g
+            else:
+                g11 = g
     a = g00 + tx * (g01 - g00)
     b = g10 + tx * (g11 - g10)
     return a + ty * (b - a)
@@ -262,4 +325,4 @@ def node_factors(grid, geom, out) -> None:
     drawn = geom[G_KIND] != KIND_GRID
     for j in range(out.shape[0]):
         for i in range(out.shape[1]):
-            out[j, i] = _node(grid, geom, drawn, j, i)
+            out[j, i] = _drawn_node(grid, geom, j, i) if drawn else grid[j, i]
