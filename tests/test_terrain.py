@@ -345,7 +345,7 @@ def test_a_header_that_reads_past_its_payload_is_refused():
 #: kernels' floor arrays) take at most this many bytes a robot with every built-in
 #: generator (defaults). A robot's draw is a header of GEOM_SIZE numbers (104 bytes);
 #: patches add 4 numbers a disc (the default draws about 144 on its 12 m square) and the
-#: table of the discs by bin, about 7 kB; every robot's row is as long as the longest
+#: table of the discs by bin, about 9 kB; every robot's row is as long as the longest
 #: draw. A grid per robot took 2.9 MB a robot with the gap (601 x 601 nodes), 740 MB at
 #: 256 robots, and 0.46 MB with the others (241 x 241 nodes), 119 MB at 256.
 FLOOR_BYTES_PER_ROBOT = 12_000
