@@ -15,8 +15,9 @@ step of one robot) and robot-steps per second, single-threaded and on all cores,
 the parallel speed-up as a ratio measured in the same run. Best of ``--repeats``.
 
 ``--terrain KIND`` (a generator of :mod:`earthworm_gym.terrain`) times the dynamic model
-on the flat floor and with every robot on its own field of that kind (seeded), one
-thread, alternating run by run, and prints the ratio terrain / flat per batch size.
+on the flat floor and with every robot on its own draw of that kind (seeded), kept as the
+environments keep it (nodes computed on the fly) and as its explicit grid, one thread,
+alternating run by run, and prints the ratios terrain / flat per batch size.
 """
 
 from __future__ import annotations
@@ -33,14 +34,27 @@ from earthworm_gym.physics.terrain import flat_floor
 from earthworm_gym.simulate import relaxed_state
 from earthworm_gym.terrain import terrain_from_spec
 
+#: the floor layouts of ``--terrain``: each robot's draw as the environments keep it
+#: (header and payload, nodes computed on the fly) or the explicit grid of the same draw
+LAYOUTS = ("drawn", "grid")
 
-def terrain_floor(kind: str, batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The kernels' floor arrays with robot i on field i of generator ``kind`` (seed 0)."""
+
+def terrain_floor(kind: str, batch: int, layout: str = "drawn"
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernels' floor arrays with robot i on draw i of generator ``kind`` (seed 0), in
+    ``layout`` (:data:`LAYOUTS`)."""
     generator = terrain_from_spec(kind, "--terrain")
     rng = np.random.default_rng(0)
-    fields = [generator.sample(rng) for _ in range(batch)]
-    return (np.stack([f.grid for f in fields]), np.stack([f.geom for f in fields]),
-            np.arange(batch))
+    draws = [generator.draw(rng) for _ in range(batch)]
+    if layout == "grid":
+        fields = [d.field() for d in draws]
+        return (np.stack([f.grid for f in fields]), np.stack([f.geom for f in fields]),
+                np.arange(batch))
+    # as RobotBatch keeps them: each payload in grids[i, :, 0], padded
+    grids = np.ones((batch, max(d.payload.shape[0] for d in draws), 1))
+    for i, d in enumerate(draws):
+        grids[i, :d.payload.shape[0], 0] = d.payload
+    return grids, np.stack([d.geom for d in draws]), np.arange(batch)
 
 
 def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, threads: int,
@@ -117,19 +131,28 @@ def main() -> None:
 
 
 def compare_terrain(params: RobotParams, targets: np.ndarray, kind: str, repeats: int) -> None:
-    """Print flat and terrain costs of the dynamic model, interleaved, and their ratio."""
+    """Print flat and terrain costs of the dynamic model (each floor layout), interleaved,
+    and their ratios."""
     measure(params, targets[:2], 2, "dynamic", 1, 1)
-    measure(params, targets[:2], 2, "dynamic", 1, 1, terrain_floor(kind, 2))
-    print(f"dynamic model, 1 thread, each robot on its own '{kind}' field (seed 0)\n")
-    print("| robots per call | flat us per robot-step | terrain us per robot-step | ratio |")
-    print("|---|---|---|---|")
+    for layout in LAYOUTS:
+        measure(params, targets[:2], 2, "dynamic", 1, 1, terrain_floor(kind, 2, layout))
+    print(f"dynamic model, 1 thread, each robot on its own '{kind}' field (seed 0): drawn "
+          "(the environments' layout) and its explicit grid\n")
+    print("| robots per call | flat us per robot-step | drawn | grid | ratio drawn / flat "
+          "| ratio grid / flat |")
+    print("|---|---|---|---|---|---|")
     for batch in (1, 64):
-        floor = terrain_floor(kind, batch)
-        flat, field = np.inf, np.inf
-        for _ in range(repeats):  # alternate, so that load changes hit both alike
+        floors = {layout: terrain_floor(kind, batch, layout) for layout in LAYOUTS}
+        flat = np.inf
+        best = dict.fromkeys(LAYOUTS, np.inf)
+        for _ in range(repeats):  # alternate, so that load changes hit all alike
             flat = min(flat, measure(params, targets, batch, "dynamic", 1, 1))
-            field = min(field, measure(params, targets, batch, "dynamic", 1, 1, floor))
-        print(f"| {batch} | {flat * 1e6:.3f} | {field * 1e6:.3f} | {field / flat:.3f} |")
+            for layout, floor in floors.items():
+                best[layout] = min(best[layout],
+                                   measure(params, targets, batch, "dynamic", 1, 1, floor))
+        drawn, grid = best["drawn"], best["grid"]
+        print(f"| {batch} | {flat * 1e6:.3f} | {drawn * 1e6:.3f} | {grid * 1e6:.3f} "
+              f"| {drawn / flat:.3f} | {grid / flat:.3f} |")
 
 
 if __name__ == "__main__":
