@@ -1,4 +1,5 @@
-"""Friction fields: the lookup, the three identities, bad input, seeded resampling."""
+"""Friction fields: the lookup, the three identities, bad input, seeded resampling, draws
+computed on the fly (bit for bit their grids) and the floor's memory."""
 
 from __future__ import annotations
 
