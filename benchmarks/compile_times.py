@@ -130,7 +130,7 @@ def main() -> None:
         cold = _run(cache)
         warm = _run(cache)
     print("first calls (s)                                  cold wall  cold CPU  warm wall")
-    for (label, t_cold, c_cold), (_, t_warm, _) in zip(cold["stages"], warm["stages"]):
+    for (label, t_cold, c_cold), (_, t_warm, _) in zip(cold["stages"], warm["stages"], strict=True):
         print(f"  {label:<46} {t_cold:8.2f}  {c_cold:8.2f}  {t_warm:8.2f}")
     print(f"  {'total':<46} {sum(s[1] for s in cold['stages']):8.2f}  "
           f"{sum(s[2] for s in cold['stages']):8.2f}  {sum(s[1] for s in warm['stages']):8.2f}")
