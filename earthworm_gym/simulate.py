@@ -244,5 +244,5 @@ def simulate(
         dissipation=rec_diss,
         smoothed_steps=0 if endings is None else int(endings[STATUS_SMOOTHED]),
         friction_endings={} if endings is None or model != "dynamic"
-        else {name: int(c) for name, c in zip(STATUS_NAMES, endings)},
+        else {name: int(c) for name, c in zip(STATUS_NAMES, endings, strict=True)},
     )

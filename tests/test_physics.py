@@ -10,12 +10,12 @@ import pytest
 from earthworm_gym import RobotParams, gaits, metrics, simulate
 from earthworm_gym.params import P_XI_N, P_XI_TN, P_XI_TP
 from earthworm_gym.physics.actuator import actuator_state
+from earthworm_gym.physics.friction import STATUS_NAMES
 from earthworm_gym.physics.kinematics import (
     head_frame_shape,
     inertia_and_shape_momentum,
     plate_angles,
 )
-from earthworm_gym.physics.friction import STATUS_NAMES
 from earthworm_gym.physics.terrain import flat_floor
 
 P = RobotParams.default()

@@ -12,7 +12,6 @@
 
 from . import compile_notice as _compile_notice  # noqa: F401  (before any kernel runs)
 from .compile_notice import CompileNotice
-
 from .dynamics import (
     BODY_SIZE,
     MODEL_DYNAMIC,

@@ -471,10 +471,10 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, zfloor) -> 
     z0 = z_out[0]
     z1 = z_out[1]
     z2 = z_out[2]
-    # KKT conditions of the unsmoothed problem. Speeds are compared with the problem's own speed scale: |z| and the largest
-    # shape-driven speed |b| (b comes from (q(s+) - q(s)) / h and carries rounding of
-    # order 1e-16 |q| / h, so rows that are geometrically identical differ by that much),
-    # and at least zfloor.
+    # KKT conditions of the unsmoothed problem. Speeds are compared with the problem's own
+    # speed scale: |z| and the largest shape-driven speed |b| (b comes from
+    # (q(s+) - q(s)) / h and carries rounding of order 1e-16 |q| / h, so rows that are
+    # geometrically identical differ by that much), and at least zfloor.
     zscale = max(zfloor, abs(z0), abs(zstar[0]))
     zscale = max(zscale, abs(z1), abs(zstar[1]))
     zscale = max(zscale, abs(z2), abs(zstar[2]))
