@@ -343,6 +343,37 @@ def test_runs_evaluate_as_the_single_policy_path(tiny_runs) -> None:
     assert res["files"] == {}
 
 
+def test_runs_check_physics_dt_checks_every_seed(tiny_runs, tmp_path) -> None:
+    """``--runs --check-physics-dt``: one check row per run, on the evaluation's episodes,
+    its factor-1 values the run's per-seed row, its factor-4 values the single-policy
+    check's; the report holds the per-seed table."""
+    out = tmp_path / "out"
+    assert ev.main(["--task", "straight", "--runs", str(tiny_runs), "--episodes", str(K),
+                    "--max-episode-steps", str(STEPS), "--no-search", "--out", str(out),
+                    "--seed", "20000", "--bootstrap-reps", "50", "--check-physics-dt"]) == 0
+    res = json.loads((out / "runs_straight.json").read_text())
+    key = task_spec("straight").headline[0]
+    check = res["physics_dt_check"]
+    assert [(c["run"], c["seed"], c["model"]) for c in check] == [("s0", 0, "dynamic"),
+                                                                  ("s1", 1, "dynamic")]
+    for c, row in zip(check, res["per_seed"], strict=True):
+        assert [e["seed"] for e in c["episodes"]] == [20000, 20001]
+        assert [e["factor_1"] for e in c["episodes"]] == row["per_episode"][key]
+        assert c["factor_1"] == pytest.approx(row["mean"][key])
+    single = ev.evaluate_task("straight", tiny_runs / "s1" / "best_model.zip", K, seed=20000,
+                              search=False, max_episode_steps=STEPS, check_physics_dt=True,
+                              log=_quiet, command="test")
+    assert ev.json_safe(single["physics_dt_check"][0])["episodes"] == check[1]["episodes"]
+    md = (out / "runs_straight.md").read_text()
+    assert "## physics_dt check" in md and "reset seeds 20000..20001" in md
+    assert "| s1 | 1 | dynamic |" in md
+    assert ev.main(["--task", "straight", "--runs", str(tiny_runs), "--episodes", "1",
+                    "--max-episode-steps", "4", "--no-search", "--bootstrap-reps", "20",
+                    "--out", str(tmp_path / "plain")]) == 0
+    plain = json.loads((tmp_path / "plain" / "runs_straight.json").read_text())
+    assert plain["physics_dt_check"] is None
+
+
 def _fake_run(folder: Path, config: dict | None = None,
               files: tuple[str, ...] = run_folder.RUN_FILES) -> Path:
     folder.mkdir(parents=True)
@@ -453,7 +484,6 @@ def test_runs_of_another_task_or_environment_are_refused(tiny_runs, tmp_path) ->
 @pytest.mark.parametrize("extra, words", [
     (["--policy", "x.zip"], ["--runs", "--policy"]),
     (["--video"], ["--video"]),
-    (["--check-physics-dt"], ["--check-physics-dt"]),
 ])
 def test_runs_cli_refuses_single_policy_options(extra, words, tmp_path, capsys) -> None:
     with pytest.raises(SystemExit) as exc:

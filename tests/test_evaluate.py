@@ -347,3 +347,96 @@ def test_registry_is_implemented() -> None:
         names = ev.observation_names(spec.name, {})
         got = [b.name for b in ev.baseline_policies(spec.name, P, 0.1, names)]
         assert got == [b.name for b in spec.baselines if not b.searched]
+
+
+# ----------------------------------------------------------------------------- physics step
+def _check_of(v1: list[float], v4: list[float], seeds: list[int] | None = None) -> dict:
+    seeds = list(range(100, 100 + len(v1))) if seeds is None else seeds
+    (c,) = ev.physics_dt_check({("p", "dynamic"): v1}, {("p", "dynamic"): v4}, seeds)
+    return c
+
+
+def test_relative_change_cases() -> None:
+    assert ev.relative_change(2.0, 2.1) == pytest.approx(0.05)
+    assert ev.relative_change(-2.0, -1.9) == pytest.approx(0.05)
+    assert ev.relative_change(0.0, 0.0) == 0.0
+    assert ev.relative_change(0.0, 1e-9) == math.inf
+    assert ev.relative_change(3.0, math.nan) == math.inf  # reached the goal at one factor only
+    assert ev.relative_change(math.nan, 3.0) == math.inf
+    assert math.isnan(ev.relative_change(math.nan, math.nan))  # failed at both
+
+
+def test_one_diverging_episode_fails_the_episode_rule_though_the_mean_passes() -> None:
+    tol = ev.PHYSICS_DT_TOLERANCE
+    n = 10
+    v1 = [1.0] * n
+    v4 = [1.0] * n
+    v4[3] = 1.0 + 5 * tol  # one episode far off: the mean moves by 5 tol / n = tol / 2
+    c = _check_of(v1, v4)
+    assert c["relative_change"] == pytest.approx(tol / 2)
+    assert c["ok_mean"] is True
+    assert c["diverging_episodes"] == 1 and c["ok_episodes"] is False and c["ok"] is False
+    assert [e["diverging"] for e in c["episodes"]] == [i == 3 for i in range(n)]
+    assert c["worst_episode"]["seed"] == 103
+    assert c["worst_relative_change"] == pytest.approx(5 * tol)
+    assert [e["seed"] for e in c["episodes"]] == list(range(100, 100 + n))
+    assert [e["factor_4"] for e in c["episodes"]] == v4
+
+    # every episode just below the tolerance passes both rules; at it, an episode diverges
+    below = _check_of([1.0, 1.0], [1.0 + 0.99 * tol, 1.0 - 0.99 * tol])
+    assert below["ok"] is True and below["diverging_episodes"] == 0
+    at = _check_of([1.0, 1.0], [1.0, 1.0 + tol])
+    assert at["diverging_episodes"] == 1 and at["ok"] is False
+
+
+def test_an_episode_defined_at_one_factor_only_diverges() -> None:
+    c = _check_of([4.0, math.nan, None, 5.0], [4.0, 4.0, None, math.nan])
+    assert [e["diverging"] for e in c["episodes"]] == [False, True, False, True]
+    assert c["undefined_episodes"] == 1  # failed at both: no change, not diverging
+    assert c["diverging_episodes"] == 2 and c["ok"] is False
+    assert c["worst_relative_change"] == math.inf
+    assert c["factor_1"] == pytest.approx(4.5) and c["factor_4"] == pytest.approx(4.0)
+    # the markdown lists the two diverging episodes
+    res = ev.json_safe({"task": "waypoint", "physics_dt_check": [c]})
+    md = "\n".join(ev.physics_dt_lines(res))
+    div = md[md.index("### Diverging episodes"):md.index("### Every episode")]
+    assert div.count("| p | dynamic | 10") == 2 and "defined at one factor only" in div
+    assert "| p | dynamic | 4.5 | 4 |" in md and "| 2 of 4 |" in md and "**NO**" in md
+
+
+def test_physics_dt_check_refuses_mismatched_episodes() -> None:
+    with pytest.raises(ValueError, match="3 values at factor 1 and 2 at factor 4.*episode seed"):
+        ev.physics_dt_check({("p", "m"): [1, 2, 3]}, {("p", "m"): [1, 2]}, [0, 1, 2])
+    with pytest.raises(ValueError, match="has no values at factor 4"):
+        ev.physics_dt_check({("p", "m"): [1]}, {("q", "m"): [1]}, [0])
+
+
+def test_check_physics_dt_per_episode_equals_the_episodes_run_directly(tmp_path) -> None:
+    """The check's episodes are the evaluation's episodes (same reset seeds) run at
+    physics_dt factors 1 and 4: its values equal those episodes run directly."""
+    policy = _untrained("straight", tmp_path / "p")
+    seed = 20_000
+    res = ev.evaluate_task("straight", policy, K, "dynamic", seed=seed, search=False,
+                           max_episode_steps=STEPS, check_physics_dt=True, log=_quiet,
+                           command="test")
+    check = res["physics_dt_check"]
+    assert [(c["policy"], c["model"]) for c in check] == [
+        (r["policy"], r["model"]) for r in res["rows"]]
+    c = check[0]
+    assert c["policy"] == "learned" and [e["seed"] for e in c["episodes"]] == [seed, seed + 1]
+    learned, kw, _ = ev.load_learned_policy("straight", policy, log=_quiet)
+    key = task_spec("straight").headline[0]
+    for f, field in ((1.0, "factor_1"), (ev.PHYSICS_DT_CHECK_FACTOR, "factor_4")):
+        p = P.replace(physics_dt=P.physics_dt / f)
+        ro = ev.run_episodes(learned, "straight", {**kw, "params": p, "model": "dynamic"},
+                             K, seed, STEPS)  # robot i seeded seed + i
+        direct = ev.episode_metrics("straight", ro, p)[key]
+        assert ro.seeds == [e["seed"] for e in c["episodes"]]
+        assert [e[field] for e in c["episodes"]] == pytest.approx(list(direct), rel=1e-12)
+    assert c["episodes"][0]["factor_1"] == res["rows"][0]["per_episode"][key][0]
+    assert c["factor_4"] != c["factor_1"]  # the quarter step changes the episode
+    for e in c["episodes"]:
+        assert e["relative_change"] == pytest.approx(
+            abs(e["factor_4"] - e["factor_1"]) / abs(e["factor_1"]))
+        assert e["diverging"] == (e["relative_change"] >= ev.PHYSICS_DT_TOLERANCE)
+    assert c["ok"] == (c["ok_mean"] and c["diverging_episodes"] == 0)

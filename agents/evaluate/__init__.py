@@ -85,9 +85,21 @@ the headline metric per policy and model, std error bars), with ``--video``
 seed, first model) of the learned policy (of the first baseline if there is none).
 
 ``--physics-dt-factor F`` runs the robot with ``physics_dt / F``. ``--check-physics-dt``
-also evaluates the headline metric at factors 1 and 4 for every policy and model and
-reports the relative change ``|m_4 - m_1| / |m_1|``, which must stay below
-:data:`PHYSICS_DT_TOLERANCE` (2 %): a policy must not live on integration error.
+also runs the same episodes (the same reset seeds) at factors 1 and 4
+(:data:`PHYSICS_DT_CHECK_FACTOR`) for every policy and model (with ``--runs``: every run's
+best model) and reports the relative change ``|m_4 - m_1| / |m_1|`` of the headline
+metric, of its mean over the episodes and of every episode
+(:func:`quarter_step_check`, :func:`physics_dt_check`). Both must stay below
+:data:`PHYSICS_DT_TOLERANCE` (2 %): a policy must not live on integration error. An
+episode whose change is not below it (or that defines the metric at one factor only: it
+reaches its goal at one step and not at the other) diverges; a policy passes when the
+change of its mean is below the tolerance and no episode diverges. The report lists per
+policy the change of the mean, the worst episode, the number of diverging episodes and
+both rules, then the diverging episodes and every episode. The shipped policies were
+selected on the training evaluations (reset seeds ``train.seed + 10000 + i``,
+:data:`agents.train.EVAL_SEED_OFFSET`) and the shipped seed of a task on the default
+evaluation seeds 0..19; ``--seed 20000`` checks them on episodes neither saw
+(``docs/results.md``, "Sensitivity to the physics step").
 
 Results over seeds (``--runs``, :mod:`agents.evaluate.seeds`): every run's
 ``best_model.zip`` (run folders of ``agents.train``; a sweep folder of ``agents.sweep``
@@ -135,7 +147,7 @@ from agents.evaluate.baselines import (
     searched_gaits,
 )
 from agents.evaluate.cli import main, run
-from agents.evaluate.evaluation import MODELS, evaluate_task
+from agents.evaluate.evaluation import MODELS, evaluate_task, quarter_step_check
 from agents.evaluate.learned import (
     DROPPED_ENV_KWARGS,
     LearnedPolicy,
@@ -145,10 +157,12 @@ from agents.evaluate.learned import (
     vecnormalize_path,
 )
 from agents.evaluate.metrics import (
+    PHYSICS_DT_CHECK_FACTOR,
     PHYSICS_DT_TOLERANCE,
     RADIUS_MIN_HEADING_DEG,
     episode_metrics,
     physics_dt_check,
+    relative_change,
     summarize,
 )
 from agents.evaluate.plots import (
@@ -158,7 +172,12 @@ from agents.evaluate.plots import (
     plot_trajectories,
     record_video,
 )
-from agents.evaluate.reports import format_markdown, format_runs_markdown, json_safe
+from agents.evaluate.reports import (
+    format_markdown,
+    format_runs_markdown,
+    json_safe,
+    physics_dt_lines,
+)
 from agents.evaluate.rollouts import Policy, Rollout, action_cycle, observation_names, run_episodes
 from agents.evaluate.runs import find_runs
 from agents.evaluate.seeds import evaluate_runs
@@ -166,6 +185,7 @@ from agents.evaluate.seeds import evaluate_runs
 __all__ = [
     "DROPPED_ENV_KWARGS",
     "MODELS",
+    "PHYSICS_DT_CHECK_FACTOR",
     "PHYSICS_DT_TOLERANCE",
     "RADIUS_MIN_HEADING_DEG",
     "Baseline",
@@ -192,6 +212,9 @@ __all__ = [
     "main",
     "observation_names",
     "physics_dt_check",
+    "physics_dt_lines",
+    "quarter_step_check",
+    "relative_change",
     "plot_headline",
     "policy_config_path",
     "plot_intervals",

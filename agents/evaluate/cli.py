@@ -66,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--physics-dt-factor", type=_positive_float, default=1.0,
                     help="evaluate with physics_dt / F")
     ap.add_argument("--check-physics-dt", action="store_true",
-                    help="compare the headline metric at physics_dt factors 1 and 4 (< 2 %%)")
+                    help="also run the same episodes at physics_dt factors 1 and 4 and "
+                         "compare the headline metric, its mean and every episode (< 2 %%); "
+                         "with --runs: every run's best model")
     ap.add_argument("--no-search", action="store_true", help="preset baselines only")
     ap.add_argument("--max-episode-steps", type=_positive_int, default=None,
                     help="episode length (default: the registered limit of the task)")
@@ -79,8 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "sweep folders of agents.sweep and shipped task folders such as "
                          "earthworm_gym/pretrained/turn: their runs) and aggregate over "
                          "the seeds: runs_<task>.md/.json, learning_curves_<task>.png, "
-                         "intervals_<task>.png (not with --policy, --video, "
-                         "--check-physics-dt)")
+                         "intervals_<task>.png (not with --policy, --video)")
     ap.add_argument("--bootstrap-reps", type=_positive_int, default=2000,
                     help="with --runs: bootstrap resamples of the intervals (default 2000)")
     return ap
@@ -95,15 +96,15 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
     argv_list = sys.argv[1:] if argv is None else list(argv)
     command = " ".join(shlex.quote(a) for a in ["python", "-m", "agents.evaluate", *argv_list])
     if args.runs is not None:
-        clash = [o for o, on in (("--policy", args.policy is not None), ("--video", args.video),
-                                 ("--check-physics-dt", args.check_physics_dt)) if on]
+        clash = [o for o, on in (("--policy", args.policy is not None), ("--video", args.video))
+                 if on]
         if clash:
             parser.error(f"--runs evaluates each run's best_model.zip: not with {', '.join(clash)}")
         try:
             return evaluate_runs(
                 args.task, args.runs, args.episodes, args.model, seed=args.seed,
                 out_dir=args.out, search=not args.no_search,
-                physics_dt_factor=args.physics_dt_factor,
+                physics_dt_factor=args.physics_dt_factor, check_physics_dt=args.check_physics_dt,
                 max_episode_steps=args.max_episode_steps, processes=args.processes,
                 refresh_search=args.refresh_search, reps=args.bootstrap_reps, command=command)
         except ValueError as exc:

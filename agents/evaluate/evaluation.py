@@ -17,7 +17,12 @@ import numpy as np
 
 from agents.evaluate.baselines import Baseline, baseline_policies, gait_to_dict, searched_gaits
 from agents.evaluate.learned import LearnedPolicy, default_policy_path, load_learned_policy
-from agents.evaluate.metrics import episode_metrics, physics_dt_check, summarize
+from agents.evaluate.metrics import (
+    PHYSICS_DT_CHECK_FACTOR,
+    episode_metrics,
+    physics_dt_check,
+    summarize,
+)
 from agents.evaluate.plots import plot_headline, plot_trajectories, record_video
 from agents.evaluate.reports import (
     Log,
@@ -33,7 +38,7 @@ from earthworm_gym import checks
 from earthworm_gym.params import RobotParams
 
 __all__ = ["MODELS", "EvaluationSetup", "check_arguments", "evaluate_task", "policies_by_model",
-           "run_all"]
+           "quarter_step_check", "run_all"]
 
 #: Models an evaluation may run (``--model both``: all of them).
 MODELS = ("dynamic", "kinematic")
@@ -197,11 +202,32 @@ def run_all(setup: EvaluationSetup, policies: Mapping[str, Sequence[Baseline]], 
     return rows, rollouts
 
 
-def _headline_means(spec: TaskSpec, rows: Sequence[Mapping[str, Any]]
-                    ) -> dict[tuple[str, str], float]:
-    """``{(policy, model): mean of the headline metric}``."""
+def _headline_episodes(spec: TaskSpec, rows: Sequence[Mapping[str, Any]]
+                       ) -> dict[tuple[str, str], list[float]]:
+    """``{(policy, model): the headline metric of every episode}``."""
     key = spec.headline[0]
-    return {(r["policy"], r["model"]): r["mean"][key] for r in rows}
+    return {(r["policy"], r["model"]): list(r["per_episode"][key]) for r in rows}
+
+
+def quarter_step_check(setup: EvaluationSetup, policies: Mapping[str, Sequence[Baseline]],
+                       rows: Sequence[Mapping[str, Any]], factor: float, log: Log
+                       ) -> list[dict[str, Any]]:
+    """:func:`~agents.evaluate.metrics.physics_dt_check` of ``policies``: their headline
+    metric per episode at physics_dt factors 1 and
+    :data:`~agents.evaluate.metrics.PHYSICS_DT_CHECK_FACTOR`, on the episodes of ``setup``.
+
+    ``rows``: the rows of :func:`run_all` of the same ``policies`` at ``factor``, reused
+    when ``factor`` is 1 or the check factor; the other factors are run here.
+    """
+    by_factor = {}
+    for f in (1.0, PHYSICS_DT_CHECK_FACTOR):
+        if f == factor:
+            by_factor[f] = _headline_episodes(setup.spec, rows)
+        else:
+            log(f"physics_dt check: factor {f:g}")
+            by_factor[f] = _headline_episodes(setup.spec, run_all(setup, policies, f, log)[0])
+    return physics_dt_check(by_factor[1.0], by_factor[PHYSICS_DT_CHECK_FACTOR],
+                            [setup.seed + i for i in range(setup.episodes)])
 
 
 def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: int = 8,
@@ -224,7 +250,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
     out_dir : folder for the report files and the search cache (``None``: none written).
     search : add the grid-searched baselines (cached in ``out_dir``).
     physics_dt_factor : the robot runs with ``physics_dt / factor``.
-    check_physics_dt : also compare the headline metric at factors 1 and 4.
+    check_physics_dt : also compare the headline metric at physics_dt factors 1 and 4, of
+        the mean and of every episode (:func:`quarter_step_check`).
     video : render one episode of the learned policy (needs ``out_dir``).
     max_episode_steps : episode length in control steps (default: the registered limit).
     env_overrides : environment arguments applied after the policy's config (e.g. a
@@ -241,7 +268,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
         ``search`` (searched gaits per model), ``metrics`` (key -> header), ``headline``,
         ``rows`` (per policy and model: ``policy``, ``model``, ``label``, ``period_s``,
         ``episodes``, ``mean``, ``std``, ``n_valid``, ``per_episode``, ``steps``,
-        ``runtime_s``), ``physics_dt_check`` (list or None), ``files``, ``command``,
+        ``runtime_s``), ``physics_dt_check`` (list or None: per policy and model
+        :func:`~agents.evaluate.metrics.physics_dt_check`), ``files``, ``command``,
         ``runtime_s``. Non-finite numbers are ``None``.
     """
     t_start = time.perf_counter()
@@ -276,16 +304,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
         f"physics_dt factor {factor:g}")
     rows, rollouts = run_all(setup, policies, factor, log)
 
-    check = None
-    if check_physics_dt:
-        by_factor = {}
-        for f in (1.0, 4.0):
-            if f == factor:
-                by_factor[f] = _headline_means(spec, rows)
-            else:
-                log(f"physics_dt check: factor {f:g}")
-                by_factor[f] = _headline_means(spec, run_all(setup, policies, f, log)[0])
-        check = physics_dt_check(by_factor[1.0], by_factor[4.0])
+    check = (quarter_step_check(setup, policies, rows, factor, log) if check_physics_dt
+             else None)
 
     result = json_result({**setup.episode_fields(factor), "learned": learned_info,
                           **setup.metric_fields(search_info), "rows": rows,

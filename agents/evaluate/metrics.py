@@ -9,7 +9,7 @@ lists. Definitions and units: the package docstring of :mod:`agents.evaluate`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from types import SimpleNamespace
 from typing import Any
 
@@ -20,11 +20,16 @@ from agents.tasks import task_spec
 from earthworm_gym import metrics
 from earthworm_gym.params import RobotParams
 
-__all__ = ["METRIC_FUNCTIONS", "PHYSICS_DT_TOLERANCE", "RADIUS_MIN_HEADING_DEG",
-           "episode_metrics", "physics_dt_check", "summarize"]
+__all__ = ["METRIC_FUNCTIONS", "PHYSICS_DT_CHECK_FACTOR", "PHYSICS_DT_TOLERANCE",
+           "RADIUS_MIN_HEADING_DEG", "episode_metrics", "physics_dt_check", "relative_change",
+           "summarize"]
 
-#: Largest allowed relative change of a headline metric between physics_dt factors 1 and 4.
+#: Largest allowed relative change of a headline metric between physics_dt factors 1 and
+#: :data:`PHYSICS_DT_CHECK_FACTOR`, of its mean over the episodes and of every episode.
 PHYSICS_DT_TOLERANCE = 0.02
+#: The physics-step check compares factor 1 with ``physics_dt / PHYSICS_DT_CHECK_FACTOR``
+#: (a quarter of the physics step).
+PHYSICS_DT_CHECK_FACTOR = 4.0
 #: Heading change (deg) below which the turning radius is undefined.
 RADIUS_MIN_HEADING_DEG = 1.0
 
@@ -198,20 +203,85 @@ def summarize(per_episode: Mapping[str, np.ndarray]) -> dict[str, dict[str, floa
     return {"mean": mean, "std": std, "n_valid": n_valid}
 
 
-def physics_dt_check(factor_1: Mapping[tuple[str, str], float],
-                     factor_4: Mapping[tuple[str, str], float]) -> list[dict[str, Any]]:
-    """Compare headline means ``{(policy, model): value}`` at physics_dt factors 1 and 4.
+def relative_change(m_1: float, m_4: float) -> float:
+    """``|m_4 - m_1| / |m_1|`` of a headline value at physics_dt factor 1 (``m_1``) and
+    :data:`PHYSICS_DT_CHECK_FACTOR` (``m_4``); NaN (NaN, inf: undefined) counts as
+    undefined.
+
+    Both defined: the relative change (``m_1 = 0``: 0 if ``m_4 = 0``, else inf). One
+    defined, the other not (an episode that reaches its goal at one step and not at the
+    other): inf, a change larger than any tolerance. Neither: NaN (undefined at both).
+    """
+    ok_1, ok_4 = math.isfinite(m_1), math.isfinite(m_4)
+    if ok_1 and ok_4:
+        if m_1 == 0:
+            return 0.0 if m_4 == 0 else math.inf
+        return abs(m_4 - m_1) / abs(m_1)
+    return math.inf if ok_1 != ok_4 else math.nan
+
+
+def _finite_mean(values: np.ndarray) -> float:
+    """Mean of the finite values (NaN when there is none), as :func:`summarize`."""
+    ok = np.isfinite(values)
+    return float(np.mean(values[ok])) if ok.any() else math.nan
+
+
+def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
+                     factor_4: Mapping[tuple[str, str], Sequence[float]],
+                     seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """Compare the headline metric at physics_dt factors 1 and
+    :data:`PHYSICS_DT_CHECK_FACTOR`, of the mean and of every episode.
+
+    ``factor_1``, ``factor_4``: ``{(policy, model): per-episode headline values}`` on the
+    same episodes (reset seeds ``seeds``, in order; NaN or None where an episode does not
+    define the metric); ``factor_4`` must hold every key of ``factor_1``.
 
     Returns one dict per (policy, model) of ``factor_1``: ``policy``, ``model``,
-    ``factor_1``, ``factor_4``, ``relative_change`` = ``|m_4 - m_1| / |m_1|`` (NaN when
-    either is undefined or ``m_1 = 0``) and ``ok`` (below :data:`PHYSICS_DT_TOLERANCE`).
+    ``factor_1``, ``factor_4`` (means over the episodes that define the metric, as
+    :func:`summarize`), ``relative_change`` (:func:`relative_change` of the means),
+    ``ok_mean`` (it is below :data:`PHYSICS_DT_TOLERANCE`), ``episodes`` (one dict per
+    episode: ``seed``, ``factor_1``, ``factor_4``, ``relative_change``, ``diverging``: the
+    change is not below the tolerance, inf included; an episode undefined at both factors
+    has a NaN change and does not diverge), ``worst_episode`` (the episode dict of the
+    largest change, None when none is defined), ``worst_relative_change``,
+    ``diverging_episodes`` (their number), ``undefined_episodes`` (undefined at both),
+    ``ok_episodes`` (no episode diverges) and ``ok`` (``ok_mean`` and ``ok_episodes``).
+
+    Raises ``ValueError`` when a key of ``factor_1`` is missing from ``factor_4`` or a
+    sequence's length is not ``len(seeds)``.
     """
+    seeds = [int(s) for s in seeds]
     check = []
-    for (name, m), m1 in factor_1.items():
-        m4 = factor_4[(name, m)]
-        rel = (abs(m4 - m1) / abs(m1) if math.isfinite(m1) and math.isfinite(m4) and m1 != 0
-               else math.nan)
+    for (name, m), v1 in factor_1.items():
+        if (name, m) not in factor_4:
+            raise ValueError(f"physics_dt_check: ({name!r}, {m!r}) has no values at factor "
+                             f"{PHYSICS_DT_CHECK_FACTOR:g}")
+        a = np.array([math.nan if x is None else x for x in v1], dtype=np.float64)
+        b = np.array([math.nan if x is None else x for x in factor_4[(name, m)]],
+                     dtype=np.float64)
+        if a.shape != (len(seeds),) or b.shape != (len(seeds),):
+            raise ValueError(f"physics_dt_check: ({name!r}, {m!r}) has {a.size} values at "
+                             f"factor 1 and {b.size} at factor {PHYSICS_DT_CHECK_FACTOR:g}, "
+                             f"not one per episode seed ({len(seeds)})")
+        episodes = []
+        for s, x1, x4 in zip(seeds, a, b, strict=True):
+            rel = relative_change(float(x1), float(x4))
+            episodes.append({"seed": s, "factor_1": float(x1), "factor_4": float(x4),
+                             "relative_change": rel,
+                             "diverging": bool(not math.isnan(rel)
+                                               and not rel < PHYSICS_DT_TOLERANCE)})
+        defined = [e for e in episodes if not math.isnan(e["relative_change"])]
+        worst = max(defined, key=lambda e: e["relative_change"]) if defined else None
+        n_div = sum(e["diverging"] for e in episodes)
+        m1, m4 = _finite_mean(a), _finite_mean(b)
+        rel = relative_change(m1, m4)
+        ok_mean = bool(math.isfinite(rel) and rel < PHYSICS_DT_TOLERANCE)
         check.append({"policy": name, "model": m, "factor_1": m1, "factor_4": m4,
-                      "relative_change": rel,
-                      "ok": bool(math.isfinite(rel) and rel < PHYSICS_DT_TOLERANCE)})
+                      "relative_change": rel, "ok_mean": ok_mean, "episodes": episodes,
+                      "worst_episode": worst,
+                      "worst_relative_change": (math.nan if worst is None
+                                                else worst["relative_change"]),
+                      "diverging_episodes": n_div,
+                      "undefined_episodes": len(episodes) - len(defined),
+                      "ok_episodes": n_div == 0, "ok": ok_mean and n_div == 0})
     return check

@@ -15,11 +15,12 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE
+from agents.evaluate.metrics import PHYSICS_DT_CHECK_FACTOR, PHYSICS_DT_TOLERANCE
 from agents.tasks import TaskSpec, task_spec
 
-__all__ = ["Log", "command_line", "finish_report", "fmt", "format_markdown",
-           "format_runs_markdown", "json_result", "json_safe", "report_paths", "write_report"]
+__all__ = ["CHECK_FORMAT", "Log", "command_line", "finish_report", "fmt", "format_markdown",
+           "format_runs_markdown", "json_result", "json_safe", "physics_dt_lines",
+           "report_paths", "write_report"]
 
 #: Where an evaluation writes its progress messages (``print`` by default).
 Log = Callable[[str], Any]
@@ -77,6 +78,68 @@ def _cell(mean: float | None, std: float | None, n_valid: int, n: int, spec: str
     return s if n_valid == n else f"{s} (n={n_valid})"
 
 
+#: Format of the headline values in the physics-step check (more digits than the tables:
+#: the changes it judges are small).
+CHECK_FORMAT = ".4g"
+
+
+def _percent(rel: float | None, diverging: bool) -> str:
+    """A relative change in %; an undefined one that diverges: defined at one factor only."""
+    if rel is None or not math.isfinite(rel):
+        return "defined at one factor only" if diverging else "-"
+    return format(100 * rel, ".3f")
+
+
+def physics_dt_lines(result: Mapping[str, Any]) -> list[str]:
+    """The markdown of ``result["physics_dt_check"]`` (no lines when absent): per policy
+    (run) and model the headline at physics_dt factors 1 and 4, the relative change of the
+    mean, the worst episode, the diverging episodes and both rules; then every diverging
+    episode, then every episode."""
+    check = result.get("physics_dt_check")
+    if not check:
+        return []
+    spec = task_spec(result["task"])
+    label, f = spec.headline[1], CHECK_FORMAT
+    tol = f"{100 * PHYSICS_DT_TOLERANCE:g} %"
+    seeded = "seed" in check[0]
+    head = "| run | seed | model |" if seeded else "| policy | model |"
+    def who(c: Mapping[str, Any]) -> str:
+        return (f"| {c['run']} | {c['seed']} | {c['model']} |" if seeded
+                else f"| {c['policy']} | {c['model']} |")
+    n_ep = len(check[0]["episodes"])
+    seeds = [e["seed"] for e in check[0]["episodes"]]
+    lines = ["", f"## physics_dt check: {label} at physics_dt factor 1 and "
+             f"{PHYSICS_DT_CHECK_FACTOR:g} (tolerance {tol})", "",
+             f"- {n_ep} episodes (reset seeds {seeds[0]}..{seeds[-1]}), the same at both "
+             "factors; change = |m_4 - m_1| / |m_1|; an episode diverges when its change is "
+             f"not below {tol} (or it defines the metric at one factor only); "
+             "ok: the mean's change is below it and no episode diverges", "",
+             head + " factor 1 (mean) | factor 4 (mean) | change of the mean (%) "
+             "| worst episode (%) | diverging episodes | mean ok | episodes ok | ok |",
+             "|" + "---|" * (head.count("|") - 1 + 8)]
+    for c in check:
+        w = c["worst_episode"]
+        worst = "-" if w is None else (f"{_percent(w['relative_change'], w['diverging'])} "
+                                       f"(seed {w['seed']})")
+        lines.append(
+            f"{who(c)} {fmt(c['factor_1'], f)} | {fmt(c['factor_4'], f)} "
+            f"| {_percent(c['relative_change'], False)} | {worst} "
+            f"| {c['diverging_episodes']} of {len(c['episodes'])} "
+            f"| {'yes' if c['ok_mean'] else 'NO'} | {'yes' if c['ok_episodes'] else 'NO'} "
+            f"| {'yes' if c['ok'] else '**NO**'} |")
+    ep_head = head + " episode seed | factor 1 | factor 4 | change (%) |"
+    ep_rule = "|" + "---|" * (ep_head.count("|") - 1)
+    def episode_rows(diverging_only: bool) -> list[str]:
+        return [f"{who(c)} {e['seed']} | {fmt(e['factor_1'], f)} | {fmt(e['factor_4'], f)} "
+                f"| {_percent(e['relative_change'], e['diverging'])} |"
+                for c in check for e in c["episodes"] if e["diverging"] or not diverging_only]
+    div = episode_rows(True)
+    lines += ["", "### Diverging episodes", ""]
+    lines += [ep_head, ep_rule, *div] if div else ["None."]
+    lines += ["", "### Every episode", "", ep_head, ep_rule, *episode_rows(False)]
+    return lines
+
+
 def format_markdown(result: Mapping[str, Any]) -> str:
     """The markdown report of an :func:`~agents.evaluate.evaluate_task` result: a header,
     the metrics table (one row per policy and model, cells ``mean ± std``) and, if run, the
@@ -104,19 +167,7 @@ def format_markdown(result: Mapping[str, Any]) -> str:
         label = row["label"].replace("|", "\\|")
         lines.append(f"| {row['policy']} | {row['model']} | {label} | "
                      + " | ".join(cells) + " |")
-    check = result.get("physics_dt_check")
-    if check:
-        label = spec.headline[1]
-        lines += ["", f"## physics_dt check: {label} at physics_dt factor 1 and 4 "
-                  f"(tolerance {100 * PHYSICS_DT_TOLERANCE:g} %)", "",
-                  "| policy | model | factor 1 | factor 4 | relative change (%) | ok |",
-                  "|---|---|---|---|---|---|"]
-        for c in check:
-            rel = c["relative_change"]
-            lines.append(
-                f"| {c['policy']} | {c['model']} | {fmt(c['factor_1'], '.4g')} "
-                f"| {fmt(c['factor_4'], '.4g')} | {fmt(None if rel is None else 100 * rel, '.3f')} "
-                f"| {'yes' if c['ok'] else 'NO'} |")
+    lines += physics_dt_lines(result)
     return "\n".join(lines) + "\n"
 
 
@@ -211,6 +262,7 @@ def format_runs_markdown(result: Mapping[str, Any]) -> str:
                          f"| [{fmt(lo, '.3f')}, {fmt(hi, '.3f')}] |")
         if not agg["baselines"]:
             lines.append("| (none) | | | | | |")
+    lines += physics_dt_lines(result)
     curves = result["learning_curves"]
     thr = curves["threshold"]
     lines += ["", "## Training", "",

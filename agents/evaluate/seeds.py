@@ -38,6 +38,12 @@ earliest last one (the span every run covers), with the IQM across the runs that
 log (a shipped task folder keeps one seed's) and its pointwise bootstrap band (whole
 curves resampled).
 
+The physics-step check (``--check-physics-dt``): every run's best model also runs the
+same episodes at physics_dt factors 1 and 4 (:func:`~agents.evaluate.quarter_step_check`):
+per run and model the relative change of its mean headline metric, of every episode, the
+worst episode, the episodes whose change is not below 2 % (diverging) and whether the run
+keeps both rules. The baselines are not part of it (``evaluate_task`` checks them).
+
 Outputs in ``--out``: ``runs_<task>.md``, ``runs_<task>.json``,
 ``learning_curves_<task>.png``, ``intervals_<task>.png``.
 """
@@ -60,7 +66,13 @@ from agents.evaluate.aggregate import (
     probability_of_improvement_ci,
 )
 from agents.evaluate.baselines import Baseline
-from agents.evaluate.evaluation import EvaluationSetup, check_arguments, policies_by_model, run_all
+from agents.evaluate.evaluation import (
+    EvaluationSetup,
+    check_arguments,
+    policies_by_model,
+    quarter_step_check,
+    run_all,
+)
 from agents.evaluate.plots import plot_intervals, plot_learning_curves
 from agents.evaluate.reports import (
     Log,
@@ -161,6 +173,7 @@ def _curves(spec: TaskSpec, runs: Sequence[Run], reps: int, confidence: float,
 def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
                   model: str = "dynamic", *, seed: int = 0, out_dir: str | Path | None = None,
                   search: bool = True, physics_dt_factor: float = 1.0,
+                  check_physics_dt: bool = False,
                   max_episode_steps: int | None = None, processes: int = 1,
                   refresh_search: bool = False, plots: bool = True, reps: int = 2000,
                   confidence: float = 0.95, bootstrap_seed: int = 0,
@@ -176,6 +189,9 @@ def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
     out_dir : folder of the report files and the gait-search cache (None: none written).
     search, physics_dt_factor, max_episode_steps, processes, refresh_search : as
         :func:`~agents.evaluate.evaluate_task`.
+    check_physics_dt : also run every run's best model at physics_dt factors 1 and 4 on
+        the same episodes (:func:`~agents.evaluate.quarter_step_check`; not the
+        baselines).
     plots : write the two PNGs (with ``out_dir``).
     reps, confidence, bootstrap_seed : the bootstrap intervals (resamples, coverage, seed
         of their generator).
@@ -197,7 +213,10 @@ def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
         ``per_episode``, ``steps``, ``period_s``, ``p_beats_best_baseline``),
         ``aggregates`` (per model: ``metrics`` key -> :func:`aggregate`,
         ``best_baseline``, ``baselines`` with ``mean``, ``iqm`` over episodes and
-        ``p_improvement`` with its interval), ``learning_curves``, ``files``,
+        ``p_improvement`` with its interval), ``learning_curves``,
+        ``physics_dt_check`` (None without ``check_physics_dt``; else one row per run and
+        model of :func:`~agents.evaluate.metrics.physics_dt_check`, its ``policy`` the
+        run's label, with ``run``, ``path`` and ``seed`` added), ``files``,
         ``command``, ``runtime_s``. Non-finite numbers are ``None``.
     """
     t_start = time.perf_counter()
@@ -226,7 +245,8 @@ def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
     base_rows, _ = run_all(base, policies, factor, log)
 
     # --- every run's best model on the same episodes
-    seed_rows = []
+    seed_rows: list[dict[str, Any]] = []
+    check: list[dict[str, Any]] | None = [] if check_physics_dt else None
     for lr in loaded:
         r, setup = lr.run, setup_of(lr.env_kwargs)
         period = setup.env_kwargs.get("gait_clock_period")
@@ -236,6 +256,10 @@ def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
         for row in rows:
             seed_rows.append({"run": r.label, "path": str(r.path), "seed": r.seed, **row,
                               "p_beats_best_baseline": math.nan})
+        if check is not None:
+            for c in quarter_step_check(setup, {m: [b] for m in models}, rows, factor, log):
+                check.append({**c, "policy": r.label, "run": r.label, "path": str(r.path),
+                              "seed": r.seed})
 
     # --- aggregates
     rng = np.random.default_rng(bootstrap_seed)
@@ -256,6 +280,7 @@ def evaluate_runs(task: str, run_dirs: Sequence[str | Path], episodes: int = 8,
         "per_seed": seed_rows,
         "aggregates": aggregates,
         "learning_curves": curves,
+        "physics_dt_check": check,
     }, command)
     files = None
     if out is not None:
