@@ -217,17 +217,26 @@ def quarter_step_check(setup: EvaluationSetup, policies: Mapping[str, Sequence[B
     :data:`~agents.evaluate.metrics.PHYSICS_DT_CHECK_FACTOR`, on the episodes of ``setup``.
 
     ``rows``: the rows of :func:`run_all` of the same ``policies`` at ``factor``, reused
-    when ``factor`` is 1 or the check factor; the other factors are run here.
+    when ``factor`` is 1 or the check factor; the other factors are run here. Each
+    episode dict also holds ``steps_factor_1`` and ``steps_factor_4``: its length in
+    control steps at each factor (a headline that is a time changes by at least one
+    control step, ``dt``, when it changes).
     """
-    by_factor = {}
+    by_factor, steps = {}, {}
     for f in (1.0, PHYSICS_DT_CHECK_FACTOR):
-        if f == factor:
-            by_factor[f] = _headline_episodes(setup.spec, rows)
-        else:
+        f_rows = rows if f == factor else None
+        if f_rows is None:
             log(f"physics_dt check: factor {f:g}")
-            by_factor[f] = _headline_episodes(setup.spec, run_all(setup, policies, f, log)[0])
-    return physics_dt_check(by_factor[1.0], by_factor[PHYSICS_DT_CHECK_FACTOR],
-                            [setup.seed + i for i in range(setup.episodes)])
+            f_rows = run_all(setup, policies, f, log)[0]
+        by_factor[f] = _headline_episodes(setup.spec, f_rows)
+        steps[f] = {(r["policy"], r["model"]): list(r["steps"]) for r in f_rows}
+    check = physics_dt_check(by_factor[1.0], by_factor[PHYSICS_DT_CHECK_FACTOR],
+                             [setup.seed + i for i in range(setup.episodes)])
+    for c in check:  # the episode lengths: a change of one control step is the resolution
+        for i, e in enumerate(c["episodes"]):
+            e["steps_factor_1"] = int(steps[1.0][(c["policy"], c["model"])][i])
+            e["steps_factor_4"] = int(steps[PHYSICS_DT_CHECK_FACTOR][(c["policy"], c["model"])][i])
+    return check
 
 
 def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: int = 8,

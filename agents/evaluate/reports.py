@@ -94,7 +94,8 @@ def physics_dt_lines(result: Mapping[str, Any]) -> list[str]:
     """The markdown of ``result["physics_dt_check"]`` (no lines when absent): per policy
     (run) and model the headline at physics_dt factors 1 and 4, the relative change of the
     mean, the worst episode, the diverging episodes and both rules; then every diverging
-    episode, then every episode."""
+    episode, then every episode (with its length in control steps at both factors where
+    the check holds it: :func:`~agents.evaluate.quarter_step_check`)."""
     check = result.get("physics_dt_check")
     if not check:
         return []
@@ -127,11 +128,12 @@ def physics_dt_lines(result: Mapping[str, Any]) -> list[str]:
             f"| {c['diverging_episodes']} of {len(c['episodes'])} "
             f"| {'yes' if c['ok_mean'] else 'NO'} | {'yes' if c['ok_episodes'] else 'NO'} "
             f"| {'yes' if c['ok'] else '**NO**'} |")
-    ep_head = head + " episode seed | factor 1 | factor 4 | change (%) |"
+    ep_head = head + " episode seed | factor 1 | factor 4 | change (%) | steps at 1 | steps at 4 |"
     ep_rule = "|" + "---|" * (ep_head.count("|") - 1)
     def episode_rows(diverging_only: bool) -> list[str]:
         return [f"{who(c)} {e['seed']} | {fmt(e['factor_1'], f)} | {fmt(e['factor_4'], f)} "
-                f"| {_percent(e['relative_change'], e['diverging'])} |"
+                f"| {_percent(e['relative_change'], e['diverging'])} "
+                f"| {e.get('steps_factor_1', '-')} | {e.get('steps_factor_4', '-')} |"
                 for c in check for e in c["episodes"] if e["diverging"] or not diverging_only]
     div = episode_rows(True)
     lines += ["", "### Diverging episodes", ""]
