@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.evaluate.evaluation import MODELS, evaluate_task
+from agents.evaluate.metrics import PHYSICS_DT_CHECK_FACTOR, PHYSICS_DT_TOLERANCE
 from agents.evaluate.seeds import evaluate_runs
 from agents.tasks import TASKS
 
@@ -66,9 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--physics-dt-factor", type=_positive_float, default=1.0,
                     help="evaluate with physics_dt / F")
     ap.add_argument("--check-physics-dt", action="store_true",
-                    help="also run the same episodes at physics_dt factors 1 and 4 and "
-                         "compare the headline metric, its mean and every episode (< 2 %%); "
-                         "with --runs: every run's best model")
+                    help="also run the same episodes at physics_dt factors 1 and "
+                         f"{PHYSICS_DT_CHECK_FACTOR:g} and "
+                         "compare the headline metric, its mean and every episode (< "
+                         f"{100 * PHYSICS_DT_TOLERANCE:g} %%); with --runs: every run's "
+                         "best model")
     ap.add_argument("--no-search", action="store_true", help="preset baselines only")
     ap.add_argument("--max-episode-steps", type=_positive_int, default=None,
                     help="episode length (default: the registered limit of the task)")
