@@ -77,3 +77,94 @@ def test_bad_arguments_name_the_field():
                       ({"start": "best"}, "start = 'best'"), ({"episode_s": 0.0}, "episode_s")]:
         with pytest.raises(ValueError, match=match):
             og.Args(**kw)
+
+
+# ----------------------------------------------------------------------------- terrain
+#: The tiny robust run of the tests: 2 generations of 4 candidates on 2 floors, 6 s episodes.
+TINY_TERRAIN = {"task": "straight", "terrain": "straight_terrain", "floors": 2,
+                "evaluations": 8, "popsize": 4, "seed": 0, "start": "wave", "episode_s": 6.0}
+
+
+def test_terrain_floor_is_the_one_the_environment_draws():
+    """terrain_floor(s) is StraightTerrain-v0's floor and start heading of the episode seeded
+    s, and straight_episode on it measures what the environment's episode measures."""
+    import gymnasium as gym
+
+    from earthworm_gym.policies import GaitPolicy
+
+    seeds = (3, 4)  # 3: a floor the gait crosses at its flat speed; 4: one that slows it
+    env = gym.make_vec(og.TERRAIN_ENV_ID, num_envs=len(seeds),
+                       vectorization_mode="vector_entry_point", max_episode_steps=30)
+    try:
+        _, reset_info = env.reset(seed=list(seeds))
+        robots = env.unwrapped._robots
+        gait = og.load_result("straight")["best"]["gait_object"]
+        policy = GaitPolicy(gait, P, 0.1)
+        state = None
+        for t in range(30):
+            action, state = policy.predict(np.zeros((len(seeds), 1)), state,
+                                           np.full(len(seeds), t == 0))
+            _, _, _, _, info = env.step(action)
+        for i, seed in enumerate(seeds):
+            field, heading = og.terrain_floor(seed)
+            np.testing.assert_array_equal(field.grid, robots.floor_fields[i].grid)
+            assert heading == reset_info["goal_direction"][i]
+            ep = og.straight_episode(P, gait, "dynamic", 0.1, 3.0, field, heading)
+            assert ep["speed_mm_s"] == pytest.approx(
+                1e3 * info["forward_distance"][i] / 3.0, rel=1e-9)
+    finally:
+        env.close()
+    flat = og.straight_episode(P, gait, "dynamic", 0.1, 3.0)
+    assert og.straight_episode(P, gait, "dynamic", 0.1, 3.0, *og.terrain_floor(4))[
+        "speed_mm_s"] < flat["speed_mm_s"]
+
+
+def test_the_robust_cma_es_run_improves_on_its_start_and_repeats():
+    """#23, item 3: on a tiny budget the robust optimiser ends strictly above its start on
+    the terrain distribution (its own floors), and repeats exactly with its seed (with any
+    number of worker processes)."""
+    pytest.importorskip("cma")
+    args = og.Args(**TINY_TERRAIN)
+    assert args.floor_seeds == (og.FIRST_OPTIMIZATION_FLOOR, og.FIRST_OPTIMIZATION_FLOOR + 1)
+    assert min(args.floor_seeds) >= og.EVALUATION_FLOORS
+    a = og.optimize(args, P, log=lambda *_: None)
+    b = og.optimize(og.Args(**TINY_TERRAIN), P, log=lambda *_: None)
+    assert a["best"]["speed_mm_s"] > a["start"]["speed_mm_s"]
+    assert a["best"]["fitness"] == -a["best"]["speed_mm_s"]
+    assert a["evaluations"] == 8 and [h[0] for h in a["history"]] == [4, 8]
+    assert a["floor_seeds"] == list(args.floor_seeds)
+    assert a["best_x"] == b["best_x"] and a["history"] == b["history"]
+    assert a["best"]["floor_speeds_mm_s"] == b["best"]["floor_speeds_mm_s"]
+    # the recorded objective is the mean over the floors of the gait's own episodes
+    again = og.evaluate(P, og.decode(np.array(a["best_x"]), P.n_segments), args)
+    assert again["floor_speeds_mm_s"] == a["best"]["floor_speeds_mm_s"]
+    assert again["speed_mm_s"] == pytest.approx(np.mean(again["floor_speeds_mm_s"]), rel=1e-15)
+    forked = og.optimize(og.Args(**TINY_TERRAIN, processes=2), P, log=lambda *_: None)
+    assert forked["best_x"] == a["best_x"] and forked["history"] == a["history"]
+    other = og.optimize(og.Args(**{**TINY_TERRAIN, "seed": 1}), P, log=lambda *_: None)
+    assert other["best_x"] != a["best_x"]  # the seed matters
+
+
+def test_the_per_floor_bound_runs_on_one_floor():
+    args = og.Args(**{**TINY_TERRAIN, "floor_seed": 3})
+    assert args.floor_seeds == (3,)
+    r = og.optimize(args, P, log=lambda *_: None)
+    assert r["floor_seeds"] == [3] and "oracle" in r["floors_are"]
+    assert len(r["best"]["floor_speeds_mm_s"]) == 1
+    assert r["best"]["fitness"] <= r["start"]["fitness"]
+    assert og.default_out(args).name == "optimized_gait_straight_straight_terrain_floor3.json"
+
+
+def test_bad_terrain_arguments_name_the_option():
+    for kw, match in [({"terrain": "ice"}, "terrain = 'ice'"),
+                      ({"terrain": "straight_terrain", "task": "turn"}, "needs task"),
+                      ({"terrain": "straight_terrain", "model": "kinematic"}, "needs model"),
+                      ({"floors": 0}, "floors = 0"),
+                      ({"floor_seeds_from": 5}, r"floor_seeds_from = 5: must be >= 20"),
+                      ({"floor_seed": 3}, "floor_seed = 3: needs terrain"),
+                      ({"terrain": "straight_terrain", "floor_seed": -1}, "floor_seed = -1"),
+                      ({"processes": 0}, "processes = 0")]:
+        with pytest.raises(ValueError, match=match):
+            og.Args(**kw)
+    with pytest.raises(SystemExit):
+        og.main(["--terrain", "ice"])
