@@ -55,7 +55,8 @@ class BaselineSpec:
     searched : the gaits come from the gait search; the baseline is left out when the
         search did not run or found none of them.
     optimized : the gaits are the CMA-ES results of :mod:`agents.optimize_gait`
-        (``straight``, ``turn``: ``agents/data/optimized_gaits/<name>.json``); the
+        (``straight``, ``turn``: on the flat floor; ``straight_terrain``: on
+        StraightTerrain-v0's floors; ``agents/data/optimized_gaits/<name>.json``); the
         baseline is left out for a robot with another number of segments.
     """
 
@@ -204,9 +205,12 @@ TASKS: dict[str, TaskSpec] = {
         threshold=0.9,
     ),
 }
-# Straight on random terrain (StraightTerrain-v0): the same metrics, baselines and bar
+# Straight on random terrain (StraightTerrain-v0): the same metrics, baselines and bar, and
+# the robust open-loop baseline: the CMA-ES gait optimised on the terrain distribution
 TASKS["straight_terrain"] = dataclasses.replace(
-    TASKS["straight"], name="straight_terrain", env_id="earthworm_gym/StraightTerrain-v0")
+    TASKS["straight"], name="straight_terrain", env_id="earthworm_gym/StraightTerrain-v0",
+    baselines=(*TASKS["straight"].baselines,
+               BaselineSpec("cmaes_terrain", "gait", ("straight_terrain",), optimized=True)))
 
 
 def task_spec(name: str) -> TaskSpec:

@@ -155,6 +155,41 @@ def test_the_per_floor_bound_runs_on_one_floor():
     assert og.default_out(args).name == "optimized_gait_straight_straight_terrain_floor3.json"
 
 
+def test_the_committed_robust_gait_is_what_its_floors_measure():
+    """The committed robust result: optimised on floors disjoint from the evaluation floors,
+    from the grid's best flat gait, ending at or above it there; its recorded per-floor
+    speeds are what the gait does on them."""
+    r = og.load_result("straight_terrain")
+    assert r is not None and r["task"] == "straight" and r["terrain"] == "straight_terrain"
+    assert r["start_from"] == "grid" and r["model"] == "dynamic" and r["episode_s"] == 30.0
+    assert min(r["floor_seeds"]) >= og.EVALUATION_FLOORS
+    assert r["best"]["fitness"] <= r["start"]["fitness"]
+    args = og.Args(task="straight", terrain="straight_terrain", floors=len(r["floor_seeds"]),
+                   floor_seeds_from=r["floor_seeds"][0])
+    assert list(args.floor_seeds) == r["floor_seeds"]
+    again = og.evaluate(P, r["best"]["gait_object"], args)
+    np.testing.assert_allclose(again["floor_speeds_mm_s"], r["best"]["floor_speeds_mm_s"],
+                               rtol=1e-12)
+    start = og.evaluate(P, og.load_result("straight")["best"]["gait_object"], args)
+    assert start["speed_mm_s"] == pytest.approx(r["start"]["speed_mm_s"], rel=1e-12)
+
+
+def test_the_terrain_task_compares_with_the_robust_gait():
+    from agents.tasks import task_spec
+
+    terrain = {b.name: b for b in task_spec("straight_terrain").baselines}
+    assert terrain["cmaes_terrain"].gaits == ("straight_terrain",)
+    assert terrain["cmaes_terrain"].optimized and "cmaes" in terrain
+    assert "cmaes_terrain" not in {b.name for b in task_spec("straight").baselines}
+    from agents.evaluate import baseline_policies, observation_names
+
+    got = {b.name: b for b in baseline_policies("straight_terrain", P, 0.1,
+                                                observation_names("straight_terrain", {}))}
+    floors = len(og.load_result("straight_terrain")["floor_seeds"])
+    assert f"on {floors} StraightTerrain-v0 floors" in got["cmaes_terrain"].label
+    assert "floors" not in got["cmaes"].label  # the flat-floor gait's label is unchanged
+
+
 def test_bad_terrain_arguments_name_the_option():
     for kw, match in [({"terrain": "ice"}, "terrain = 'ice'"),
                       ({"terrain": "straight_terrain", "task": "turn"}, "needs task"),

@@ -173,6 +173,14 @@ _CONTROLLERS: dict[str, tuple[str | None, Callable[..., tuple[Any, float | None]
 }
 
 
+def _floors_label(result: Mapping[str, Any]) -> str:
+    """`` on M <env id> floors`` for a CMA-ES result optimised off the flat floor, else ''."""
+    seeds = result.get("floor_seeds")
+    if not seeds:
+        return ""
+    return f" on {len(seeds)} {result['env_id'].split('/')[-1]} floor{'s' * (len(seeds) > 1)}"
+
+
 def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
               observation_names: Sequence[str], searched: Mapping[str, Mapping[str, Any]]
               ) -> Baseline | None:
@@ -190,8 +198,8 @@ def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
             return None
         gaits = [r["best"]["gait_object"] for r in results]
         inner = "CMA-ES: " + " + ".join(
-            f"{r['task']} ({r['evaluations']} evaluations, seed {r['seed']}, period "
-            f"{r['best']['period']:.2f} s)" for r in results)
+            f"{r['task']}{_floors_label(r)} ({r['evaluations']} evaluations, seed "
+            f"{r['seed']}, period {r['best']['period']:.2f} s)" for r in results)
     else:
         gaits = [preset(name, params) for name in spec.gaits]
         inner = "preset " + " + ".join(spec.gaits)
