@@ -49,7 +49,8 @@ are simulated in parallel; the results do not depend on it). A run is not resuma
 meant to be cheap (a 30 s episode takes 5 to 30 ms, so a generation of 16 candidates on 32
 floors about 8 s with 2 processes). The result (the best gait, its metrics, the start's, the budget and
 the best fitness after every generation) is written as JSON; the committed results in
-``agents/data/optimized_gaits/`` are :mod:`agents.evaluate`'s ``cmaes`` baselines.
+``agents/data/optimized_gaits/`` are :mod:`agents.evaluate`'s ``cmaes`` baselines
+(``straight_terrain.json``, the robust gait: StraightTerrain-v0's ``cmaes_terrain``).
 """
 
 from __future__ import annotations
