@@ -82,7 +82,8 @@ class BaselineSpec:
     searched : the gaits come from the gait search; the baseline is left out when the
         search did not run or found none of them.
     optimized : the gaits are the CMA-ES results of ``agents.optimize_gait``
-        (``straight``, ``turn``: ``agents/data/optimized_gaits/<name>.json``); the
+        (``straight``, ``turn``: on the flat floor; ``straight_terrain``: on
+        StraightTerrain-v0's floors; ``agents/data/optimized_gaits/<name>.json``); the
         baseline is left out for a robot with another number of segments.
     score : its value of the task's training metric on the registered environment (the
         default robot and options), where a :class:`Threshold` refers to it; None: not
@@ -308,6 +309,13 @@ _STRAIGHT_EVALUATION = Evaluation(
     threshold=Threshold(0.95, of="search_phase"),
 )
 
+# StraightTerrain-v0: Straight's metrics, baselines and bar, and the robust open-loop
+# baseline: the CMA-ES gait optimised on the terrain distribution (docs/results.md)
+_STRAIGHT_TERRAIN_EVALUATION = dataclasses.replace(
+    _STRAIGHT_EVALUATION,
+    baselines=(*_STRAIGHT_EVALUATION.baselines,
+               BaselineSpec("cmaes_terrain", "gait", ("straight_terrain",), optimized=True)))
+
 # Turn-v1 and Turn-v0: judged by the same metrics and baselines
 _TURN_EVALUATION = Evaluation(
     metrics=(
@@ -361,7 +369,7 @@ BUILTIN_ENTRIES = (
              name="waypoint", evaluation=_WAYPOINT_EVALUATION),
     EnvEntry("earthworm_gym/StraightTerrain-v0", straight.StraightEnv,
              straight.MAX_EPISODE_STEPS, kwargs={"terrain": STRAIGHT_TERRAIN},
-             name="straight_terrain", evaluation=_STRAIGHT_EVALUATION),
+             name="straight_terrain", evaluation=_STRAIGHT_TERRAIN_EVALUATION),
 )
 
 #: The package's registered ids.
