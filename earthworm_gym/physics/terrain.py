@@ -252,7 +252,7 @@ def _drawn_node(grid, geom, j: int, i: int) -> float:
     return _band_node(geom, kind, j, i)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", forceinline=True)
 def field_factor(grid, geom, x: float, y: float) -> float:
     """The field's factor at world point (x, y) m: bilinear between the four nodes around
     it (stored, :data:`KIND_GRID`, or computed, the drawn kinds), ``geom[G_OUTSIDE]``
