@@ -107,7 +107,7 @@ def test_terrain_floor_is_the_one_the_environment_draws():
             _, _, _, _, info = env.step(action)
         for i, seed in enumerate(seeds):
             field, heading = og.terrain_floor(seed)
-            np.testing.assert_array_equal(field.grid, robots.floor_fields[i].grid)
+            np.testing.assert_array_equal(field.grid, robots.floor_of(i).field().grid)
             assert heading == reset_info["goal_direction"][i]
             ep = og.straight_episode(P, gait, "dynamic", 0.1, 3.0, field, heading)
             assert ep["speed_mm_s"] == pytest.approx(
