@@ -192,18 +192,7 @@ def _patches_corners(grid, geom, j: int, i: int, j1: int, i1: int
     :func:`_patches_node` gives them: from one pass over their bin's discs where the four
     share a bin (most cells), else node by node."""
     if i // PATCH_BIN != i1 // PATCH_BIN or j // PATCH_BIN != j1 // PATCH_BIN:
-        g00 = g01 = g10 = g11 = 0.0
-        for corner in range(4):  # a loop: one copy of the node code
-            g = _patches_node(grid, geom, j1 if corner >= 2 else j, i1 if corner % 2 else i)
-            if corner == 0:
-                g00 = g
-            elif corner == 1:
-                g01 = g
-            elif corner == 2:
-                g10 = g
-            else:
-                g11 = g
-        return g00, g01, g10, g11
+        return _corners_node_by_node(grid, geom, j, i, j1, i1)
     x0 = geom[G_X0]
     y0 = geom[G_Y0]
     cell = geom[G_CELL]
@@ -252,6 +241,26 @@ def _drawn_node(grid, geom, j: int, i: int) -> float:
     return _band_node(geom, kind, j, i)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _corners_node_by_node(grid, geom, j: int, i: int, j1: int, i1: int
+                          ) -> tuple[float, float, float, float]:
+    """Nodes (j, i), (j, i1), (j1, i), (j1, i1) of a drawn field, one :func:`_drawn_node`
+    each, in a loop: the kernels that inline the lookup hold one copy of the node code (a
+    call per node would cost more than the node)."""
+    g00 = g01 = g10 = g11 = 0.0
+    for corner in range(4):
+        g = _drawn_node(grid, geom, j1 if corner >= 2 else j, i1 if corner % 2 else i)
+        if corner == 0:
+            g00 = g
+        elif corner == 1:
+            g01 = g
+        elif corner == 2:
+            g10 = g
+        else:
+            g11 = g
+    return g00, g01, g10, g11
+
+
 @njit(cache=True, error_model="numpy", forceinline=True)
 def field_factor(grid, geom, x: float, y: float) -> float:
     """The field's factor at world point (x, y) m: bilinear between the four nodes around
@@ -283,19 +292,8 @@ def field_factor(grid, geom, x: float, y: float) -> float:
         g00, g01, g10, g11 = grid[j, i], grid[j, i1], grid[j1, i], grid[j1, i1]
     elif kind == KIND_PATCHES:
         g00, g01, g10, g11 = _patches_corners(grid, geom, j, i, j1, i1)
-    else:  # node by node, in a loop: the kernels that inline the lookup hold one copy
-        # of the node code (a call per node would cost more than the node)
-        g00 = g01 = g10 = g11 = 0.0
-        for corner in range(4):
-            g = _band_node(geom, kind, j1 if corner >= 2 else j, i1 if corner % 2 else i)
-            if corner == 0:
-                g00 = g
-            elif corner == 1:
-                g01 = g
-            elif corner == 2:
-                g10 = g
-            else:
-                g11 = g
+    else:
+        g00, g01, g10, g11 = _corners_node_by_node(grid, geom, j, i, j1, i1)
     a = g00 + tx * (g01 - g00)
     b = g10 + tx * (g11 - g10)
     return a + ty * (b - a)
