@@ -66,9 +66,25 @@ def run(env, actions_fn, steps: int) -> tuple[float, float]:
 ENDING_NOISE = (1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
 
 
+def count_endings(params, target_tables) -> dict[str, int]:
+    """Physics steps per friction-solve ending (``STATUS_NAMES``) of ``simulate()`` on the
+    dynamic model over every ``(T, n, 2)`` target table (m, one per 0.1 s) in
+    ``target_tables``."""
+    from earthworm_gym import simulate
+    from earthworm_gym.physics.friction import STATUS_NAMES
+
+    counts = dict.fromkeys(STATUS_NAMES, 0)
+    for targets in target_tables:
+        traj = simulate(params, targets, 0.1, model="dynamic",
+                        record_every=params.substeps(0.1))
+        for name, c in traj.friction_endings.items():
+            counts[name] += c
+    return counts
+
+
 def endings(robots: int, steps: int) -> None:
     """Print the friction-solve endings per drive (see the module docstring)."""
-    from earthworm_gym import RobotParams, simulate
+    from earthworm_gym import RobotParams
     from earthworm_gym.physics.friction import STATUS_NAMES
 
     p = RobotParams.default()
@@ -78,17 +94,15 @@ def endings(robots: int, steps: int) -> None:
     print("| drive | steps | " + " | ".join(STATUS_NAMES) + " |")
     print("|---|---|" + "---|" * len(STATUS_NAMES))
     for noise in (*ENDING_NOISE, None):
-        counts = dict.fromkeys(STATUS_NAMES, 0)
-        for robot in range(robots):
-            rng = np.random.default_rng(robot)
-            if noise is None:
-                targets = rng.uniform(lo, hi, (steps, n, 2))
-            else:
-                posture = rng.uniform(lo, hi, (1, n, 2))
-                targets = np.clip(posture + noise * rng.standard_normal((steps, n, 2)), lo, hi)
-            traj = simulate(p, targets, 0.1, model="dynamic", record_every=p.substeps(0.1))
-            for name, c in traj.friction_endings.items():
-                counts[name] += c
+        def tables(noise=noise):
+            for robot in range(robots):
+                rng = np.random.default_rng(robot)
+                if noise is None:
+                    yield rng.uniform(lo, hi, (steps, n, 2))
+                else:
+                    posture = rng.uniform(lo, hi, (1, n, 2))
+                    yield np.clip(posture + noise * rng.standard_normal((steps, n, 2)), lo, hi)
+        counts = count_endings(p, tables())
         total = sum(counts.values())
         drive = "random targets" if noise is None else f"held posture, noise {noise:g} m"
         print(f"| {drive} | {total:,} | "

@@ -68,8 +68,9 @@ def statuses(hs: list[str], robots: int = 256, intervals: int = 100) -> None:
     with a new uniformly random target every 0.1 s for ``intervals`` intervals (seed =
     robot index), through :func:`earthworm_gym.simulate` (``Trajectory.friction_endings``)."""
     import numpy as np
+    from friction_fallbacks import count_endings
 
-    from earthworm_gym import RobotParams, simulate
+    from earthworm_gym import RobotParams
     from earthworm_gym.physics.friction import STATUS_NAMES
 
     print(f"friction-solve endings, {robots} robots, a random target every 0.1 s, "
@@ -78,13 +79,10 @@ def statuses(hs: list[str], robots: int = 256, intervals: int = 100) -> None:
     print("|---|---|" + "---|" * len(STATUS_NAMES))
     for h in map(float, hs):
         p = RobotParams.default(physics_dt=h)
-        counts = dict.fromkeys(STATUS_NAMES, 0)
-        for robot in range(robots):
-            targets = np.random.default_rng(robot).uniform(
+        counts = count_endings(p, (
+            np.random.default_rng(robot).uniform(
                 p.length_contracted, p.length_relaxed, (intervals, p.n_segments, 2))
-            traj = simulate(p, targets, 0.1, model="dynamic", record_every=p.substeps(0.1))
-            for name, c in traj.friction_endings.items():
-                counts[name] += c
+            for robot in range(robots)))
         steps = sum(counts.values())
         print(f"| {1e3 * 0.1 / p.substeps(0.1):g} | {steps:,} | "
               + " | ".join(f"{100 * c / steps:.2f} %" for c in counts.values()) + " |",
