@@ -319,7 +319,11 @@ class TrainLoopConfig(_Section):
     ``best_by``: what "best" means for ``best_model.zip``: "reward", the evaluations' mean
     undiscounted return; "task", the task's training metric (``agents.tasks``: speed on
     Straight; on Turn and Waypoint the success rate, then the shorter mean episode).
-    ``physics_threads`` None: Numba's default (all cores).
+    ``physics_threads`` None: Numba's default (all cores). ``init_from``: start the run
+    from this saved model (a ``.zip``, with the normalisation statistics beside it as
+    ``agents.evaluate`` pairs them; ``{seed}`` is replaced by ``seed``) instead of a new
+    network: its weights, optimiser state, hyperparameters and statistics, with this
+    config's learning rate and noise colour; the run counts its steps from 0.
     """
 
     section: ClassVar[str] = "train"
@@ -333,6 +337,23 @@ class TrainLoopConfig(_Section):
     physics_threads: int | None = _field(None, _rule(lambda v: v is None or v > 0,
                                                      "> 0 or null (all cores)"))
     progress_bar: bool = _field(True)
+    init_from: str | None = _field(None, _rule(
+        lambda v: v is None or (isinstance(v, str) and v.endswith(".zip")),
+        "null or the path of a saved model (.zip)"))
+
+    def init_model(self) -> Path | None:
+        """``init_from`` with ``{seed}`` filled in (None: a new network); ``ValueError``
+        naming the field if the file or its statistics are missing."""
+        if self.init_from is None:
+            return None
+        path = Path(self.init_from.replace("{seed}", str(self.seed)))
+        from .evaluate.learned import vecnormalize_path
+
+        for need in (path, vecnormalize_path(path)):
+            if not need.is_file():
+                raise ValueError(f"train.init_from = {self.init_from!r}: {str(need)!r} does not "
+                                 "exist")
+        return path
 
 
 # ----------------------------------------------------------------------------- the config

@@ -415,6 +415,20 @@ def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) 
         model.num_timesteps = steps
         print(f"fine-tuning from {source.best_model} at {steps} steps: learning rate "
               f"{stage.learning_rate:g} ({stage.lr_schedule}), noise beta {stage.noise_beta:g}")
+    elif config.train.init_model() is not None:  # a new run from a saved model
+        source = config.train.init_model()
+        from .evaluate.learned import vecnormalize_path
+
+        env = VecNormalize.load(str(vecnormalize_path(source)), train_env)
+        env.training = True
+        env.norm_reward = config.normalize.norm_reward
+        model = _load_ppo(stage, source, env)
+        model.num_timesteps = 0
+        _write_config(stage)
+        for stale in (run.evaluations, run.best_model, run.best_vecnormalize):
+            stale.unlink(missing_ok=True)
+        print(f"starting from {source}: learning rate {stage.learning_rate:g} "
+              f"({stage.lr_schedule}), noise beta {stage.noise_beta:g}")
     else:
         n = config.normalize
         env = VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,

@@ -149,6 +149,7 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
     n = params.n_segments  # observables, written at the end of every call
     obs = (np.empty((batch, 2 * n)), np.empty((batch, 2 * n)), np.empty((batch, n + 1)),
            np.empty((batch, n + 1, 2)), np.empty((batch, 6)))
+    speed = np.ones((batch, 2 * n))  # sound actuators
     best = np.inf
     for _ in range(repeats):
         body = np.tile(body0, (batch, 1))
@@ -156,7 +157,7 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
         contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            step_batch(phys, body, plan, tg[t], h, n_sub, MODELS[model], diss, bad, contact, *obs,
+            step_batch(phys, body, plan, tg[t], speed, h, n_sub, MODELS[model], diss, bad, contact, *obs,
                        *floor)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)

@@ -24,7 +24,8 @@ from .checks import finite_real, positive
 from .gaits import Gait, preset
 from .params import RobotParams
 
-__all__ = ["GaitPolicy", "TurnController", "WaypointController", "targets_to_action"]
+__all__ = ["GaitPolicy", "HeadingFeedbackController", "TurnController", "WaypointController",
+           "targets_to_action"]
 
 
 def targets_to_action(targets: np.ndarray, params: RobotParams) -> np.ndarray:
@@ -277,6 +278,65 @@ class WaypointController(_SwitchingController):
         turning = np.where(straight, np.abs(bearing) > self.bearing,
                            np.abs(bearing) > 0.5 * self.bearing)
         return np.where(turning, np.where(bearing > 0, 1, 2), 0)
+
+
+#: Goal columns of Straight (goal direction minus head heading, lateral offset in body lengths).
+_AXIS_COLUMNS = ("goal_heading_error_sin", "goal_heading_error_cos", "lateral_offset")
+
+
+class HeadingFeedbackController:
+    """A straight gait with heading feedback (Straight-v0 and its variants): the gait runs
+    open loop and one side's strokes are shortened to steer back onto the goal axis.
+
+    Steering error (rad, > 0: steer left): ``e = (goal direction - mean plate heading) -
+    atan(offset / lookahead)``, the offset the centre of mass's distance left of the
+    goal axis (pure pursuit of the axis point ``lookahead`` ahead). The steering command
+    ``c = clip(gain e, -1, 1)`` shortens the strokes of the side away from the turn:
+    for ``c > 0`` (turn left) every right actuator's command ``u`` becomes
+    ``u + c (1 - u)`` (toward relaxed), for ``c < 0`` every left one's: the body then
+    bends toward the side that still contracts fully, and the anchors walk it round.
+    A sound robot on the axis gets ``c = 0`` and plays the gait unchanged.
+
+    Parameters
+    ----------
+    gait : the straight gait. params, dt : the robot and control period (s).
+    observation_names : the environment's column names (``env.unwrapped.observation_names``).
+    gain : steering command per radian of error, > 0. lookahead_bl : the pursuit
+        distance, body lengths, > 0.
+    """
+
+    def __init__(self, gait: Gait, params: RobotParams, dt: float,
+                 observation_names: Sequence[str], gain: float = 4.0,
+                 lookahead_bl: float = 2.0) -> None:
+        self.gait_policy = GaitPolicy(gait, params, dt)
+        self.params = params
+        names = list(observation_names)
+        if not all(c in names for c in _AXIS_COLUMNS):
+            raise ValueError(f"observation_names lacks {list(_AXIS_COLUMNS)} (a Straight task)")
+        self._isin, self._icos, self._ioff = (names.index(c) for c in _AXIS_COLUMNS)
+        self._bends = _bend_columns(names, params.n_segments)
+        self.gain = positive("gain", gain)
+        self.lookahead = positive("lookahead_bl", lookahead_bl)
+
+    def steering(self, obs: np.ndarray) -> np.ndarray:
+        """The steering command ``c`` in [-1, 1] (> 0: left), (N,)."""
+        err = np.arctan2(obs[:, self._isin], obs[:, self._icos]).astype(np.float64)
+        err = _wrap(err + _head_minus_body_heading(obs, self._bends))  # the body's heading
+        err -= np.arctan(obs[:, self._ioff].astype(np.float64) / self.lookahead)
+        return np.clip(self.gain * err, -1.0, 1.0)
+
+    def predict(self, observation: np.ndarray, state: np.ndarray | None = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, np.ndarray]:
+        obs, single = _batch(observation)
+        clock = _clock(state, episode_start, len(obs))
+        act = self.gait_policy.actions_at(clock).astype(np.float64)
+        c = self.steering(obs)[:, None]
+        left, right = act[:, 0::2], act[:, 1::2]
+        act[:, 1::2] = np.where(c > 0, right + c * (1.0 - right), right)
+        act[:, 0::2] = np.where(c < 0, left - c * (1.0 - left), left)
+        act = act.astype(np.float32)
+        return (act[0] if single else act), clock + 1
 
 
 def preset_policy(name: str, params: RobotParams, dt: float) -> GaitPolicy:

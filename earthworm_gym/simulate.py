@@ -194,8 +194,9 @@ def simulate(
         _, plan2 = relaxed_state(params, initial_pose)
         rec_s[0] = params.length_relaxed
         rec_sd = np.zeros_like(rec_s)
+        sound = np.ones(2 * n)  # every actuator at its full speed limit
         for t in range(T):
-            set_targets(plan2, tg2[t], params.actuator_speed, params.actuator_accel)
+            set_targets(plan2, tg2[t], params.actuator_speed, params.actuator_accel, sound)
             advance(plan2, dt_control)
             shape_at(plan2, 0.0, params.actuator_accel, rec_s[t + 1], rec_sd[t + 1])
         # head angular velocity from the recorded angular momentum: w = (L - k) / I

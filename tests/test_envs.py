@@ -34,14 +34,16 @@ from earthworm_gym.envs import (  # noqa: E402
 from earthworm_gym.envs.base import EarthwormEnv  # noqa: E402
 from earthworm_gym.envs.core import wrap_angle  # noqa: E402
 from earthworm_gym.envs.options import EnvOptions  # noqa: E402
-from earthworm_gym.envs.registration import STRAIGHT_TERRAIN  # noqa: E402
+from earthworm_gym.envs.registration import STRAIGHT_FAULTS, STRAIGHT_TERRAIN  # noqa: E402
 from earthworm_gym.params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP  # noqa: E402
 
 CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
            "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv,
            # the registered defaults of StraightTerrain-v0 on the class
            "earthworm_gym/StraightTerrain-v0": functools.partial(StraightEnv,
-                                                                 terrain=STRAIGHT_TERRAIN)}
+                                                                 terrain=STRAIGHT_TERRAIN),
+           "earthworm_gym/StraightFault-v0": functools.partial(StraightEnv,
+                                                               actuator_faults=STRAIGHT_FAULTS)}
 PARAMS = RobotParams.default()
 N_ACT = 2 * PARAMS.n_segments
 

@@ -243,7 +243,7 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     plates = np.empty((T, B, n + 1, 2))
     for t in range(T):
         step_batch(phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
-                   0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact,
+                   np.ones((B, 2 * n)), 0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact,
                    s, sdot, beta, plate_xy, head, *flat_floor(B))
         states[t] = body
         plates[t] = plate_xy
@@ -278,7 +278,8 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
         grids, geoms, _ = flat_floor()
         ref = np.empty((T, 6))
         for t in range(T):
-            set_targets(plan, targets[t], params.actuator_speed, params.actuator_accel)
+            set_targets(plan, targets[t], params.actuator_speed, params.actuator_accel,
+                        np.ones(2 * n))
             for _ in range(n_sub):
                 if model == "dynamic":
                     dynamic_step(p, body, plan, h, ws, grids[0], geoms[0])
@@ -306,7 +307,7 @@ def test_more_segments_than_the_kernels_hold_raise():
     B, n = 1, MAX_SEGMENTS + 1
     with pytest.raises(ValueError, match=rf"\[1, {MAX_SEGMENTS}\] \(earthworm_gym.params.MAX_SEGMENTS"):
         step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)), np.zeros((B, 2 * n, 12)),
-                   np.zeros((B, 2 * n)), 0.0025, 1, MODELS["dynamic"], np.zeros(B),
+                   np.zeros((B, 2 * n)), np.ones((B, 2 * n)), 0.0025, 1, MODELS["dynamic"], np.zeros(B),
                    np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),
                    np.empty((B, 2 * n)), np.empty((B, n + 1)), np.empty((B, n + 1, 2)),
                    np.empty((B, 6)), *flat_floor(B))

@@ -270,6 +270,7 @@ def test_the_entry_name_is_unique():
 
 # --------------------------------------------------------------------------- reset options
 ALLOWED = {"earthworm_gym/Straight-v0": [], "earthworm_gym/StraightTerrain-v0": [],
+           "earthworm_gym/StraightFault-v0": ["actuator_fault"],  # the robots' (faults)
            "earthworm_gym/Turn-v0": ["target_heading"], "earthworm_gym/Turn-v1": ["target_heading"],
            "earthworm_gym/Waypoint-v0": ["waypoints"], STAY.id: ["origin"]}
 
@@ -277,7 +278,9 @@ ALLOWED = {"earthworm_gym/Straight-v0": [], "earthworm_gym/StraightTerrain-v0": 
 def test_every_id_declares_its_reset_options():
     assert set(ALLOWED) == set(ALL_IDS)
     for env_id in ALL_IDS:
-        assert list(entry_for(env_id).task_class.reset_options) == ALLOWED[env_id]
+        env = gym.make(env_id).unwrapped
+        assert [*entry_for(env_id).task_class.reset_options,
+                *env._robots.reset_options] == ALLOWED[env_id]
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)

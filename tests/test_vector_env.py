@@ -27,22 +27,26 @@ from earthworm_gym.envs import (  # noqa: E402
     WaypointEnv,
     WaypointVectorEnv,
 )
-from earthworm_gym.envs.registration import STRAIGHT_TERRAIN  # noqa: E402
+from earthworm_gym.envs.registration import STRAIGHT_FAULTS, STRAIGHT_TERRAIN  # noqa: E402
 
 SINGLE = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": TurnEnv,
           "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv,
           # StraightTerrain-v0: the class with the id's registered terrain
           "earthworm_gym/StraightTerrain-v0": functools.partial(StraightEnv,
-                                                                terrain=STRAIGHT_TERRAIN)}
+                                                                terrain=STRAIGHT_TERRAIN),
+          "earthworm_gym/StraightFault-v0": functools.partial(StraightEnv,
+                                                              actuator_faults=STRAIGHT_FAULTS)}
 VECTOR = {"earthworm_gym/Straight-v0": StraightVectorEnv, "earthworm_gym/Turn-v0": TurnVectorEnv,
           "earthworm_gym/Turn-v1": TurnV1VectorEnv, "earthworm_gym/Waypoint-v0": WaypointVectorEnv,
-          "earthworm_gym/StraightTerrain-v0": StraightVectorEnv}
+          "earthworm_gym/StraightTerrain-v0": StraightVectorEnv,
+          "earthworm_gym/StraightFault-v0": StraightVectorEnv}
 # task settings under which episodes also *terminate* within a few steps (Turn: a target a
 # fraction of a degree away; Waypoint: waypoints a few cm apart), besides truncating (Turn-v1:
 # random actions hardly turn the body, so a tighter tolerance lets some episodes truncate)
 QUICK_END = {
     "earthworm_gym/Straight-v0": {},
     "earthworm_gym/StraightTerrain-v0": {},
+    "earthworm_gym/StraightFault-v0": {},
     "earthworm_gym/Turn-v0": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
     "earthworm_gym/Turn-v1": dict(turn_range_deg=(0.5, 1.0), success_tolerance_deg=0.5,
                                   success_hold_time=0.2),

@@ -23,7 +23,12 @@ from agents.gait_search import gait_from_dict, gait_to_dict
 from agents.tasks import BaselineSpec, task_spec
 from earthworm_gym.gaits import Gait, preset
 from earthworm_gym.params import RobotParams
-from earthworm_gym.policies import GaitPolicy, TurnController, WaypointController
+from earthworm_gym.policies import (
+    GaitPolicy,
+    HeadingFeedbackController,
+    TurnController,
+    WaypointController,
+)
 
 __all__ = ["SEARCH_RESULTS", "Baseline", "baseline_policies", "gait_from_dict", "gait_to_dict",
            "search_cache_path", "searched_gaits"]
@@ -163,6 +168,12 @@ def _waypoint_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
     return WaypointController(gaits[0], gaits[1], params, dt, observation_names), None
 
 
+def _heading_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
+                        observation_names: Sequence[str]) -> tuple[Any, float | None]:
+    return (HeadingFeedbackController(gaits[0], params, dt, observation_names),
+            gaits[0].period_for(params))
+
+
 #: controller (:data:`agents.tasks.CONTROLLERS`) -> (the class name its labels are wrapped
 #: in, none for the bare gait; ``(gaits, params, dt, observation_names) -> (policy, period
 #: s or None)``).
@@ -170,6 +181,7 @@ _CONTROLLERS: dict[str, tuple[str | None, Callable[..., tuple[Any, float | None]
     "gait": (None, _gait_policy),
     "turn": (TurnController.__name__, _turn_controller),
     "waypoint": (WaypointController.__name__, _waypoint_controller),
+    "heading": (HeadingFeedbackController.__name__, _heading_controller),
 }
 
 

@@ -169,7 +169,8 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options`` may hold the task's overrides (the keys of its
         ``reset_options``, see the task's docs; another key raises ``ValueError``)."""
-        options = check_reset_options(options, self.task_class.reset_options)
+        options = check_reset_options(options, (*self.task_class.reset_options,
+                                                 *self._robots.reset_options))
         super().reset(seed=seed)
         self._robots.rngs[0] = self.np_random
         obs, info = self._robots.reset(np.zeros(1, dtype=np.int64), options or None)

@@ -36,6 +36,8 @@ from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
 from .. import checks
+from ..faults import INFO_COLUMNS as FAULT_INFO_COLUMNS
+from ..faults import ActuatorFault, fault_from_spec
 from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.actuator import command_targets
 from ..physics.dynamics import (
@@ -226,7 +228,8 @@ class RobotBatch:
 
     Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
     coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the actuator-speed
-    factor, the start heading, the terrain (a generator's field), then the task's goal
+    factor, the start heading, the terrain (a generator's field), the actuator fault (a
+    generator's, :class:`~earthworm_gym.faults.FaultGenerator`), then the task's goal
     draws.
 
     State arrays (row i = robot i): ``phys`` (B, N_PARAMS) parameter rows, ``body`` (B, 6)
@@ -292,6 +295,15 @@ class RobotBatch:
         self.last_action = np.ones((B, 2 * n))  # clipped action of the last step; +1 = relaxed
         self._action = np.ones((B, 2 * n))  # spare buffer, swapped with last_action
         self.targets = np.full((B, 2 * n), self.l_max)
+        # actuator faults (earthworm_gym.faults): each actuator's speed-limit fraction, and
+        # the stuck actuators with the targets they hold; fault_of[i] is robot i's fault
+        self.faults = faults = options.actuator_faults
+        self.speed = np.ones((B, 2 * n))
+        self.fault_of: list[ActuatorFault | None] = [None] * B
+        if faults is not None:
+            self._stuck = np.zeros((B, 2 * n), dtype=bool)
+            self._stuck_targets = np.full((B, 2 * n), self.l_max)
+            self._fault_info = np.zeros((B, len(FAULT_INFO_COLUMNS)))
         self.dissipation = np.zeros(B)
         self._change_sq = np.zeros(B)  # squared command change of the last step
         self._terms = np.zeros((B, len(task.reward_terms)))  # the task's reward terms
@@ -312,8 +324,12 @@ class RobotBatch:
         self.field_of = np.arange(B) if self._terrain_generator else np.zeros(B, dtype=np.int64)
         self._floor_draws: list[FieldDraw | None] = [None] * B
         self.plate_friction = np.ones((B, n + 1)) if terrain is not None else None
-        if terrain is not None:  # kernels.assemble's task_info: task values, plate factors
-            self._task_and_floor_info = np.empty((B, task.info_values.shape[1] + n + 1))
+        # kernels.assemble's task_info: the task's values, then the plates' friction factors
+        # (with a terrain), then the fault (with faults)
+        extra = (n + 1 if terrain is not None else 0) + \
+            (len(FAULT_INFO_COLUMNS) if faults is not None else 0)
+        self._task_info_full = np.empty((B, task.info_values.shape[1] + extra)) \
+            if extra else None
         self.is_reset = np.zeros(B, dtype=bool)
         self._ready = False  # all robots reset at least once
         # step counting: robot i is steps[i] = global_step - episode_start[i] into its episode
@@ -342,14 +358,18 @@ class RobotBatch:
         task_keys = [name for name, _ in task.info_columns]
         if terrain is not None:
             task_keys += [f"friction_factor_{i}" for i in range(1, n + 2)]
+        if faults is not None:
+            task_keys += [name for name, _ in FAULT_INFO_COLUMNS]
         self.info_keys: tuple[str, ...] = (
             ("reward_ctrl", *task.reward_terms, *INFO_POSE, "dissipation", *task_keys))
         first_task = len(self.info_keys) - len(task_keys)
         self._reset_columns = np.array(
             [self.info_keys.index(k) for k in INFO_POSE] + list(range(first_task,
                                                                       len(self.info_keys))))
-        self._typed_info = tuple((name, kind) for name, kind in task.info_columns
-                                 if kind is not float)
+        self._typed_info = tuple(
+            (name, kind) for name, kind in (*task.info_columns,
+                                            *(FAULT_INFO_COLUMNS if faults is not None else ()))
+            if kind is not float)
         self._make_info_display()
 
     # The info builder is generated code (a function), which does not pickle: it is dropped
@@ -411,11 +431,15 @@ class RobotBatch:
             reward = np.empty(k)
         task = self.task
         task_info = task.info_values
-        if self.plate_friction is not None:  # the task's values, then the plates' factors
-            task_info = self._task_and_floor_info
+        if self._task_info_full is not None:  # the task's values, plate factors, fault
+            task_info = self._task_info_full
             k = task.info_values.shape[1]
             task_info[:, :k] = task.info_values
-            task_info[:, k:] = self.plate_friction
+            if self.plate_friction is not None:
+                task_info[:, k:k + self.n_segments + 1] = self.plate_friction
+                k += self.n_segments + 1
+            if self.faults is not None:
+                task_info[:, k:] = self._fault_info
         assemble(rows, self.s, self.sdot, self.beta, self.head, self.body, self.dissipation,
                  self._change_sq, self.global_step, self.episode_start, self._terms,
                  task.goal_obs, task_info, self._scales, self._clock_factor,
@@ -490,6 +514,12 @@ class RobotBatch:
         ``{key: (len(idx),)}`` (pose and task state).
         """
         idx = np.asarray(idx, dtype=np.int64)
+        # a fault given in the options replaces the draws (the same for every robot reset)
+        given_fault = options is not None and "actuator_fault" in options
+        if given_fault:
+            fault = fault_from_spec("options['actuator_fault']", options["actuator_fault"])
+            if fault is not None:
+                fault.check_segments(self.n_segments)
         for i in idx:
             rng = self.rngs[i]
             if rng is None:
@@ -508,6 +538,11 @@ class RobotBatch:
                 else rng.uniform(-math.pi, math.pi)
             if self._terrain_generator:
                 self._set_floor(i, self.terrain.draw(rng, heading))
+            if self.faults is not None:
+                if not given_fault:
+                    fault = self.faults if isinstance(self.faults, ActuatorFault) else \
+                        self.faults.draw(rng, self.n_segments)
+                self._set_fault(i, fault)
             body, plan = relaxed_state(self.params, (0.0, 0.0, heading))
             self.phys[i] = row
             self.body[i] = body
@@ -543,6 +578,31 @@ class RobotBatch:
         self.grids[i, :size, 0] = draw.payload
         self.geoms[i] = draw.geom
         self._floor_draws[i] = draw
+
+    @property
+    def reset_options(self) -> tuple[str, ...]:
+        """The reset options the robots read (besides the task's): ``actuator_fault`` when
+        built with ``actuator_faults``."""
+        return ("actuator_fault",) if self.faults is not None else ()
+
+    def _set_fault(self, i: int, fault: ActuatorFault | None) -> None:
+        """Robot i's fault for its episode (None: sound): the speed fractions, the stuck
+        actuators with the targets of their held commands (mapped as ``command_targets``
+        maps commands), and the info values."""
+        self.fault_of[i] = fault
+        self.speed[i] = 1.0
+        self._stuck[i] = False
+        if fault is None:
+            self._fault_info[i] = 0.0
+            return
+        self._fault_info[i] = fault.info_values
+        for k in fault.actuators:
+            if fault.kind == "slow":
+                self.speed[i, k] = fault.value
+            else:
+                t = self.l_max - (1.0 - fault.value) * (0.5 * (self.l_max - self.l_min))
+                self._stuck[i, k] = True
+                self._stuck_targets[i, k] = t if t > self.l_min else self.l_min
 
     def floor_of(self, i: int) -> FrictionField | FieldDraw | None:
         """The floor under robot i: the fixed field, the draw of its episode (a
@@ -599,11 +659,13 @@ class RobotBatch:
                                self.l_min, self.l_max):
             raise nonfinite_action_error(actions.reshape(shown_shape or actions.shape))
         self._action, self.last_action = self.last_action, a
+        if self.faults is not None:  # stuck actuators hold their lengths, whatever commanded
+            np.copyto(self.targets, self._stuck_targets, where=self._stuck)
 
         # the physics, then the observables (s, sdot, beta, plate_xy, head), in one call:
         # one robot on this thread (no parallel launch, bit-identical), a batch in parallel
         kernel = step_serial if self._serial else step_batch
-        kernel(self.phys, self.body, self.plan, self.targets, self.h, self.n_sub,
+        kernel(self.phys, self.body, self.plan, self.targets, self.speed, self.h, self.n_sub,
                self._model_id, self.dissipation, self.smoothed_steps, self.contact,
                self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids, self.geoms,
                self.field_of)

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from .. import checks
+from ..faults import faults_from_spec
 from ..params import RobotParams
 from ..physics.dynamics import MODELS
 from ..terrain import terrain_from_spec, terrain_model_error
@@ -96,6 +97,12 @@ class EnvOptions:
         "the floor (`earthworm_gym.terrain`, dynamic model only): a fixed friction field, or "
         "a generator drawn per robot and episode from its seeded generator; info then has "
         "`friction_factor_1..N`, the factor under each plate"))
+    actuator_faults: Any = dataclasses.field(default=None, metadata=_doc(
+        "None, ActuatorFault, FaultGenerator, str, dict",
+        "actuator faults (`earthworm_gym.faults`): one fixed fault, or a generator drawn per "
+        'robot and episode (`"default"`: one fault in 4 of 5 episodes, stuck or slowed); '
+        "`reset(options={'actuator_fault': ...})` fixes an episode's; info then has "
+        "`fault_segment`, `fault_side`, `fault_kind`, `fault_value`"))
     ctrl_cost_weight: float = dataclasses.field(default=1e-3, metadata=_doc(
         "float", "weight of `reward_ctrl`, >= 0"))
     gait_clock_period: float | None = dataclasses.field(default=None, metadata=_doc(
@@ -126,6 +133,9 @@ class EnvOptions:
         error = terrain_model_error(self.model, self.terrain)
         if error is not None:
             raise ValueError(error)
+        faults = faults_from_spec(self.actuator_faults)
+        set_(self, "actuator_faults", None if faults is None else
+             faults.check_segments(self.params.n_segments))
         set_(self, "ctrl_cost_weight", checks.non_negative("ctrl_cost_weight",
                                                            self.ctrl_cost_weight))
         if self.gait_clock_period is not None:

@@ -8,13 +8,17 @@ when this module is imported (that is on ``import earthworm_gym``).
 | ``earthworm_gym/Turn-v0`` | ``TurnEnv`` | ``TurnVectorEnv`` | 600 (60 s) |
 | ``earthworm_gym/Waypoint-v0`` | ``WaypointEnv`` | ``WaypointVectorEnv`` | 1000 (100 s) |
 | ``earthworm_gym/StraightTerrain-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
+| ``earthworm_gym/StraightFault-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
 
 (seconds at the default dt = 0.1 s.) Turn-v1 scores the body heading (the plates' mean
 heading) where Turn-v0 scores the head plate's; v0 stays registered, unchanged, for the
 policies trained on it. StraightTerrain-v0 is Straight on random terrain: each episode,
 each robot draws a field of friction patches or of stripes across its path
 (:data:`STRAIGHT_TERRAIN`, :mod:`earthworm_gym.terrain`), for training robust gaits; its
-``terrain`` keyword argument replaces that default.
+``terrain`` keyword argument replaces that default. StraightFault-v0 is Straight with
+failing actuators: in 4 episodes of 5 one actuator fault, stuck or slowed
+(:data:`STRAIGHT_FAULTS`, :mod:`earthworm_gym.faults`), for training control that holds
+the line; its ``actuator_faults`` keyword argument replaces that default.
 
 A task is its module (Numba kernels, a :class:`~earthworm_gym.envs.core.Task`, an
 :class:`~earthworm_gym.envs.base.EarthwormEnv` subclass) plus one :class:`EnvEntry` given
@@ -56,11 +60,17 @@ __all__ = ["BUILTIN_ENTRIES", "CONTROLLERS", "ENV_IDS", "GOALS", "REGISTRY", "ST
 #: (0.3 and 1.5, 0.3 m wide) across the path, with equal probability.
 STRAIGHT_TERRAIN = {"kind": "mixture", "of": [{"kind": "patches"}, {"kind": "stripes"}]}
 
+#: StraightFault-v0's actuator faults: in 4 episodes of 5 one actuator fault
+#: (``earthworm_gym.faults.FaultGenerator``'s defaults: any segment, left, right or both
+#: sides, stuck at a command uniform in [-1, 1] or slowed to 0.2-0.8 of its speed).
+STRAIGHT_FAULTS = {"probability": 0.8}
+
 #: Hand-designed controllers a baseline can use (``earthworm_gym.policies``) -> the number
 #: of gaits each takes: ``gait`` (``GaitPolicy``, one open-loop gait), ``turn``
 #: (``TurnController``, a left-turning gait and its mirror), ``waypoint``
-#: (``WaypointController``, a straight gait, a left-turning gait and its mirror).
-CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2})
+#: (``WaypointController``, a straight gait, a left-turning gait and its mirror), ``heading``
+#: (``HeadingFeedbackController``, a straight gait steered back onto the goal axis).
+CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2, "heading": 1})
 #: Kinds of goal a task sets, as the evaluation's trajectory plot draws them: ``axis``
 #: (move along the start heading), ``heading`` (turn to a target heading), ``waypoints``
 #: (reach a sequence of waypoints).
@@ -357,6 +367,13 @@ _WAYPOINT_EVALUATION = Evaluation(
     threshold=Threshold(0.9),  # the success rate the recipe aims at
 )
 
+# StraightFault-v0: Straight's metrics and baselines, and the closed-loop hand-designed
+# baseline: the best straight gait with heading feedback (docs/results.md, faults)
+_STRAIGHT_FAULT_EVALUATION = dataclasses.replace(
+    _STRAIGHT_EVALUATION,
+    baselines=(*_STRAIGHT_EVALUATION.baselines,
+               BaselineSpec("heading_feedback", "heading", ("straight",), optimized=True)))
+
 #: The package's own entries, in the order of the table above.
 BUILTIN_ENTRIES = (
     EnvEntry("earthworm_gym/Straight-v0", straight.StraightEnv, straight.MAX_EPISODE_STEPS,
@@ -370,6 +387,9 @@ BUILTIN_ENTRIES = (
     EnvEntry("earthworm_gym/StraightTerrain-v0", straight.StraightEnv,
              straight.MAX_EPISODE_STEPS, kwargs={"terrain": STRAIGHT_TERRAIN},
              name="straight_terrain", evaluation=_STRAIGHT_TERRAIN_EVALUATION),
+    EnvEntry("earthworm_gym/StraightFault-v0", straight.StraightEnv,
+             straight.MAX_EPISODE_STEPS, kwargs={"actuator_faults": STRAIGHT_FAULTS},
+             name="straight_fault", evaluation=_STRAIGHT_FAULT_EVALUATION),
 )
 
 #: The package's registered ids.

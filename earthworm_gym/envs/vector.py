@@ -151,7 +151,8 @@ class EarthwormVectorEnv(VectorEnv):
         ``ValueError``.
         """
         B = self.num_envs
-        options = check_reset_options(options, ("reset_mask", *self.task.reset_options))
+        options = check_reset_options(options, ("reset_mask", *self.task.reset_options,
+                                                 *self._robots.reset_options))
         seeds = seeds_for(seed, B)
         mask = options.pop("reset_mask", None)
         if mask is None:

@@ -113,16 +113,18 @@ def plans_at_rest(plan, length: float) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def set_targets(plan, targets, v_max: float, a_max: float) -> None:
+def set_targets(plan, targets, v_max: float, a_max: float, speed) -> None:
     """Re-plan every actuator whose target changed; ``targets`` is (2n,) in metres.
 
-    An unchanged target keeps its plan: the time-optimal profile from any point of
-    itself is itself, and keeping it keeps a robot at rest exactly at rest.
+    ``speed`` (2n,): each actuator's speed limit as a fraction of ``v_max`` (1 for a sound
+    actuator, less for one slowed by a fault; ``earthworm_gym.faults``). An unchanged
+    target keeps its plan: the time-optimal profile from any point of itself is itself,
+    and keeping it keeps a robot at rest exactly at rest.
     """
     for k in range(plan.shape[0]):
         if targets[k] != plan[k, PLAN_TARGET]:
             x, v, _ = plan_state(plan[k], plan[k, PLAN_TAU], a_max)
-            make_plan(plan[k], x, v, targets[k], v_max, a_max)
+            make_plan(plan[k], x, v, targets[k], v_max * speed[k], a_max)
 
 
 @njit(cache=True, error_model="numpy")

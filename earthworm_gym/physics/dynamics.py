@@ -426,9 +426,9 @@ def make_contact_state(batch: int, n: int) -> np.ndarray:
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
-               smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
-               field_of) -> None:
+def step_batch(phys, body, plan, targets, speed, h: float, n_sub: int, model: int,
+               dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+               geoms, field_of) -> None:
     """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
 
     Parameters
@@ -436,6 +436,7 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     phys : (B, N_PARAMS) packed parameters, one row per robot (domain randomisation).
     body : (B, 6) in/out robot states. plan : (B, 2n, 12) in/out actuator plans.
     targets : (B, 2n) actuator targets (m) held over the interval.
+    speed : (B, 2n) each actuator's speed limit as a fraction of the row's v_max (1: sound).
     dissipation : (B,) out: friction energy of the interval (J).
     smoothed_steps : (B,) out: steps whose friction solve ended on an inexact solution,
         its last resort (a diagnostic: no known drive gets there,
@@ -455,15 +456,15 @@ def step_batch(phys, body, plan, targets, h: float, n_sub: int, model: int, diss
     check_floor(grids, geoms, field_of, body.shape[0])
     for bi in prange(body.shape[0]):
         # the index as int64 (prange's is unsigned): step_serial's signature, one compile
-        _advance_robot(np.int64(bi), phys, body, plan, targets, h, n_sub, model, dissipation,
-                       smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
-                       field_of)
+        _advance_robot(np.int64(bi), phys, body, plan, targets, speed, h, n_sub, model,
+                       dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
+                       grids, geoms, field_of)
 
 
 @njit(cache=True, error_model="numpy")
-def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dissipation,
-                smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
-                field_of) -> None:
+def step_serial(phys, body, plan, targets, speed, h: float, n_sub: int, model: int,
+                dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+                geoms, field_of) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
     environment) it saves the launch and the thread-mask calls around it
@@ -471,15 +472,15 @@ def step_serial(phys, body, plan, targets, h: float, n_sub: int, model: int, dis
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
     for bi in range(body.shape[0]):
-        _advance_robot(bi, phys, body, plan, targets, h, n_sub, model, dissipation,
-                       smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
-                       field_of)
+        _advance_robot(bi, phys, body, plan, targets, speed, h, n_sub, model,
+                       dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
+                       grids, geoms, field_of)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, model: int,
-                   dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
-                   geoms, field_of) -> None:
+def _advance_robot(bi: int, phys, body, plan, targets, speed, h: float, n_sub: int,
+                   model: int, dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy,
+                   head, grids, geoms, field_of) -> None:
     """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables.
     Compiled once and called by both :func:`step_batch` and :func:`step_serial` (one call
     per robot and control interval); the physics steps are inlined into it by LLVM."""
@@ -490,7 +491,7 @@ def _advance_robot(bi: int, phys, body, plan, targets, h: float, n_sub: int, mod
     for k in range(K):
         code[k] = contact[bi, k]
         lam[k] = contact[bi, K + k]
-    set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX])
+    set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX], speed[bi])
     e = 0.0
     bad = 0
     grid = grids[field_of[bi]]
@@ -529,6 +530,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     n = plan.shape[0] // 2
     check_segments(n)
     ws = stack_workspace(n)
+    speed = np.ones(2 * n)  # sound actuators
     s = np.empty(2 * n)
     sd = np.empty(2 * n)
     vmax = p[P_V_MAX]
@@ -543,7 +545,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     e = 0.0
     endings[:] = 0
     for t in range(targets.shape[0]):
-        set_targets(plan, targets[t], vmax, amax)
+        set_targets(plan, targets[t], vmax, amax, speed)
         for _ in range(n_sub):
             if model == MODEL_KINEMATIC:
                 e += kinematic_step(p, body, plan, h, ws)
@@ -619,6 +621,7 @@ def explicit_rollout(p, y, plan, targets, h: float, n_sub: int, eps: float, reco
     n = plan.shape[0] // 2
     check_segments(n)
     ws = stack_workspace(n)
+    speed = np.ones(2 * n)  # sound actuators
     k1 = np.empty(7)
     k2 = np.empty(7)
     k3 = np.empty(7)
@@ -628,7 +631,7 @@ def explicit_rollout(p, y, plan, targets, h: float, n_sub: int, eps: float, reco
     kk = 1
     step = 0
     for t in range(targets.shape[0]):
-        set_targets(plan, targets[t], p[P_V_MAX], p[P_A_MAX])
+        set_targets(plan, targets[t], p[P_V_MAX], p[P_A_MAX], speed)
         for _ in range(n_sub):
             _explicit_rhs(p, plan, 0.0, y, eps, ws, k1)
             for i in range(7):

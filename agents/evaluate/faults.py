@@ -1,0 +1,258 @@
+"""Learned control against open-loop and feedback gaits on held-out actuator faults.
+
+    python -m agents.evaluate.faults --runs runs/straight_fault_s0 ... [--episodes 2]
+                                     [--seed 0] [--out eval_out/faults]
+    python -m agents.evaluate.faults --tune-feedback [--out DIR]
+
+The faults (:func:`earthworm_gym.faults.held_out_faults`): each actuator in turn stuck
+relaxed (+1), stuck contracted (-1) and at half its speed, 36 for the six-segment robot,
+and the sound robot. Each is a fixed ``actuator_faults`` of StraightFault-v0 (the training
+draws stuck commands and speed fractions from continuous ranges; these exact faults are
+never drawn), run for the registered 30 s on ``--episodes`` robots seeded ``seed ..``
+(start headings). Per policy and fault: the speed along the goal line (mm/s, the centre
+of mass past the start line / T) and the lateral drift (%, |offset| / distance, at the
+end), as ``agents.evaluate`` defines them.
+
+Policies, on the same episodes:
+
+* open-loop gaits: the CMA-ES straight gait (the 0.8 s square wave, which the grid search
+  also finds best), the robust CMA-ES gait of StraightTerrain-v0 and the presets
+  ``rectilinear`` and ``sidewinding``; the *best open-loop gait* is the one with the
+  highest mean speed over the faults (chosen on the held-out faults themselves: the
+  baseline's best chance);
+* the heading-feedback baseline (:class:`earthworm_gym.policies.HeadingFeedbackController`)
+  on the CMA-ES straight gait, its gain and look-ahead chosen by ``--tune-feedback`` on the
+  training distribution (StraightFault-v0's generator, episodes seeded from
+  :data:`TUNE_SEED`, not the held-out faults), recorded in :data:`FEEDBACK`;
+* each learned run's ``best_model.zip`` (or a shipped seed's ``model.zip``).
+
+Outputs in ``--out``: ``faults.json`` (every policy, fault and episode) and ``faults.md``
+(the per-fault table, the per-seed table with each seed's mean speed over the faults and
+worst drift, the IQM over seeds with its bootstrap interval, the ratios to the best
+open-loop gait and to the feedback baseline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import optimize_gait
+from agents.evaluate.aggregate import aggregate
+from agents.evaluate.learned import load_learned_policy
+from agents.evaluate.rollouts import run_episodes
+from earthworm_gym import gaits
+from earthworm_gym.faults import ActuatorFault, held_out_faults
+from earthworm_gym.params import RobotParams
+from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
+
+__all__ = ["FEEDBACK", "TASK", "TUNE_SEED", "evaluate_faults", "fault_metrics", "main",
+           "tune_feedback"]
+
+TASK = "straight_fault"
+#: The feedback baseline's gain (per rad) and look-ahead (body lengths), from
+#: ``--tune-feedback`` (docs/results.md, "Failing actuators").
+FEEDBACK = {"gain": 4.0, "lookahead_bl": 2.0}
+#: First seed of the tuning episodes (the held-out evaluation uses 0 ..).
+TUNE_SEED = 50_000
+TUNE_GRID = {"gain": (1.0, 2.0, 4.0, 8.0, 16.0), "lookahead_bl": (0.5, 1.0, 2.0, 4.0)}
+EPISODE_STEPS = 300  # the registered 30 s
+
+
+def _kwargs(fault: ActuatorFault | None) -> dict[str, Any]:
+    """StraightFault-v0's arguments for one fixed fault (None: the sound robot)."""
+    return {"actuator_faults": {"probability": 0.0} if fault is None else
+            {"segment": fault.segment, "side": fault.side, "kind": fault.kind,
+             "value": fault.value}}
+
+
+def fault_metrics(policy: Any, env_kwargs: Mapping[str, Any], episodes: int, seed: int,
+                  steps: int = EPISODE_STEPS) -> dict[str, list[float]]:
+    """``speed_mm_s`` and ``lateral_drift_pct`` of each of ``episodes`` episodes (lists)."""
+    ro = run_episodes(policy, TASK, env_kwargs, episodes, seed, steps)
+    distance = ro.last("forward_distance")
+    offset = ro.last("lateral_offset")
+    speed = 1e3 * distance / (ro.steps * ro.dt)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        drift = np.where(distance > 0, 100.0 * np.abs(offset) / distance, np.nan)
+    return {"speed_mm_s": speed.tolist(), "lateral_drift_pct": drift.tolist()}
+
+
+def _open_loop_gaits(params: RobotParams) -> dict[str, gaits.Gait]:
+    out = {}
+    for name in ("straight", "straight_terrain"):
+        result = optimize_gait.load_result(name)
+        if result is not None and result["best"]["gait_object"].n_segments == params.n_segments:
+            out["cmaes" if name == "straight" else "cmaes_terrain"] = \
+                result["best"]["gait_object"]
+    for name in ("rectilinear", "sidewinding"):
+        out[name] = gaits.preset(name, params)
+    return out
+
+
+def _names(params: RobotParams) -> tuple[str, ...]:
+    from agents.evaluate.rollouts import observation_names
+
+    return observation_names(TASK, {"params": params})
+
+
+def tune_feedback(episodes: int = 32, params: RobotParams | None = None,
+                  log: Any = print) -> list[dict[str, Any]]:
+    """The feedback baseline's grid (:data:`TUNE_GRID`) on StraightFault-v0's own fault
+    distribution, episodes seeded ``TUNE_SEED ..``: mean speed along the line, mean and
+    worst drift per setting, best first: the fastest of those whose every episode drifts
+    under 5 % (the bar the learned policies face), then the others by speed."""
+    params = params or RobotParams.default()
+    gait = _open_loop_gaits(params)["cmaes"]
+    names = _names(params)
+    rows = []
+    for gain in TUNE_GRID["gain"]:
+        for look in TUNE_GRID["lookahead_bl"]:
+            pol = HeadingFeedbackController(gait, params, 0.1, names, gain=gain,
+                                            lookahead_bl=look)
+            m = fault_metrics(pol, {"params": params}, episodes, TUNE_SEED)
+            rows.append({"gain": gain, "lookahead_bl": look,
+                         "speed_mm_s": float(np.mean(m["speed_mm_s"])),
+                         "lateral_drift_pct": float(np.nanmean(m["lateral_drift_pct"])),
+                         "worst_drift_pct": float(np.nanmax(m["lateral_drift_pct"]))})
+            log(f"gain {gain:g} lookahead {look:g}: {rows[-1]['speed_mm_s']:.2f} mm/s, "
+                f"drift {rows[-1]['lateral_drift_pct']:.2f} % (worst "
+                f"{rows[-1]['worst_drift_pct']:.2f} %)")
+    return sorted(rows, key=lambda r: (r["worst_drift_pct"] >= 5.0, -r["speed_mm_s"]))
+
+
+def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0,
+                    params: RobotParams | None = None, log: Any = print) -> dict[str, Any]:
+    """Every policy on the sound robot and on every held-out fault.
+
+    ``learned``: ``{name: policy}`` (``predict`` as SB3's). Returns ``faults`` (labels),
+    ``results[policy][fault label] = {speed_mm_s: [...], lateral_drift_pct: [...]}``,
+    ``open_loop`` and ``feedback`` (the baseline names) and ``learned`` (their names).
+    """
+    params = params or RobotParams.default()
+    names = _names(params)
+    policies: dict[str, Any] = {name: GaitPolicy(g, params, 0.1)
+                                for name, g in _open_loop_gaits(params).items()}
+    open_loop = list(policies)
+    policies["heading_feedback"] = HeadingFeedbackController(
+        _open_loop_gaits(params)["cmaes"], params, 0.1, names, **FEEDBACK)
+    policies.update(learned)
+    faults: list[ActuatorFault | None] = [None, *held_out_faults(params.n_segments)]
+    labels = ["sound" if f is None else f.label for f in faults]
+    results: dict[str, dict[str, Any]] = {}
+    for name, pol in policies.items():
+        results[name] = {}
+        for fault, label in zip(faults, labels, strict=True):
+            results[name][label] = fault_metrics(pol, {"params": params, **_kwargs(fault)},
+                                                 episodes, seed)
+        speeds = [np.mean(results[name][lb]["speed_mm_s"]) for lb in labels[1:]]
+        log(f"{name}: mean speed over the faults {np.mean(speeds):.2f} mm/s")
+    return {"faults": labels, "results": results, "open_loop": open_loop,
+            "feedback": "heading_feedback", "learned": list(learned), "episodes": episodes,
+            "seed": seed, "feedback_settings": dict(FEEDBACK)}
+
+
+def summarize(report: Mapping[str, Any], reps: int = 2000) -> dict[str, Any]:
+    """Per policy: mean speed over the faults (of the episode means), worst fault's speed,
+    worst drift; the best open-loop gait; the learned seeds' IQM with its interval and the
+    ratios to the best open-loop gait and to the feedback baseline."""
+    labels = report["faults"][1:]
+    out: dict[str, Any] = {"policies": {}}
+    for name, per_fault in report["results"].items():
+        speeds = np.array([np.mean(per_fault[lb]["speed_mm_s"]) for lb in labels])
+        drifts = np.array([np.nanmax(per_fault[lb]["lateral_drift_pct"]) for lb in labels])
+        out["policies"][name] = {
+            "sound_speed_mm_s": float(np.mean(per_fault["sound"]["speed_mm_s"])),
+            "mean_speed_mm_s": float(np.mean(speeds)), "worst_speed_mm_s": float(np.min(speeds)),
+            "worst_drift_pct": float(np.max(drifts)),
+            "faults_over_5pct": int(np.sum(drifts >= 5.0))}
+    pol = out["policies"]
+    best = max(report["open_loop"], key=lambda n: pol[n]["mean_speed_mm_s"])
+    out["best_open_loop"] = best
+    learned = report["learned"]
+    if learned:
+        per_seed = [pol[n]["mean_speed_mm_s"] for n in learned]
+        agg = aggregate(per_seed, reps=reps, rng=np.random.default_rng(0))
+        out["learned_aggregate"] = agg
+        out["iqm_over_best_open_loop"] = agg["iqm"] / pol[best]["mean_speed_mm_s"]
+        out["iqm_over_feedback"] = agg["iqm"] / pol[report["feedback"]]["mean_speed_mm_s"]
+    return out
+
+
+def markdown(report: Mapping[str, Any], summary: Mapping[str, Any]) -> str:
+    names = list(report["results"])
+    lines = [f"# StraightFault-v0: held-out actuator faults ({report['episodes']} episodes "
+             f"each, seeds {report['seed']}..; 30 s)", "",
+             "Speed along the goal line (mm/s) / worst lateral drift (%) per fault.", "",
+             "| fault | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for label in report["faults"]:
+        cells = []
+        for n in names:
+            m = report["results"][n][label]
+            cells.append(f"{np.mean(m['speed_mm_s']):.1f} / "
+                         f"{np.nanmax(m['lateral_drift_pct']):.1f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", "| policy | sound (mm/s) | mean over faults (mm/s) | worst fault (mm/s) | "
+              "worst drift (%) | faults with drift >= 5 % |", "|---|---|---|---|---|---|"]
+    for n in names:
+        p = summary["policies"][n]
+        lines.append(f"| {n} | {p['sound_speed_mm_s']:.2f} | {p['mean_speed_mm_s']:.2f} | "
+                     f"{p['worst_speed_mm_s']:.2f} | {p['worst_drift_pct']:.2f} | "
+                     f"{p['faults_over_5pct']} |")
+    lines += ["", f"Best open-loop gait on the faults: `{summary['best_open_loop']}`."]
+    if "learned_aggregate" in summary:
+        a = summary["learned_aggregate"]
+        lines += [f"Learned, {a['n']} seeds: IQM {a['iqm']:.2f} mm/s (95 % bootstrap interval "
+                  f"{a['iqm_ci'][0]:.2f} to {a['iqm_ci'][1]:.2f}), "
+                  f"{summary['iqm_over_best_open_loop']:.3f} x the best open-loop gait, "
+                  f"{summary['iqm_over_feedback']:.3f} x the heading-feedback baseline."]
+    return "\n".join(lines) + "\n"
+
+
+def _learned(paths: Sequence[str]) -> dict[str, Any]:
+    out = {}
+    for p in paths:
+        path = Path(p)
+        model = path / "best_model.zip" if path.is_dir() else path
+        if path.is_dir() and not model.exists():
+            model = path / "model.zip"
+        policy, _, _ = load_learned_policy(TASK, model)
+        out[path.name if path.is_dir() else path.stem] = policy
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", nargs="*", default=[],
+                    help="run folders (best_model.zip) or model zips of StraightFault-v0")
+    ap.add_argument("--episodes", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="eval_out/faults")
+    ap.add_argument("--tune-feedback", action="store_true",
+                    help="grid-search the feedback baseline's gain and look-ahead")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.tune_feedback:
+        rows = tune_feedback()
+        (out / "feedback_tuning.json").write_text(json.dumps(rows, indent=1))
+        print(f"best: {rows[0]}")
+        return 0
+    report = evaluate_faults(_learned(args.runs), args.episodes, args.seed)
+    summary = summarize(report)
+    (out / "faults.json").write_text(json.dumps({**report, "summary": summary}, indent=1,
+                                                default=float))
+    text = markdown(report, summary)
+    (out / "faults.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
