@@ -8,13 +8,16 @@ when this module is imported (that is on ``import earthworm_gym``).
 | ``earthworm_gym/Turn-v0`` | ``TurnEnv`` | ``TurnVectorEnv`` | 600 (60 s) |
 | ``earthworm_gym/Waypoint-v0`` | ``WaypointEnv`` | ``WaypointVectorEnv`` | 1000 (100 s) |
 | ``earthworm_gym/StraightTerrain-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
+| ``earthworm_gym/Command-v0`` | ``CommandEnv`` | ``CommandVectorEnv`` | 600 (60 s) |
 
 (seconds at the default dt = 0.1 s.) Turn-v1 scores the body heading (the plates' mean
 heading) where Turn-v0 scores the head plate's; v0 stays registered, unchanged, for the
 policies trained on it. StraightTerrain-v0 is Straight on random terrain: each episode,
 each robot draws a field of friction patches or of stripes across its path
 (:data:`STRAIGHT_TERRAIN`, :mod:`earthworm_gym.terrain`), for training robust gaits; its
-``terrain`` keyword argument replaces that default.
+``terrain`` keyword argument replaces that default. Command-v0 follows a commanded forward
+speed and yaw rate of the body that change at random times (or by a schedule given to
+``reset``).
 
 A task is its module (Numba kernels, a :class:`~earthworm_gym.envs.core.Task`, an
 :class:`~earthworm_gym.envs.base.EarthwormEnv` subclass) plus one :class:`EnvEntry` given
@@ -44,7 +47,7 @@ from typing import Any
 import gymnasium as gym
 
 from .. import checks
-from . import straight, turn, waypoint
+from . import command, straight, turn, waypoint
 from .base import EarthwormEnv
 from .vector import EarthwormVectorEnv, vector_env_class
 
@@ -370,6 +373,8 @@ BUILTIN_ENTRIES = (
     EnvEntry("earthworm_gym/StraightTerrain-v0", straight.StraightEnv,
              straight.MAX_EPISODE_STEPS, kwargs={"terrain": STRAIGHT_TERRAIN},
              name="straight_terrain", evaluation=_STRAIGHT_TERRAIN_EVALUATION),
+    EnvEntry("earthworm_gym/Command-v0", command.CommandEnv, command.MAX_EPISODE_STEPS,
+             name="command"),
 )
 
 #: The package's registered ids.

@@ -243,7 +243,11 @@ class RobotRenderer:
                 those before ``current`` are reached and drawn faded),
                 ``{"line": (origin (2,), direction rad)}`` (dashed start line through
                 ``origin`` across the direction of travel ``direction``, with a short
-                arrow along it).
+                arrow along it),
+                ``{"velocity": {"origin": (2,), "heading": rad, "command": (m/s, rad/s),
+                "measured": (m/s, rad/s), "label": str, "horizon": s}}`` (the paths the
+                commanded and the measured velocity would follow over ``horizon`` s,
+                default 3; ``label`` is added to the caption).
             text: optional caption drawn in the top-left corner.
             floor: the friction factor at world points, ``floor(x, y)`` (m; a
                 :class:`earthworm_gym.terrain.FrictionField`), shaded under the robot:
@@ -277,6 +281,11 @@ class RobotRenderer:
         self._draw_robot(canvas, xy, heading, lens)
         if heading_goal is not None:
             self._draw_heading_arrow(canvas, xy[0], heading_goal)
+        if goal is not None and "velocity" in goal:
+            velocity = goal["velocity"]
+            self._draw_velocity(canvas, velocity)
+            if velocity.get("label"):
+                text = f"{text}\n{velocity['label']}" if text else str(velocity["label"])
         self._draw_scale_bar(canvas)
         if text:
             self._draw_text(canvas, text)
@@ -340,9 +349,10 @@ class RobotRenderer:
             return None
         if not isinstance(goal, Mapping):
             raise ValueError(f"goal must be a dict or None, got {type(goal).__name__}")
-        if not any(key in goal for key in ("heading", "waypoints", "line")):
+        if not any(key in goal for key in ("heading", "waypoints", "line", "velocity")):
             raise ValueError(
-                f"goal must have a 'heading', 'waypoints' or 'line' key, got {sorted(goal)}"
+                f"goal must have a 'heading', 'waypoints', 'line' or 'velocity' key, got "
+                f"{sorted(goal)}"
             )
         if "waypoints" in goal:
             self._draw_waypoints(canvas, goal)
@@ -407,6 +417,36 @@ class RobotRenderer:
         for i in range(xy.shape[0]):
             colour = HEAD_PLATE_COLOUR if i == 0 else PLATE_COLOUR
             draw.line(canvas, colour, self._px(left_ends[i]), self._px(right_ends[i]), plate_width)
+
+    def _draw_velocity(self, canvas, velocity: Mapping[str, Any]) -> None:
+        """The paths the commanded and the measured velocity would follow over the next
+        ``horizon`` s (default 3): arcs of constant forward speed and yaw rate from
+        ``origin`` along ``heading``, the command in the goal colour, the measurement in
+        the trail colour, each with an arrow head."""
+        try:
+            origin = _as_array("goal['velocity']['origin']", velocity["origin"], (2,), "(2,)")
+            heading = float(velocity["heading"])
+            pairs = [(velocity["command"], GOAL_COLOUR), (velocity["measured"], TRAIL_COLOUR)]
+        except (KeyError, TypeError):
+            raise ValueError("goal['velocity'] must have 'origin' (2,), 'heading' rad, "
+                             "'command' and 'measured' (speed m/s, yaw rate rad/s)") from None
+        horizon = float(velocity.get("horizon", 3.0))
+        t = np.linspace(0.0, horizon, 31)
+        for (speed, rate), colour in pairs:
+            speed, rate = float(speed), float(rate)
+            if speed == 0.0 and rate == 0.0:
+                self._pygame.draw.circle(canvas, colour, self._px(origin), 5, width=2)
+                continue
+            psi = heading + rate * t
+            # chords of the arc (2 v / w) sin(w dt / 2) along the mid-step headings: exact
+            step = np.diff(t)
+            mid = heading + rate * (t[:-1] + 0.5 * step)
+            chord = speed * step * np.sinc(rate * step / (2 * np.pi))
+            path = origin + np.concatenate([[[0.0, 0.0]], np.cumsum(
+                np.stack([chord * np.cos(mid), chord * np.sin(mid)], axis=1), axis=0)])
+            self._pygame.draw.lines(canvas, colour, False, [self._px(p) for p in path], 3)
+            if np.hypot(*(path[-1] - origin)) > 0:
+                self._draw_arrow_head(canvas, path[-1], float(psi[-1]), colour)
 
     def _draw_heading_arrow(self, canvas, head: np.ndarray, direction: float) -> None:
         length = 1.5 * self.plate_radius * 2.0
