@@ -15,16 +15,21 @@ resets it. Observations may be one (D,) vector or a batch (N, D).
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from .checks import finite_real, positive
-from .gaits import Gait, preset
+from .checks import finite_real, non_negative, positive
+from .gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
 from .params import RobotParams
 
-__all__ = ["GaitPolicy", "TurnController", "WaypointController", "targets_to_action"]
+__all__ = ["COMMAND_LIBRARY_PATH", "CommandController", "GaitPolicy", "LibraryGait",
+           "TurnController", "WaypointController", "command_library", "targets_to_action"]
 
 
 def targets_to_action(targets: np.ndarray, params: RobotParams) -> np.ndarray:
@@ -277,6 +282,176 @@ class WaypointController(_SwitchingController):
         turning = np.where(straight, np.abs(bearing) > self.bearing,
                            np.abs(bearing) > 0.5 * self.bearing)
         return np.where(turning, np.where(bearing > 0, 1, 2), 0)
+
+
+#: The command controller's gait library (written by ``benchmarks/command_gaits.py --write``).
+COMMAND_LIBRARY_PATH = Path(__file__).resolve().parent / "data" / "command_gaits.json"
+
+_GAIT_TYPES: dict[str, type[Gait]] = {"DiscreteGait": DiscreteGait, "PhaseGait": PhaseGait,
+                                      "SegmentGait": SegmentGait}
+
+
+@dataclasses.dataclass(frozen=True)
+class LibraryGait:
+    """One gait of :class:`CommandController`'s library: the gait, its measured forward
+    speed of the body (m/s) and yaw rate of the body (rad/s) in steady state (Command-v0's
+    definitions), its friction power (W) and a label."""
+
+    gait: Gait
+    forward_speed: float
+    yaw_rate: float
+    power: float = math.nan
+    label: str = ""
+
+
+def _gait_from_dict(data: Mapping[str, Any]) -> Gait:
+    """A gait from its JSON description (``type`` and the dataclass fields)."""
+    kind = _GAIT_TYPES.get(data.get("type", ""))
+    if kind is None:
+        raise ValueError(f"gait type {data.get('type')!r}: must be one of {sorted(_GAIT_TYPES)}")
+    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()
+                   if k != "type"})
+
+
+def command_library(path: str | Path | None = None) -> list[LibraryGait]:
+    """The gait library of ``path`` (default :data:`COMMAND_LIBRARY_PATH`: the
+    grid-searched and CMA-ES gaits and their slowed versions, measured on the default
+    robot; docs/environments.md, "Command-v0")."""
+    data = json.loads(Path(COMMAND_LIBRARY_PATH if path is None else path).read_text())
+    return [LibraryGait(_gait_from_dict(e["gait"]), float(e["forward_speed"]),
+                        float(e["yaw_rate"]), float(e.get("power", math.nan)),
+                        str(e.get("label", ""))) for e in data["gaits"]]
+
+
+#: Columns CommandController reads (Command-v0's goal columns).
+_COMMAND_COLUMNS = ("command_forward_speed", "command_yaw_rate", "mean_forward_speed",
+                    "mean_yaw_rate")
+
+
+class CommandController:
+    """Command-v0 baseline: the library gait nearest the command, corrected by feedback
+    on the measured speeds.
+
+    The library (:func:`command_library`) holds gaits with their measured steady-state
+    forward speed ``v_g`` and yaw rate ``w_g`` of the body. Each step the controller forms
+    a reference ``(v_ref, w_ref) = (v_c + k_v I_v, w_c + k_w I_w)`` from the command
+    ``(v_c, w_c)`` and the integrals ``I = integral (command - measured) dt`` of the
+    errors of the window-averaged speeds Command-v0 observes (``mean_forward_speed``,
+    ``mean_yaw_rate``), and :meth:`lookup` picks the gait nearest it in
+    ``((v - v_g) / v_scale)^2 + ((w - w_g) / w_scale)^2`` (the scales: the library's
+    fastest speed and yaw rate). The integral of the yaw-rate error is the heading lag
+    behind the commanded heading, so its feedback steers the heading as
+    :class:`TurnController` does. The integrals restart at every command change and
+    integrate only once ``settle_s`` has passed since it (the measured means lag the gait
+    by the averaging window); each correction is clipped to ``max_correction`` of its
+    scale. A zero command relaxes the robot (friction holds it still).
+
+    As the other controllers, a gait runs to the end of its period before another takes
+    over; relaxing may interrupt it. ``state`` is ``(7, N)`` float64 per env: gait clock,
+    choice (-1 relaxed), steps since the command changed, ``I_v``, ``I_w``, and the last
+    command.
+
+    Parameters
+    ----------
+    params, dt : the robot and the control period (s). observation_names : the
+    environment's columns (those of Command-v0). library : the gaits (default: the
+    package's library). speed_gain, yaw_rate_gain : ``k_v``, ``k_w`` (1/s). settle_s :
+    s. max_correction : fraction of the scales.
+    """
+
+    RELAXED = -1
+    NO_GAIT = -2
+
+    def __init__(self, params: RobotParams, dt: float, observation_names: Sequence[str],
+                 library: Sequence[LibraryGait] | None = None, speed_gain: float = 0.3,
+                 yaw_rate_gain: float = 0.3, settle_s: float = 4.8,
+                 max_correction: float = 0.25) -> None:
+        self.params, self.dt = params, positive("dt", dt)
+        self.library = list(command_library() if library is None else library)
+        if not self.library:
+            raise ValueError("library: needs at least one gait")
+        names = list(observation_names)
+        missing = [c for c in _COMMAND_COLUMNS if c not in names]
+        if missing:
+            raise ValueError(f"observation_names lacks {missing} (Command-v0's goal columns)")
+        self._cols = [names.index(c) for c in _COMMAND_COLUMNS]
+        self.policies = [GaitPolicy(g.gait, params, self.dt) for g in self.library]
+        self._period_steps = np.array([p.period_steps for p in self.policies], dtype=np.int64)
+        self.speeds = np.array([g.forward_speed for g in self.library])
+        self.yaw_rates = np.array([g.yaw_rate for g in self.library])
+        self.speed_scale = max(float(np.max(np.abs(self.speeds))), 1e-12)
+        self.yaw_rate_scale = max(float(np.max(np.abs(self.yaw_rates))), 1e-12)
+        self.speed_gain = non_negative("speed_gain", speed_gain)
+        self.yaw_rate_gain = non_negative("yaw_rate_gain", yaw_rate_gain)
+        self.settle_steps = round(non_negative("settle_s", settle_s) / self.dt)
+        self.max_correction = non_negative("max_correction", max_correction)
+
+    def lookup(self, speed: Any, yaw_rate: Any) -> np.ndarray:
+        """Indices (N,) of the library gaits nearest the commands ``speed`` (m/s) and
+        ``yaw_rate`` (rad/s) (arrays (N,) or scalars; the first of equally near ones)."""
+        v = np.atleast_1d(np.asarray(speed, dtype=np.float64))
+        w = np.atleast_1d(np.asarray(yaw_rate, dtype=np.float64))
+        d = ((v[:, None] - self.speeds[None, :]) / self.speed_scale) ** 2 + \
+            ((w[:, None] - self.yaw_rates[None, :]) / self.yaw_rate_scale) ** 2
+        return np.argmin(d, axis=1)
+
+    def _correction(self, integral: np.ndarray, gain: float, scale: float) -> np.ndarray:
+        limit = self.max_correction * scale
+        return np.clip(gain * integral, -limit, limit)
+
+    def predict(self, observation: np.ndarray, state: np.ndarray | None = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, np.ndarray]:
+        obs, single = _batch(observation)
+        n = len(obs)
+        if state is None:
+            st = np.zeros((7, n))
+            st[1] = self.NO_GAIT
+            st[5:] = np.nan
+        else:
+            st = np.array(state, dtype=np.float64).reshape(7, -1)
+            if st.shape != (7, n):
+                raise ValueError(f"state must have shape (7, {n}), got {np.shape(state)}")
+        if episode_start is not None:
+            mask = np.asarray(episode_start, dtype=bool).reshape(n)
+            st[:, mask] = 0.0
+            st[1, mask] = self.NO_GAIT
+            st[5:, mask] = np.nan
+        length = self.params.body_length
+        o = obs.astype(np.float64)
+        cmd_v, cmd_w = o[:, self._cols[0]] * length, o[:, self._cols[1]]
+        mean_v, mean_w = o[:, self._cols[2]] * length, o[:, self._cols[3]]
+        changed = ~((cmd_v == st[5]) & (cmd_w == st[6]))
+        st[2:5, changed] = 0.0
+        st[5], st[6] = cmd_v, cmd_w
+        settled = st[2] >= self.settle_steps
+        st[3] += np.where(settled, self.dt * (cmd_v - mean_v), 0.0)
+        st[4] += np.where(settled, self.dt * (cmd_w - mean_w), 0.0)
+        # anti-windup: the integrals stop where their corrections are clipped
+        for row, gain, scale in ((3, self.speed_gain, self.speed_scale),
+                                 (4, self.yaw_rate_gain, self.yaw_rate_scale)):
+            if gain > 0:
+                limit = self.max_correction * scale / gain
+                st[row] = np.clip(st[row], -limit, limit)
+        v_ref = np.maximum(0.0, cmd_v + self._correction(st[3], self.speed_gain,
+                                                          self.speed_scale))
+        w_ref = cmd_w + self._correction(st[4], self.yaw_rate_gain, self.yaw_rate_scale)
+        proposed = np.where((cmd_v == 0.0) & (cmd_w == 0.0), self.RELAXED,
+                            self.lookup(v_ref, w_ref))
+        current = st[1].astype(np.int64)
+        clock = st[0].astype(np.int64)
+        running = current >= 0
+        mid_period = running & (clock % self._period_steps[np.where(running, current, 0)] != 0)
+        choice = np.where(mid_period & (proposed != self.RELAXED), current, proposed)
+        clock[choice != current] = 0
+        act = np.ones((n, 2 * self.params.n_segments), dtype=np.float32)  # relaxed
+        for g in np.unique(choice[choice >= 0]):
+            rows = choice == g
+            act[rows] = self.policies[g].actions_at(clock[rows])
+        st[0] = clock + 1
+        st[1] = choice
+        st[2] += 1
+        return (act[0] if single else act), st
 
 
 def preset_policy(name: str, params: RobotParams, dt: float) -> GaitPolicy:
