@@ -21,6 +21,7 @@ import earthworm_gym  # noqa: E402  (registers the ids)
 from earthworm_gym import RobotParams  # noqa: E402
 from earthworm_gym.envs import (  # noqa: E402
     ENV_IDS,
+    CommandEnv,
     EarthwormVectorEnv,
     StraightEnv,
     StraightVectorEnv,
@@ -41,7 +42,8 @@ CLASSES = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": Tu
            "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv,
            # the registered defaults of StraightTerrain-v0 on the class
            "earthworm_gym/StraightTerrain-v0": functools.partial(StraightEnv,
-                                                                 terrain=STRAIGHT_TERRAIN)}
+                                                                 terrain=STRAIGHT_TERRAIN),
+           "earthworm_gym/Command-v0": CommandEnv}
 PARAMS = RobotParams.default()
 N_ACT = 2 * PARAMS.n_segments
 
@@ -77,7 +79,8 @@ def gait_actions(name: str, n_steps: int, dt: float = 0.1) -> np.ndarray:
 @pytest.mark.parametrize("env_id,steps", [("earthworm_gym/Straight-v0", 300),
                                           ("earthworm_gym/Turn-v0", 600),
                                           ("earthworm_gym/Turn-v1", 600),
-                                          ("earthworm_gym/Waypoint-v0", 1000)])
+                                          ("earthworm_gym/Waypoint-v0", 1000),
+                                          ("earthworm_gym/Command-v0", 600)])
 def test_registered(env_id, steps):
     spec = gym.spec(env_id)
     assert spec.max_episode_steps == steps

@@ -271,7 +271,8 @@ def test_the_entry_name_is_unique():
 # --------------------------------------------------------------------------- reset options
 ALLOWED = {"earthworm_gym/Straight-v0": [], "earthworm_gym/StraightTerrain-v0": [],
            "earthworm_gym/Turn-v0": ["target_heading"], "earthworm_gym/Turn-v1": ["target_heading"],
-           "earthworm_gym/Waypoint-v0": ["waypoints"], STAY.id: ["origin"]}
+           "earthworm_gym/Waypoint-v0": ["waypoints"], "earthworm_gym/Command-v0": ["command", "schedule"],
+           STAY.id: ["origin"]}
 
 
 def test_every_id_declares_its_reset_options():

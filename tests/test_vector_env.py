@@ -17,6 +17,8 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 import earthworm_gym  # noqa: E402, F401  (registers the ids)
 from earthworm_gym.envs import (  # noqa: E402
     ENV_IDS,
+    CommandEnv,
+    CommandVectorEnv,
     EarthwormVectorEnv,
     StraightEnv,
     StraightVectorEnv,
@@ -33,10 +35,12 @@ SINGLE = {"earthworm_gym/Straight-v0": StraightEnv, "earthworm_gym/Turn-v0": Tur
           "earthworm_gym/Turn-v1": TurnV1Env, "earthworm_gym/Waypoint-v0": WaypointEnv,
           # StraightTerrain-v0: the class with the id's registered terrain
           "earthworm_gym/StraightTerrain-v0": functools.partial(StraightEnv,
-                                                                terrain=STRAIGHT_TERRAIN)}
+                                                                terrain=STRAIGHT_TERRAIN),
+          "earthworm_gym/Command-v0": CommandEnv}
 VECTOR = {"earthworm_gym/Straight-v0": StraightVectorEnv, "earthworm_gym/Turn-v0": TurnVectorEnv,
           "earthworm_gym/Turn-v1": TurnV1VectorEnv, "earthworm_gym/Waypoint-v0": WaypointVectorEnv,
-          "earthworm_gym/StraightTerrain-v0": StraightVectorEnv}
+          "earthworm_gym/StraightTerrain-v0": StraightVectorEnv,
+          "earthworm_gym/Command-v0": CommandVectorEnv}
 # task settings under which episodes also *terminate* within a few steps (Turn: a target a
 # fraction of a degree away; Waypoint: waypoints a few cm apart), besides truncating (Turn-v1:
 # random actions hardly turn the body, so a tighter tolerance lets some episodes truncate)
@@ -47,7 +51,12 @@ QUICK_END = {
     "earthworm_gym/Turn-v1": dict(turn_range_deg=(0.5, 1.0), success_tolerance_deg=0.5,
                                   success_hold_time=0.2),
     "earthworm_gym/Waypoint-v0": dict(waypoint_distance_range=(0.005, 0.02), reach_radius=0.05),
+    # Command never terminates; commands change every 0.3 s on average (draws within steps)
+    "earthworm_gym/Command-v0": dict(mean_command_interval=0.3),
 }
+#: ids whose episodes never terminate (only truncate)
+NEVER_TERMINATE = ("earthworm_gym/Straight-v0", "earthworm_gym/StraightTerrain-v0",
+                   "earthworm_gym/Command-v0")
 N_ACT = 12
 
 
@@ -120,7 +129,7 @@ def test_vector_equals_single_envs_through_autoresets(env_id):
     assert np.array_equal(obs, np.stack(single_obs))
     ends = step_alongside(vec, singles, limit, steps=45)
     assert sum(ends.values()) >= n  # at least one autoreset per robot on average
-    if env_id.startswith("earthworm_gym/Straight"):
+    if env_id in NEVER_TERMINATE:
         assert ends["truncated"] >= 2 * n and ends["terminated"] == 0
     else:
         assert ends["terminated"] > 0
@@ -170,9 +179,9 @@ def test_vector_equals_sync_vector_env_exactly(env_id, mode):
                 if seed == 5 and ra is not None:
                     assert np.array_equal(ra[0], rb[0])
                     assert_infos_equal(ra[1], rb[1])
-    # Straight never terminates, Waypoint's quick episodes always do, Turn has both
+    # Straight and Command never terminate, Waypoint's quick episodes always do, Turn has both
     assert (ends["truncated"] > 0) == (env_id != "earthworm_gym/Waypoint-v0"), ends
-    assert (ends["terminated"] > 0) == (not env_id.startswith("earthworm_gym/Straight")), ends
+    assert (ends["terminated"] > 0) == (env_id not in NEVER_TERMINATE), ends
     # partial reset with reset_mask resets only those robots, as SyncVectorEnv does
     mask = np.array([False, True, False])
     a, b = vec.reset(seed=3, options={"reset_mask": mask}), sync.reset(
