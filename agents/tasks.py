@@ -20,6 +20,8 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
 import earthworm_gym  # noqa: F401  (registers the environments)
 from earthworm_gym.envs.registration import (
     CONTROLLERS,
@@ -43,11 +45,18 @@ def _success(infos: Sequence[dict[str, Any]], dt: float) -> float:
     return float(bool(infos[-1].get("is_success", False)))
 
 
+def _tracking_reward(infos: Sequence[dict[str, Any]], dt: float) -> float:
+    """Command-v0: the mean over the episode's steps of ``reward_speed + reward_yaw_rate``
+    (the full tracking reward is their weights' sum, 1.5 at the defaults)."""
+    return float(np.mean([i["reward_speed"] + i["reward_yaw_rate"] for i in infos]))
+
+
 #: Training metric key (``Evaluation.training_metric``) -> ``function(infos of one episode,
 #: dt) -> value``, what ``agents.train`` logs per evaluation (the mean over episodes).
 TRAINING_METRICS: dict[str, Callable[[Sequence[dict[str, Any]], float], float]] = {
     "speed_mm_s": _speed_mm_s,
     "success_rate": _success,
+    "tracking_reward": _tracking_reward,
 }
 
 

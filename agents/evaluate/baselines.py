@@ -23,7 +23,12 @@ from agents.gait_search import gait_from_dict, gait_to_dict
 from agents.tasks import BaselineSpec, task_spec
 from earthworm_gym.gaits import Gait, preset
 from earthworm_gym.params import RobotParams
-from earthworm_gym.policies import GaitPolicy, TurnController, WaypointController
+from earthworm_gym.policies import (
+    CommandController,
+    GaitPolicy,
+    TurnController,
+    WaypointController,
+)
 
 __all__ = ["SEARCH_RESULTS", "Baseline", "baseline_policies", "gait_from_dict", "gait_to_dict",
            "search_cache_path", "searched_gaits"]
@@ -163,6 +168,11 @@ def _waypoint_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
     return WaypointController(gaits[0], gaits[1], params, dt, observation_names), None
 
 
+def _command_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
+                        observation_names: Sequence[str]) -> tuple[Any, float | None]:
+    return CommandController(params, dt, observation_names), None
+
+
 #: controller (:data:`agents.tasks.CONTROLLERS`) -> (the class name its labels are wrapped
 #: in, none for the bare gait; ``(gaits, params, dt, observation_names) -> (policy, period
 #: s or None)``).
@@ -170,6 +180,7 @@ _CONTROLLERS: dict[str, tuple[str | None, Callable[..., tuple[Any, float | None]
     "gait": (None, _gait_policy),
     "turn": (TurnController.__name__, _turn_controller),
     "waypoint": (WaypointController.__name__, _waypoint_controller),
+    "command": (CommandController.__name__, _command_controller),
 }
 
 
@@ -200,6 +211,8 @@ def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
         inner = "CMA-ES: " + " + ".join(
             f"{r['task']}{_floors_label(r)} ({r['evaluations']} evaluations, seed "
             f"{r['seed']}, period {r['best']['period']:.2f} s)" for r in results)
+    elif not spec.gaits:  # the controller brings its own gaits (CommandController's library)
+        gaits, inner = [], "gait library"
     else:
         gaits = [preset(name, params) for name in spec.gaits]
         inner = "preset " + " + ".join(spec.gaits)

@@ -158,6 +158,24 @@ def _path_ratio(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
     return ratio
 
 
+def _tracking_rms(ro: Rollout, measured: str, commanded: str) -> np.ndarray:
+    """(K,) RMS over each episode's steps of the window mean after step t minus the
+    command in force during it (the one after step t - 1)."""
+    d, n = ro.data, ro.steps
+    return np.array([math.sqrt(np.mean((d[measured][1:n[i] + 1, i]
+                                        - d[commanded][:n[i], i]) ** 2)) for i in range(len(n))])
+
+
+def _speed_rms_error_mm_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Command-v0: RMS error of the window-averaged forward speed against the command, mm/s."""
+    return 1e3 * _tracking_rms(ro, "mean_forward_speed", "command_forward_speed")
+
+
+def _yaw_rate_rms_error_deg_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Command-v0: RMS error of the window-averaged yaw rate against the command, deg/s."""
+    return np.degrees(_tracking_rms(ro, "mean_yaw_rate", "command_yaw_rate"))
+
+
 #: metric key -> its function (every key a task of :data:`agents.tasks.TASKS` lists).
 METRIC_FUNCTIONS: dict[str, MetricFunction] = {
     "speed_mm_s": _speed_mm_s,
@@ -172,6 +190,8 @@ METRIC_FUNCTIONS: dict[str, MetricFunction] = {
     "waypoints_reached": _waypoints_reached,
     "time_per_waypoint_s": _time_per_waypoint_s,
     "path_ratio": _path_ratio,
+    "speed_rms_error_mm_s": _speed_rms_error_mm_s,
+    "yaw_rate_rms_error_deg_s": _yaw_rate_rms_error_deg_s,
 }
 
 

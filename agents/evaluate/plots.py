@@ -3,8 +3,9 @@ figures of an evaluation over training seeds (learning curves, interval chart).
 
 What the trajectory figure draws for a task's goal follows the goal kind of its registry
 entry (``Evaluation.goal``, :attr:`agents.tasks.TaskSpec.goal`), drawn as
-:data:`GOAL_PLOTS` says: ``axis`` (the start heading), ``heading`` (the target heading) or
-``waypoints`` (the waypoints and their reach circles). A new task names one of these
+:data:`GOAL_PLOTS` says: ``axis`` (the start heading), ``heading`` (the target heading),
+``waypoints`` (the waypoints and their reach circles) or ``command`` (the commanded and
+the measured forward speed against time). A new task names one of these
 kinds; nothing here changes.
 """
 
@@ -88,6 +89,20 @@ def _waypoints_goal(ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0:
             ax.annotate(str(k + 1), (a, b), textcoords="offset points", xytext=(6, 6))
 
 
+def _command_progress(ax_t: Any, t: np.ndarray, x: np.ndarray,
+                      data: Mapping[str, np.ndarray], n: int, psi0: float,
+                      style: Mapping[str, Any]) -> None:
+    ax_t.plot(t, 1e3 * data["mean_forward_speed"][:n + 1, 0], **style)
+
+
+def _command_goal(ax: Any, ax_t: Any, ro: Rollout, x0: float, y0: float, psi0: float,
+                  env_kwargs: Mapping[str, Any], plt: Any) -> None:
+    n = int(ro.steps[0])
+    t = np.arange(n + 1) * ro.dt
+    ax_t.step(t, 1e3 * ro.data["command_forward_speed"][:n + 1, 0], where="post",
+              color="green", lw=1.0, label="commanded")
+
+
 @dataclasses.dataclass(frozen=True)
 class GoalPlot:
     """How the trajectory figure draws one kind of goal
@@ -115,6 +130,8 @@ GOAL_PLOTS: dict[str, GoalPlot] = {
                      "head displacement along the start heading (m)"),
     "heading": GoalPlot(_heading_progress, _heading_goal, "head heading change (deg)"),
     "waypoints": GoalPlot(_waypoints_progress, _waypoints_goal, "waypoints reached"),
+    "command": GoalPlot(_command_progress, _command_goal,
+                        "forward speed, window mean (mm/s)"),
 }
 
 

@@ -20,7 +20,8 @@ __all__ = ["RECORDED", "Policy", "Rollout", "action_cycle", "observation_names",
 #: Info keys recorded per step (those the task's info has).
 RECORDED = ("head_x", "head_y", "head_heading", "com_x", "com_y", "forward_distance",
             "lateral_offset", "dissipation", "is_success", "waypoints_reached",
-            "heading_error", "target_heading")
+            "heading_error", "target_heading", "command_forward_speed", "command_yaw_rate",
+            "mean_forward_speed", "mean_yaw_rate")
 
 
 class Policy(Protocol):

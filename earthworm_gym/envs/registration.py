@@ -62,12 +62,13 @@ STRAIGHT_TERRAIN = {"kind": "mixture", "of": [{"kind": "patches"}, {"kind": "str
 #: Hand-designed controllers a baseline can use (``earthworm_gym.policies``) -> the number
 #: of gaits each takes: ``gait`` (``GaitPolicy``, one open-loop gait), ``turn``
 #: (``TurnController``, a left-turning gait and its mirror), ``waypoint``
-#: (``WaypointController``, a straight gait, a left-turning gait and its mirror).
-CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2})
+#: (``WaypointController``, a straight gait, a left-turning gait and its mirror),
+#: ``command`` (``CommandController``, none: its gait library is package data).
+CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2, "command": 0})
 #: Kinds of goal a task sets, as the evaluation's trajectory plot draws them: ``axis``
 #: (move along the start heading), ``heading`` (turn to a target heading), ``waypoints``
-#: (reach a sequence of waypoints).
-GOALS = ("axis", "heading", "waypoints")
+#: (reach a sequence of waypoints), ``command`` (follow commanded speeds).
+GOALS = ("axis", "heading", "waypoints", "command")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -360,6 +361,21 @@ _WAYPOINT_EVALUATION = Evaluation(
     threshold=Threshold(0.9),  # the success rate the recipe aims at
 )
 
+# Command-v0: the tracking errors of the window-averaged speeds, and the training metric the
+# mean tracking reward per step (issue 24 adds the schedule metrics and bars)
+_COMMAND_EVALUATION = Evaluation(
+    metrics=(
+        ("speed_rms_error_mm_s", "speed RMS error (mm/s)", ".1f"),
+        ("yaw_rate_rms_error_deg_s", "yaw rate RMS error (deg/s)", ".2f"),
+    ),
+    headline=("speed_rms_error_mm_s", "speed RMS error (mm/s)", False),
+    training_metric="tracking_reward",
+    rank_by_episode_length=False,
+    search_kinds=(),
+    goal="command",
+    baselines=(BaselineSpec("command_controller", "command", ()),),
+)
+
 #: The package's own entries, in the order of the table above.
 BUILTIN_ENTRIES = (
     EnvEntry("earthworm_gym/Straight-v0", straight.StraightEnv, straight.MAX_EPISODE_STEPS,
@@ -374,7 +390,7 @@ BUILTIN_ENTRIES = (
              straight.MAX_EPISODE_STEPS, kwargs={"terrain": STRAIGHT_TERRAIN},
              name="straight_terrain", evaluation=_STRAIGHT_TERRAIN_EVALUATION),
     EnvEntry("earthworm_gym/Command-v0", command.CommandEnv, command.MAX_EPISODE_STEPS,
-             name="command"),
+             name="command", evaluation=_COMMAND_EVALUATION),
 )
 
 #: The package's registered ids.
