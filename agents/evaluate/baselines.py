@@ -24,6 +24,7 @@ from agents.tasks import BaselineSpec, task_spec
 from earthworm_gym.gaits import Gait, preset
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import (
+    CommandController,
     GaitPolicy,
     HeadingFeedbackController,
     TurnController,
@@ -174,6 +175,11 @@ def _heading_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
             gaits[0].period_for(params))
 
 
+def _command_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
+                        observation_names: Sequence[str]) -> tuple[Any, float | None]:
+    return CommandController(params, dt, observation_names), None
+
+
 #: controller (:data:`agents.tasks.CONTROLLERS`) -> (the class name its labels are wrapped
 #: in, none for the bare gait; ``(gaits, params, dt, observation_names) -> (policy, period
 #: s or None)``).
@@ -182,6 +188,7 @@ _CONTROLLERS: dict[str, tuple[str | None, Callable[..., tuple[Any, float | None]
     "turn": (TurnController.__name__, _turn_controller),
     "waypoint": (WaypointController.__name__, _waypoint_controller),
     "heading": (HeadingFeedbackController.__name__, _heading_controller),
+    "command": (CommandController.__name__, _command_controller),
 }
 
 
@@ -212,6 +219,8 @@ def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
         inner = "CMA-ES: " + " + ".join(
             f"{r['task']}{_floors_label(r)} ({r['evaluations']} evaluations, seed "
             f"{r['seed']}, period {r['best']['period']:.2f} s)" for r in results)
+    elif not spec.gaits:  # the controller brings its own gaits (CommandController's library)
+        gaits, inner = [], "gait library"
     else:
         gaits = [preset(name, params) for name in spec.gaits]
         inner = "preset " + " + ".join(spec.gaits)

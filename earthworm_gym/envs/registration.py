@@ -9,6 +9,7 @@ when this module is imported (that is on ``import earthworm_gym``).
 | ``earthworm_gym/Waypoint-v0`` | ``WaypointEnv`` | ``WaypointVectorEnv`` | 1000 (100 s) |
 | ``earthworm_gym/StraightTerrain-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
 | ``earthworm_gym/StraightFault-v0`` | ``StraightEnv`` | ``StraightVectorEnv`` | 300 (30 s) |
+| ``earthworm_gym/Command-v0`` | ``CommandEnv`` | ``CommandVectorEnv`` | 600 (60 s) |
 
 (seconds at the default dt = 0.1 s.) Turn-v1 scores the body heading (the plates' mean
 heading) where Turn-v0 scores the head plate's; v0 stays registered, unchanged, for the
@@ -19,6 +20,9 @@ each robot draws a field of friction patches or of stripes across its path
 failing actuators: in 4 episodes of 5 one actuator fault, stuck or slowed
 (:data:`STRAIGHT_FAULTS`, :mod:`earthworm_gym.faults`), for training control that holds
 the line; its ``actuator_faults`` keyword argument replaces that default.
+Command-v0 follows a commanded forward
+speed and yaw rate of the body that change at random times (or by a schedule given to
+``reset``).
 
 A task is its module (Numba kernels, a :class:`~earthworm_gym.envs.core.Task`, an
 :class:`~earthworm_gym.envs.base.EarthwormEnv` subclass) plus one :class:`EnvEntry` given
@@ -48,7 +52,7 @@ from typing import Any
 import gymnasium as gym
 
 from .. import checks
-from . import straight, turn, waypoint
+from . import command, straight, turn, waypoint
 from .base import EarthwormEnv
 from .vector import EarthwormVectorEnv, vector_env_class
 
@@ -69,12 +73,14 @@ STRAIGHT_FAULTS = {"probability": 0.8}
 #: of gaits each takes: ``gait`` (``GaitPolicy``, one open-loop gait), ``turn``
 #: (``TurnController``, a left-turning gait and its mirror), ``waypoint``
 #: (``WaypointController``, a straight gait, a left-turning gait and its mirror), ``heading``
-#: (``HeadingFeedbackController``, a straight gait steered back onto the goal axis).
-CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2, "heading": 1})
+#: (``HeadingFeedbackController``, a straight gait steered back onto the goal axis),
+#: ``command`` (``CommandController``, none: its gait library is package data).
+CONTROLLERS = MappingProxyType({"gait": 1, "turn": 1, "waypoint": 2, "heading": 1,
+                                "command": 0})
 #: Kinds of goal a task sets, as the evaluation's trajectory plot draws them: ``axis``
 #: (move along the start heading), ``heading`` (turn to a target heading), ``waypoints``
-#: (reach a sequence of waypoints).
-GOALS = ("axis", "heading", "waypoints")
+#: (reach a sequence of waypoints), ``command`` (follow commanded speeds).
+GOALS = ("axis", "heading", "waypoints", "command")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -374,6 +380,21 @@ _STRAIGHT_FAULT_EVALUATION = dataclasses.replace(
     baselines=(*_STRAIGHT_EVALUATION.baselines,
                BaselineSpec("heading_feedback", "heading", ("straight",), optimized=True)))
 
+# Command-v0: the tracking errors of the window-averaged speeds, and the training metric the
+# mean tracking reward per step (issue 24 adds the schedule metrics and bars)
+_COMMAND_EVALUATION = Evaluation(
+    metrics=(
+        ("speed_rms_error_mm_s", "speed RMS error (mm/s)", ".1f"),
+        ("yaw_rate_rms_error_deg_s", "yaw rate RMS error (deg/s)", ".2f"),
+    ),
+    headline=("speed_rms_error_mm_s", "speed RMS error (mm/s)", False),
+    training_metric="tracking_reward",
+    rank_by_episode_length=False,
+    search_kinds=(),
+    goal="command",
+    baselines=(BaselineSpec("command_controller", "command", ()),),
+)
+
 #: The package's own entries, in the order of the table above.
 BUILTIN_ENTRIES = (
     EnvEntry("earthworm_gym/Straight-v0", straight.StraightEnv, straight.MAX_EPISODE_STEPS,
@@ -390,6 +411,8 @@ BUILTIN_ENTRIES = (
     EnvEntry("earthworm_gym/StraightFault-v0", straight.StraightEnv,
              straight.MAX_EPISODE_STEPS, kwargs={"actuator_faults": STRAIGHT_FAULTS},
              name="straight_fault", evaluation=_STRAIGHT_FAULT_EVALUATION),
+    EnvEntry("earthworm_gym/Command-v0", command.CommandEnv, command.MAX_EPISODE_STEPS,
+             name="command", evaluation=_COMMAND_EVALUATION),
 )
 
 #: The package's registered ids.
