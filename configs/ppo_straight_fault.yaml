@@ -2,7 +2,9 @@
 # actuators (in 4 episodes of 5 one actuator stuck or slowed, drawn per episode).
 # Each seed starts from the shipped Straight policy of the same seed (train.init_from:
 # the flat gait, its weights and normalisation statistics) and learns to hold the line
-# with feedback: white noise and a low learning rate, as Straight's fine-tuning stage.
+# with feedback. Pink exploration noise: steering needs one side's strokes shortened for
+# seconds, which white noise at 0.1 s averages out (the same recipe with white noise and a
+# learning rate of 1e-4 for 2M steps lost to the feedback baseline: docs/results.md).
 # python -m agents.train configs/ppo_straight_fault.yaml --seed 0
 env:
   id: earthworm_gym/StraightFault-v0
@@ -17,8 +19,8 @@ robot:
   config: null            # the package's default robot (configs/robot.yaml is a copy to edit)
   overrides: {}
 ppo:
-  learning_rate: 0.0001
-  lr_schedule: linear     # decays to 0 over total_timesteps
+  learning_rate: 0.0003
+  lr_schedule: linear     # decays to 0 over total_timesteps (rl-zoo's lin_3e-4)
   n_steps: 128
   batch_size: 2048
   n_epochs: 10
@@ -31,13 +33,16 @@ ppo:
   net_arch: [64, 64]
   log_std_init: -0.5
   activation: tanh
-  noise_beta: 0.0         # white noise: the gait is there, feedback is the fine detail
+  # exploration noise coloured in time (earthworm_gym/integrations/colored_noise.py): pink
+  # noise, power ~ 1/f, sequences of 1000 steps (100 s)
+  noise_beta: 1.0
+  noise_steps: 1000
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 2000000
+  total_timesteps: 3000000
   seed: 0
   eval_every: 20000
   eval_episodes: 16      # fixed episodes: 4 in 5 with a fault

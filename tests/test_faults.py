@@ -242,3 +242,35 @@ def test_heading_feedback_holds_the_line_where_the_open_loop_gait_veers():
             obs, _, _, _, info = env.step(action)
         drift[name] = abs(info["lateral_offset"]) / info["forward_distance"]
     assert drift["open"] > 0.3 and drift["feedback"] < 0.05
+
+
+# --------------------------------------------------------------------------- the evaluation
+def test_fault_summary_picks_the_best_open_loop_gait_and_ratios_the_seeds():
+    from agents.evaluate.aggregate import iqm
+    from agents.evaluate.faults import summarize
+
+    labels = ["sound", "a1 stuck 1", "a1 stuck -1"]
+
+    def pol(sound, faults, drift):
+        out = {"sound": {"speed_mm_s": [sound, sound], "lateral_drift_pct": [0.0, 0.0]}}
+        for lb, v, d in zip(labels[1:], faults, drift, strict=True):
+            out[lb] = {"speed_mm_s": [v - 1, v + 1], "lateral_drift_pct": [d, d / 2]}
+        return out
+
+    report = {"faults": labels, "open_loop": ["slow_gait", "fast_gait"],
+              "feedback": "fb", "learned": ["s0", "s1", "s2", "s3", "s4"],
+              "results": {"slow_gait": pol(40, [30, 34], [1, 2]),
+                          "fast_gait": pol(145, [80, 100], [90, 60]),
+                          "fb": pol(145, [100, 110], [1, 2])}}
+    seeds = [100, 110, 120, 130, 150]
+    for name, v in zip(report["learned"], seeds, strict=True):
+        report["results"][name] = pol(140, [v, v], [3, 6])
+    s = summarize(report, reps=200)
+    assert s["best_open_loop"] == "fast_gait"
+    assert s["policies"]["fast_gait"]["mean_speed_mm_s"] == 90.0
+    assert s["policies"]["fast_gait"]["worst_speed_mm_s"] == 80.0
+    assert s["policies"]["fast_gait"]["worst_drift_pct"] == 90.0
+    assert s["policies"]["s0"]["faults_over_5pct"] == 1
+    assert s["learned_aggregate"]["iqm"] == pytest.approx(iqm(np.array(seeds, float)))
+    assert s["iqm_over_best_open_loop"] == pytest.approx(s["learned_aggregate"]["iqm"] / 90.0)
+    assert s["iqm_over_feedback"] == pytest.approx(s["learned_aggregate"]["iqm"] / 105.0)

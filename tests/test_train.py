@@ -465,3 +465,44 @@ def test_resume_restores_the_best_model_of_the_rows_it_keeps(tmp_path):
     for key in kept:
         np.testing.assert_array_equal(best[key].numpy(), kept[key].numpy(), err_msg=key)
     assert run.best_vecnormalize.read_bytes() == at64.best_vecnormalize.read_bytes()
+
+
+# ----------------------------------------------------------------------------- init_from
+def test_init_from_names_a_missing_model(tmp_path):
+    path = write_config(tmp_path, train={"init_from": str(tmp_path / "s{seed}" / "model.zip"),
+                                         "seed": 3})
+    cfg = train.load_config(path)
+    with pytest.raises(ValueError, match=r"train.init_from = .*s3/model.zip.* does not exist"):
+        cfg.train.init_model()
+    with pytest.raises(ConfigError, match="train.init_from"):
+        train.load_config(write_config(tmp_path, train={"init_from": "model.pkl"}))
+
+
+def test_a_run_from_a_saved_model_starts_from_its_weights_and_statistics(tmp_path):
+    """A run initialised from another's final model (a learning rate of 1e-20: the updates
+    vanish) counts its steps from 0 and ends with the source's weights; its statistics
+    continue the source's."""
+    import torch
+    from stable_baselines3 import PPO
+
+    tiny = dict(env={"num_envs": 4, "max_episode_steps": 20},
+                ppo={"n_steps": 32, "batch_size": 64, "n_epochs": 1, "noise_beta": 0.0},
+                train={"total_timesteps": 128, "eval_every": 128, "eval_episodes": 2,
+                       "checkpoint_every": 128, "progress_bar": False})
+    source = train.train(train.load_config(write_config(tmp_path, **tiny)), tmp_path / "src")
+    tiny["ppo"]["learning_rate"] = 1e-20
+    tiny["ppo"]["lr_schedule"] = "constant"
+    tiny["train"]["init_from"] = str(source / "final_model.zip")
+    (tmp_path / "b").mkdir()
+    out = train.train(train.load_config(write_config(tmp_path / "b", **tiny)), tmp_path / "run")
+    a = PPO.load(source / "final_model.zip", device="cpu").policy.state_dict()
+    b = PPO.load(out / "final_model.zip", device="cpu")
+    assert b.num_timesteps == 128
+    for key, value in a.items():
+        assert torch.allclose(value, b.policy.state_dict()[key], rtol=0.0, atol=1e-12), key
+    with open(source / "final_vecnormalize.pkl", "rb") as fa, \
+            open(out / "final_vecnormalize.pkl", "rb") as fb:
+        import pickle
+
+        ca, cb = pickle.load(fa).obs_rms.count, pickle.load(fb).obs_rms.count
+    assert cb > ca  # the source's statistics, updated over the new run's steps
