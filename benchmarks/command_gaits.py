@@ -31,21 +31,18 @@ import argparse
 import dataclasses
 import json
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from agents import gait_search as gs  # noqa: E402
-from agents import optimize_gait  # noqa: E402
-from earthworm_gym.envs.command import WINDOW_S, body_step_velocities  # noqa: E402
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset  # noqa: E402
-from earthworm_gym.params import RobotParams  # noqa: E402
-from earthworm_gym.simulate import simulate  # noqa: E402
+from agents import gait_search as gs
+from agents import optimize_gait
+from earthworm_gym.envs.command import WINDOW_S, body_step_velocities
+from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
+from earthworm_gym.params import RobotParams
+from earthworm_gym.simulate import simulate
 
 DT = 0.1
 #: Settling time from rest, at least (s; whole periods): the CMA-ES turning gait turns

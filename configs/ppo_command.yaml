@@ -42,11 +42,11 @@ normalize:
   clip_obs: 10.0
 train:
   total_timesteps: 3000000
-  seed: 1
+  seed: 0
   eval_every: 20000
   eval_episodes: 8
   checkpoint_every: 100000
   torch_threads: 1
   physics_threads: 1      # Numba threads for the physics (null: all cores); 1 is faster when
                           # the 2 cores are shared with PPO and other jobs, and results do not depend on it
-  progress_bar: true
+  progress_bar: false
