@@ -116,6 +116,12 @@ def _field_types(cls: type) -> dict[str, tuple[type, ...]]:
     return out
 
 
+def _check_residual(name: str, value: Any) -> None:
+    from agents.residual import check_residual
+
+    check_residual(name, value)
+
+
 # ----------------------------------------------------------------------------- sections
 _S = TypeVar("_S", bound="_Section")
 
@@ -192,6 +198,8 @@ class EnvConfig(_Section):
 
     ``kwargs`` go to the environment unchecked here (it validates its own arguments; ``dt``,
     the control period in s, defaults to 0.1). ``max_episode_steps`` None: the registered limit.
+    ``residual`` None, or ``{controller, scale}``: the policy learns a correction of at most
+    ``scale`` on a hand-designed controller's actions (:mod:`agents.residual`).
     """
 
     section: ClassVar[str] = "env"
@@ -199,6 +207,7 @@ class EnvConfig(_Section):
     num_envs: int = _field(16, checks.positive)
     max_episode_steps: int | None = _field(None, _POSITIVE_OR_NULL)
     kwargs: dict[str, Any] = _field({})
+    residual: dict[str, Any] | None = _field(None, lambda n, v: _check_residual(n, v))
 
     @property
     def control_dt(self) -> float:
@@ -227,8 +236,16 @@ class EnvConfig(_Section):
         kwargs["params"] = params
         if self.max_episode_steps is not None:
             kwargs["max_episode_steps"] = self.max_episode_steps
-        return gym.make_vec(self.id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **kwargs)
+        env = gym.make_vec(self.id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                           autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **kwargs)
+        if self.residual is None:
+            return env
+        from agents.residual import residual_controller
+        from earthworm_gym.wrappers import ResidualVectorAction
+
+        controller = residual_controller(self.residual, params, self.control_dt,
+                                         env.unwrapped.observation_names)
+        return ResidualVectorAction(env, controller, self.residual["scale"])
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

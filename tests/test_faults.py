@@ -274,3 +274,18 @@ def test_fault_summary_picks_the_best_open_loop_gait_and_ratios_the_seeds():
     assert s["learned_aggregate"]["iqm"] == pytest.approx(iqm(np.array(seeds, float)))
     assert s["iqm_over_best_open_loop"] == pytest.approx(s["learned_aggregate"]["iqm"] / 90.0)
     assert s["iqm_over_feedback"] == pytest.approx(s["learned_aggregate"]["iqm"] / 105.0)
+
+
+def test_fault_paths_end_where_the_fault_metrics_are_read():
+    from agents.evaluate.faults import _open_loop_gaits, fault_metrics, fault_paths
+
+    params = RobotParams.default()
+    policy = GaitPolicy(_open_loop_gaits(params)["cmaes"], params, 0.1)
+    fault = ActuatorFault(3, "left", "stuck", -1.0)
+    fwd, lat = fault_paths(policy, fault, seed=3, steps=40, params=params)
+    m = fault_metrics(policy, {"params": params, "actuator_faults": fault}, 1, 3, steps=40)
+    assert fwd.shape == lat.shape == (41,)
+    assert fwd[0] == 0.0 and lat[0] == 0.0
+    assert 1e3 * fwd[-1] / 4.0 == pytest.approx(m["speed_mm_s"][0], rel=1e-12)
+    assert 100 * abs(lat[-1]) / fwd[-1] == pytest.approx(m["lateral_drift_pct"][0], rel=1e-12)
+    assert abs(lat[-1]) > 0.0  # the one-sided stuck actuator bends the path

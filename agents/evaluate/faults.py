@@ -1,7 +1,7 @@
 """Learned control against open-loop and feedback gaits on held-out actuator faults.
 
     python -m agents.evaluate.faults --runs runs/straight_fault_s0 ... [--episodes 2]
-                                     [--seed 0] [--out eval_out/faults]
+                                     [--seed 0] [--out eval_out/faults] [--plot PNG]
     python -m agents.evaluate.faults --tune-feedback [--out DIR]
 
 The faults (:func:`earthworm_gym.faults.held_out_faults`): each actuator in turn stuck
@@ -29,7 +29,9 @@ Policies, on the same episodes:
 Outputs in ``--out``: ``faults.json`` (every policy, fault and episode) and ``faults.md``
 (the per-fault table, the per-seed table with each seed's mean speed over the faults and
 worst drift, the IQM over seeds with its bootstrap interval, the ratios to the best
-open-loop gait and to the feedback baseline).
+open-loop gait and to the feedback baseline); with ``--plot``, a picture of the paths of the
+best gait open loop, the feedback baseline and each learned policy on the sound robot and
+three stuck faults (:data:`PLOT_FAULTS`).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from agents import optimize_gait
+from agents import optimize_gait, residual
 from agents.evaluate.aggregate import aggregate
 from agents.evaluate.learned import load_learned_policy
 from agents.evaluate.rollouts import run_episodes
@@ -51,8 +53,8 @@ from earthworm_gym.faults import ActuatorFault, held_out_faults
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
-__all__ = ["FEEDBACK", "TASK", "TUNE_SEED", "evaluate_faults", "fault_metrics", "main",
-           "tune_feedback"]
+__all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults", "fault_metrics",
+           "fault_paths", "main", "plot_faults", "tune_feedback"]
 
 TASK = "straight_fault"
 #: The feedback baseline's gain (per rad) and look-ahead (body lengths), from
@@ -126,6 +128,65 @@ def tune_feedback(episodes: int = 32, params: RobotParams | None = None,
     return sorted(rows, key=lambda r: (r["worst_drift_pct"] >= 5.0, -r["speed_mm_s"]))
 
 
+def _policies(learned: Mapping[str, Any], params: RobotParams) -> dict[str, Any]:
+    """The open-loop gaits, the heading-feedback baseline and ``learned``, by name."""
+    policies: dict[str, Any] = {name: GaitPolicy(g, params, 0.1)
+                                for name, g in _open_loop_gaits(params).items()}
+    policies["heading_feedback"] = residual.CONTROLLERS["heading_feedback"](
+        params, 0.1, _names(params))  # with FEEDBACK, as a residual policy learns on it
+    policies.update(learned)
+    return policies
+
+
+def fault_paths(policy: Any, fault: ActuatorFault | None, seed: int = 0,
+                steps: int = EPISODE_STEPS,
+                params: RobotParams | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One episode's path of the centre of mass in the goal frame: ``(forward, lateral)``,
+    each ``(steps + 1,)`` in m (the distance past the start line and the signed offset
+    from it, the columns the speed and the drift are read from), robot seeded ``seed``."""
+    params = params or RobotParams.default()
+    ro = run_episodes(policy, TASK, {"params": params, **_kwargs(fault)}, 1, seed, steps)
+    return ro.data["forward_distance"][:, 0].copy(), ro.data["lateral_offset"][:, 0].copy()
+
+
+#: The faults drawn by ``--plot``: the sound robot and the one-sided stuck faults of the
+#: third segment's left actuator, which make open-loop gaits veer most (results.md).
+PLOT_FAULTS = (None, ActuatorFault(3, "left", "stuck", 1.0),
+               ActuatorFault(3, "left", "stuck", -1.0), ActuatorFault(1, "left", "stuck", -1.0))
+
+
+def plot_faults(learned: Mapping[str, Any], path: str | Path, seed: int = 0,
+                params: RobotParams | None = None,
+                faults: Sequence[ActuatorFault | None] = PLOT_FAULTS) -> Path:
+    """The centre of mass's path in the goal frame (lateral offset against the distance
+    along the line, m) of the best straight gait open loop, the heading-feedback baseline
+    and each learned policy, one panel per fault; written to ``path`` (PNG)."""
+    from agents.evaluate.plots import _pyplot
+
+    params = params or RobotParams.default()
+    policies = _policies(learned, params)
+    shown = ["cmaes", "heading_feedback", *learned]
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(faults), figsize=(4.2 * len(faults), 3.6), squeeze=False)
+    for ax, fault in zip(axes[0], faults, strict=True):
+        for name in shown:
+            fwd, lat = fault_paths(policies[name], fault, seed, params=params)
+            style = {"cmaes": dict(color="k", lw=2), "heading_feedback": dict(color="C3", lw=2)}
+            ax.plot(fwd, lat, label=name, **style.get(name, dict(lw=1, alpha=0.8)))
+        ax.set_title("sound" if fault is None else fault.label)
+        ax.set_xlabel("along the line (m)")
+        ax.axhline(0.0, color="0.7", lw=0.5)
+    axes[0][0].set_ylabel("lateral offset (m)")
+    axes[0][-1].legend(fontsize=7, loc="best")
+    fig.suptitle(f"StraightFault-v0, 30 s from rest (seed {seed})")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0,
                     params: RobotParams | None = None, log: Any = print) -> dict[str, Any]:
     """Every policy on the sound robot and on every held-out fault.
@@ -135,13 +196,9 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
     ``open_loop`` and ``feedback`` (the baseline names) and ``learned`` (their names).
     """
     params = params or RobotParams.default()
-    names = _names(params)
-    policies: dict[str, Any] = {name: GaitPolicy(g, params, 0.1)
-                                for name, g in _open_loop_gaits(params).items()}
-    open_loop = list(policies)
-    policies["heading_feedback"] = HeadingFeedbackController(
-        _open_loop_gaits(params)["cmaes"], params, 0.1, names, **FEEDBACK)
-    policies.update(learned)
+    policies = _policies(learned, params)
+    open_loop = [name for name in policies
+                 if name not in learned and name != "heading_feedback"]
     faults: list[ActuatorFault | None] = [None, *held_out_faults(params.n_segments)]
     labels = ["sound" if f is None else f.label for f in faults]
     results: dict[str, dict[str, Any]] = {}
@@ -234,6 +291,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="eval_out/faults")
+    ap.add_argument("--plot", type=Path,
+                    help="also draw each policy's path on a few faults (PNG)")
     ap.add_argument("--tune-feedback", action="store_true",
                     help="grid-search the feedback baseline's gain and look-ahead")
     args = ap.parse_args(argv)
@@ -244,13 +303,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         (out / "feedback_tuning.json").write_text(json.dumps(rows, indent=1))
         print(f"best: {rows[0]}")
         return 0
-    report = evaluate_faults(_learned(args.runs), args.episodes, args.seed)
+    learned = _learned(args.runs)
+    report = evaluate_faults(learned, args.episodes, args.seed)
     summary = summarize(report)
     (out / "faults.json").write_text(json.dumps({**report, "summary": summary}, indent=1,
                                                 default=float))
     text = markdown(report, summary)
     (out / "faults.md").write_text(text)
     print(text)
+    if args.plot is not None:
+        print(f"paths: {plot_faults(learned, args.plot, args.seed)}")
     return 0
 
 

@@ -96,7 +96,7 @@ def policy_config_path(policy_path: Path) -> Path | None:
 
 def load_learned_policy(task: str, policy_path: str | Path,
                         log: Callable[[str], Any] = print
-                        ) -> tuple[LearnedPolicy, dict[str, Any], dict[str, Any]]:
+                        ) -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """Load a PPO zip, its ``VecNormalize`` statistics and its training config.
 
     Returns
@@ -106,7 +106,9 @@ def load_learned_policy(task: str, policy_path: str | Path,
         (with ``params`` the :class:`~earthworm_gym.params.RobotParams`, without
         :data:`DROPPED_ENV_KWARGS`; ``{}`` without a config); ``info``: ``path``,
         ``vecnormalize`` (path or None), ``config`` (path or None), ``trained_model``,
-        ``dropped_env_kwargs``, ``max_episode_steps`` of the training config.
+        ``dropped_env_kwargs``, ``max_episode_steps`` of the training config, ``residual``
+        (the config's ``env.residual``: the policy is then a
+        :class:`earthworm_gym.wrappers.ResidualPolicy`, the controller added back).
 
     Raises ``ValueError`` if the zip is missing or the config is for another task.
     """
@@ -149,4 +151,15 @@ def load_learned_policy(task: str, policy_path: str | Path,
         warnings.warn(f"no VecNormalize statistics {str(vn_path)!r} beside the policy: "
                       "observations are NOT normalised", stacklevel=2)
     model = PPO.load(path, device="cpu")
-    return LearnedPolicy(model, normalizer), env_kwargs, info
+    policy: Any = LearnedPolicy(model, normalizer)
+    residual = cfg.env.residual if cfg_path is not None else None
+    info["residual"] = residual
+    if residual is not None:  # a correction on a controller: add the controller back
+        from agents.evaluate.rollouts import observation_names
+        from agents.residual import residual_controller
+        from earthworm_gym.wrappers import ResidualPolicy
+
+        controller = residual_controller(residual, env_kwargs["params"], cfg.env.control_dt,
+                                         observation_names(task, env_kwargs))
+        policy = ResidualPolicy(policy, controller, residual["scale"])
+    return policy, env_kwargs, info
