@@ -131,6 +131,12 @@ class ResidualPolicy:
         self.policy = policy
         self.controller = controller
 
+    @property
+    def model(self) -> Any:
+        """The residual policy's SB3 model, where it has one (its observation space is the
+        environment's; its actions are the corrections)."""
+        return getattr(self.policy, "model", None)
+
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None, deterministic: bool = True
                 ) -> tuple[np.ndarray, Any]:

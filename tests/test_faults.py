@@ -273,6 +273,13 @@ def test_fault_summary_picks_the_best_open_loop_gait_and_ratios_the_seeds():
     assert s["policies"]["s0"]["faults_over_5pct"] == 1
     assert s["learned_aggregate"]["iqm"] == pytest.approx(iqm(np.array(seeds, float)))
     assert s["iqm_over_best_open_loop"] == pytest.approx(s["learned_aggregate"]["iqm"] / 90.0)
+    # P(beat), paired by fault: s0 (100, 100) against fast_gait (80, 100): one win, one tie;
+    # against fb (100, 110): one tie, one loss; s4 (150, 150) beats both on both
+    assert s["policies"]["s0"]["p_beat_open_loop"] == 0.75
+    assert s["policies"]["s0"]["p_beat_feedback"] == 0.25
+    assert s["policies"]["s4"]["p_beat_feedback"] == 1.0
+    per_seed = [s["policies"][n]["p_beat_feedback"] for n in report["learned"]]
+    assert s["p_beat_feedback"] == pytest.approx(np.mean(per_seed))
     assert s["iqm_over_feedback"] == pytest.approx(s["learned_aggregate"]["iqm"] / 105.0)
 
 

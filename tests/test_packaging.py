@@ -22,8 +22,11 @@ from earthworm_gym import RobotParams, pretrained
 from earthworm_gym.params import DEFAULT_ROBOT_YAML
 
 ROOT = Path(__file__).resolve().parents[1]
-IDS = {"straight": "Straight-v0", "straight_terrain": "StraightTerrain-v0", "turn": "Turn-v1",
-       "turn_v0": "Turn-v0", "waypoint": "Waypoint-v0"}
+IDS = {"straight": "Straight-v0", "straight_fault": "StraightFault-v0",
+       "straight_terrain": "StraightTerrain-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0",
+       "waypoint": "Waypoint-v0"}
+#: environment arguments a shipped policy's observation needs (its config's)
+OBS_KWARGS = {"straight_fault": {"gait_clock_period": 0.8}}
 
 
 def run_python(code: str, cwd: Path, timeout: float = 600) -> str:
@@ -72,12 +75,15 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
         import earthworm_gym
         from earthworm_gym import pretrained
         from earthworm_gym.integrations.sb3 import make_sb3_vec_env
-        ids = {"straight": "Straight-v0", "straight_terrain": "StraightTerrain-v0",
-               "turn": "Turn-v1", "turn_v0": "Turn-v0", "waypoint": "Waypoint-v0"}
+        ids = {"straight": "Straight-v0", "straight_fault": "StraightFault-v0",
+               "straight_terrain": "StraightTerrain-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0",
+               "waypoint": "Waypoint-v0"}
+        OBS_KWARGS = {"straight_fault": {"gait_clock_period": 0.8}}  # its config's clock
         for task, env_id in ids.items():
             model = PPO.load(pretrained.model_path(task), device="cpu")
             venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),
-                                     make_sb3_vec_env("earthworm_gym/" + env_id, 1, seed=3))
+                                     make_sb3_vec_env("earthworm_gym/" + env_id, 1, seed=3,
+                                                      **OBS_KWARGS.get(task, {})))
             venv.training = False
             obs = venv.reset()
             if obs.shape[1] == model.observation_space.shape[0]:
@@ -97,7 +103,8 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
                                           "stable_baselines3.common.policies")
         model = PPO.load(pretrained.model_path(task), device="cpu")
         venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),
-                                 make_sb3_vec_env("earthworm_gym/" + env_id, 1, seed=3))
+                                 make_sb3_vec_env("earthworm_gym/" + env_id, 1, seed=3,
+                                                  **OBS_KWARGS.get(task, {})))
         venv.training = False
         obs = venv.reset()
         if obs.shape[1] != model.observation_space.shape[0]:

@@ -84,7 +84,8 @@ def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
 
 
 #: tasks shipping every seed of a sweep -> their per-seed report in docs/results_over_seeds/
-SEED_REPORTS = {"straight": "straight.md", "straight_terrain": "straight_terrain.md",
+SEED_REPORTS = {"straight": "straight.md", "straight_fault": "straight_fault.md",
+                "straight_terrain": "straight_terrain.md",
                 "turn": "turn_v1.md", "waypoint": "waypoint.md"}
 
 
@@ -118,3 +119,25 @@ def test_every_seed_is_shipped_and_the_default_is_the_median(task):
         assert action.shape == (1, 12) and np.isfinite(action).all()
         actions.append(action)
     assert len({a.tobytes() for a in actions}) == len(seeds)  # five different policies
+
+
+def test_pretrained_straight_fault_holds_the_line_where_the_open_loop_gait_veers():
+    """The shipped residual policy, loaded as the evaluation loads it (the controller added
+    back), on a held-out one-sided fault: it keeps its drift under 5 % and is faster along
+    the line than the best open-loop gait, which veers off it."""
+    from agents.evaluate import load_learned_policy
+    from agents.evaluate.faults import _open_loop_gaits, fault_metrics, load_runs
+    from earthworm_gym import RobotParams
+    from earthworm_gym.faults import ActuatorFault
+    from earthworm_gym.wrappers import ResidualPolicy
+
+    params = RobotParams.default()
+    policy, _, info = load_learned_policy("straight_fault", pretrained.model_path("straight_fault"))
+    assert isinstance(policy, ResidualPolicy) and info["residual"]["controller"] == "heading_feedback"
+    (full, obs_kwargs), = load_runs([pretrained.model_path("straight_fault")]).values()
+    fault = {"actuator_faults": ActuatorFault(3, "left", "stuck", -1.0), "params": params}
+    learned = fault_metrics(full, {**obs_kwargs, **fault}, 1, 0, steps=200)
+    open_loop = fault_metrics(GaitPolicy(_open_loop_gaits(params)["cmaes"], params, 0.1),
+                              fault, 1, 0, steps=200)
+    assert learned["lateral_drift_pct"][0] < 5.0 < open_loop["lateral_drift_pct"][0]
+    assert learned["speed_mm_s"][0] > open_loop["speed_mm_s"][0]

@@ -143,7 +143,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_config_refuses_a_bad_residual_by_name(residual, match):
     from agents.config import ConfigError, TrainConfig
 
-    cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight_fault_residual.yaml").read_text())
+    cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight_fault.yaml").read_text())
     cfg["env"]["residual"] = residual
     with pytest.raises(ConfigError, match=match):
         TrainConfig.from_dict(cfg)
@@ -153,7 +153,7 @@ def test_config_residual_builds_the_feedback_baseline_under_the_learner():
     from agents import residual
     from agents.config import TrainConfig
 
-    cfg = TrainConfig.from_yaml(ROOT / "configs" / "ppo_straight_fault_residual.yaml")
+    cfg = TrainConfig.from_yaml(ROOT / "configs" / "ppo_straight_fault.yaml")
     env = cfg.env.make_vector_env(2, cfg.robot.params())
     assert isinstance(env, ResidualVectorAction) and env.scale == cfg.env.residual["scale"]
     names = env.unwrapped.observation_names
@@ -170,7 +170,7 @@ def test_tiny_residual_run_reloads_as_the_controller_plus_its_correction(tmp_pat
     from agents.evaluate import load_learned_policy
     from agents.evaluate.rollouts import run_episodes
 
-    cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight_fault_residual.yaml").read_text())
+    cfg = yaml.safe_load((ROOT / "configs" / "ppo_straight_fault.yaml").read_text())
     cfg["env"].update(num_envs=4, max_episode_steps=16)
     cfg["ppo"].update(n_steps=32, batch_size=64, n_epochs=1)
     cfg["train"].update(total_timesteps=128, eval_every=128, eval_episodes=4,
@@ -180,6 +180,7 @@ def test_tiny_residual_run_reloads_as_the_controller_plus_its_correction(tmp_pat
     out = train.train(train.load_config(path), tmp_path / "run")
     policy, kwargs, info = load_learned_policy("straight_fault", out / "best_model.zip")
     assert isinstance(policy, ResidualPolicy) and info["residual"] == cfg["env"]["residual"]
+    assert policy.model.observation_space.shape == (38,)  # 36 columns and the gait clock's 2
     # the evaluation's full policy (controller + correction, on the plain environment)
     # replays the training evaluation (on the wrapper): the speed logged for the saved
     # best model equals a rerun on the same reset seeds
@@ -187,3 +188,10 @@ def test_tiny_residual_run_reloads_as_the_controller_plus_its_correction(tmp_pat
     speed = np.mean(1e3 * ro.last("forward_distance") / (16 * 0.1))
     logged = float((out / "evaluations.csv").read_text().splitlines()[1].split(",")[3])
     assert speed == pytest.approx(logged, abs=1e-4)
+    # the fault evaluation loads it with the observation columns it was trained with
+    from agents.evaluate.faults import fault_metrics, load_runs
+
+    (name, (full, obs_kwargs)), = load_runs([out]).items()
+    assert name == "run" and obs_kwargs == {"gait_clock_period": 0.8}
+    m = fault_metrics(full, {**obs_kwargs, "params": P, "actuator_faults": FAULT}, 1, 0, steps=8)
+    assert np.isfinite(m["speed_mm_s"]).all()

@@ -53,8 +53,8 @@ from earthworm_gym.faults import ActuatorFault, held_out_faults
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
-__all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults", "fault_metrics",
-           "fault_paths", "main", "plot_faults", "tune_feedback"]
+__all__ = ["FEEDBACK", "OBSERVATION_KWARGS", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults",
+           "fault_metrics", "fault_paths", "load_runs", "main", "plot_faults", "tune_feedback"]
 
 TASK = "straight_fault"
 #: The feedback baseline's gain (per rad) and look-ahead (body lengths), from
@@ -128,55 +128,75 @@ def tune_feedback(episodes: int = 32, params: RobotParams | None = None,
     return sorted(rows, key=lambda r: (r["worst_drift_pct"] >= 5.0, -r["speed_mm_s"]))
 
 
-def _policies(learned: Mapping[str, Any], params: RobotParams) -> dict[str, Any]:
-    """The open-loop gaits, the heading-feedback baseline and ``learned``, by name."""
-    policies: dict[str, Any] = {name: GaitPolicy(g, params, 0.1)
-                                for name, g in _open_loop_gaits(params).items()}
-    policies["heading_feedback"] = residual.CONTROLLERS["heading_feedback"](
-        params, 0.1, _names(params))  # with FEEDBACK, as a residual policy learns on it
-    policies.update(learned)
+#: The environment arguments a learned policy brings from its training config: those that
+#: only add observation columns (the episodes, physics and faults stay the evaluation's).
+OBSERVATION_KWARGS = ("gait_clock_period", "include_pose")
+
+
+def _policies(learned: Mapping[str, Any], params: RobotParams
+              ) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """The open-loop gaits, the heading-feedback baseline and ``learned``, by name: each
+    ``(policy, observation kwargs)``. A ``learned`` value is a policy or such a pair."""
+    policies: dict[str, tuple[Any, dict[str, Any]]] = {
+        name: (GaitPolicy(g, params, 0.1), {}) for name, g in _open_loop_gaits(params).items()}
+    policies["heading_feedback"] = (residual.CONTROLLERS["heading_feedback"](
+        params, 0.1, _names(params)), {})  # with FEEDBACK, as a residual policy learns on it
+    for name, value in learned.items():
+        policies[name] = (value[0], dict(value[1])) if isinstance(value, tuple) else (value, {})
     return policies
 
 
 def fault_paths(policy: Any, fault: ActuatorFault | None, seed: int = 0,
-                steps: int = EPISODE_STEPS,
-                params: RobotParams | None = None) -> tuple[np.ndarray, np.ndarray]:
+                steps: int = EPISODE_STEPS, params: RobotParams | None = None,
+                observation_kwargs: Mapping[str, Any] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
     """One episode's path of the centre of mass in the goal frame: ``(forward, lateral)``,
     each ``(steps + 1,)`` in m (the distance past the start line and the signed offset
     from it, the columns the speed and the drift are read from), robot seeded ``seed``."""
     params = params or RobotParams.default()
-    ro = run_episodes(policy, TASK, {"params": params, **_kwargs(fault)}, 1, seed, steps)
+    kwargs = {**(observation_kwargs or {}), "params": params, **_kwargs(fault)}
+    ro = run_episodes(policy, TASK, kwargs, 1, seed, steps)
     return ro.data["forward_distance"][:, 0].copy(), ro.data["lateral_offset"][:, 0].copy()
 
 
-#: The faults drawn by ``--plot``: the sound robot and the one-sided stuck faults of the
-#: third segment's left actuator, which make open-loop gaits veer most (results.md).
+#: The faults drawn by ``--plot``: the sound robot, the one-sided stuck faults of the
+#: third segment's left actuator, which make open-loop gaits veer most, and the fourth
+#: segment's right one stuck relaxed, on which learned seeds have stalled (results.md).
 PLOT_FAULTS = (None, ActuatorFault(3, "left", "stuck", 1.0),
-               ActuatorFault(3, "left", "stuck", -1.0), ActuatorFault(1, "left", "stuck", -1.0))
+               ActuatorFault(3, "left", "stuck", -1.0), ActuatorFault(4, "right", "stuck", 1.0))
 
 
 def plot_faults(learned: Mapping[str, Any], path: str | Path, seed: int = 0,
                 params: RobotParams | None = None,
                 faults: Sequence[ActuatorFault | None] = PLOT_FAULTS) -> Path:
-    """The centre of mass's path in the goal frame (lateral offset against the distance
-    along the line, m) of the best straight gait open loop, the heading-feedback baseline
-    and each learned policy, one panel per fault; written to ``path`` (PNG)."""
+    """The centre of mass's path in the goal frame (top: lateral offset against the
+    distance along the line, m; bottom: that distance against time, s, where a stall
+    shows) of the best straight gait open loop, the heading-feedback baseline and each
+    learned policy, one column per fault; written to ``path`` (PNG)."""
     from agents.evaluate.plots import _pyplot
 
     params = params or RobotParams.default()
     policies = _policies(learned, params)
     shown = ["cmaes", "heading_feedback", *learned]
     plt = _pyplot()
-    fig, axes = plt.subplots(1, len(faults), figsize=(4.2 * len(faults), 3.6), squeeze=False)
-    for ax, fault in zip(axes[0], faults, strict=True):
-        for name in shown:
-            fwd, lat = fault_paths(policies[name], fault, seed, params=params)
-            style = {"cmaes": dict(color="k", lw=2), "heading_feedback": dict(color="C3", lw=2)}
-            ax.plot(fwd, lat, label=name, **style.get(name, dict(lw=1, alpha=0.8)))
-        ax.set_title("sound" if fault is None else fault.label)
-        ax.set_xlabel("along the line (m)")
-        ax.axhline(0.0, color="0.7", lw=0.5)
+    fig, axes = plt.subplots(2, len(faults), figsize=(4.2 * len(faults), 6.6), squeeze=False)
+    style = {"cmaes": dict(color="k", lw=2), "heading_feedback": dict(color="C3", lw=2)}
+    palette = [plt.cm.tab20(k) for k in range(20) if k not in (6, 7)]  # no red: the feedback's
+    for col, fault in enumerate(faults):
+        top, bottom = axes[0][col], axes[1][col]
+        for i, name in enumerate(shown):
+            policy, obs_kwargs = policies[name]
+            fwd, lat = fault_paths(policy, fault, seed, params=params,
+                                   observation_kwargs=obs_kwargs)
+            st = style.get(name, dict(lw=1, alpha=0.85, color=palette[(i - 2) % len(palette)]))
+            top.plot(fwd, lat, label=name, **st)
+            bottom.plot(0.1 * np.arange(len(fwd)), fwd, **st)
+        top.set_title("sound" if fault is None else fault.label)
+        top.set_xlabel("along the line (m)")
+        top.axhline(0.0, color="0.7", lw=0.5)
+        bottom.set_xlabel("time (s)")
     axes[0][0].set_ylabel("lateral offset (m)")
+    axes[1][0].set_ylabel("along the line (m)")
     axes[0][-1].legend(fontsize=7, loc="best")
     fig.suptitle(f"StraightFault-v0, 30 s from rest (seed {seed})")
     fig.tight_layout()
@@ -191,7 +211,8 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
                     params: RobotParams | None = None, log: Any = print) -> dict[str, Any]:
     """Every policy on the sound robot and on every held-out fault.
 
-    ``learned``: ``{name: policy}`` (``predict`` as SB3's). Returns ``faults`` (labels),
+    ``learned``: ``{name: policy}`` (``predict`` as SB3's) or ``{name: (policy, kwargs)}``
+    with the observation arguments it was trained with (:data:`OBSERVATION_KWARGS`). Returns ``faults`` (labels),
     ``results[policy][fault label] = {speed_mm_s: [...], lateral_drift_pct: [...]}``,
     ``open_loop`` and ``feedback`` (the baseline names) and ``learned`` (their names).
     """
@@ -202,11 +223,11 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
     faults: list[ActuatorFault | None] = [None, *held_out_faults(params.n_segments)]
     labels = ["sound" if f is None else f.label for f in faults]
     results: dict[str, dict[str, Any]] = {}
-    for name, pol in policies.items():
+    for name, (pol, obs_kwargs) in policies.items():
         results[name] = {}
         for fault, label in zip(faults, labels, strict=True):
-            results[name][label] = fault_metrics(pol, {"params": params, **_kwargs(fault)},
-                                                 episodes, seed)
+            results[name][label] = fault_metrics(
+                pol, {**obs_kwargs, "params": params, **_kwargs(fault)}, episodes, seed)
         speeds = [np.mean(results[name][lb]["speed_mm_s"]) for lb in labels[1:]]
         log(f"{name}: mean speed over the faults {np.mean(speeds):.2f} mm/s")
     return {"faults": labels, "results": results, "open_loop": open_loop,
@@ -216,8 +237,10 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
 
 def summarize(report: Mapping[str, Any], reps: int = 2000) -> dict[str, Any]:
     """Per policy: mean speed over the faults (of the episode means), worst fault's speed,
-    worst drift; the best open-loop gait; the learned seeds' IQM with its interval and the
-    ratios to the best open-loop gait and to the feedback baseline."""
+    worst drift; the best open-loop gait; per learned seed the share of faults on which it
+    is faster than the best open-loop gait and than the feedback baseline (P(beat), paired
+    by fault, ties 1/2); the learned seeds' IQM with its interval, the ratios to the best
+    open-loop gait and to the feedback baseline and the mean P(beat) over the seeds."""
     labels = report["faults"][1:]
     out: dict[str, Any] = {"policies": {}}
     for name, per_fault in report["results"].items():
@@ -232,12 +255,25 @@ def summarize(report: Mapping[str, Any], reps: int = 2000) -> dict[str, Any]:
     best = max(report["open_loop"], key=lambda n: pol[n]["mean_speed_mm_s"])
     out["best_open_loop"] = best
     learned = report["learned"]
+
+    def p_beat(name: str, other: str) -> float:
+        """Share of the faults on which ``name`` is faster than ``other`` (ties 1/2),
+        paired by fault, each fault's speed the mean of its episodes."""
+        a = np.array([np.mean(report["results"][name][lb]["speed_mm_s"]) for lb in labels])
+        b = np.array([np.mean(report["results"][other][lb]["speed_mm_s"]) for lb in labels])
+        return float(np.mean((a > b) + 0.5 * (a == b)))
+
+    for n in learned:
+        pol[n]["p_beat_open_loop"] = p_beat(n, best)
+        pol[n]["p_beat_feedback"] = p_beat(n, report["feedback"])
     if learned:
         per_seed = [pol[n]["mean_speed_mm_s"] for n in learned]
         agg = aggregate(per_seed, reps=reps, rng=np.random.default_rng(0))
         out["learned_aggregate"] = agg
         out["iqm_over_best_open_loop"] = agg["iqm"] / pol[best]["mean_speed_mm_s"]
         out["iqm_over_feedback"] = agg["iqm"] / pol[report["feedback"]]["mean_speed_mm_s"]
+        out["p_beat_open_loop"] = float(np.mean([pol[n]["p_beat_open_loop"] for n in learned]))
+        out["p_beat_feedback"] = float(np.mean([pol[n]["p_beat_feedback"] for n in learned]))
     return out
 
 
@@ -255,31 +291,47 @@ def markdown(report: Mapping[str, Any], summary: Mapping[str, Any]) -> str:
                          f"{np.nanmax(m['lateral_drift_pct']):.1f}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", "| policy | sound (mm/s) | mean over faults (mm/s) | worst fault (mm/s) | "
-              "worst drift (%) | faults with drift >= 5 % |", "|---|---|---|---|---|---|"]
+              "worst drift (%) | faults with drift >= 5 % | P(beat best open loop) | "
+              "P(beat feedback) |", "|---|---|---|---|---|---|---|---|"]
     for n in names:
         p = summary["policies"][n]
+        beats = (f"{p['p_beat_open_loop']:.2f} | {p['p_beat_feedback']:.2f}"
+                 if "p_beat_feedback" in p else "- | -")
         lines.append(f"| {n} | {p['sound_speed_mm_s']:.2f} | {p['mean_speed_mm_s']:.2f} | "
                      f"{p['worst_speed_mm_s']:.2f} | {p['worst_drift_pct']:.2f} | "
-                     f"{p['faults_over_5pct']} |")
+                     f"{p['faults_over_5pct']} | {beats} |")
     lines += ["", f"Best open-loop gait on the faults: `{summary['best_open_loop']}`."]
     if "learned_aggregate" in summary:
         a = summary["learned_aggregate"]
         lines += [f"Learned, {a['n']} seeds: IQM {a['iqm']:.2f} mm/s (95 % bootstrap interval "
                   f"{a['iqm_ci'][0]:.2f} to {a['iqm_ci'][1]:.2f}), "
                   f"{summary['iqm_over_best_open_loop']:.3f} x the best open-loop gait, "
-                  f"{summary['iqm_over_feedback']:.3f} x the heading-feedback baseline."]
+                  f"{summary['iqm_over_feedback']:.3f} x the heading-feedback baseline; "
+                  f"P(beat) over the faults {summary['p_beat_open_loop']:.2f} against the best "
+                  f"open-loop gait and {summary['p_beat_feedback']:.2f} against the feedback "
+                  "(paired by fault, ties 1/2, averaged over the seeds)."]
     return "\n".join(lines) + "\n"
 
 
-def _learned(paths: Sequence[str]) -> dict[str, Any]:
+def load_runs(paths: Sequence[str | Path], params: RobotParams | None = None
+              ) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """Each run folder's ``best_model.zip`` (or ``model.zip``; or a model zip) as
+    ``{name: (policy, observation kwargs)}`` for :func:`evaluate_faults`. Raises
+    ``ValueError`` for a run trained on another robot or control period than the
+    evaluation's (its episodes would not be the baselines')."""
+    params = params or RobotParams.default()
     out = {}
     for p in paths:
         path = Path(p)
         model = path / "best_model.zip" if path.is_dir() else path
         if path.is_dir() and not model.exists():
             model = path / "model.zip"
-        policy, _, _ = load_learned_policy(TASK, model)
-        out[path.name if path.is_dir() else path.stem] = policy
+        policy, kwargs, _ = load_learned_policy(TASK, model)
+        if kwargs.get("params", params) != params or float(kwargs.get("dt", 0.1)) != 0.1:
+            raise ValueError(f"run {str(path)!r}: trained on another robot or control period "
+                             "than the fault evaluation's (the default robot, dt = 0.1 s)")
+        out[path.name if path.is_dir() else path.stem] = (
+            policy, {k: kwargs[k] for k in OBSERVATION_KWARGS if k in kwargs})
     return out
 
 
@@ -303,7 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         (out / "feedback_tuning.json").write_text(json.dumps(rows, indent=1))
         print(f"best: {rows[0]}")
         return 0
-    learned = _learned(args.runs)
+    learned = load_runs(args.runs)
     report = evaluate_faults(learned, args.episodes, args.seed)
     summary = summarize(report)
     (out / "faults.json").write_text(json.dumps({**report, "summary": summary}, indent=1,

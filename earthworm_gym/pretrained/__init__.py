@@ -1,7 +1,8 @@
 """The pretrained PPO policies, shipped as package data.
 
-One folder per task with a shipped policy (:data:`TASKS`: ``straight``,
-``straight_terrain`` (StraightTerrain-v0), ``turn`` (Turn-v1), ``turn_v0``, ``waypoint``;
+One folder per task with a shipped policy (:data:`TASKS`: ``straight``, ``straight_fault``
+(StraightFault-v0), ``straight_terrain`` (StraightTerrain-v0), ``turn`` (Turn-v1),
+``turn_v0``, ``waypoint``;
 the names of ``agents.tasks``) holding what ``agents.train`` writes for a run:
 ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation normalisation
 statistics the policy was trained with), ``config.yaml`` (the training config),
@@ -23,6 +24,10 @@ A task trained over several seeds also ships every seed's best model and statist
 ``<task>/seeds/<run>/`` (:func:`seed_paths`); its default policy is the seed with the
 median headline metric, not the best (``TRAINING.md`` gives the per-seed table).
 
+``straight_fault`` is a residual policy: its model is a correction of the heading-feedback
+baseline's actions (its ``config.yaml``'s ``env.residual``), which ``agents.evaluate`` adds
+back (``earthworm_gym.wrappers.ResidualPolicy``); a plain ``PPO.load`` gives the correction.
+
 ``turn`` was trained on ``earthworm_gym/Turn-v1`` (the body's heading scored; the median of
 five seeds), ``turn_v0`` on ``earthworm_gym/Turn-v0`` (the head plate's heading scored).
 """
@@ -35,7 +40,7 @@ from pathlib import Path
 __all__ = ["TASKS", "model_path", "policy_dir", "seed_paths", "vecnormalize_path"]
 
 #: Tasks with a shipped policy (``agents.tasks`` names).
-TASKS = ("straight", "straight_terrain", "turn", "turn_v0", "waypoint")
+TASKS = ("straight", "straight_fault", "straight_terrain", "turn", "turn_v0", "waypoint")
 
 
 def policy_dir(task: str) -> Path:

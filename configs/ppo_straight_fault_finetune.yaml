@@ -1,23 +1,22 @@
-# PPO on earthworm_gym/StraightFault-v0 as a residual on the heading-feedback baseline:
-# the learner's action is a correction of at most env.residual.scale on the actions of
-# HeadingFeedbackController (the 0.8 s square wave steered back onto the goal line, its gain
-# and look-ahead tuned on the fault distribution; agents/residual.py), so that it starts
-# where the baseline is and learns what feedback on one heading cannot: how to move with a
-# stuck or slowed actuator. Trained from scratch (the policy's mean starts near 0: the
-# baseline); pink exploration noise as in ppo_straight_fault.yaml.
-# python -m agents.train configs/ppo_straight_fault_residual.yaml --seed 0
+# PPO on earthworm_gym/StraightFault-v0: crawl fast along the initial heading with failing
+# actuators (in 4 episodes of 5 one actuator stuck or slowed, drawn per episode).
+# Each seed starts from the shipped Straight policy of the same seed (train.init_from:
+# the flat gait, its weights and normalisation statistics) and learns to hold the line
+# with feedback. Pink exploration noise: steering needs one side's strokes shortened for
+# seconds, which white noise at 0.1 s averages out (the same recipe with white noise and a
+# learning rate of 1e-4 for 2M steps lost to the feedback baseline, and so did this one,
+# over five seeds: docs/results.md, "Failing actuators"; the shipped recipe is the residual
+# one, ppo_straight_fault.yaml).
+# python -m agents.train configs/ppo_straight_fault_finetune.yaml --seed 0
 env:
   id: earthworm_gym/StraightFault-v0
   num_envs: 64            # robots stepped in one Numba call
   max_episode_steps: 200  # 20 s episodes at dt = 0.1 s
   kwargs:
     dt: 0.1
-    gait_clock_period: 0.8  # the phase of the square wave the controller plays, observed
+    gait_clock_period: null
     ctrl_cost_weight: 0.001
     lateral_cost_weight: 0.1
-  residual:
-    controller: heading_feedback
-    scale: 0.5            # the largest correction of an action (actions span [-1, 1])
 robot:
   config: null            # the package's default robot (configs/robot.yaml is a copy to edit)
   overrides: {}
@@ -34,7 +33,7 @@ ppo:
   vf_coef: 0.5
   max_grad_norm: 0.5
   net_arch: [64, 64]
-  log_std_init: -1.0      # noise std 0.37, 0.18 on the actions after the scale
+  log_std_init: -0.5
   activation: tanh
   # exploration noise coloured in time (earthworm_gym/integrations/colored_noise.py): pink
   # noise, power ~ 1/f, sequences of 1000 steps (100 s)
@@ -54,4 +53,4 @@ train:
   physics_threads: 1      # Numba threads for the physics (null: all cores); 1 is faster when
                           # the 2 cores are shared with PPO and other jobs, and results do not depend on it
   progress_bar: false
-  init_from: null
+  init_from: earthworm_gym/pretrained/straight/seeds/s{seed}/model.zip
