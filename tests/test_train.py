@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import shutil
 import subprocess
@@ -35,6 +36,18 @@ def write_config(tmp_path: Path, **sections) -> Path:
     path = tmp_path / "cfg.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
+
+
+def write_tiny_config(tmp_path: Path, max_episode_steps: int, eval_episodes: int) -> Path:
+    """The Straight config cut to a run of 256 steps on 4 robots: two PPO updates, an
+    evaluation and a checkpoint every 128 steps."""
+    return write_config(
+        tmp_path,
+        env={"num_envs": 4, "max_episode_steps": max_episode_steps},
+        ppo={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
+        train={"total_timesteps": 256, "eval_every": 128, "eval_episodes": eval_episodes,
+               "checkpoint_every": 128, "progress_bar": False},
+    )
 
 
 COMMITTED = sorted(p.name for p in (ROOT / "configs").glob("ppo_*.yaml"))
@@ -302,13 +315,7 @@ def test_tiny_training_run_writes_everything_and_reloads(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    path = write_config(
-        tmp_path,
-        env={"num_envs": 4, "max_episode_steps": 20},
-        ppo={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
-        train={"total_timesteps": 256, "eval_every": 128, "eval_episodes": 4,
-               "checkpoint_every": 128, "progress_bar": False},
-    )
+    path = write_tiny_config(tmp_path, max_episode_steps=20, eval_episodes=4)
     cfg = train.load_config(path)
     out = train.train(cfg, tmp_path / "run")
     for name in ("final_model.zip", "final_vecnormalize.pkl", "best_model.zip",
@@ -506,3 +513,41 @@ def test_a_run_from_a_saved_model_starts_from_its_weights_and_statistics(tmp_pat
 
         ca, cb = pickle.load(fa).obs_rms.count, pickle.load(fb).obs_rms.count
     assert cb > ca  # the source's statistics, updated over the new run's steps
+
+
+# ----------------------------------------------------------------------------- robust selection
+def test_robust_selection_checks_every_candidate_and_keeps_the_best_that_passes(tmp_path, monkeypatch):
+    from agents.evaluate import evaluate_task
+    from agents.robust_selection import ROBUST_MODEL, SELECTION_CSV, select_robust
+
+    path = write_tiny_config(tmp_path, max_episode_steps=40, eval_episodes=3)
+    out = train.train(train.load_config(path), tmp_path / "run")
+    result = select_robust(out, log=lambda *a: None)
+    chosen = result["chosen"]
+    rows = list(csv.DictReader((out / SELECTION_CSV).open()))
+    assert [r["candidate"] for r in rows] == ["ppo_128_steps.zip", "ppo_256_steps.zip",
+                                              "best_model.zip"]
+    # each row is agents.evaluate's quarter-step check of that model on the training
+    # evaluation's episodes (reset seeds seed + EVAL_SEED_OFFSET .., 40 steps)
+    res = evaluate_task("straight", out / "checkpoints" / "ppo_128_steps.zip", episodes=3,
+                        seed=train.EVAL_SEED_OFFSET + 0, search=False, check_physics_dt=True,
+                        plots=False, max_episode_steps=40, log=lambda *a: None)
+    chk = next(c for c in res["physics_dt_check"] if c["policy"] == "learned")
+    assert float(rows[0]["headline_factor_1"]) == pytest.approx(chk["factor_1"], rel=1e-5)
+    assert float(rows[0]["headline_factor_4"]) == pytest.approx(chk["factor_4"], rel=1e-5)
+    assert (rows[0]["ok"] == "True") == bool(chk["ok"])
+    passing = [r for r in result["rows"] if r["ok"]]
+    assert passing and chosen["headline_factor_1"] == max(r["headline_factor_1"] for r in passing)
+    source = (out / "checkpoints" / chosen["candidate"] if chosen["candidate"] != "best_model.zip"
+              else out / "best_model.zip")
+    assert (out / ROBUST_MODEL).read_bytes() == source.read_bytes()
+    # a run none of whose candidates passes is refused, by name, after writing its table
+    import agents.robust_selection as rs
+
+    failing = {**result["rows"][0], "ok": False}
+    failing = {k: v for k, v in failing.items() if k not in ("candidate", "steps")}
+    monkeypatch.setattr(rs, "_check", lambda *a: dict(failing))
+    with pytest.raises(ValueError, match="no candidate keeps its headline within 2 %"):
+        select_robust(out, out_dir=tmp_path / "none", log=lambda *a: None)
+    assert (tmp_path / "none" / SELECTION_CSV).is_file()
+    assert not (tmp_path / "none" / ROBUST_MODEL).exists()
