@@ -13,7 +13,10 @@ Controllers, by name (:data:`CONTROLLERS`):
 * ``heading_feedback``: :class:`earthworm_gym.policies.HeadingFeedbackController` on the
   CMA-ES straight gait (the 0.8 s square wave) with the gain and look-ahead tuned for
   StraightFault-v0 (:data:`agents.evaluate.faults.FEEDBACK`): the feedback baseline of the
-  fault evaluation, so that a residual policy starts where that baseline is.
+  fault evaluation, so that a residual policy starts where that baseline is;
+* ``straight_gait``: the same square wave open loop
+  (:class:`earthworm_gym.policies.GaitPolicy`), the strongest open-loop gait on the
+  terrain floors (docs/results.md, "Robustness to terrain").
 """
 
 from __future__ import annotations
@@ -26,23 +29,37 @@ from earthworm_gym.params import RobotParams
 __all__ = ["CONTROLLERS", "check_residual", "residual_controller"]
 
 
-def _heading_feedback(params: RobotParams, dt: float,
-                      observation_names: Sequence[str]) -> Any:
+def _straight_gait() -> Any:
+    """The CMA-ES straight gait (the 0.8 s square wave, all segments together)."""
     from agents import optimize_gait
-    from agents.evaluate.faults import FEEDBACK
-    from earthworm_gym.policies import HeadingFeedbackController
 
     result = optimize_gait.load_result("straight")
     if result is None:
         raise ValueError("env.residual: the CMA-ES straight gait "
                          "(agents/data/optimized_gaits/straight.json) is missing")
-    return HeadingFeedbackController(result["best"]["gait_object"], params, dt,
-                                     observation_names, **FEEDBACK)
+    return result["best"]["gait_object"]
+
+
+def _heading_feedback(params: RobotParams, dt: float,
+                      observation_names: Sequence[str]) -> Any:
+    from agents.evaluate.faults import FEEDBACK
+    from earthworm_gym.policies import HeadingFeedbackController
+
+    return HeadingFeedbackController(_straight_gait(), params, dt, observation_names,
+                                     **FEEDBACK)
+
+
+def _open_loop_straight(params: RobotParams, dt: float,
+                        observation_names: Sequence[str]) -> Any:
+    from earthworm_gym.policies import GaitPolicy
+
+    return GaitPolicy(_straight_gait(), params, dt)
 
 
 #: name -> ``(params, dt s, observation_names) -> controller``.
 CONTROLLERS: dict[str, Callable[[RobotParams, float, Sequence[str]], Any]] = {
     "heading_feedback": _heading_feedback,
+    "straight_gait": _open_loop_straight,
 }
 
 

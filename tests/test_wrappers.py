@@ -195,3 +195,18 @@ def test_tiny_residual_run_reloads_as_the_controller_plus_its_correction(tmp_pat
     assert name == "run" and obs_kwargs == {"gait_clock_period": 0.8}
     m = fault_metrics(full, {**obs_kwargs, "params": P, "actuator_faults": FAULT}, 1, 0, steps=8)
     assert np.isfinite(m["speed_mm_s"]).all()
+
+
+def test_the_open_loop_residual_controller_is_the_cmaes_square_wave():
+    from agents import optimize_gait, residual
+    from earthworm_gym.policies import GaitPolicy
+
+    gait = optimize_gait.load_result("straight")["best"]["gait_object"]
+    ctrl = residual.CONTROLLERS["straight_gait"](P, 0.1, ())
+    ref = GaitPolicy(gait, P, 0.1)
+    obs = np.zeros((2, 36), np.float32)
+    state = None
+    for t in range(12):  # 1.2 s: a period and a half of the 0.8 s square wave
+        a, state = ctrl.predict(obs, state, np.array([t == 0] * 2))
+        np.testing.assert_array_equal(a, ref.actions_at(np.full(2, t)))
+    assert gait.period_for(P) == pytest.approx(0.8)
