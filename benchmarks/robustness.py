@@ -44,6 +44,7 @@ import numpy as np
 
 from agents import evaluate as ev
 from agents.evaluate.aggregate import iqm
+from agents.evaluate.learned import OBSERVATION_KWARGS
 from agents.tasks import task_for_env_id
 from agents.train import load_config
 from earthworm_gym import RobotParams, pretrained
@@ -74,8 +75,9 @@ TERRAINS = {
                            lambda s: None if s == 0 else STRAIGHT_TERRAIN),
 }
 
-#: a row of the tables: label -> {seed label: policy} (one entry for a hand-designed gait)
-Rows = dict[str, dict[str, Any]]
+#: a row of the tables: label -> {seed label: (policy, the observation arguments its
+#: training config adds, such as a gait clock)} (one entry for a hand-designed gait)
+Rows = dict[str, dict[str, tuple[Any, dict[str, Any]]]]
 
 
 def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
@@ -84,7 +86,8 @@ def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
     A source is a shipped task (``earthworm_gym.pretrained.TASKS``: every seed of
     ``seeds/``, else the default policy), a run folder, a sweep folder of runs (each run's
     ``best_model.zip``) or a policy zip. Returns (rows, env_kwargs of the first source's
-    first policy, one line per source saying what was loaded)."""
+    first policy without its observation arguments, one line per source saying what was
+    loaded)."""
     rows: Rows = {}
     env_kwargs: dict[str, Any] | None = None
     lines = []
@@ -96,9 +99,8 @@ def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
             label = f"learned: {task} (shipped)"
         else:
             path = Path(source)
-            runs = [path] if path.is_file() else ev.find_runs([path])
-            zips = {(r.stem if r.is_file() else r.name): (r if r.is_file() else r / "best_model.zip")
-                    for r in runs}
+            zips = ({path.stem: path} if path.is_file()
+                    else {r.path.name: r.model for r in ev.find_runs([path])})
             first = next(iter(zips.values()))
             cfg = ev.policy_config_path(first)
             if cfg is None:
@@ -108,8 +110,9 @@ def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
         policies = {}
         for run, zip_path in zips.items():
             policy, kw, _ = ev.load_learned_policy(task, zip_path, log=lambda *a: None)
-            policies[run] = policy
-            env_kwargs = kw if env_kwargs is None else env_kwargs
+            policies[run] = (policy, {k: kw[k] for k in OBSERVATION_KWARGS if k in kw})
+            if env_kwargs is None:  # the episodes' arguments, without observation extras
+                env_kwargs = {k: v for k, v in kw.items() if k not in OBSERVATION_KWARGS}
         rows[label] = policies
         lines.append(f"{label}: {len(policies)} seed(s) ({', '.join(policies)}) from {source}")
     assert env_kwargs is not None
@@ -160,13 +163,13 @@ def terrain_study(rows: Rows, env_kwargs: dict[str, Any], params: RobotParams,
     for name, (severities, severity, spec) in TERRAINS.items():
         values: dict[str, dict[str, list[tuple[float, float | None]]]] = {}
         for label, policies in rows.items():
-            for seed, policy in policies.items():
+            for seed, (policy, observed) in policies.items():
                 out = values.setdefault(label, {}).setdefault(seed, [])
                 for sev in severities:
                     if spec(sev) is None and (label, seed) in flat:
                         out.append(flat[label, seed])
                         continue
-                    kw = {**env_kwargs, "params": params, "terrain": spec(sev)}
+                    kw = {**env_kwargs, **observed, "params": params, "terrain": spec(sev)}
                     ro = ev.run_episodes(policy, "straight", kw, episodes, 0, steps)
                     v = ev.episode_metrics("straight", ro, params)["speed_mm_s"]
                     out.append((float(v.mean()), float(v.std())))
@@ -241,7 +244,7 @@ def main() -> None:
     searched = ev.searched_gaits("straight", "dynamic", nominal, dt, args.cache,
                                  log=lambda m: print(m, file=sys.stderr))
     names = ev.observation_names("straight", {**env_kwargs, "params": nominal})
-    rows.update({b.label: {"-": b.policy}
+    rows.update({b.label: {"-": (b.policy, {})}
                  for b in ev.baseline_policies("straight", nominal, dt, names, searched)
                  if b.name != "sidewinding"})
     print("\n".join(loaded) + "\n")
@@ -257,9 +260,10 @@ def main() -> None:
           "searched on the nominal robot; a learned row's interquartile mean over its seeds "
           "[min, max]\n")
     for what, fields in SCALED.items():
-        values = {label: {seed: [(speed_mm_s(policy, env_kwargs, scaled(nominal, fields, f)), None)
+        values = {label: {seed: [(speed_mm_s(policy, {**env_kwargs, **observed},
+                                             scaled(nominal, fields, f)), None)
                                  for f in args.factors]
-                          for seed, policy in policies.items()}
+                          for seed, (policy, observed) in policies.items()}
                   for label, policies in rows.items()}
         print_tables(f"**{what}** x factor ({', '.join(fields)})",
                      [f"x {f:g}" for f in args.factors], rows, values)

@@ -46,14 +46,14 @@ import numpy as np
 
 from agents import optimize_gait, residual
 from agents.evaluate.aggregate import aggregate
-from agents.evaluate.learned import load_learned_policy
+from agents.evaluate.learned import OBSERVATION_KWARGS, load_learned_policy
 from agents.evaluate.rollouts import run_episodes
 from earthworm_gym import gaits
 from earthworm_gym.faults import ActuatorFault, held_out_faults
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
-__all__ = ["FEEDBACK", "OBSERVATION_KWARGS", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults",
+__all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults",
            "fault_metrics", "fault_paths", "load_runs", "main", "plot_faults", "tune_feedback"]
 
 TASK = "straight_fault"
@@ -128,9 +128,6 @@ def tune_feedback(episodes: int = 32, params: RobotParams | None = None,
     return sorted(rows, key=lambda r: (r["worst_drift_pct"] >= 5.0, -r["speed_mm_s"]))
 
 
-#: The environment arguments a learned policy brings from its training config: those that
-#: only add observation columns (the episodes, physics and faults stay the evaluation's).
-OBSERVATION_KWARGS = ("gait_clock_period", "include_pose")
 
 
 def _policies(learned: Mapping[str, Any], params: RobotParams
@@ -212,7 +209,8 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
     """Every policy on the sound robot and on every held-out fault.
 
     ``learned``: ``{name: policy}`` (``predict`` as SB3's) or ``{name: (policy, kwargs)}``
-    with the observation arguments it was trained with (:data:`OBSERVATION_KWARGS`). Returns ``faults`` (labels),
+    with the observation arguments it was trained with
+    (:data:`agents.evaluate.learned.OBSERVATION_KWARGS`). Returns ``faults`` (labels),
     ``results[policy][fault label] = {speed_mm_s: [...], lateral_drift_pct: [...]}``,
     ``open_loop`` and ``feedback`` (the baseline names) and ``learned`` (their names).
     """

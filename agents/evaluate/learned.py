@@ -16,12 +16,18 @@ import numpy as np
 from agents.tasks import task_spec
 from earthworm_gym import pretrained
 
-__all__ = ["DROPPED_ENV_KWARGS", "LearnedPolicy", "default_policy_path", "load_learned_policy",
-           "policy_config_path", "vecnormalize_path"]
+__all__ = ["DROPPED_ENV_KWARGS", "OBSERVATION_KWARGS", "LearnedPolicy", "default_policy_path",
+           "load_learned_policy", "policy_config_path", "vecnormalize_path"]
 
 #: Environment arguments not carried over from a training config (evaluation is nominal).
 DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "randomize_actuator_speed",
                       "render_mode", "model")
+
+
+#: The environment arguments a learned policy brings from its training config that only add
+#: observation columns: an evaluation that runs its own episodes (physics, floors, faults)
+#: passes these to each policy's environment, and nothing else of the config.
+OBSERVATION_KWARGS = ("gait_clock_period", "include_pose")
 
 
 class LearnedPolicy:
