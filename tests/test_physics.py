@@ -448,3 +448,34 @@ def test_bad_simulate_arguments_raise():
         simulate(P, tg, 0.1, record_every=0)
     with pytest.raises(ValueError, match="initial_pose"):
         simulate(P, tg, 0.1, initial_pose=(0.0, float("nan"), 0.0))
+
+
+@pytest.mark.parametrize("which", ["rectilinear", "square_wave", "random"])
+def test_friction_work_bounds_the_cost_of_transport_below(which):
+    """Sliding plate i dissipates at least xi_min W_i per metre it slides (xi_min the
+    smallest of the forward, backward and lateral coefficients), and a sticking plate does
+    not move, so the friction energy is at least xi_min sum_i W_i |path_i| >= xi_min M g
+    |centre-of-mass displacement|: no gait, learned or hand-designed, has a cost of
+    transport under xi_min (0.15, the forward coefficient: docs/results.md, "The energy
+    frontier"). Checked on the recorded plate paths too (the tighter bound)."""
+    params = RobotParams.default()
+    dt = 0.1
+    if which == "rectilinear":
+        targets = gaits.preset("rectilinear", params).targets(params, dt, 3)
+    elif which == "square_wave":
+        g = gaits.SegmentGait(period=0.8, phases=(0.0,) * params.n_segments,
+                              duties=(0.5,) * params.n_segments)
+        targets = g.targets(params, dt, 12)
+    else:
+        rng = np.random.default_rng(5)
+        targets = rng.uniform(params.length_contracted, params.length_contracted + params.stroke,
+                              (90, params.n_segments, 2))
+    tr = simulate(params, targets, dt, record_every=1)
+    xi_min = min(params.xi_tp, params.xi_tn, params.xi_n)
+    weight = params.plate_mass * params.gravity  # every plate alike
+    paths = np.linalg.norm(np.diff(tr.plate_xy, axis=0), axis=2).sum(axis=0)  # (N,) m
+    energy = tr.dissipation[-1] - tr.dissipation[0]
+    assert energy >= xi_min * weight * float(paths.sum()) * (1 - 1e-6)
+    displacement = np.linalg.norm(tr.com_xy[-1] - tr.com_xy[0])
+    assert displacement > 1e-3  # every one of these gaits moves the robot
+    assert energy / (params.total_mass * params.gravity * displacement) >= xi_min

@@ -1,0 +1,147 @@
+"""The energy frontier of the hand-designed straight gaits: the lowest cost of transport at
+each forward speed.
+
+    python benchmarks/energy_frontier.py [--bands 10] [--width 0.05] [--out docs/energy_frontier.png]
+
+Every straight candidate of the grid search (:func:`agents.gait_search.straight_candidates`:
+discrete waves and phase gaits), the CMA-ES straight gaits (``agents/data/optimized_gaits``)
+and the rectilinear preset, each also slowed (period x 2 and x 3; a phase or segment gait
+also at amplitudes x 0.25, 0.5 and 0.75, with and without the longer period), runs from rest
+on the dynamic model (``benchmarks/command_gaits.measure``: whole periods settled, then whole
+periods measured): its forward speed of the body v (m/s), its yaw rate and its friction power
+P (W, the friction dissipation per second: the actuation's energy ends there). Its cost of
+transport is ``P / (m g v)`` (m the robot's mass). A gait counts as straight when its yaw rate
+is under :data:`MAX_YAW_RATE`.
+
+For speeds from 10 % to 100 % of the fastest straight gait's (``--bands`` of them), the
+frontier is the lowest cost of transport among the straight gaits whose speed lies within
+``--width`` (a fraction) of that speed: the hand-designed comparator a learned policy that
+holds that speed must beat on energy (issue 24, item 4). Printed: the frontier table (speed,
+the gait, its measured speed, cost of transport, power) and how many gaits were measured;
+``--out`` draws every gait's cost of transport against its speed with the frontier, and
+writes the table beside it as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from command_gaits import measure, slowed
+
+from agents import gait_search as gs
+from agents import optimize_gait
+from earthworm_gym.gaits import DiscreteGait, Gait, preset
+from earthworm_gym.params import RobotParams
+
+#: Largest |yaw rate| of a straight gait (rad/s; 0.6 deg/s).
+MAX_YAW_RATE = 0.01
+
+
+def straight_gaits(params: RobotParams) -> list[tuple[Gait, str]]:
+    """The candidates and their slowed versions, with where each comes from."""
+    base: list[tuple[Gait, str]] = [(g, "grid") for g in gs.straight_candidates(params)]
+    base.append((preset("rectilinear", params), "preset"))
+    for name in ("straight", "straight_terrain"):
+        result = optimize_gait.load_result(name)
+        if result is not None:
+            base.append((result["best"]["gait_object"], f"cma-es {name}"))
+    out = list(base)
+    for gait, source in base:
+        amps = (1.0,) if isinstance(gait, DiscreteGait) else (0.25, 0.5, 0.75, 1.0)
+        for factor in (1, 2, 3):
+            for amp in amps:
+                if factor == 1 and amp == 1.0:
+                    continue
+                out.append((slowed(gait, params, factor, amp),
+                            f"{source}, period x{factor}" + (f", A x{amp:g}" if amp != 1 else "")))
+    return out
+
+
+def frontier(results: list[dict[str, Any]], bands: int, width: float) -> list[dict[str, Any]]:
+    """Per target speed (``bands`` from 10 % to 100 % of the fastest straight gait's), the
+    straight gait of lowest cost of transport within ``width`` of it (None: none there)."""
+    straight = [r for r in results
+                if r["forward_speed"] > 0 and abs(r["yaw_rate"]) < MAX_YAW_RATE]
+    v_max = max(r["forward_speed"] for r in straight)
+    rows = []
+    for share in np.linspace(0.1, 1.0, bands):
+        target = share * v_max
+        near = [r for r in straight if abs(r["forward_speed"] - target) <= width * target]
+        best = min(near, key=lambda r: r["cost_of_transport"]) if near else None
+        rows.append({"share": float(share), "target_speed": float(target), "gait": best,
+                     "candidates": len(near)})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bands", type=int, default=10, help="target speeds, >= 2")
+    ap.add_argument("--width", type=float, default=0.05,
+                    help="a gait counts at a target speed within this fraction of it")
+    ap.add_argument("--out", type=Path, default=None, help="the plot (PNG); JSON beside it")
+    args = ap.parse_args(argv)
+    if args.bands < 2:
+        raise SystemExit(f"--bands: {args.bands!r} must be >= 2")
+    if not 0 < args.width < 1:
+        raise SystemExit(f"--width: {args.width!r} must be in (0, 1)")
+    params = RobotParams.default()
+    t0 = time.perf_counter()
+    results = [measure(params, g, s) for g, s in straight_gaits(params)]
+    straight = [r for r in results if r["forward_speed"] > 0 and abs(r["yaw_rate"]) < MAX_YAW_RATE]
+    rows = frontier(results, args.bands, args.width)
+    print(f"{len(results)} gaits measured in {time.perf_counter() - t0:.0f} s, {len(straight)} "
+          f"straight (|yaw rate| < {MAX_YAW_RATE} rad/s) and forward\n")
+    print(f"| target speed | share of the fastest | lowest-cost gait within {100 * args.width:g} % "
+          "| its speed (mm/s) | cost of transport | power (mW) | gaits in the band |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        g = r["gait"]
+        if g is None:
+            print(f"| {1e3 * r['target_speed']:.1f} mm/s | {100 * r['share']:.0f} % | none | - | - "
+                  f"| - | 0 |")
+            continue
+        print(f"| {1e3 * r['target_speed']:.1f} mm/s | {100 * r['share']:.0f} % | {g['label']} "
+              f"({g['source']}) | {1e3 * g['forward_speed']:.1f} | {g['cost_of_transport']:.3f} | "
+              f"{1e3 * g['power']:.1f} | {r['candidates']} |")
+    if args.out is None:
+        return
+    from agents.evaluate.plots import _pyplot
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    v = np.array([1e3 * r["forward_speed"] for r in straight])
+    cot = np.array([r["cost_of_transport"] for r in straight])
+    ax.scatter(v, cot, s=6, color="0.6", label=f"straight gaits ({len(straight)})")
+    fr = [r for r in rows if r["gait"] is not None]
+    ax.plot([1e3 * r["gait"]["forward_speed"] for r in fr],
+            [r["gait"]["cost_of_transport"] for r in fr], "o-", color="C3",
+            label=f"frontier (lowest within {100 * args.width:g} % of each speed)")
+    ax.set_xlabel("forward speed of the body (mm/s)")
+    ax.set_ylabel("cost of transport P / (m g v)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    plt.close(fig)
+    table = [{"share": r["share"], "target_speed": r["target_speed"],
+              "candidates": r["candidates"],
+              "gait": None if r["gait"] is None else
+              {k: r["gait"][k] for k in ("label", "source", "period", "forward_speed",
+                                         "yaw_rate", "power", "cost_of_transport")}}
+             for r in rows]
+    args.out.with_suffix(".json").write_text(json.dumps(table, indent=1, default=float))
+    print(f"\nplot -> {args.out}; table -> {args.out.with_suffix('.json')}")
+    if any(not math.isfinite(r["gait"]["cost_of_transport"]) for r in fr):
+        raise SystemExit("a frontier gait has an infinite cost of transport")
+
+
+if __name__ == "__main__":
+    main()
