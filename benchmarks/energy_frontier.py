@@ -1,7 +1,7 @@
 """The energy frontier of the hand-designed straight gaits: the lowest cost of transport at
 each forward speed.
 
-    python benchmarks/energy_frontier.py [--bands 10] [--width 0.05] [--out docs/energy_frontier.png]
+    python benchmarks/energy_frontier.py [--bands 10] [--width 0.05] [--cmaes 600] [--out docs/energy_frontier.png]
 
 Every straight candidate of the grid search (:func:`agents.gait_search.straight_candidates`:
 discrete waves and phase gaits), the CMA-ES straight gaits (``agents/data/optimized_gaits``)
@@ -16,7 +16,10 @@ is under :data:`MAX_YAW_RATE`.
 For speeds from 10 % to 100 % of the fastest straight gait's (``--bands`` of them), the
 frontier is the lowest cost of transport among the straight gaits whose speed lies within
 ``--width`` (a fraction) of that speed: the hand-designed comparator a learned policy that
-holds that speed must beat on energy (issue 24, item 4). Printed: the frontier table (speed,
+holds that speed must beat on energy (issue 24, item 4). ``--cmaes N`` adds, per target
+speed, a CMA-ES search over segment gaits (:func:`cmaes_band`) of the lowest cost of
+transport within the band, from the band's best grid gait; the frontier is then the lower
+of the two. Printed: the frontier table (speed,
 the gait, its measured speed, cost of transport, power) and how many gaits were measured;
 ``--out`` draws every gait's cost of transport against its speed with the frontier, and
 writes the table beside it as JSON.
@@ -36,7 +39,7 @@ from command_gaits import measure, slowed
 
 from agents import gait_search as gs
 from agents import optimize_gait
-from earthworm_gym.gaits import DiscreteGait, Gait, preset
+from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
 from earthworm_gym.params import RobotParams
 
 #: Largest |yaw rate| of a straight gait (rad/s; 0.6 deg/s).
@@ -79,13 +82,67 @@ def frontier(results: list[dict[str, Any]], bands: int, width: float) -> list[di
     return rows
 
 
+def _feasible(r: dict[str, Any], target: float, width: float) -> bool:
+    return (abs(r["forward_speed"] - target) <= width * target
+            and abs(r["yaw_rate"]) < MAX_YAW_RATE)
+
+
+def cmaes_band(params: RobotParams, target: float, width: float, start: Gait | None,
+               evaluations: int, seed: int) -> dict[str, Any] | None:
+    """CMA-ES over :func:`agents.optimize_gait.decode`'s segment gaits minimising the cost of
+    transport under the constraint that the speed lies within ``width`` of ``target`` and
+    the gait goes straight (violations penalised: 10 per unit of relative speed miss beyond
+    the band, 1 per :data:`MAX_YAW_RATE` of yaw rate beyond it), from ``start`` (the band's
+    best grid gait where it is a phase or segment gait, else the optimiser's straight
+    start). Returns the best feasible gait's measurement, or None."""
+    import cma
+
+    n = params.n_segments
+    if isinstance(start, PhaseGait):
+        x0 = optimize_gait.encode(optimize_gait.phase_as_segment_gait(start))
+    elif isinstance(start, SegmentGait):
+        x0 = optimize_gait.encode(start)
+    else:
+        x0 = optimize_gait.start_point("straight", n)
+    lower = [0.0] + [-1.0] * n + [0.0] * (n + 2)
+    upper = [1.0] + [2.0] * n + [1.0] * (n + 2)
+    es = cma.CMAEvolutionStrategy(np.clip(x0, lower, upper), 0.2, {
+        "seed": seed + 1, "popsize": 12, "bounds": [lower, upper], "verbose": -9,
+        "maxfevals": evaluations})
+    best = None
+    done = 0
+    while done < evaluations:
+        xs = es.ask()[: evaluations - done]
+        rs = [measure(params, optimize_gait.decode(x, n), "cma-es cost of transport")
+              for x in xs]
+        fs = []
+        for r in rs:
+            v, w = r["forward_speed"], r["yaw_rate"]
+            miss = max(0.0, abs(v - target) / target - width)
+            turn = max(0.0, abs(w) - MAX_YAW_RATE) / MAX_YAW_RATE
+            cot = r["cost_of_transport"] if v > 0 else 10.0
+            fs.append(min(cot, 10.0) + 10.0 * miss + turn)
+            if _feasible(r, target, width) and (best is None or cot < best["cost_of_transport"]):
+                best = r
+        done += len(xs)
+        if len(xs) == es.popsize:
+            es.tell(xs, fs)
+    return best
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--bands", type=int, default=10, help="target speeds, >= 2")
     ap.add_argument("--width", type=float, default=0.05,
                     help="a gait counts at a target speed within this fraction of it")
+    ap.add_argument("--cmaes", type=int, default=0, metavar="N",
+                    help="also run CMA-ES (N evaluations) per target speed for the lowest "
+                         "cost of transport there (needs the cma package)")
+    ap.add_argument("--seed", type=int, default=0, help="CMA-ES seed")
     ap.add_argument("--out", type=Path, default=None, help="the plot (PNG); JSON beside it")
     args = ap.parse_args(argv)
+    if args.cmaes < 0:
+        raise SystemExit(f"--cmaes: {args.cmaes!r} must be >= 0")
     if args.bands < 2:
         raise SystemExit(f"--bands: {args.bands!r} must be >= 2")
     if not 0 < args.width < 1:
@@ -97,18 +154,32 @@ def main(argv: list[str] | None = None) -> None:
     rows = frontier(results, args.bands, args.width)
     print(f"{len(results)} gaits measured in {time.perf_counter() - t0:.0f} s, {len(straight)} "
           f"straight (|yaw rate| < {MAX_YAW_RATE} rad/s) and forward\n")
+    if args.cmaes:
+        t1 = time.perf_counter()
+        for r in rows:
+            start = r["gait"]["gait"] if r["gait"] is not None else None
+            found = cmaes_band(params, r["target_speed"], args.width, start, args.cmaes,
+                               args.seed)
+            r["cmaes"] = found
+            if found is not None and (r["gait"] is None or found["cost_of_transport"]
+                                      < r["gait"]["cost_of_transport"]):
+                r["gait"] = found
+        print(f"CMA-ES: {args.cmaes} evaluations per target speed, "
+              f"{time.perf_counter() - t1:.0f} s; the frontier is the lower of the two\n")
     print(f"| target speed | share of the fastest | lowest-cost gait within {100 * args.width:g} % "
-          "| its speed (mm/s) | cost of transport | power (mW) | gaits in the band |")
-    print("|---|---|---|---|---|---|---|")
+          "| its speed (mm/s) | cost of transport | power (mW) | gaits in the band | CMA-ES |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         g = r["gait"]
+        c = r.get("cmaes")
+        cma_cell = "-" if c is None else f"{c['cost_of_transport']:.3f}"
         if g is None:
             print(f"| {1e3 * r['target_speed']:.1f} mm/s | {100 * r['share']:.0f} % | none | - | - "
-                  f"| - | 0 |")
+                  f"| - | 0 | {cma_cell} |")
             continue
         print(f"| {1e3 * r['target_speed']:.1f} mm/s | {100 * r['share']:.0f} % | {g['label']} "
               f"({g['source']}) | {1e3 * g['forward_speed']:.1f} | {g['cost_of_transport']:.3f} | "
-              f"{1e3 * g['power']:.1f} | {r['candidates']} |")
+              f"{1e3 * g['power']:.1f} | {r['candidates']} | {cma_cell} |")
     if args.out is None:
         return
     from agents.evaluate.plots import _pyplot
@@ -133,6 +204,8 @@ def main(argv: list[str] | None = None) -> None:
     plt.close(fig)
     table = [{"share": r["share"], "target_speed": r["target_speed"],
               "candidates": r["candidates"],
+              "cmaes_cost_of_transport": (None if r.get("cmaes") is None
+                                          else r["cmaes"]["cost_of_transport"]),
               "gait": None if r["gait"] is None else
               {k: r["gait"][k] for k in ("label", "source", "period", "forward_speed",
                                          "yaw_rate", "power", "cost_of_transport")}}
