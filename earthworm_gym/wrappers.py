@@ -32,8 +32,13 @@ __all__ = ["ResidualAction", "ResidualPolicy", "ResidualVectorAction", "residual
 
 def residual_action(base: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
     """``clip(base + scale * clip(residual, -1, 1), -1, 1)`` as float32, shapes (N, 2n)
-    or (2n,). ``residual`` must be finite (a NaN would pass the clip silently)."""
+    or (2n,). ``residual`` must have ``base``'s shape and be finite (a NaN would pass the
+    clip silently): ``ValueError`` otherwise."""
     res = np.asarray(residual, dtype=np.float64)
+    b = np.asarray(base)
+    if res.shape != b.shape:
+        raise ValueError(f"residual action: shape {res.shape}, the controller's actions have "
+                         f"{b.shape}")
     if not np.all(np.isfinite(res)):
         raise ValueError("residual action: every value must be finite")
     u = np.asarray(base, dtype=np.float64) + scale * np.clip(res, -1.0, 1.0)

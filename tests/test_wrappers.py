@@ -49,6 +49,8 @@ def test_residual_action_adds_clips_and_refuses_nan():
     assert residual_action(base, np.array([[-1.0, 1.0, 0.0]]), 0.5)[0, 0] == 0.5
     with pytest.raises(ValueError, match="finite"):
         residual_action(base, np.array([[np.nan, 0.0, 0.0]]), 0.5)
+    with pytest.raises(ValueError, match=r"shape \(1, 2\), the controller's actions have \(1, 3\)"):
+        residual_action(base, np.zeros((1, 2)), 0.5)
 
 
 def test_zero_residual_plays_the_controller_bit_for_bit():
