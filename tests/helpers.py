@@ -9,6 +9,22 @@ import gymnasium as gym
 import numpy as np
 
 
+def reset_alongside(vec: gym.vector.VectorEnv, singles: Sequence[gym.Env],
+                    seed: int) -> list[dict]:
+    """Reset ``vec`` with ``seed`` and single env i with ``seed + i``, asserting that they
+    agree: observations, and every info key with its ``_key`` mask. Returns the single
+    envs' reset infos."""
+    obs, infos = vec.reset(seed=seed)
+    out = []
+    for i, env in enumerate(singles):
+        o, info = env.reset(seed=seed + i)
+        assert np.array_equal(obs[i], o)
+        for key, value in info.items():
+            assert infos[key][i] == value and infos[f"_{key}"][i], key
+        out.append(info)
+    return out
+
+
 def step_alongside(vec: gym.vector.VectorEnv, singles: Sequence[gym.Env], limit: int,
                    steps: int) -> dict[str, int]:
     """Step the vector env ``vec`` (``AutoresetMode.SAME_STEP``, episodes cut at

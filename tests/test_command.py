@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-from helpers import step_alongside
+from helpers import reset_alongside, step_alongside
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -184,11 +184,7 @@ def test_vector_equals_single_envs(mode):
                        max_episode_steps=limit, autoreset_mode=mode, **kw)
     assert isinstance(vec.unwrapped, CommandVectorEnv)
     singles = [CommandEnv(**kw) for _ in range(n)]
-    obs, infos = vec.reset(seed=seed)
-    for i, env in enumerate(singles):
-        o, info = env.reset(seed=seed + i)
-        assert np.array_equal(obs[i], o)
-        assert all(infos[k][i] == v for k, v in info.items())
+    reset_alongside(vec, singles, seed)
     if mode is AutoresetMode.SAME_STEP:
         ends = step_alongside(vec, singles, limit, steps=60)
         assert ends["truncated"] >= 2 * n

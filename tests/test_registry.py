@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-from helpers import step_alongside
+from helpers import reset_alongside, step_alongside
 from numba import njit
 
 import earthworm_gym  # noqa: F401  (registers the ids)
@@ -173,12 +173,8 @@ def test_the_extra_task_steps_single_and_vectorised_alike():
     vec = make_vec(STAY.id, n, max_episode_steps=limit, autoreset_mode=AutoresetMode.SAME_STEP,
                    radius=0.002)
     singles = [gym.make(STAY.id, max_episode_steps=limit, radius=0.002) for _ in range(n)]
-    obs, infos = vec.reset(seed=seed)
-    for i, env in enumerate(singles):
-        o, info = env.reset(seed=seed + i)
-        assert np.array_equal(obs[i], o)
+    for info in reset_alongside(vec, singles, seed):
         assert info["drift"] == 0.0 and info["is_success"] is True
-        assert infos["drift"][i] == info["drift"]
     ends = step_alongside(vec, singles, limit, 16)
     assert ends["truncated"] == 2 * n
     # the task ran: the robots drifted, the reward is the drift cost

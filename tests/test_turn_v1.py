@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-from helpers import step_alongside
+from helpers import reset_alongside, step_alongside
 
 import earthworm_gym  # noqa: F401  (registers the ids)
 from earthworm_gym import RobotParams, gaits
@@ -173,11 +173,7 @@ def test_vector_env_equals_single_envs_through_terminations():
     vec = gym.make_vec(V1, num_envs=n, vectorization_mode="vector_entry_point",
                        max_episode_steps=limit, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
     singles = [TurnV1Env(**kw) for _ in range(n)]
-    obs, infos = vec.reset(seed=seed)
-    for i, env in enumerate(singles):
-        o, info = env.reset(seed=seed + i)
-        assert np.array_equal(obs[i], o)
-        assert all(infos[k][i] == v for k, v in info.items())
+    reset_alongside(vec, singles, seed)
     ends = step_alongside(vec, singles, limit, steps=60)
     assert ends["terminated"] > 0 and ends["truncated"] > 0, ends
 

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
-from helpers import step_alongside
+from helpers import reset_alongside, step_alongside
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -123,14 +123,7 @@ def test_vector_equals_single_envs_through_autoresets(env_id):
     vec = make_vec(env_id, n, max_episode_steps=limit, autoreset_mode=AutoresetMode.SAME_STEP,
                    **kw)
     singles = [SINGLE[env_id](**kw) for _ in range(n)]
-    obs, infos = vec.reset(seed=seed)
-    single_obs = []
-    for i, env in enumerate(singles):
-        o, info = env.reset(seed=seed + i)
-        single_obs.append(o)
-        for key, value in info.items():
-            assert infos[key][i] == value and infos[f"_{key}"][i], key
-    assert np.array_equal(obs, np.stack(single_obs))
+    reset_alongside(vec, singles, seed)
     ends = step_alongside(vec, singles, limit, steps=45)
     assert sum(ends.values()) >= n  # at least one autoreset per robot on average
     if env_id in NEVER_TERMINATE:
