@@ -35,11 +35,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from command_gaits import measure, slowed
+from command_gaits import measure, slowed_versions
 
 from agents import gait_search as gs
 from agents import optimize_gait
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
+from earthworm_gym.gaits import Gait, PhaseGait, SegmentGait, preset
 from earthworm_gym.params import RobotParams
 
 #: Largest |yaw rate| of a straight gait (rad/s; 0.6 deg/s).
@@ -54,37 +54,32 @@ def straight_gaits(params: RobotParams) -> list[tuple[Gait, str]]:
         result = optimize_gait.load_result(name)
         if result is not None:
             base.append((result["best"]["gait_object"], f"cma-es {name}"))
-    out = list(base)
-    for gait, source in base:
-        amps = (1.0,) if isinstance(gait, DiscreteGait) else (0.25, 0.5, 0.75, 1.0)
-        for factor in (1, 2, 3):
-            for amp in amps:
-                if factor == 1 and amp == 1.0:
-                    continue
-                out.append((slowed(gait, params, factor, amp),
-                            f"{source}, period x{factor}" + (f", A x{amp:g}" if amp != 1 else "")))
-    return out
-
-
-def frontier(results: list[dict[str, Any]], bands: int, width: float) -> list[dict[str, Any]]:
-    """Per target speed (``bands`` from 10 % to 100 % of the fastest straight gait's), the
-    straight gait of lowest cost of transport within ``width`` of it (None: none there)."""
-    straight = [r for r in results
-                if r["forward_speed"] > 0 and abs(r["yaw_rate"]) < MAX_YAW_RATE]
-    v_max = max(r["forward_speed"] for r in straight)
-    rows = []
-    for share in np.linspace(0.1, 1.0, bands):
-        target = share * v_max
-        near = [r for r in straight if abs(r["forward_speed"] - target) <= width * target]
-        best = min(near, key=lambda r: r["cost_of_transport"]) if near else None
-        rows.append({"share": float(share), "target_speed": float(target), "gait": best,
-                     "candidates": len(near)})
-    return rows
+    return base + slowed_versions(params, base)
 
 
 def _feasible(r: dict[str, Any], target: float, width: float) -> bool:
     return (abs(r["forward_speed"] - target) <= width * target
             and abs(r["yaw_rate"]) < MAX_YAW_RATE)
+
+
+def straight_forward(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The measurements of gaits that go forward and straight (:data:`MAX_YAW_RATE`)."""
+    return [r for r in results if r["forward_speed"] > 0 and abs(r["yaw_rate"]) < MAX_YAW_RATE]
+
+
+def frontier(results: list[dict[str, Any]], bands: int, width: float) -> list[dict[str, Any]]:
+    """Per target speed (``bands`` from 10 % to 100 % of the fastest straight gait's), the
+    straight gait of lowest cost of transport within ``width`` of it (None: none there)."""
+    straight = straight_forward(results)
+    v_max = max(r["forward_speed"] for r in straight)
+    rows = []
+    for share in np.linspace(0.1, 1.0, bands):
+        target = share * v_max
+        near = [r for r in straight if _feasible(r, target, width)]
+        best = min(near, key=lambda r: r["cost_of_transport"]) if near else None
+        rows.append({"share": float(share), "target_speed": float(target), "gait": best,
+                     "candidates": len(near)})
+    return rows
 
 
 def cmaes_band(params: RobotParams, target: float, width: float, start: Gait | None,
@@ -150,7 +145,7 @@ def main(argv: list[str] | None = None) -> None:
     params = RobotParams.default()
     t0 = time.perf_counter()
     results = [measure(params, g, s) for g, s in straight_gaits(params)]
-    straight = [r for r in results if r["forward_speed"] > 0 and abs(r["yaw_rate"]) < MAX_YAW_RATE]
+    straight = straight_forward(results)
     rows = frontier(results, args.bands, args.width)
     print(f"{len(results)} gaits measured in {time.perf_counter() - t0:.0f} s, {len(straight)} "
           f"straight (|yaw rate| < {MAX_YAW_RATE} rad/s) and forward\n")
