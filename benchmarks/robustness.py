@@ -45,6 +45,7 @@ import numpy as np
 from agents import evaluate as ev
 from agents.evaluate.aggregate import iqm
 from agents.evaluate.learned import OBSERVATION_KWARGS
+from agents.evaluate.runs import policy_zips
 from agents.tasks import task_for_env_id
 from agents.train import load_config
 from earthworm_gym import RobotParams, pretrained
@@ -99,8 +100,7 @@ def learned_rows(sources: list[str]) -> tuple[Rows, dict[str, Any], list[str]]:
             label = f"learned: {task} (shipped)"
         else:
             path = Path(source)
-            zips = ({path.stem: path} if path.is_file()
-                    else {r.path.name: r.model for r in ev.find_runs([path])})
+            zips = policy_zips(path)
             first = next(iter(zips.values()))
             cfg = ev.policy_config_path(first)
             if cfg is None:

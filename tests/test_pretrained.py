@@ -126,7 +126,7 @@ def test_pretrained_straight_fault_holds_the_line_where_the_open_loop_gait_veers
     back), on a held-out one-sided fault: it keeps its drift under 5 % and is faster along
     the line than the best open-loop gait, which veers off it."""
     from agents.evaluate import load_learned_policy
-    from agents.evaluate.faults import _open_loop_gaits, fault_metrics, load_runs
+    from agents.evaluate.faults import _open_loop_gaits, fault_metrics, learned_policies
     from earthworm_gym import RobotParams
     from earthworm_gym.faults import ActuatorFault
     from earthworm_gym.wrappers import ResidualPolicy
@@ -134,7 +134,7 @@ def test_pretrained_straight_fault_holds_the_line_where_the_open_loop_gait_veers
     params = RobotParams.default()
     policy, _, info = load_learned_policy("straight_fault", pretrained.model_path("straight_fault"))
     assert isinstance(policy, ResidualPolicy) and info["residual"]["controller"] == "heading_feedback"
-    (full, obs_kwargs), = load_runs([pretrained.model_path("straight_fault")]).values()
+    (full, obs_kwargs), = learned_policies([pretrained.model_path("straight_fault")]).values()
     fault = {"actuator_faults": ActuatorFault(3, "left", "stuck", -1.0), "params": params}
     learned = fault_metrics(full, {**obs_kwargs, **fault}, 1, 0, steps=200)
     open_loop = fault_metrics(GaitPolicy(_open_loop_gaits(params)["cmaes"], params, 0.1),

@@ -191,9 +191,9 @@ def test_tiny_residual_run_reloads_as_the_controller_plus_its_correction(tmp_pat
     logged = float((out / "evaluations.csv").read_text().splitlines()[1].split(",")[3])
     assert speed == pytest.approx(logged, abs=1e-4)
     # the fault evaluation loads it with the observation columns it was trained with
-    from agents.evaluate.faults import fault_metrics, load_runs
+    from agents.evaluate.faults import fault_metrics, learned_policies
 
-    (name, (full, obs_kwargs)), = load_runs([out]).items()
+    (name, (full, obs_kwargs)), = learned_policies([out]).items()
     assert name == "run" and obs_kwargs == {"gait_clock_period": 0.8}
     m = fault_metrics(full, {**obs_kwargs, "params": P, "actuator_faults": FAULT}, 1, 0, steps=8)
     assert np.isfinite(m["speed_mm_s"]).all()

@@ -48,13 +48,14 @@ from agents import optimize_gait, residual
 from agents.evaluate.aggregate import aggregate
 from agents.evaluate.learned import OBSERVATION_KWARGS, load_learned_policy
 from agents.evaluate.rollouts import run_episodes
+from agents.evaluate.runs import policy_zips
 from earthworm_gym import gaits
 from earthworm_gym.faults import ActuatorFault, held_out_faults
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
 __all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults",
-           "fault_metrics", "fault_paths", "load_runs", "main", "plot_faults", "tune_feedback"]
+           "fault_metrics", "fault_paths", "learned_policies", "main", "plot_faults", "tune_feedback"]
 
 TASK = "straight_fault"
 #: The feedback baseline's gain (per rad) and look-ahead (body lengths), from
@@ -311,25 +312,23 @@ def markdown(report: Mapping[str, Any], summary: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def load_runs(paths: Sequence[str | Path], params: RobotParams | None = None
-              ) -> dict[str, tuple[Any, dict[str, Any]]]:
-    """Each run folder's ``best_model.zip`` (or ``model.zip``; or a model zip) as
-    ``{name: (policy, observation kwargs)}`` for :func:`evaluate_faults`. Raises
-    ``ValueError`` for a run trained on another robot or control period than the
-    evaluation's (its episodes would not be the baselines')."""
+def learned_policies(sources: Sequence[str | Path], params: RobotParams | None = None
+                     ) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """The policies of ``sources`` (:func:`agents.evaluate.runs.policy_zips`: run folders'
+    best models, a sweep's or a shipped task's seeds, model zips) as ``{name: (policy,
+    observation kwargs)}`` for :func:`evaluate_faults`. Raises ``ValueError`` for a run
+    trained on another robot or control period than the evaluation's (its episodes would
+    not be the baselines')."""
     params = params or RobotParams.default()
     out = {}
-    for p in paths:
-        path = Path(p)
-        model = path / "best_model.zip" if path.is_dir() else path
-        if path.is_dir() and not model.exists():
-            model = path / "model.zip"
-        policy, kwargs, _ = load_learned_policy(TASK, model)
-        if kwargs.get("params", params) != params or float(kwargs.get("dt", 0.1)) != 0.1:
-            raise ValueError(f"run {str(path)!r}: trained on another robot or control period "
-                             "than the fault evaluation's (the default robot, dt = 0.1 s)")
-        out[path.name if path.is_dir() else path.stem] = (
-            policy, {k: kwargs[k] for k in OBSERVATION_KWARGS if k in kwargs})
+    for source in sources:
+        for name, model in policy_zips(source).items():
+            policy, kwargs, _ = load_learned_policy(TASK, model)
+            if kwargs.get("params", params) != params or float(kwargs.get("dt", 0.1)) != 0.1:
+                raise ValueError(f"run {str(model)!r}: trained on another robot or control "
+                                 "period than the fault evaluation's (the default robot, "
+                                 "dt = 0.1 s)")
+            out[name] = (policy, {k: kwargs[k] for k in OBSERVATION_KWARGS if k in kwargs})
     return out
 
 
@@ -337,7 +336,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", nargs="*", default=[],
-                    help="run folders (best_model.zip) or model zips of StraightFault-v0")
+                    help="run folders (best_model.zip), sweep or shipped task folders (their "
+                         "seeds) or model zips of StraightFault-v0")
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="eval_out/faults")
@@ -353,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         (out / "feedback_tuning.json").write_text(json.dumps(rows, indent=1))
         print(f"best: {rows[0]}")
         return 0
-    learned = load_runs(args.runs)
+    learned = learned_policies(args.runs)
     report = evaluate_faults(learned, args.episodes, args.seed)
     summary = summarize(report)
     (out / "faults.json").write_text(json.dumps({**report, "summary": summary}, indent=1,

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluate.learned import LearnedPolicy, load_learned_policy
+from agents.evaluate.learned import OBSERVATION_KWARGS, LearnedPolicy, load_learned_policy
 from agents.evaluate.reports import Log, json_safe
 from agents.evaluate.rollouts import observation_names
 from agents.run_folder import (
@@ -41,12 +41,12 @@ from agents.run_folder import (
 from agents.tasks import TaskSpec
 from earthworm_gym.params import RobotParams
 
-__all__ = ["NOT_EPISODE_KWARGS", "LoadedRun", "Run", "config_differences",
-           "find_runs", "load_runs"]
+__all__ = ["NOT_EPISODE_KWARGS", "LoadedRun", "Run", "config_differences", "find_runs",
+           "load_runs", "policy_zips"]
 
 #: Environment arguments that change only what a policy observes or is rewarded, not the
 #: episodes or their metrics: runs may differ in them and still share the baselines.
-NOT_EPISODE_KWARGS = ("gait_clock_period", "include_pose", "ctrl_cost_weight",
+NOT_EPISODE_KWARGS = (*OBSERVATION_KWARGS, "ctrl_cost_weight",
                       "forward_reward_weight", "lateral_cost_weight", "heading_reward_weight",
                       "success_bonus", "progress_reward_weight", "reach_bonus",
                       "render_width", "render_height", "trail_length")
@@ -95,6 +95,16 @@ def _check_run(run: RunSource) -> None:
     if missing:
         raise ValueError(f"run folder {str(run.path)!r} has no {', '.join(missing)} (a run "
                          "written by agents.train holds them all)")
+
+
+def policy_zips(source: str | Path) -> dict[str, Path]:
+    """The policy zips ``source`` names, by run name: a model zip itself (by its stem), or
+    the best models of the runs :func:`find_runs` finds in a folder (a run, a sweep
+    folder's runs, a shipped task folder's seeds)."""
+    path = Path(source)
+    if path.is_file():
+        return {path.stem: path}
+    return {r.path.name: r.model for r in find_runs([path])}
 
 
 def find_runs(dirs: Sequence[str | Path]) -> list[RunSource]:
