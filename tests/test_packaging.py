@@ -75,10 +75,8 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
         import earthworm_gym
         from earthworm_gym import pretrained
         from earthworm_gym.integrations.sb3 import make_sb3_vec_env
-        ids = {"straight": "Straight-v0", "straight_fault": "StraightFault-v0",
-               "straight_terrain": "StraightTerrain-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0",
-               "waypoint": "Waypoint-v0"}
-        OBS_KWARGS = {"straight_fault": {"gait_clock_period": 0.8}}  # its config's clock
+        ids = IDS_HERE
+        OBS_KWARGS = OBS_KWARGS_HERE
         for task, env_id in ids.items():
             model = PPO.load(pretrained.model_path(task), device="cpu")
             venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),
@@ -93,6 +91,7 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
                 print(task, type(model.policy).__module__, "clock")
         print("agents imported:", any(m == "agents" or m.startswith("agents.") for m in sys.modules))
     """
+    code = code.replace("IDS_HERE", repr(IDS)).replace("OBS_KWARGS_HERE", repr(OBS_KWARGS))
     out = run_python(code, tmp_path).splitlines()
     assert out[-1] == "agents imported: False"
     lines = {line.split()[0]: line for line in out[:-1]}
