@@ -207,7 +207,7 @@ class EnvConfig(_Section):
     num_envs: int = _field(16, checks.positive)
     max_episode_steps: int | None = _field(None, _POSITIVE_OR_NULL)
     kwargs: dict[str, Any] = _field({})
-    residual: dict[str, Any] | None = _field(None, lambda n, v: _check_residual(n, v))
+    residual: dict[str, Any] | None = _field(None, _check_residual)
 
     @property
     def control_dt(self) -> float:

@@ -64,7 +64,7 @@ def _check(task: str, model: Path, episodes: int, seed: int,
 
     res = evaluate_task(task, model, episodes=episodes, seed=seed, search=False,
                         check_physics_dt=True, plots=False, max_episode_steps=max_episode_steps,
-                        log=lambda *a: None)
+                        baselines=False, log=lambda *a: None)
     key = res["headline"]["key"]
     row = next(r for r in res["rows"] if r["policy"] == "learned" and r["model"] == "dynamic")
     chk = next(c for c in res["physics_dt_check"] if c["policy"] == "learned")

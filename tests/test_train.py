@@ -536,6 +536,12 @@ def test_robust_selection_checks_every_candidate_and_keeps_the_best_that_passes(
     assert float(rows[0]["headline_factor_1"]) == pytest.approx(chk["factor_1"], rel=1e-5)
     assert float(rows[0]["headline_factor_4"]) == pytest.approx(chk["factor_4"], rel=1e-5)
     assert (rows[0]["ok"] == "True") == bool(chk["ok"])
+    alone = evaluate_task("straight", out / "checkpoints" / "ppo_128_steps.zip", episodes=3,
+                          seed=train.EVAL_SEED_OFFSET + 0, search=False, check_physics_dt=True,
+                          plots=False, max_episode_steps=40, baselines=False,
+                          log=lambda *a: None)
+    assert {r["policy"] for r in alone["rows"]} == {"learned"}  # the baselines not run
+    assert alone["physics_dt_check"] == [chk]  # and the learned policy's check unchanged
     passing = [r for r in result["rows"] if r["ok"]]
     assert passing and chosen["headline_factor_1"] == max(r["headline_factor_1"] for r in passing)
     source = (out / "checkpoints" / chosen["candidate"] if chosen["candidate"] != "best_model.zip"

@@ -267,7 +267,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
                   max_episode_steps: int | None = None,
                   env_overrides: Mapping[str, Any] | None = None, processes: int = 1,
                   refresh_search: bool = False, plots: bool = True,
-                  command: str | None = None, log: Log = print) -> dict[str, Any]:
+                  command: str | None = None, baselines: bool = True,
+                  log: Log = print) -> dict[str, Any]:
     """Evaluate the learned policy and the hand-designed baselines on ``task``.
 
     Parameters
@@ -289,6 +290,8 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
         shorter ``turn_range_deg``); may hold ``params`` overrides as a dict.
     processes : worker processes of the gait search. refresh_search : ignore the cache.
     plots : write the PNGs (with ``out_dir``). command : recorded command line.
+    baselines : run the hand-designed baselines too (False: the learned policy alone, for
+        a caller that needs only its rows, such as :mod:`agents.robust_selection`).
 
     Returns
     -------
@@ -335,6 +338,10 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
 
     policies, search_info = policies_by_model(setup, learned, policy_path, obs_names, search,
                                               out, processes, refresh_search, log)
+    if not baselines:
+        if learned is None:
+            raise ValueError("baselines = False needs a learned policy (policy_path)")
+        policies = {m: [b for b in lst if b.name == "learned"] for m, lst in policies.items()}
     log(f"evaluating {task}: {episodes} episodes x {max_episode_steps} steps, models {models}, "
         f"physics_dt factor {factor:g}")
     rows, rollouts = run_all(setup, policies, factor, log)
