@@ -16,7 +16,9 @@ Controllers, by name (:data:`CONTROLLERS`):
   fault evaluation, so that a residual policy starts where that baseline is;
 * ``straight_gait``: the same square wave open loop
   (:class:`earthworm_gym.policies.GaitPolicy`), the strongest open-loop gait on the
-  terrain floors (docs/results.md, "Robustness to terrain").
+  terrain floors (docs/results.md, "Robustness to terrain");
+* ``command_controller``: :class:`earthworm_gym.policies.CommandController` with its
+  defaults (the Command-v0 baseline: its gait library, looked up and corrected by feedback).
 """
 
 from __future__ import annotations
@@ -56,10 +58,18 @@ def _open_loop_straight(params: RobotParams, dt: float,
     return GaitPolicy(_straight_gait(), params, dt)
 
 
+def _command_controller(params: RobotParams, dt: float,
+                        observation_names: Sequence[str]) -> Any:
+    from earthworm_gym.policies import CommandController
+
+    return CommandController(params, dt, observation_names)
+
+
 #: name -> ``(params, dt s, observation_names) -> controller``.
 CONTROLLERS: dict[str, Callable[[RobotParams, float, Sequence[str]], Any]] = {
     "heading_feedback": _heading_feedback,
     "straight_gait": _open_loop_straight,
+    "command_controller": _command_controller,
 }
 
 

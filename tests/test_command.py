@@ -42,8 +42,9 @@ def commands(env, actions, seed, options=None):
 def test_registered_with_its_limit_and_columns():
     env = gym.make(ID)
     assert env.spec.max_episode_steps == 600 and isinstance(env.unwrapped, CommandEnv)
-    assert env.unwrapped.observation_names[-4:] == (
-        "command_forward_speed", "command_yaw_rate", "mean_forward_speed", "mean_yaw_rate")
+    assert env.unwrapped.observation_names[-6:] == (
+        "command_forward_speed", "command_yaw_rate", "mean_forward_speed", "mean_yaw_rate",
+        "target_forward_speed", "target_yaw_rate")
     assert env.unwrapped.task.window_steps == round(WINDOW_S / 0.1) == 24
 
 
@@ -134,15 +135,20 @@ def test_reward_terms_against_their_formulas():
         infos.append(info)
     heading = np.array(heading)
     v, w = body_step_velocities(np.array(com), heading, 0.1)
+    # the command in force during each step, and zero before the episode
+    cmd = np.array([(0.1, 0.05) if k < 30 else (0.04, -0.1) for k in range(60)])
     for k, info in enumerate(infos):
-        lo = max(0, k - 7)  # 8 steps, the robot at rest before the episode
+        lo = max(0, k - 7)  # 8 steps, the robot at rest under a zero command before the episode
         mv, mw = v[lo:k + 1].sum() / 8, w[lo:k + 1].sum() / 8
-        cv, cw = (0.1, 0.05) if k < 30 else (0.04, -0.1)
+        cv, cw = cmd[lo:k + 1].sum(axis=0) / 8
         assert info["body_forward_speed"] == pytest.approx(v[k], rel=1e-9, abs=1e-12)
         assert info["body_yaw_rate"] == pytest.approx(w[k], rel=1e-9, abs=1e-12)
         assert info["body_heading"] == pytest.approx(heading[k + 1], abs=1e-12)
         assert info["mean_forward_speed"] == pytest.approx(mv, rel=1e-9, abs=1e-12)
         assert info["mean_yaw_rate"] == pytest.approx(mw, rel=1e-9, abs=1e-12)
+        assert info["target_forward_speed"] == pytest.approx(cv, rel=1e-12)
+        assert info["target_yaw_rate"] == pytest.approx(cw, rel=1e-12)
+        assert info["command_forward_speed"] == cmd[min(k + 1, 59)][0]  # the next step's
         assert info["reward_speed"] == pytest.approx(math.exp(-(mv - cv) ** 2 / 4e-4), rel=1e-9)
         assert info["reward_yaw_rate"] == pytest.approx(
             0.5 * math.exp(-(mw - cw) ** 2 / 1e-3), rel=1e-9)
@@ -165,7 +171,7 @@ def test_at_rest_under_a_zero_command_full_tracking_and_no_energy_cost():
         assert info["reward_energy"] == 0.0 and info["dissipation"] == 0.0
         assert info["reward_ctrl"] == 0.0 and reward == 1.5
         assert not terminated and not truncated
-    assert np.all(obs[-4:] == 0.0)
+    assert np.all(obs[-6:] == 0.0)
     # moving under a zero command loses tracking reward and pays energy
     info = [env.step(np.full(N_ACT, s))[4] for s in (-1.0, 1.0) * 4][-1]
     assert info["reward_speed"] < 1.0 and info["reward_energy"] < 0.0

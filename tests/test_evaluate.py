@@ -462,3 +462,77 @@ def test_check_physics_dt_per_episode_equals_the_episodes_run_directly(tmp_path)
         assert e["diverging"] == (e["relative_change"] >= ev.PHYSICS_DT_TOLERANCE)
     assert c["ok"] == (c["ok_mean"] and c["diverging_episodes"] == 0)
     assert all(e["steps_factor_1"] == e["steps_factor_4"] == STEPS for e in c["episodes"])
+
+
+# ----------------------------------------------------------------------------- Command-v0
+def _command_rollout() -> ev.Rollout:
+    """One 100-step episode (dt = 0.1 s) by hand: commands (0.1, 0) for steps 1-40, hold
+    (0, 0) for steps 41-70, (0.05, 0.1) for steps 71-100; the measured means equal the
+    targets except where set below; the centre of mass moves 1 mm a step along x but for
+    the hold, where it moves 10 mm over its first 24 steps and 3 mm after them."""
+    from agents.evaluate.rollouts import RECORDED
+
+    L = 100
+    data = {k: np.zeros((L + 1, 1)) for k in RECORDED}
+    cmd = np.zeros((L + 1, 2))  # row t: the command in force during step t + 1
+    cmd[:40] = (0.1, 0.0)
+    cmd[40:70] = (0.0, 0.0)
+    cmd[70:] = (0.05, 0.1)
+    data["command_forward_speed"][:, 0], data["command_yaw_rate"][:, 0] = cmd.T
+    target = np.zeros((L + 1, 2))
+    target[1:] = cmd[:L]  # a window of one step: the target is the step's command
+    data["target_forward_speed"][:, 0], data["target_yaw_rate"][:, 0] = target.T
+    mean = target.copy()
+    mean[1:6, 0] -= 0.05         # speed off by 50 mm/s for the first 5 steps: settles at 0.5 s
+    mean[71:81, 1] += 0.02       # yaw rate off by 0.02 rad/s (> the band) for 10 steps: 1.0 s
+    mean[95, 0] += 0.01          # inside the band: no effect on settling
+    data["mean_forward_speed"][:, 0], data["mean_yaw_rate"][:, 0] = mean.T
+    x = np.zeros(L + 1)
+    for t in range(1, L + 1):
+        if t <= 40 or t > 70:
+            x[t] = x[t - 1] + 1e-3
+        elif t <= 64:
+            x[t] = x[t - 1] + 10e-3 / 24
+        else:
+            x[t] = x[t - 1] + 0.5e-3
+    data["com_x"][:, 0] = x
+    data["dissipation"][1:, 0] = 2e-3
+    return ev.Rollout(np.array([L]), 0.1, data, [0])
+
+
+def test_command_metrics_against_hand_computed_values() -> None:
+    from agents.evaluate.metrics import command_intervals, episode_metrics
+
+    ro = _command_rollout()
+    assert command_intervals(ro, 0) == [(0, 40, 0.1, 0.0), (40, 70, 0.0, 0.0),
+                                        (70, 100, 0.05, 0.1)]
+    m = episode_metrics("command", ro, P)
+    rms_v = math.sqrt((5 * 0.05 ** 2 + 0.01 ** 2) / 100)
+    assert m["speed_rms_error_mm_s"][0] == pytest.approx(1e3 * rms_v, rel=1e-12)
+    assert m["yaw_rate_rms_error_deg_s"][0] == pytest.approx(
+        math.degrees(math.sqrt(10 * 0.02 ** 2 / 100)), rel=1e-12)
+    # settling: 0.5 s, 0 s (the hold is on target at once), 1.0 s
+    assert m["settle_time_s"][0] == pytest.approx((0.5 + 0.0 + 1.0) / 3, rel=1e-12)
+    # 0.2 J over a path of 40 + 10 + 3 + 30 mm
+    assert m["energy_per_metre_j_m"][0] == pytest.approx(0.2 / 0.083, rel=1e-9)
+    # the hold drifts 3 mm over its last 0.6 s (the first window, 2.4 s, excluded)
+    assert m["hold_drift_mm_s"][0] == pytest.approx(3.0 / 0.6, rel=1e-9)
+
+
+def test_command_controller_scores_on_the_target() -> None:
+    """The evaluation's tracking errors are those of the window means against the
+    targets the environment reports, recomputed here from the recorded infos."""
+    from agents.evaluate.metrics import episode_metrics
+    from agents.evaluate.rollouts import observation_names, run_episodes
+    from earthworm_gym.policies import CommandController
+
+    ctl = CommandController(P, 0.1, observation_names("command", {}))
+    ro = run_episodes(ctl, "command", {}, 2, 7, 120)
+    m = episode_metrics("command", ro, P)
+    d = ro.data
+    for i in range(2):
+        err = d["mean_forward_speed"][1:121, i] - d["target_forward_speed"][1:121, i]
+        assert m["speed_rms_error_mm_s"][i] == pytest.approx(
+            1e3 * math.sqrt(np.mean(err ** 2)), rel=1e-12)
+        assert 0 < m["speed_rms_error_mm_s"][i] < 30 and 0 < m["settle_time_s"][i] < 12
+    assert np.all(m["energy_per_metre_j_m"] > 0)

@@ -71,10 +71,19 @@ have the value. ``T`` is the episode time (steps * dt, s), ``L_b = params.body_l
   path (polyline through the head positions at every control step) up to the step the
   last reached waypoint was reached, divided by the polyline start -> waypoint 1 -> ...
   -> last reached waypoint (for a successful episode: over all waypoints).
+* command: ``speed_rms_error_mm_s``, ``yaw_rate_rms_error_deg_s`` = RMS over the steps of
+  the window-averaged forward speed (yaw rate) after each step minus its target, the
+  command's mean over the same window (docs/environments.md, "Command-v0");
+  ``settle_time_s`` = mean over the episode's commands of the time until both averaged
+  speeds stay within 14 mm/s and 1 deg/s of their targets to the command's end (a command
+  that never settles counts its whole duration); ``energy_per_metre_j_m`` = the steps'
+  dissipation (J) / the centre of mass's path length (m); ``hold_drift_mm_s`` = the centre
+  of mass's displacement during zero commands, from one window (2.4 s) after the command
+  to its end, over that time (undefined without such a hold).
 
 Headline metrics (:attr:`agents.tasks.TaskSpec.headline`): straight ``speed_mm_s``
-(higher is better), turn ``time_to_goal_s``, waypoint ``time_per_waypoint_s`` (lower is
-better).
+(higher is better), turn ``time_to_goal_s``, waypoint ``time_per_waypoint_s``, command
+``speed_rms_error_mm_s`` (lower is better).
 
 Outputs in ``--out`` (default ``eval_out`` in the current directory), ``<m>`` the
 ``--model`` argument: ``<task>_<m>.md`` (the table, also printed), ``<task>_<m>.json``

@@ -18,10 +18,12 @@ import numpy as np
 from agents.evaluate.rollouts import Rollout
 from agents.tasks import task_spec
 from earthworm_gym import metrics
+from earthworm_gym.envs.command import WINDOW_S
 from earthworm_gym.params import RobotParams
 
 __all__ = ["METRIC_FUNCTIONS", "PHYSICS_DT_CHECK_FACTOR", "PHYSICS_DT_TOLERANCE",
-           "RADIUS_MIN_HEADING_DEG", "episode_metrics", "physics_dt_check", "relative_change",
+           "RADIUS_MIN_HEADING_DEG", "SETTLE_SPEED_BAND", "SETTLE_YAW_RATE_BAND",
+           "command_intervals", "episode_metrics", "physics_dt_check", "relative_change",
            "summarize"]
 
 #: Largest allowed relative change of a headline metric between physics_dt factors 1 and
@@ -158,22 +160,95 @@ def _path_ratio(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
     return ratio
 
 
-def _tracking_rms(ro: Rollout, measured: str, commanded: str) -> np.ndarray:
+#: Command-v0's settling band: the window-averaged speeds within these of the target
+#: (10 % of the command region's fastest speed, m/s, and yaw rate, rad/s).
+SETTLE_SPEED_BAND = 0.014
+SETTLE_YAW_RATE_BAND = 0.0175
+
+
+def _tracking_rms(ro: Rollout, measured: str, target: str) -> np.ndarray:
     """(K,) RMS over each episode's steps of the window mean after step t minus the
-    command in force during it (the one after step t - 1)."""
+    target after it (the command's mean over the same window)."""
     d, n = ro.data, ro.steps
     return np.array([math.sqrt(np.mean((d[measured][1:n[i] + 1, i]
-                                        - d[commanded][:n[i], i]) ** 2)) for i in range(len(n))])
+                                        - d[target][1:n[i] + 1, i]) ** 2))
+                     for i in range(len(n))])
 
 
 def _speed_rms_error_mm_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
-    """Command-v0: RMS error of the window-averaged forward speed against the command, mm/s."""
-    return 1e3 * _tracking_rms(ro, "mean_forward_speed", "command_forward_speed")
+    """Command-v0: RMS error of the window-averaged forward speed against its target, mm/s."""
+    return 1e3 * _tracking_rms(ro, "mean_forward_speed", "target_forward_speed")
 
 
 def _yaw_rate_rms_error_deg_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
-    """Command-v0: RMS error of the window-averaged yaw rate against the command, deg/s."""
-    return np.degrees(_tracking_rms(ro, "mean_yaw_rate", "command_yaw_rate"))
+    """Command-v0: RMS error of the window-averaged yaw rate against its target, deg/s."""
+    return np.degrees(_tracking_rms(ro, "mean_yaw_rate", "target_yaw_rate"))
+
+
+def command_intervals(ro: Rollout, i: int) -> list[tuple[int, int, float, float]]:
+    """Episode ``i``'s commands as ``[(first step, end step, speed m/s, yaw rate rad/s)]``:
+    the command in force during steps ``first + 1 .. end`` (rows of ``ro.data``)."""
+    n = int(ro.steps[i])
+    v = ro.data["command_forward_speed"][:n, i]
+    w = ro.data["command_yaw_rate"][:n, i]
+    starts = [0] + [int(t) for t in np.flatnonzero((np.diff(v) != 0) | (np.diff(w) != 0)) + 1]
+    ends = starts[1:] + [n]
+    return [(a, b, float(v[a]), float(w[a])) for a, b in zip(starts, ends, strict=True)]
+
+
+def _settle_time_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Command-v0: mean over the episode's commands of the time from the command's first
+    step until both window-averaged speeds stay within the settling band of their targets
+    (:data:`SETTLE_SPEED_BAND`, :data:`SETTLE_YAW_RATE_BAND`) to the command's end, s; a
+    command that never settles counts its whole duration."""
+    d = ro.data
+    out = np.empty(len(ro.steps))
+    for i in range(len(ro.steps)):
+        times = []
+        for a, b, _, _ in command_intervals(ro, i):
+            rows = slice(a + 1, b + 1)
+            inside = (np.abs(d["mean_forward_speed"][rows, i] - d["target_forward_speed"][rows, i])
+                      <= SETTLE_SPEED_BAND) & (np.abs(d["mean_yaw_rate"][rows, i]
+                                                      - d["target_yaw_rate"][rows, i])
+                                               <= SETTLE_YAW_RATE_BAND)
+            outside = np.flatnonzero(~inside)
+            times.append((outside[-1] + 1 if len(outside) else 0) * ro.dt)
+        out[i] = np.mean(times)
+    return out
+
+
+def _energy_per_metre_j_m(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Dissipated energy (J) over the centre of mass's path length (m), J/m."""
+    d, n = ro.data, ro.steps
+    out = np.empty(len(n))
+    for i in range(len(n)):
+        path = float(np.sum(np.hypot(np.diff(d["com_x"][:n[i] + 1, i]),
+                                     np.diff(d["com_y"][:n[i] + 1, i]))))
+        energy = float(np.sum(d["dissipation"][1:n[i] + 1, i]))
+        out[i] = energy / path if path > 0 else np.nan
+    return out
+
+
+def _hold_drift_mm_s(ro: Rollout, params: RobotParams, period: Any) -> np.ndarray:
+    """Command-v0: how far the centre of mass moves while a zero command (hold still)
+    holds, from one averaging window (:data:`~earthworm_gym.envs.command.WINDOW_S`, the
+    time the measured mean needs to reach zero) after the command to its end, over that
+    time, mm/s; averaged over the episode's holds weighted by duration (NaN without a hold
+    longer than the window). Stopping itself moves the robot (relaxing from a gait: up to
+    about 50 mm within the first second); that is charged to the tracking error."""
+    d = ro.data
+    skip = round(WINDOW_S / ro.dt)
+    out = np.full(len(ro.steps), np.nan)
+    for i in range(len(ro.steps)):
+        moved = held = 0.0
+        for a, b, v, w in command_intervals(ro, i):
+            if v == 0.0 and w == 0.0 and b - a > skip:
+                moved += math.hypot(d["com_x"][b, i] - d["com_x"][a + skip, i],
+                                    d["com_y"][b, i] - d["com_y"][a + skip, i])
+                held += (b - a - skip) * ro.dt
+        if held > 0:
+            out[i] = 1e3 * moved / held
+    return out
 
 
 #: metric key -> its function (every key a task of :data:`agents.tasks.TASKS` lists).
@@ -192,6 +267,9 @@ METRIC_FUNCTIONS: dict[str, MetricFunction] = {
     "path_ratio": _path_ratio,
     "speed_rms_error_mm_s": _speed_rms_error_mm_s,
     "yaw_rate_rms_error_deg_s": _yaw_rate_rms_error_deg_s,
+    "settle_time_s": _settle_time_s,
+    "energy_per_metre_j_m": _energy_per_metre_j_m,
+    "hold_drift_mm_s": _hold_drift_mm_s,
 }
 
 

@@ -21,7 +21,8 @@ __all__ = ["RECORDED", "Policy", "Rollout", "action_cycle", "observation_names",
 RECORDED = ("head_x", "head_y", "head_heading", "com_x", "com_y", "forward_distance",
             "lateral_offset", "dissipation", "is_success", "waypoints_reached",
             "heading_error", "target_heading", "command_forward_speed", "command_yaw_rate",
-            "mean_forward_speed", "mean_yaw_rate")
+            "mean_forward_speed", "mean_yaw_rate",
+            "target_forward_speed", "target_yaw_rate")
 
 
 class Policy(Protocol):

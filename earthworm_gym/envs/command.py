@@ -7,8 +7,10 @@ heading, :func:`~earthworm_gym.envs.turn.body_heading_batch`) and the centre of 
 heading at the step's middle, ``m_t = (theta_bar_{t-1} + theta_bar_t) / 2``, and the yaw
 rate ``w_t = (theta_bar_t - theta_bar_{t-1}) / dt`` (:func:`body_step_velocities`, the
 same formulas on a recorded trajectory). The task scores their means over the last
-``window_s`` seconds (a ring buffer; the robot was at rest before the episode), so that a
-gait's oscillation within its period averages out.
+``window_s`` seconds (a ring buffer; the robot was at rest, under a zero command, before
+the episode), so that a gait's oscillation within its period averages out, against the
+command's mean over the same steps (the target), so that the window's own lag is not
+charged to the robot.
 """
 
 from __future__ import annotations
@@ -82,14 +84,18 @@ def _goal_and_info(i, command, mean, step_v, heading, changes, inv_body_length, 
     goal[i, 1] = command[i, 1]
     goal[i, 2] = mean[i, 0] * inv_body_length
     goal[i, 3] = mean[i, 1]
+    goal[i, 4] = mean[i, 2] * inv_body_length
+    goal[i, 5] = mean[i, 3]
     info[i, 0] = command[i, 0]
     info[i, 1] = command[i, 1]
     info[i, 2] = mean[i, 0]
     info[i, 3] = mean[i, 1]
-    info[i, 4] = step_v[i, 0]
-    info[i, 5] = step_v[i, 1]
-    info[i, 6] = heading[i]
-    info[i, 7] = changes[i]
+    info[i, 4] = mean[i, 2]
+    info[i, 5] = mean[i, 3]
+    info[i, 6] = step_v[i, 0]
+    info[i, 7] = step_v[i, 1]
+    info[i, 8] = heading[i]
+    info[i, 9] = changes[i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -99,14 +105,17 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
 
     ``constants`` (7,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
     term's weight and sigma, ``-energy_cost_weight / (total weight * body length)``,
-    ``1 / body_length``. Per robot: the step's body velocities (``step_v`` (B, 2)) go
-    into the ring buffer ``window`` (B, W, 2) at ``window_pos``; ``mean`` (B, 2) is the
-    buffer's mean; ``terms`` (B, 3): speed tracking, yaw-rate tracking (against the
-    command in force during the step, ``command`` (B, 2)) and energy. Writes
-    ``terminated`` (never), the goal columns and the info values.
+    ``1 / body_length``. Per robot: the step's body velocities (``step_v`` (B, 2)) and
+    the command in force during the step (``command`` (B, 2)) go into the ring buffer
+    ``window`` (B, W, 4) at ``window_pos``; ``mean`` (B, 4) is the buffer's mean: the
+    measured speeds, then the target (the command's mean over the same steps); ``terms``
+    (B, 3): speed tracking, yaw-rate tracking (measured against target) and energy.
+    Writes ``terminated`` (never), the goal columns and the info values.
     """
-    if terms.shape[1] != 3 or goal.shape[1] != 4 or info.shape[1] != 8:
-        raise ValueError("command_step: terms (B, 3), goal (B, 4) and info (B, 8) expected")
+    if terms.shape[1] != 3 or goal.shape[1] != 6 or info.shape[1] != 10 \
+            or window.shape[2] != 4 or mean.shape[1] != 4:
+        raise ValueError("command_step: terms (B, 3), goal (B, 6), info (B, 10), window "
+                         "(B, W, 4) and mean (B, 4) expected")
     inv_dt = constants[0]
     w_v, s_v, w_w, s_w, energy, inv_bl = (constants[1], constants[2], constants[3],
                                           constants[4], constants[5], constants[6])
@@ -125,16 +134,16 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
         p = window_pos[i]
         window[i, p, 0] = step_v[i, 0]
         window[i, p, 1] = step_v[i, 1]
+        window[i, p, 2] = command[i, 0]
+        window[i, p, 3] = command[i, 1]
         window_pos[i] = (p + 1) % size
-        sv = 0.0
-        sw = 0.0
-        for k in range(size):
-            sv += window[i, k, 0]
-            sw += window[i, k, 1]
-        mean[i, 0] = sv / size
-        mean[i, 1] = sw / size
-        ev = mean[i, 0] - command[i, 0]
-        ew = mean[i, 1] - command[i, 1]
+        for c in range(4):
+            total = 0.0
+            for k in range(size):
+                total += window[i, k, c]
+            mean[i, c] = total / size
+        ev = mean[i, 0] - mean[i, 2]
+        ew = mean[i, 1] - mean[i, 3]
         terms[i, 0] = w_v * math.exp(-ev * ev / s_v)
         terms[i, 1] = w_w * math.exp(-ew * ew / s_w)
         terms[i, 2] = energy * dissipation[i]
@@ -168,7 +177,7 @@ class CommandTask(Task):
     (B,) the episode step at which it changes next, the schedule of a scheduled robot
     (``schedule`` (B, S, 3): step, speed, yaw rate; ``schedule_len``, ``schedule_next``)
     or random draws (``scheduled`` False), and the measurement state (the ring buffer of
-    the last ``window_steps`` steps' body velocities). The step is the Numba kernel
+    the last ``window_steps`` steps' body velocities and commands). The step is the Numba kernel
     :func:`command_step`; the draws at a command change run in Python, robot by robot.
     """
 
@@ -177,10 +186,13 @@ class CommandTask(Task):
         ("command_yaw_rate", -math.inf, math.inf),
         ("mean_forward_speed", -math.inf, math.inf),
         ("mean_yaw_rate", -math.inf, math.inf),
+        ("target_forward_speed", 0.0, math.inf),
+        ("target_yaw_rate", -math.inf, math.inf),
     )
     reward_terms = ("reward_speed", "reward_yaw_rate", "reward_energy")
     info_columns = (("command_forward_speed", float), ("command_yaw_rate", float),
                     ("mean_forward_speed", float), ("mean_yaw_rate", float),
+                    ("target_forward_speed", float), ("target_yaw_rate", float),
                     ("body_forward_speed", float), ("body_yaw_rate", float),
                     ("body_heading", float), ("command_changes", int))
     reset_options = ("command", "schedule")
@@ -244,9 +256,9 @@ class CommandTask(Task):
         self._rngs: list[np.random.Generator | None] = [None] * B  # the episodes' commands
         self._prev_xy = np.zeros((B, 2))
         self._heading = np.zeros(B)
-        self._window = np.zeros((B, self.window_steps, 2))
+        self._window = np.zeros((B, self.window_steps, 4))
         self._window_pos = np.zeros(B, dtype=np.int64)
-        self._mean = np.zeros((B, 2))
+        self._mean = np.zeros((B, 4))
         self._step_v = np.zeros((B, 2))
         weight = params.total_mass * params.gravity
         self._constants = np.array([
@@ -394,7 +406,7 @@ class CommandTask(Task):
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         v, w = self.command[i]
-        mv, mw = self._mean[i]
+        mv, mw = self._mean[i, :2]
         return {"velocity": {
             "origin": robots.body[i, 0:2].copy(), "heading": float(self._heading[i]),
             "command": (float(v), float(w)), "measured": (float(mv), float(mw)),
@@ -421,7 +433,7 @@ class CommandEnv(EarthwormEnv):
     about 0.2 m), `v >= min_turn_radius |w|`; at the fast edge
     `v <= max_forward_speed - speed_per_yaw_rate |w|`.
 """ + COMMON_DOC + r"""
-    ## Task Observation (indices 5n+3 .. 5n+6, i.e. 33 .. 36 with n = 6)
+    ## Task Observation (indices 5n+3 .. 5n+8, i.e. 33 .. 38 with n = 6)
 
     | Index | Observation | Range | Unit |
     |---|---|---|---|
@@ -429,13 +441,21 @@ class CommandEnv(EarthwormEnv):
     | 5n+4 | `command_yaw_rate`: commanded yaw rate (> 0: left) | R | rad/s |
     | 5n+5 | `mean_forward_speed`: measured forward speed, window mean / body length | R | body lengths/s |
     | 5n+6 | `mean_yaw_rate`: measured yaw rate, window mean | R | rad/s |
+    | 5n+7 | `target_forward_speed`: commanded forward speed, window mean / body length | [0, Inf) | body lengths/s |
+    | 5n+8 | `target_yaw_rate`: commanded yaw rate, window mean | R | rad/s |
 
     ## Rewards
     `reward = reward_speed + reward_yaw_rate + reward_energy + reward_ctrl`, with `v_bar`,
-    `w_bar` the window means after the step and `v_c`, `w_c` the command in force during
-    it (the one observed before the step):
-    - `reward_speed = speed_reward_weight * exp(-(v_bar - v_c)^2 / speed_sigma)` (m/s);
-    - `reward_yaw_rate = yaw_rate_reward_weight * exp(-(w_bar - w_c)^2 / yaw_rate_sigma)`
+    `w_bar` the window means of the measured speeds after the step and `v_t`, `w_t` the
+    target: the window means, over the same steps, of the command in force during each
+    step (the one observed before it). The target is what a robot that moved at every
+    command from the step it was given would measure: comparing the measured means with
+    the command itself would charge every policy for the window's lag after a change (for
+    the 20 evaluation schedules, 17.9 mm/s RMS of speed for a robot that tracked each
+    command at once) and reward overshooting to make the mean catch up; comparing like
+    with like charges only what the robot does.
+    - `reward_speed = speed_reward_weight * exp(-(v_bar - v_t)^2 / speed_sigma)` (m/s);
+    - `reward_yaw_rate = yaw_rate_reward_weight * exp(-(w_bar - w_t)^2 / yaw_rate_sigma)`
       (rad/s);
     - `reward_energy = -energy_cost_weight * dissipation / (M g L)`, the friction energy of
       the step (J; the actuators' work ends up there) over the robot's weight `M g` times
@@ -447,6 +467,7 @@ class CommandEnv(EarthwormEnv):
 
     Task `info` keys: `command_forward_speed` (m/s), `command_yaw_rate` (rad/s),
     `mean_forward_speed` (m/s), `mean_yaw_rate` (rad/s) (the window means),
+    `target_forward_speed` (m/s), `target_yaw_rate` (rad/s) (the command's window means),
     `body_forward_speed` (m/s), `body_yaw_rate` (rad/s) (the step's), `body_heading` (rad,
     `theta_bar`, unwrapped), `command_changes` (int, commands changed this episode).
 

@@ -380,12 +380,16 @@ _STRAIGHT_FAULT_EVALUATION = dataclasses.replace(
     baselines=(*_STRAIGHT_EVALUATION.baselines,
                BaselineSpec("heading_feedback", "heading", ("straight",), optimized=True)))
 
-# Command-v0: the tracking errors of the window-averaged speeds, and the training metric the
-# mean tracking reward per step (issue 24 adds the schedule metrics and bars)
+# Command-v0: the tracking errors of the window-averaged speeds against their targets, the
+# time to settle after a command change, energy per metre, drift under zero commands; the
+# training metric the mean tracking reward per step
 _COMMAND_EVALUATION = Evaluation(
     metrics=(
         ("speed_rms_error_mm_s", "speed RMS error (mm/s)", ".1f"),
         ("yaw_rate_rms_error_deg_s", "yaw rate RMS error (deg/s)", ".2f"),
+        ("settle_time_s", "settle time (s)", ".2f"),
+        ("energy_per_metre_j_m", "energy per metre (J/m)", ".3f"),
+        ("hold_drift_mm_s", "drift while held (mm/s)", ".2f"),
     ),
     headline=("speed_rms_error_mm_s", "speed RMS error (mm/s)", False),
     training_metric="tracking_reward",
