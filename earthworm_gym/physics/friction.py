@@ -53,6 +53,7 @@ import numpy as np
 from numba import njit
 
 from ..params import MAX_SEGMENTS
+from .noinline import out_of_line
 
 #: How :func:`solve_friction` ended, one name per stage. Every status but
 #: ``STATUS_SMOOTHED`` is an exact solution (its active set passed the KKT check).
@@ -546,6 +547,7 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, zfloor) -> 
 def _polish(z_s, zstar, A, b, hi, lo, eps, width, tol, z_out, code, lam, scratch, zfloor) -> bool:
     """Active set from the smoothed minimiser z_s: rows with |u| < width stick (with
     their smoothed multipliers as reference), the others slide at their bound."""
+    out_of_line()
     for k in range(A.shape[0]):
         if hi[k] == 0.0 and lo[k] == 0.0:
             code[k] = CODE_FREE
@@ -567,6 +569,7 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, scratch) -> bool:
     sets one multiplier to its best value given the others. Warm-started at 0. The last
     iterate is kept in ``scratch.z_dual`` (the solver's answer when no candidate passes).
     """
+    out_of_line()
     K = A.shape[0]
     for i in range(3):
         z[i] = zstar[i]
@@ -709,6 +712,7 @@ def _repaired_polish(z_s, zstar, A, b, hi, lo, width, tol, z_out, code, lam, scr
     :data:`MAX_REPAIRS` repairs of the worst KKT violation (``scratch.fix``). The KKT
     check compares speeds with the friction pushes' scale ``push`` too (see
     :func:`_active_set`'s ``zfloor``)."""
+    out_of_line()
     if _polish(z_s, zstar, A, b, hi, lo, width, width, tol, z_out, code, lam, scratch, push):
         return True
     fix = scratch.fix
@@ -727,6 +731,7 @@ def _smoothed_newton(A, b, hi, lo, zstar, eps: float, max_iter: int, z, H, g, d,
     """Minimise the Huber-smoothed F from z (overwritten): semismooth Newton steps, each a
     full step when it stays in the same smoothing zones, else an exact line search.
     H (3, 3), g, d, zt (3,), speed, slope (K,): scratch."""
+    out_of_line()
     for _it in range(max_iter):
         for i in range(3):
             g[i] = z[i] - zstar[i]
