@@ -22,7 +22,8 @@ transport within the band, from the band's best grid gait; the frontier is then 
 of the two. Printed: the frontier table (speed,
 the gait, its measured speed, cost of transport, power) and how many gaits were measured;
 ``--out`` draws every gait's cost of transport against its speed with the frontier, and
-writes the table beside it as JSON.
+writes the table as JSON to ``--table`` (default ``agents/data/energy_frontier.json``, the
+hand-designed frontier ``python -m agents.evaluate --task command`` compares with).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from command_gaits import measure, slowed_versions
 
 from agents import gait_search as gs
 from agents import optimize_gait
+from agents.evaluate.frontier import FRONTIER_PATH
 from earthworm_gym.gaits import Gait, PhaseGait, SegmentGait, preset
 from earthworm_gym.params import RobotParams
 
@@ -134,7 +136,10 @@ def main(argv: list[str] | None = None) -> None:
                     help="also run CMA-ES (N evaluations) per target speed for the lowest "
                          "cost of transport there (needs the cma package)")
     ap.add_argument("--seed", type=int, default=0, help="CMA-ES seed")
-    ap.add_argument("--out", type=Path, default=None, help="the plot (PNG); JSON beside it")
+    ap.add_argument("--out", type=Path, default=None, help="the plot (PNG), and the table to --table")
+    ap.add_argument("--table", type=Path, default=FRONTIER_PATH,
+                    help="the frontier table (JSON) written with --out (default: the one "
+                         "agents.evaluate --task command reads)")
     args = ap.parse_args(argv)
     if args.cmaes < 0:
         raise SystemExit(f"--cmaes: {args.cmaes!r} must be >= 0")
@@ -205,8 +210,8 @@ def main(argv: list[str] | None = None) -> None:
               {k: r["gait"][k] for k in ("label", "source", "period", "forward_speed",
                                          "yaw_rate", "power", "cost_of_transport")}}
              for r in rows]
-    args.out.with_suffix(".json").write_text(json.dumps(table, indent=1, default=float))
-    print(f"\nplot -> {args.out}; table -> {args.out.with_suffix('.json')}")
+    args.table.write_text(json.dumps(table, indent=1, default=float))
+    print(f"\nplot -> {args.out}; table -> {args.table}")
     if any(not math.isfinite(r["gait"]["cost_of_transport"]) for r in fr):
         raise SystemExit("a frontier gait has an infinite cost of transport")
 

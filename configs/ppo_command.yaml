@@ -1,17 +1,20 @@
-# PPO on earthworm_gym/Command-v0: follow commanded forward speeds and yaw rates (issue 24;
-# the PPO settings are Straight's, untuned: a starting point for the lead's training).
-# python -m agents.train configs/ppo_command.yaml
+# PPO on earthworm_gym/Command-v0: follow commanded forward speeds and yaw rates, from
+# scratch (the PPO settings are Straight's), with a 0.8 s gait clock observed (the fastest
+# gait's period) and tracking sigmas wide enough that a robot far from its command still
+# feels the gradient (at 5e-4 (m/s)^2 a 3M-step run stalled at a third of the tracking
+# reward; a residual on CommandController, configs/ppo_command_residual.yaml, lost to it).
+# python -m agents.train configs/ppo_command.yaml --seed 0
 env:
   id: earthworm_gym/Command-v0
   num_envs: 64            # robots stepped in one Numba call
   max_episode_steps: 600  # 60 s episodes at dt = 0.1 s, about 12 commands
   kwargs:
     dt: 0.1
-    gait_clock_period: null
+    gait_clock_period: 0.8            # s: the phase of a 0.8 s clock, observed
     ctrl_cost_weight: 0.001          # the action-rate cost
     mean_command_interval: 5.0
-    speed_sigma: 0.001
-    yaw_rate_sigma: 0.0025
+    speed_sigma: 0.002                # (m/s)^2: 45 mm/s of error gives exp(-1)
+    yaw_rate_sigma: 0.004             # (rad/s)^2: 3.6 deg/s gives exp(-1)
     energy_cost_weight: 10.0
 robot:
   config: null            # the package's default robot (configs/robot.yaml is a copy to edit)
@@ -41,7 +44,7 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 train:
-  total_timesteps: 3000000
+  total_timesteps: 6000000
   seed: 0
   eval_every: 20000
   eval_episodes: 8

@@ -536,3 +536,63 @@ def test_command_controller_scores_on_the_target() -> None:
             1e3 * math.sqrt(np.mean(err ** 2)), rel=1e-12)
         assert 0 < m["speed_rms_error_mm_s"][i] < 30 and 0 < m["settle_time_s"][i] < 12
     assert np.all(m["energy_per_metre_j_m"] > 0)
+
+
+def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
+    """command_frontier holds the command and measures the last 40 s of a 60 s episode: the
+    same speed and power as the recorded infos give, and the CoT formula P / (m g v)."""
+    from agents.evaluate.frontier import command_frontier, hand_frontier, steady_measures
+    from agents.evaluate.rollouts import observation_names, run_episodes
+    from earthworm_gym.policies import CommandController
+
+    table = [b for b in hand_frontier() if b["gait"]]
+    assert len(table) >= 8 and [b["share"] for b in table] == sorted(b["share"] for b in table)
+    assert all(b["gait"]["cost_of_transport"] >= 0.15 - 1e-9 for b in table)  # xi_min floor
+    ctl = CommandController(P, 0.1, observation_names("command", {}))
+    band = dict(table[4])
+    rows = command_frontier({"c": (ctl, {})}, P, seed=3, episodes=1, frontier=[band],
+                            log=_quiet)
+    assert len(rows) == 1 and rows[0]["command"] == band["target_speed"]
+    ro = run_episodes(ctl, "command", {}, 1, 3, 600, options={"command": (band["target_speed"], 0.0)})
+    v = ro.data["body_forward_speed"][201:, 0]
+    e = ro.data["dissipation"][201:, 0]
+    assert len(v) == 400
+    m = steady_measures(v, ro.data["body_yaw_rate"][201:, 0], e, 0.1, P)
+    assert rows[0]["forward_speed"] == m["forward_speed"] == pytest.approx(np.mean(v))
+    assert m["power"] == pytest.approx(np.sum(e) / 40.0)
+    assert rows[0]["cost_of_transport"] == pytest.approx(
+        m["power"] / (P.total_mass * P.gravity * m["forward_speed"]))
+    assert rows[0]["ratio"] == pytest.approx(rows[0]["cost_of_transport"]
+                                             / band["gait"]["cost_of_transport"])
+    # the controller holds the commanded speed within 2 % and goes straight
+    assert abs(rows[0]["forward_speed"] / band["target_speed"] - 1) < 0.02
+    assert abs(rows[0]["yaw_rate"]) < 1e-3
+    # a commanded speed above the task's limit is held at the limit
+    fast = command_frontier({"c": (ctl, {})}, P, episodes=1, frontier=[dict(table[-1])],
+                            max_forward_speed=0.14, log=_quiet)
+    assert fast[0]["command"] == 0.14 < table[-1]["target_speed"]
+
+
+def test_cli_command_writes_the_frontier_of_every_policy(tmp_path) -> None:
+    """The frontier of a learned zip (one band: its policy runs at batch 1) and, through
+    the command line, of the controller at every band."""
+    from agents.evaluate.frontier import frontier_report, hand_frontier
+
+    bands = [b for b in hand_frontier() if b["gait"]]
+    zip_path = _untrained("command", tmp_path / "p")
+    res = frontier_report("command", {"model": zip_path}, tmp_path / "one", frontier=bands[:1],
+                          log=_quiet)
+    assert [r["policy"] for r in res["rows"]] == ["learned model", "CommandController"]
+    # without --policy: the shipped policy if there is one, and the controller
+    res = ev.run(["--task", "command", "--episodes", "1", "--max-episode-steps", "20",
+                  "--out", str(tmp_path / "all")])
+    rows = res["frontier"]["rows"][-len(bands):]
+    assert [r["policy"] for r in rows] == ["CommandController"] * len(bands)
+    assert [r["share"] for r in rows] == [b["share"] for b in bands]
+    for suffix in (".md", ".json", ".png"):
+        assert (tmp_path / "all" / f"frontier_command{suffix}").is_file()
+    assert json.loads((tmp_path / "all" / "frontier_command.json").read_text())["rows"] \
+        == res["frontier"]["rows"]
+    none = ev.run(["--task", "command", "--episodes", "1", "--max-episode-steps", "20",
+                   "--out", str(tmp_path / "q"), "--no-frontier"])
+    assert "frontier" not in none

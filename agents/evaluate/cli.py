@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from agents.evaluate.evaluation import MODELS, evaluate_task
+from agents.evaluate.frontier import frontier_report
 from agents.evaluate.metrics import PHYSICS_DT_CHECK_FACTOR, PHYSICS_DT_TOLERANCE
+from agents.evaluate.runs import policy_zips
 from agents.evaluate.seeds import evaluate_runs
 from agents.tasks import TASKS
 
@@ -85,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "earthworm_gym/pretrained/turn: their runs) and aggregate over "
                          "the seeds: runs_<task>.md/.json, learning_curves_<task>.png, "
                          "intervals_<task>.png (not with --policy, --video)")
+    ap.add_argument("--no-frontier", action="store_true",
+                    help="command following: skip the energy frontier (frontier_<task>.md/"
+                         ".json/.png: every policy held at each speed of the hand-designed "
+                         "frontier)")
     ap.add_argument("--bootstrap-reps", type=_positive_int, default=2000,
                     help="with --runs: bootstrap resamples of the intervals (default 2000)")
     return ap
@@ -104,25 +110,43 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
         if clash:
             parser.error(f"--runs evaluates each run's best_model.zip: not with {', '.join(clash)}")
         try:
-            return evaluate_runs(
+            result = evaluate_runs(
                 args.task, args.runs, args.episodes, args.model, seed=args.seed,
                 out_dir=args.out, search=not args.no_search,
                 physics_dt_factor=args.physics_dt_factor, check_physics_dt=args.check_physics_dt,
                 max_episode_steps=args.max_episode_steps, processes=args.processes,
                 refresh_search=args.refresh_search, reps=args.bootstrap_reps, command=command)
+            zips = {k: v for source in args.runs for k, v in policy_zips(source).items()}
+            _frontier(args, zips, result, command)
+            return result
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
     try:
-        return evaluate_task(
+        result = evaluate_task(
             args.task, args.policy, args.episodes, args.model, seed=args.seed,
             out_dir=args.out, search=not args.no_search,
             physics_dt_factor=args.physics_dt_factor, check_physics_dt=args.check_physics_dt,
             video=args.video, max_episode_steps=args.max_episode_steps,
             processes=args.processes, refresh_search=args.refresh_search, command=command)
+        learned = result.get("learned")
+        _frontier(args, {} if not learned else {Path(learned["path"]).stem: Path(learned["path"])},
+                  result, command)
+        return result
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def _frontier(args: argparse.Namespace, zips: dict[str, Path], result: dict[str, Any],
+              command: str) -> None:
+    """A task whose goal is a command (Command-v0) also gets its energy frontier
+    (:func:`agents.evaluate.frontier.frontier_report`) in ``result["frontier"]``, unless
+    ``--no-frontier``."""
+    if TASKS[args.task].goal != "command" or args.no_frontier:
+        return
+    result["frontier"] = frontier_report(args.task, zips, args.out, seed=args.seed,
+                                         command=command)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -22,7 +22,7 @@ RECORDED = ("head_x", "head_y", "head_heading", "com_x", "com_y", "forward_dista
             "lateral_offset", "dissipation", "is_success", "waypoints_reached",
             "heading_error", "target_heading", "command_forward_speed", "command_yaw_rate",
             "mean_forward_speed", "mean_yaw_rate",
-            "target_forward_speed", "target_yaw_rate")
+            "target_forward_speed", "target_yaw_rate", "body_forward_speed", "body_yaw_rate")
 
 
 class Policy(Protocol):
@@ -68,8 +68,10 @@ def observation_names(task: str, env_kwargs: Mapping[str, Any]) -> tuple[str, ..
 
 
 def run_episodes(policy: Policy, task: str, env_kwargs: Mapping[str, Any], episodes: int,
-                 seed: int, max_episode_steps: int) -> Rollout:
-    """Run one episode on each of ``episodes`` robots seeded ``seed .. seed + K - 1``.
+                 seed: int, max_episode_steps: int,
+                 options: Mapping[str, Any] | None = None) -> Rollout:
+    """Run one episode on each of ``episodes`` robots seeded ``seed .. seed + K - 1``
+    (``options``: the reset options of every robot, e.g. Command-v0's fixed command).
 
     The native vector environment of ``task`` is built with ``env_kwargs`` (which carry
     ``model``, ``params``, ``dt``, ...) and ``max_episode_steps``; ``policy.predict`` gets
@@ -84,7 +86,7 @@ def run_episodes(policy: Policy, task: str, env_kwargs: Mapping[str, Any], episo
                        max_episode_steps=L, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
     try:
         dt = float(env.unwrapped.dt)
-        obs, info = env.reset(seed=int(seed))
+        obs, info = env.reset(seed=int(seed), options=None if options is None else dict(options))
         keys = [k for k in RECORDED if k in info or k == "dissipation"]
         data = {k: np.full((L + 1, K), np.nan) for k in keys}
         for k in keys:

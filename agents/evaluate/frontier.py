@@ -1,0 +1,195 @@
+"""Command-v0's energy frontier: what a policy held at a commanded forward speed costs.
+
+For every target speed of the hand-designed frontier (``benchmarks/energy_frontier.py``,
+its table kept in :data:`FRONTIER_PATH`: 10 % to 100 % of the fastest straight gait's
+speed), each policy runs :data:`EPISODES` episodes of Command-v0 with the command fixed to
+that speed and a zero yaw rate (``reset(options={"command": (v, 0)})``; a target above the
+task's ``max_forward_speed`` is commanded at that limit), from rest. Measured over the
+last :data:`MEASURE_S` s of each :data:`HOLD_S` s episode, with ``benchmarks/command_gaits``'
+definitions: the forward speed of the body ``v`` (the mean of the steps' body forward
+speeds, m/s), its yaw rate, the friction power ``P`` (the steps' dissipation over the time,
+W) and the cost of transport ``P / (m g v)``. Beside each policy's cost the table gives the
+frontier's at the target's band (the lowest-cost hand-designed straight gait within 5 % of
+the target speed) and the ratio of the two (below 1: below the frontier).
+
+:func:`command_frontier` returns the rows; :func:`format_frontier_markdown` the table;
+:func:`plot_frontier` draws cost of transport against measured speed: every hand-designed
+gait's frontier point, and each policy's points.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.evaluate.rollouts import Policy, run_episodes
+from earthworm_gym.params import RobotParams
+
+__all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "command_frontier",
+           "format_frontier_markdown", "hand_frontier", "plot_frontier", "steady_measures"]
+
+#: The hand-designed frontier's table (written by ``benchmarks/energy_frontier.py --out``).
+FRONTIER_PATH = Path(__file__).resolve().parents[1] / "data" / "energy_frontier.json"
+#: Episode length (s) of a held command, and the final part of it that is measured (s).
+HOLD_S = 60.0
+MEASURE_S = 40.0
+#: Episodes per policy and speed (seeds ``seed .. seed + EPISODES - 1``).
+EPISODES = 2
+
+
+def hand_frontier(path: str | Path = FRONTIER_PATH) -> list[dict[str, Any]]:
+    """The hand-designed frontier's rows: ``share``, ``target_speed`` (m/s), ``gait`` (its
+    ``label``, ``forward_speed``, ``cost_of_transport``, ...), ``cmaes_cost_of_transport``."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"frontier table {str(p)!r} does not exist (write it with "
+                         "python benchmarks/energy_frontier.py --cmaes 600 --out ...)")
+    return json.loads(p.read_text())
+
+
+def steady_measures(steps_v: np.ndarray, steps_w: np.ndarray, dissipation: np.ndarray,
+                    dt: float, params: RobotParams) -> dict[str, float]:
+    """Speed (m/s), yaw rate (rad/s), power (W) and cost of transport of measured steps:
+    the steps' body forward speeds ``steps_v`` (T,), yaw rates ``steps_w`` (T,) and
+    friction energies ``dissipation`` (T,) J, ``dt`` s apart."""
+    v = float(np.mean(steps_v))
+    power = float(np.sum(dissipation)) / (len(dissipation) * dt)
+    weight = params.total_mass * params.gravity
+    return {"forward_speed": v, "yaw_rate": float(np.mean(steps_w)), "power": power,
+            "cost_of_transport": power / (weight * v) if v > 0 else math.inf}
+
+
+def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
+                     params: RobotParams, seed: int = 0, episodes: int = EPISODES,
+                     frontier: Sequence[Mapping[str, Any]] | None = None,
+                     max_forward_speed: float = 0.14, log: Any = print
+                     ) -> list[dict[str, Any]]:
+    """Per policy (``label -> (policy, environment arguments)``) and target speed of the
+    hand-designed frontier: the command held, the measured speed, yaw rate, power and cost
+    of transport (means over the episodes), the frontier's cost at that band and the
+    ratio of the two."""
+    # a band without a hand-designed gait has no frontier to compare with
+    table = [b for b in (hand_frontier() if frontier is None else frontier) if b["gait"]]
+    rows = []
+    for label, (policy, env_kwargs) in policies.items():
+        for band in table:
+            command = min(float(band["target_speed"]), max_forward_speed)
+            dt = float(env_kwargs.get("dt", 0.1))
+            steps = round(HOLD_S / dt)
+            measured = round(MEASURE_S / dt)
+            ro = run_episodes(policy, "command", env_kwargs, episodes, seed, steps,
+                              options={"command": (command, 0.0)})
+            per = []
+            for i in range(episodes):
+                n = int(ro.steps[i])
+                rows_i = slice(n - measured + 1, n + 1)
+                per.append(steady_measures(ro.data["body_forward_speed"][rows_i, i],
+                                           ro.data["body_yaw_rate"][rows_i, i],
+                                           ro.data["dissipation"][rows_i, i], dt, params))
+            m = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
+            hand = float(band["gait"]["cost_of_transport"])
+            rows.append({"policy": label, "episodes": episodes, "share": float(band["share"]),
+                         "target_speed": float(band["target_speed"]), "command": command,
+                         **m, "frontier_cost_of_transport": hand,
+                         "frontier_gait": band["gait"]["label"],
+                         "ratio": m["cost_of_transport"] / hand})
+            log(f"  frontier {label}: command {1e3 * command:.1f} mm/s -> "
+                f"{1e3 * m['forward_speed']:.1f} mm/s, CoT {m['cost_of_transport']:.3f} "
+                f"(hand-designed {hand:.3f})")
+    return rows
+
+
+def format_frontier_markdown(rows: Sequence[Mapping[str, Any]], command: str | None = None
+                             ) -> str:
+    """The frontier rows as a markdown table, one line per policy and speed."""
+    lines = ["# Command-v0: cost of transport at held forward speeds", ""]
+    if command:
+        lines += [f"- command: `{command}`"]
+    episodes = rows[0]["episodes"] if rows else EPISODES
+    lines += [f"- each policy: {episodes} episodes of {HOLD_S:g} s per speed with the command "
+              f"fixed (yaw rate 0), measured over the last {MEASURE_S:g} s; the hand-designed "
+              "frontier: the lowest cost of transport of the straight gaits within 5 % of "
+              "the target (benchmarks/energy_frontier.py)", "",
+              "| policy | target (share of 145.8 mm/s) | command (mm/s) | measured (mm/s) | "
+              "yaw rate (deg/s) | power (mW) | cost of transport | hand-designed frontier | "
+              "ratio |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['policy']} | {1e3 * r['target_speed']:.1f} ({100 * r['share']:.0f} %) "
+                     f"| {1e3 * r['command']:.1f} | {1e3 * r['forward_speed']:.1f} | "
+                     f"{math.degrees(r['yaw_rate']):+.2f} | {1e3 * r['power']:.1f} | "
+                     f"{r['cost_of_transport']:.3f} | {r['frontier_cost_of_transport']:.3f} | "
+                     f"{r['ratio']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_frontier(rows: Sequence[Mapping[str, Any]], path: str | Path,
+                  frontier: Sequence[Mapping[str, Any]] | None = None) -> Path:
+    """Cost of transport against measured forward speed: the hand-designed frontier (its
+    gaits' measured speeds) and every policy's points, to ``path`` (PNG)."""
+    from agents.evaluate.plots import _pyplot
+
+    plt = _pyplot()
+    table = [b for b in (hand_frontier() if frontier is None else frontier) if b["gait"]]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fv = [1e3 * b["gait"]["forward_speed"] for b in table]
+    fc = [b["gait"]["cost_of_transport"] for b in table]
+    ax.plot(fv, fc, "k-o", lw=2, ms=4, label="hand-designed frontier")
+    labels = list(dict.fromkeys(r["policy"] for r in rows))
+    for k, label in enumerate(labels):
+        mine = [r for r in rows if r["policy"] == label and math.isfinite(r["cost_of_transport"])]
+        ax.plot([1e3 * r["forward_speed"] for r in mine], [r["cost_of_transport"] for r in mine],
+                "s--" if "Controller" in label else "o:", ms=4, lw=1,
+                color=f"C{k}", label=label)
+    ax.set_xlabel("measured forward speed of the body (mm/s)")
+    ax.set_ylabel("cost of transport P / (m g v)")
+    ax.set_title("Command-v0: cost of transport at held speeds")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(path)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def frontier_report(task: str, policy_zips: Mapping[str, Path], out_dir: str | Path,
+                    seed: int = 0, command: str | None = None,
+                    frontier: Sequence[Mapping[str, Any]] | None = None, log: Any = print
+                    ) -> dict[str, Any]:
+    """:func:`command_frontier` of the learned policies ``policy_zips`` (label -> zip,
+    each with its statistics and config) and of the hand-designed
+    :class:`~earthworm_gym.policies.CommandController` (``frontier``: the bands, default
+    :func:`hand_frontier`'s), written to ``<out>/frontier_<task>.md``, ``.json`` and
+    ``.png``; returns the JSON."""
+    from agents.evaluate.learned import load_learned_policy
+    from agents.evaluate.rollouts import observation_names
+    from earthworm_gym.envs.command import COMMAND_REGION
+    from earthworm_gym.policies import CommandController
+
+    params = RobotParams.default()
+    policies: dict[str, tuple[Policy, Mapping[str, Any]]] = {}
+    for label, path in policy_zips.items():
+        policy, env_kwargs, _ = load_learned_policy(task, path, log=log)
+        policies[f"learned {label}"] = (policy, env_kwargs)
+    policies[CommandController.__name__] = (
+        CommandController(params, 0.1, observation_names(task, {})), {})
+    bands = hand_frontier() if frontier is None else list(frontier)
+    log(f"energy frontier of {task}: {len(policies)} policies x {len(bands)} speeds")
+    rows = command_frontier(policies, params, seed=seed, frontier=bands,
+                            max_forward_speed=COMMAND_REGION["max_forward_speed"], log=log)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"frontier_{task}"
+    md = format_frontier_markdown(rows, command)
+    stem.with_suffix(".md").write_text(md)
+    result = {"rows": rows, "command": command, "files": [str(stem.with_suffix(s))
+                                                          for s in (".md", ".json", ".png")]}
+    stem.with_suffix(".json").write_text(json.dumps(result, indent=1))
+    plot_frontier(rows, stem.with_suffix(".png"), bands)
+    log(md)
+    return result
