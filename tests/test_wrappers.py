@@ -212,3 +212,22 @@ def test_the_open_loop_residual_controller_is_the_cmaes_square_wave():
         a, state = ctrl.predict(obs, state, np.array([t == 0] * 2))
         np.testing.assert_array_equal(a, ref.actions_at(np.full(2, t)))
     assert gait.period_for(P) == pytest.approx(0.8)
+
+
+def test_the_command_residual_controller_is_command_controller_with_its_defaults():
+    from agents import residual
+    from agents.config import TrainConfig
+    from earthworm_gym.policies import CommandController
+
+    cfg = TrainConfig.from_yaml(ROOT / "configs" / "ppo_command_residual.yaml")
+    env = cfg.env.make_vector_env(2, cfg.robot.params())
+    names = env.unwrapped.observation_names
+    ctrl = residual.CONTROLLERS["command_controller"](P, 0.1, names)
+    ref = CommandController(P, 0.1, names)
+    assert isinstance(ctrl, CommandController)
+    assert (ctrl.speed_gain, ctrl.yaw_rate_gain, ctrl.settle_steps, ctrl.max_correction) == \
+        (ref.speed_gain, ref.yaw_rate_gain, ref.settle_steps, ref.max_correction)
+    obs, _ = env.reset(seed=0, options={"command": (0.1, 0.0)})
+    _, _, _, _, info = env.step(np.zeros((2, 2 * P.n_segments), np.float32))
+    np.testing.assert_array_equal(info["controller_action"],
+                                  ref.predict(obs, None, np.ones(2, bool))[0])
