@@ -38,7 +38,8 @@ from earthworm_gym import RobotParams, gaits, simulate
 from earthworm_gym.policies import TurnController, WaypointController
 
 IDS = ("earthworm_gym/Straight-v0", "earthworm_gym/Turn-v0", "earthworm_gym/Turn-v1",
-       "earthworm_gym/Waypoint-v0", "earthworm_gym/StraightTerrain-v0")
+       "earthworm_gym/Waypoint-v0", "earthworm_gym/StraightTerrain-v0",
+       "earthworm_gym/StraightFault-v0", "earthworm_gym/Command-v0")
 OPTION_SETS = {
     "default": {},
     "randomised": dict(randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1),
@@ -52,6 +53,8 @@ QUICK_END = {
     "earthworm_gym/Turn-v1": dict(turn_range_deg=(0.5, 1.0), success_hold_time=0.2),
     "earthworm_gym/StraightTerrain-v0": {},
     "earthworm_gym/Waypoint-v0": dict(waypoint_distance_range=(0.005, 0.02), reach_radius=0.05),
+    "earthworm_gym/StraightFault-v0": {},
+    "earthworm_gym/Command-v0": dict(mean_command_interval=0.5),  # commands change often
 }
 
 
