@@ -3,7 +3,7 @@
 # gait's period) and tracking sigmas wide enough that a robot far from its command still
 # feels the gradient (at 5e-4 (m/s)^2 a 3M-step run stalled at a third of the tracking
 # reward; a residual on CommandController, configs/ppo_command_residual.yaml, lost to it).
-# python -m agents.train configs/ppo_command.yaml --seed 0
+# python -m agents.train configs/ppo_command.yaml --seed 0   # 6M + 4M steps
 env:
   id: earthworm_gym/Command-v0
   num_envs: 64            # robots stepped in one Numba call
@@ -39,6 +39,11 @@ ppo:
   # does not (earthworm_gym/pretrained/straight/TRAINING.md); sequences of 1000 steps (100 s)
   noise_beta: 1.0
   noise_steps: 1000
+finetune:                 # second stage, from the first stage's best model (learning curves
+  total_timesteps: 4000000  # still rising at 6M steps)
+  learning_rate: 0.0001
+  lr_schedule: linear     # from 1e-4 to 0 over this stage
+  noise_beta: 1.0         # pink noise still
 normalize:
   norm_obs: true
   norm_reward: true

@@ -567,6 +567,14 @@ def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
     # the controller holds the commanded speed within 2 % and goes straight
     assert abs(rows[0]["forward_speed"] / band["target_speed"] - 1) < 0.02
     assert abs(rows[0]["yaw_rate"]) < 1e-3
+    # a policy that stays relaxed has stalled: no cost of transport is reported for it
+    class Relaxed:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.ones((len(obs), 12), np.float32), None
+
+    still = command_frontier({"r": (Relaxed(), {})}, P, episodes=1, frontier=[band], log=_quiet)
+    assert still[0]["stalled"] and math.isnan(still[0]["cost_of_transport"])
+    assert not rows[0]["stalled"]
     # a commanded speed above the task's limit is held at the limit
     fast = command_frontier({"c": (ctl, {})}, P, episodes=1, frontier=[dict(table[-1])],
                             max_forward_speed=0.14, log=_quiet)
@@ -593,6 +601,7 @@ def test_cli_command_writes_the_frontier_of_every_policy(tmp_path) -> None:
         assert (tmp_path / "all" / f"frontier_command{suffix}").is_file()
     assert json.loads((tmp_path / "all" / "frontier_command.json").read_text())["rows"] \
         == res["frontier"]["rows"]
+    assert not any(r["stalled"] for r in rows)  # the controller holds every speed
     none = ev.run(["--task", "command", "--episodes", "1", "--max-episode-steps", "20",
                    "--out", str(tmp_path / "q"), "--no-frontier"])
     assert "frontier" not in none

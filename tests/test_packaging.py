@@ -24,9 +24,9 @@ from earthworm_gym.params import DEFAULT_ROBOT_YAML
 ROOT = Path(__file__).resolve().parents[1]
 IDS = {"straight": "Straight-v0", "straight_fault": "StraightFault-v0",
        "straight_terrain": "StraightTerrain-v0", "turn": "Turn-v1", "turn_v0": "Turn-v0",
-       "waypoint": "Waypoint-v0"}
+       "waypoint": "Waypoint-v0", "command": "Command-v0"}
 #: environment arguments a shipped policy's observation needs (its config's)
-OBS_KWARGS = {"straight_fault": {"gait_clock_period": 0.8}}
+OBS_KWARGS = {"straight_fault": {"gait_clock_period": 0.8}, "command": {"gait_clock_period": 0.8}}
 
 
 def run_python(code: str, cwd: Path, timeout: float = 600) -> str:

@@ -86,7 +86,7 @@ def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
 #: tasks shipping every seed of a sweep -> their per-seed report in docs/results_over_seeds/
 SEED_REPORTS = {"straight": "straight.md", "straight_fault": "straight_fault.md",
                 "straight_terrain": "straight_terrain.md",
-                "turn": "turn_v1.md", "waypoint": "waypoint.md"}
+                "turn": "turn_v1.md", "waypoint": "waypoint.md", "command": "command.md"}
 
 
 @pytest.mark.parametrize("task", [t for t in SEED_REPORTS if t in pretrained.TASKS])
@@ -141,3 +141,24 @@ def test_pretrained_straight_fault_holds_the_line_where_the_open_loop_gait_veers
                               fault, 1, 0, steps=200)
     assert learned["lateral_drift_pct"][0] < 5.0 < open_loop["lateral_drift_pct"][0]
     assert learned["speed_mm_s"][0] > open_loop["speed_mm_s"][0]
+
+
+def test_pretrained_command_follows_a_schedule_and_holds_still():
+    """The shipped Command-v0 policy, loaded as the evaluation loads it, on a schedule of a
+    straight command, a turn and a hold: the window means track their targets once the
+    window has caught up, and the robot stays put while held."""
+    from agents.evaluate import load_learned_policy
+    from agents.evaluate.metrics import episode_metrics
+    from agents.evaluate.rollouts import run_episodes
+
+    policy, kwargs, info = load_learned_policy("command", pretrained.model_path("command"))
+    assert kwargs["gait_clock_period"] == 0.8 and info["residual"] is None
+    schedule = [(0.0, 0.08, 0.0), (10.0, 0.06, 0.1), (20.0, 0.0, 0.0)]
+    ro = run_episodes(policy, "command", kwargs, 1, 0, 300, options={"schedule": schedule})
+    d = ro.data
+    for lo, hi in ((50, 100), (150, 200)):  # 2.6 s and more after each change
+        err_v = d["mean_forward_speed"][lo:hi, 0] - d["target_forward_speed"][lo:hi, 0]
+        err_w = d["mean_yaw_rate"][lo:hi, 0] - d["target_yaw_rate"][lo:hi, 0]
+        assert np.sqrt(np.mean(err_v ** 2)) < 0.012 and np.sqrt(np.mean(err_w ** 2)) < np.radians(1.5)
+    m = episode_metrics("command", ro, kwargs["params"])
+    assert m["hold_drift_mm_s"][0] < 5.0

@@ -8,7 +8,8 @@ task's ``max_forward_speed`` is commanded at that limit), from rest. Measured ov
 last :data:`MEASURE_S` s of each :data:`HOLD_S` s episode, with ``benchmarks/command_gaits``'
 definitions: the forward speed of the body ``v`` (the mean of the steps' body forward
 speeds, m/s), its yaw rate, the friction power ``P`` (the steps' dissipation over the time,
-W) and the cost of transport ``P / (m g v)``. Beside each policy's cost the table gives the
+W) and the cost of transport ``P / (m g v)`` (not reported for a policy slower than
+:data:`STALL_FRACTION` of its command: it has stalled). Beside each policy's cost the table gives the
 frontier's at the target's band (the lowest-cost hand-designed straight gait within 5 % of
 the target speed) and the ratio of the two (below 1: below the frontier).
 
@@ -30,7 +31,7 @@ import numpy as np
 from agents.evaluate.rollouts import Policy, run_episodes
 from earthworm_gym.params import RobotParams
 
-__all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "command_frontier",
+__all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "STALL_FRACTION", "command_frontier",
            "format_frontier_markdown", "hand_frontier", "plot_frontier", "steady_measures"]
 
 #: The hand-designed frontier's table (written by ``benchmarks/energy_frontier.py --out``).
@@ -40,6 +41,9 @@ HOLD_S = 60.0
 MEASURE_S = 40.0
 #: Episodes per policy and speed (seeds ``seed .. seed + EPISODES - 1``).
 EPISODES = 2
+#: A policy slower than this fraction of its command has stalled there: its cost of
+#: transport (energy over a distance it hardly covers) is not reported.
+STALL_FRACTION = 0.5
 
 
 def hand_frontier(path: str | Path = FRONTIER_PATH) -> list[dict[str, Any]]:
@@ -92,15 +96,18 @@ def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
                                            ro.data["body_yaw_rate"][rows_i, i],
                                            ro.data["dissipation"][rows_i, i], dt, params))
             m = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
+            stalled = m["forward_speed"] < STALL_FRACTION * command
+            if stalled:
+                m["cost_of_transport"] = math.nan
             hand = float(band["gait"]["cost_of_transport"])
             rows.append({"policy": label, "episodes": episodes, "share": float(band["share"]),
                          "target_speed": float(band["target_speed"]), "command": command,
-                         **m, "frontier_cost_of_transport": hand,
+                         **m, "stalled": stalled, "frontier_cost_of_transport": hand,
                          "frontier_gait": band["gait"]["label"],
                          "ratio": m["cost_of_transport"] / hand})
             log(f"  frontier {label}: command {1e3 * command:.1f} mm/s -> "
                 f"{1e3 * m['forward_speed']:.1f} mm/s, CoT {m['cost_of_transport']:.3f} "
-                f"(hand-designed {hand:.3f})")
+                f"(hand-designed {hand:.3f}){' stalled' if stalled else ''}")
     return rows
 
 
@@ -122,8 +129,9 @@ def format_frontier_markdown(rows: Sequence[Mapping[str, Any]], command: str | N
         lines.append(f"| {r['policy']} | {1e3 * r['target_speed']:.1f} ({100 * r['share']:.0f} %) "
                      f"| {1e3 * r['command']:.1f} | {1e3 * r['forward_speed']:.1f} | "
                      f"{math.degrees(r['yaw_rate']):+.2f} | {1e3 * r['power']:.1f} | "
-                     f"{r['cost_of_transport']:.3f} | {r['frontier_cost_of_transport']:.3f} | "
-                     f"{r['ratio']:.2f} |")
+                     + (f"stalled | {r['frontier_cost_of_transport']:.3f} | - |" if r["stalled"]
+                        else f"{r['cost_of_transport']:.3f} | "
+                             f"{r['frontier_cost_of_transport']:.3f} | {r['ratio']:.2f} |"))
     return "\n".join(lines) + "\n"
 
 
@@ -167,6 +175,7 @@ def frontier_report(task: str, policy_zips: Mapping[str, Path], out_dir: str | P
     :func:`hand_frontier`'s), written to ``<out>/frontier_<task>.md``, ``.json`` and
     ``.png``; returns the JSON."""
     from agents.evaluate.learned import load_learned_policy
+    from agents.evaluate.reports import json_safe
     from agents.evaluate.rollouts import observation_names
     from earthworm_gym.envs.command import COMMAND_REGION
     from earthworm_gym.policies import CommandController
@@ -189,7 +198,7 @@ def frontier_report(task: str, policy_zips: Mapping[str, Path], out_dir: str | P
     stem.with_suffix(".md").write_text(md)
     result = {"rows": rows, "command": command, "files": [str(stem.with_suffix(s))
                                                           for s in (".md", ".json", ".png")]}
-    stem.with_suffix(".json").write_text(json.dumps(result, indent=1))
+    stem.with_suffix(".json").write_text(json.dumps(json_safe(result), indent=1, allow_nan=False))
     plot_frontier(rows, stem.with_suffix(".png"), bands)
     log(md)
     return result

@@ -2,7 +2,7 @@
 
 One folder per task with a shipped policy (:data:`TASKS`: ``straight``, ``straight_fault``
 (StraightFault-v0), ``straight_terrain`` (StraightTerrain-v0), ``turn`` (Turn-v1),
-``turn_v0``, ``waypoint``;
+``turn_v0``, ``waypoint``, ``command`` (Command-v0);
 the names of ``agents.tasks``) holding what ``agents.train`` writes for a run:
 ``model.zip`` (stable-baselines3 PPO), ``vecnormalize.pkl`` (the observation normalisation
 statistics the policy was trained with), ``config.yaml`` (the training config),
@@ -40,7 +40,8 @@ from pathlib import Path
 __all__ = ["TASKS", "model_path", "policy_dir", "seed_paths", "vecnormalize_path"]
 
 #: Tasks with a shipped policy (``agents.tasks`` names).
-TASKS = ("straight", "straight_fault", "straight_terrain", "turn", "turn_v0", "waypoint")
+TASKS = ("straight", "straight_fault", "straight_terrain", "turn", "turn_v0", "waypoint",
+         "command")
 
 
 def policy_dir(task: str) -> Path:
