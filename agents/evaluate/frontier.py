@@ -15,7 +15,8 @@ the target speed) and the ratio of the two (below 1: below the frontier).
 
 :func:`command_frontier` returns the rows; :func:`format_frontier_markdown` the table;
 :func:`plot_frontier` draws cost of transport against measured speed: every hand-designed
-gait's frontier point, and each policy's points.
+gait's frontier point, and each policy's points; :func:`frontier_report` does all three for
+learned zips and the controller (what ``python -m agents.evaluate --task command`` runs).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from agents.evaluate.rollouts import Policy, run_episodes
 from earthworm_gym.params import RobotParams
 
 __all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "STALL_FRACTION", "command_frontier",
-           "format_frontier_markdown", "hand_frontier", "plot_frontier", "steady_measures"]
+           "format_frontier_markdown", "frontier_report", "hand_frontier", "plot_frontier",
+           "steady_measures"]
 
 #: The hand-designed frontier's table (written by ``benchmarks/energy_frontier.py --out``).
 FRONTIER_PATH = Path(__file__).resolve().parents[1] / "data" / "energy_frontier.json"
