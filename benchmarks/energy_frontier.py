@@ -40,7 +40,7 @@ from command_gaits import measure, slowed_versions
 
 from agents import gait_search as gs
 from agents import optimize_gait
-from agents.evaluate.frontier import FRONTIER_PATH
+from agents.evaluate.frontier import FRONTIER_PATH, draw_frontier, frontier_bands
 from earthworm_gym.gaits import Gait, PhaseGait, SegmentGait, preset
 from earthworm_gym.params import RobotParams
 
@@ -189,10 +189,9 @@ def main(argv: list[str] | None = None) -> None:
     v = np.array([1e3 * r["forward_speed"] for r in straight])
     cot = np.array([r["cost_of_transport"] for r in straight])
     ax.scatter(v, cot, s=6, color="0.6", label=f"straight gaits ({len(straight)})")
-    fr = [r for r in rows if r["gait"] is not None]
-    ax.plot([1e3 * r["gait"]["forward_speed"] for r in fr],
-            [r["gait"]["cost_of_transport"] for r in fr], "o-", color="C3",
-            label=f"frontier (lowest within {100 * args.width:g} % of each speed)")
+    fr = frontier_bands(rows)
+    draw_frontier(ax, fr, "o-", color="C3",
+                  label=f"frontier (lowest within {100 * args.width:g} % of each speed)")
     ax.set_xlabel("forward speed of the body (mm/s)")
     ax.set_ylabel("cost of transport P / (m g v)")
     ax.set_yscale("log")

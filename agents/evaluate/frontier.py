@@ -33,8 +33,8 @@ from agents.evaluate.rollouts import Policy, run_episodes
 from earthworm_gym.params import RobotParams
 
 __all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "STALL_FRACTION", "command_frontier",
-           "format_frontier_markdown", "frontier_report", "hand_frontier", "plot_frontier",
-           "steady_measures"]
+           "draw_frontier", "format_frontier_markdown", "frontier_bands", "frontier_report",
+           "hand_frontier", "plot_frontier", "steady_measures"]
 
 #: The hand-designed frontier's table (written by ``benchmarks/energy_frontier.py --out``).
 FRONTIER_PATH = Path(__file__).resolve().parents[1] / "data" / "energy_frontier.json"
@@ -58,6 +58,19 @@ def hand_frontier(path: str | Path = FRONTIER_PATH) -> list[dict[str, Any]]:
     return json.loads(p.read_text())
 
 
+def frontier_bands(table: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The rows of a frontier table that have a hand-designed gait (a band without one has
+    no frontier to compare with)."""
+    return [b for b in table if b["gait"]]
+
+
+def draw_frontier(ax: Any, bands: Sequence[Mapping[str, Any]], fmt: str, **style: Any) -> None:
+    """Plot the frontier gaits of ``bands`` (rows with a gait) on ``ax``: cost of transport
+    against their measured forward speed (mm/s), with matplotlib's ``fmt`` and ``style``."""
+    ax.plot([1e3 * b["gait"]["forward_speed"] for b in bands],
+            [b["gait"]["cost_of_transport"] for b in bands], fmt, **style)
+
+
 def steady_measures(steps_v: np.ndarray, steps_w: np.ndarray, dissipation: np.ndarray,
                     dt: float, params: RobotParams) -> dict[str, float]:
     """Speed (m/s), yaw rate (rad/s), power (W) and cost of transport of measured steps:
@@ -79,15 +92,14 @@ def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
     hand-designed frontier: the command held, the measured speed, yaw rate, power and cost
     of transport (means over the episodes), the frontier's cost at that band and the
     ratio of the two."""
-    # a band without a hand-designed gait has no frontier to compare with
-    table = [b for b in (hand_frontier() if frontier is None else frontier) if b["gait"]]
+    table = frontier_bands(hand_frontier() if frontier is None else frontier)
     rows = []
     for label, (policy, env_kwargs) in policies.items():
+        dt = float(env_kwargs.get("dt", 0.1))
+        steps = round(HOLD_S / dt)
+        measured = round(MEASURE_S / dt)
         for band in table:
             command = min(float(band["target_speed"]), max_forward_speed)
-            dt = float(env_kwargs.get("dt", 0.1))
-            steps = round(HOLD_S / dt)
-            measured = round(MEASURE_S / dt)
             ro = run_episodes(policy, "command", env_kwargs, episodes, seed, steps,
                               options={"command": (command, 0.0)})
             per = []
@@ -144,11 +156,9 @@ def plot_frontier(rows: Sequence[Mapping[str, Any]], path: str | Path,
     from agents.evaluate.plots import _pyplot
 
     plt = _pyplot()
-    table = [b for b in (hand_frontier() if frontier is None else frontier) if b["gait"]]
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    fv = [1e3 * b["gait"]["forward_speed"] for b in table]
-    fc = [b["gait"]["cost_of_transport"] for b in table]
-    ax.plot(fv, fc, "k-o", lw=2, ms=4, label="hand-designed frontier")
+    draw_frontier(ax, frontier_bands(hand_frontier() if frontier is None else frontier),
+                  "k-o", lw=2, ms=4, label="hand-designed frontier")
     labels = list(dict.fromkeys(r["policy"] for r in rows))
     for k, label in enumerate(labels):
         mine = [r for r in rows if r["policy"] == label and math.isfinite(r["cost_of_transport"])]
