@@ -142,6 +142,7 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
     numba.set_num_threads(threads)
     n_sub = params.substeps(DT_CONTROL)
     h = DT_CONTROL / n_sub
+    hs, n_subs = np.full(batch, h), np.full(batch, n_sub, dtype=np.int64)  # one step for all
     body0, plan0 = relaxed_state(params)
     phys = np.tile(params.to_array(), (batch, 1))
     diss = np.zeros(batch)
@@ -157,8 +158,8 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
         contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            step_batch(phys, body, plan, tg[t], speed, h, n_sub, MODELS[model], diss, bad, contact, *obs,
-                       *floor)
+            step_batch(phys, body, plan, tg[t], speed, hs, n_subs, MODELS[model], diss, bad,
+                       contact, *obs, *floor)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)
 

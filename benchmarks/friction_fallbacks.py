@@ -59,7 +59,7 @@ def run(env, actions_fn, steps: int) -> tuple[float, float]:
         start = np.zeros(env.num_envs, dtype=bool)
         fallbacks += int(robots.smoothed_steps.sum())
     seconds = (time.perf_counter() - t0) / (steps * env.num_envs)
-    return fallbacks / (steps * env.num_envs * robots.n_sub), seconds
+    return fallbacks / (steps * int(robots.n_sub.sum())), seconds
 
 
 #: command noise of the held postures of ``--endings`` (m)
@@ -148,7 +148,7 @@ def main() -> None:
     results = {name: run(env, fn, args.steps) for name, fn in cases.items()}
     ref = results["preset rectilinear"][1]
     print(f"{n} robots x {args.steps} control steps of {dt:g} s, "
-          f"{env.unwrapped.robots.n_sub} physics steps each, one Numba thread\n")
+          f"{env.unwrapped.robots.n_sub_nominal} physics steps each, one Numba thread\n")
     print("| drive | physics steps that fell back | time per robot-step / rectilinear |")
     print("|---|---|---|")
     for name, (share, seconds) in results.items():

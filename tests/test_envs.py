@@ -231,9 +231,9 @@ def test_params_dt_and_model_arguments():
     env = StraightEnv(params={"n_segments": 4}, dt=0.05)
     assert env.action_space.shape == (8,)
     assert env.observation_space.shape == (5 * 4 + 3 + 3,)
-    assert env.robots.n_sub == PARAMS.substeps(0.05)
-    assert env.robots.h == pytest.approx(0.05 / env.robots.n_sub)
-    assert env.robots.h <= PARAMS.physics_dt
+    assert env.robots.n_sub.tolist() == [PARAMS.substeps(0.05)]
+    assert env.robots.h[0] == pytest.approx(0.05 / env.robots.n_sub[0])
+    assert env.robots.h[0] <= PARAMS.physics_dt
     assert env.metadata["render_fps"] == 20
     env2 = StraightEnv(params=PARAMS.replace(plate_mass=0.2))
     assert env2.params.plate_mass == 0.2
@@ -255,6 +255,8 @@ def test_params_dt_and_model_arguments():
     dict(randomize_friction=(1.2, 0.8)), dict(randomize_friction={"xi_zz": (0.1, 0.2)}),
     dict(randomize_mass=(0.0, 1.0)), dict(randomize_actuator_speed=(0.0, 1.0)),
     dict(randomize_actuator_speed=(1.2, 0.8)), dict(randomize_actuator_speed=(0.5, float("inf"))),
+    dict(randomize_physics_dt=(0.5, 1.5)), dict(randomize_physics_dt=(0.01, 1.0)),
+    dict(randomize_physics_dt=(0.8, 0.5)),
     dict(ctrl_cost_weight=-1.0), dict(gait_clock_period=0.0),
     dict(lateral_cost_weight=-0.1),
 ])
@@ -748,3 +750,40 @@ def test_every_constructor_argument_is_tabled_and_the_twins_agree(single, vector
         single(ctrl_cost_weight=-1)
     with pytest.raises(ValueError, match="ctrl_cost_weight = -1"):
         vector(2, ctrl_cost_weight=-1)
+
+
+def test_physics_step_randomisation_draws_each_episode_its_step():
+    """randomize_physics_dt: each episode's physics step is params.physics_dt times a
+    U(low, high) factor, as the integer n_sub = substeps(dt) of that step (drawn after the
+    actuator-speed factor, before the heading); the episode is then exactly the one of a
+    robot whose params.physics_dt is that step."""
+    env = StraightEnv(randomize_physics_dt=(0.3, 0.9))
+    n_subs = []
+    for seed in range(12):
+        env.reset(seed=seed)
+        rng = np.random.default_rng(seed)
+        factor = rng.uniform(0.3, 0.9)
+        expected = PARAMS.replace(physics_dt=PARAMS.physics_dt * factor).substeps(0.1)
+        assert env.robots.n_sub[0] == expected
+        assert env.robots.h[0] == 0.1 / expected
+        _, info = env.reset(seed=seed)
+        assert info["head_heading"] == pytest.approx(rng.uniform(-np.pi, np.pi), abs=1e-12)
+        n_subs.append(expected)
+    nominal = PARAMS.substeps(0.1)
+    assert min(n_subs) >= nominal / 0.9 - 1 and max(n_subs) <= nominal / 0.3 + 1
+    assert len(set(n_subs)) > 6  # it varies
+    assert StraightEnv().robots.n_sub.tolist() == [nominal]  # unset: the nominal step
+
+    drawn = StraightEnv(randomize_physics_dt=(0.3, 0.9), start_heading=0.2)
+    drawn.reset(seed=3)
+    h = float(drawn.robots.h[0])
+    fixed = StraightEnv(params={"physics_dt": h}, start_heading=0.2)
+    fixed.reset(seed=3)
+    assert fixed.robots.n_sub[0] == drawn.robots.n_sub[0] != nominal
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        a = rng.uniform(-1, 1, drawn.action_space.shape).astype(np.float32)
+        o1, r1, *_ = drawn.step(a)
+        o2, r2, *_ = fixed.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2

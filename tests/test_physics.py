@@ -223,7 +223,8 @@ def test_static_friction_anchors_exactly():
 def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     """step_batch, called once per control interval with the friction state carried over,
     gives exactly the trajectory simulate() computes in one rollout, for every robot of a
-    batch with different targets (the warm start survives the interval boundaries)."""
+    batch with different targets and its own physics step (the warm start survives the
+    interval boundaries; a robot's step is its own, as randomize_physics_dt draws it)."""
     from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
     from earthworm_gym.simulate import relaxed_state
 
@@ -231,7 +232,7 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     T, B, n = 25, 3, P.n_segments
     targets = rng.uniform(P.length_contracted, P.length_relaxed, (B, T, n, 2))
     targets[0] = gaits.preset("circular_left", P).targets(P, 0.1, 3)[:T]
-    n_sub = P.substeps(0.1)
+    n_sub = np.array([P.substeps(0.1), 2 * P.substeps(0.1), P.substeps(0.1) + 17])
     body0, plan0 = relaxed_state(P)
     body, plan = np.tile(body0, (B, 1)), np.tile(plan0, (B, 1, 1))
     phys = np.tile(P.to_array(), (B, 1))
@@ -248,7 +249,9 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
         states[t] = body
         plates[t] = plate_xy
     for i in range(B):
-        tr = simulate(P, targets[i], 0.1, model=model, record_every=n_sub)
+        p_i = P.replace(physics_dt=0.1 / n_sub[i])  # whose substeps(0.1) is n_sub[i]
+        assert p_i.substeps(0.1) == n_sub[i]
+        tr = simulate(p_i, targets[i], 0.1, model=model, record_every=int(n_sub[i]))
         np.testing.assert_array_equal(tr.com_xy[1:], states[:, i, 0:2])
         np.testing.assert_array_equal(tr.com_velocity[1:], states[:, i, 3:5])
         # the observables step_batch writes are those of the recorded states
@@ -307,10 +310,23 @@ def test_more_segments_than_the_kernels_hold_raise():
     B, n = 1, MAX_SEGMENTS + 1
     with pytest.raises(ValueError, match=rf"\[1, {MAX_SEGMENTS}\] \(earthworm_gym.params.MAX_SEGMENTS"):
         step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)), np.zeros((B, 2 * n, 12)),
-                   np.zeros((B, 2 * n)), np.ones((B, 2 * n)), 0.0025, 1, MODELS["dynamic"], np.zeros(B),
+                   np.zeros((B, 2 * n)), np.ones((B, 2 * n)), np.full(B, 0.0025),
+                   np.ones(B, dtype=np.int64), MODELS["dynamic"], np.zeros(B),
                    np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),
                    np.empty((B, 2 * n)), np.empty((B, n + 1)), np.empty((B, n + 1, 2)),
                    np.empty((B, 6)), *flat_floor(B))
+    # and the per-robot physics steps: one per robot, each > 0 s and >= 1 step
+    B, n = 2, P.n_segments
+    for h, n_sub in ((np.full(1, 0.0025), np.ones(1, dtype=np.int64)),
+                     (np.array([0.0025, 0.0]), np.ones(2, dtype=np.int64)),
+                     (np.full(2, 0.0025), np.array([1, 0]))):
+        with pytest.raises(ValueError, match=r"physics steps: h \(B,\) > 0 s and n_sub"):
+            step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)),
+                       np.zeros((B, 2 * n, 12)), np.zeros((B, 2 * n)), np.ones((B, 2 * n)),
+                       h, n_sub, MODELS["dynamic"], np.zeros(B), np.zeros(B, dtype=np.int64),
+                       make_contact_state(B, n), np.empty((B, 2 * n)), np.empty((B, 2 * n)),
+                       np.empty((B, n + 1)), np.empty((B, n + 1, 2)), np.empty((B, 6)),
+                       *flat_floor(B))
 
 
 @pytest.mark.parametrize("name", ["rectilinear", "circular_left"])

@@ -17,7 +17,8 @@ come from the environment's own seeding), the SAME episode length
 SAME environment arguments: those of the ``config.yaml`` beside the policy (so that the
 learned policy sees exactly its training observation layout, control period and robot),
 minus the domain randomisation (``randomize_friction``, ``randomize_mass``,
-``randomize_actuator_speed``: evaluation is on the nominal robot) and with ``model`` set
+``randomize_actuator_speed``, ``randomize_physics_dt``: evaluation is on the nominal robot
+and step) and with ``model`` set
 to the model evaluated (``--model both``: each model the environment runs; the
 kinematic model on a terrain task is reported as not applicable, with the reason, since a
 friction field needs the dynamic model). Observations of the learned policy are normalised with the

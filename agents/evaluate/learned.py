@@ -21,7 +21,7 @@ __all__ = ["DROPPED_ENV_KWARGS", "OBSERVATION_KWARGS", "LearnedPolicy", "default
 
 #: Environment arguments not carried over from a training config (evaluation is nominal).
 DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "randomize_actuator_speed",
-                      "render_mode", "model")
+                      "randomize_physics_dt", "render_mode", "model")
 
 
 #: The environment arguments a learned policy brings from its training config that only add

@@ -223,12 +223,13 @@ class RobotBatch:
     task : the task, built for the same B, ``options.params`` and ``options.dt``.
     options : the validated :class:`~earthworm_gym.envs.options.EnvOptions` (robot,
         control period, model, domain randomisation, observation extras, trail). Each step
-        is ``params.substeps(dt)`` physics steps of ``h = dt / n_sub``; the head trail is
-        kept only when ``options.render_mode`` is set.
+        of robot i is ``n_sub[i]`` physics steps of ``h[i] = dt / n_sub[i]`` (``n_sub[i] =
+        params.substeps(dt)``, or drawn per episode with ``randomize_physics_dt``); the
+        head trail is kept only when ``options.render_mode`` is set.
 
     Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
     coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the actuator-speed
-    factor, the start heading, the terrain (a generator's field), the actuator fault (a
+    factor, the physics-step factor, the start heading, the terrain (a generator's field), the actuator fault (a
     generator's, :class:`~earthworm_gym.faults.FaultGenerator`), then the task's goal
     draws.
 
@@ -254,8 +255,12 @@ class RobotBatch:
         self.options = options
         self.params = params = options.params
         self.dt = options.dt
-        self.n_sub = params.substeps(self.dt)
-        self.h = self.dt / self.n_sub
+        # each robot's physics step: n_sub[i] steps of h[i] = dt / n_sub[i] per control
+        # period, params.substeps(dt) unless randomize_physics_dt draws it per episode
+        self.n_sub_nominal = params.substeps(self.dt)
+        self.n_sub = np.full(B, self.n_sub_nominal, dtype=np.int64)
+        self.h = np.full(B, self.dt / self.n_sub_nominal)
+        self._physics_dt = options.randomize_physics_dt
         self.model = options.model
         self._model_id = MODELS[options.model]
         self.start_heading = options.start_heading
@@ -534,6 +539,12 @@ class RobotBatch:
                 row[P_INERTIA] *= factor
             if self._actuator_speed is not None:
                 row[P_V_MAX] *= rng.uniform(*self._actuator_speed)
+            if self._physics_dt is not None:
+                n_sub = self.params.replace(
+                    physics_dt=self.params.physics_dt * rng.uniform(*self._physics_dt)
+                ).substeps(self.dt)
+                self.n_sub[i] = n_sub
+                self.h[i] = self.dt / n_sub
             heading = self.start_heading if self.start_heading is not None \
                 else rng.uniform(-math.pi, math.pi)
             if self._terrain_generator:

@@ -92,6 +92,13 @@ class EnvOptions:
             "None or pair", "actuator speed limit v_max times U(low, high) per episode, one "
                             "factor per robot; observed rates stay divided by the nominal "
                             "v_max, so their bounds become `+-max(1, high)`"))
+    randomize_physics_dt: tuple[float, float] | None = dataclasses.field(
+        default=None, metadata=_doc(
+            "None or pair", "physics step `params.physics_dt` times U(low, high) per episode "
+                            "and robot (then `dt / n_sub` for the integer `n_sub = "
+                            "params.substeps(dt)` of that step): robustness to the "
+                            "integration error; inside [0.05, 1]: never a step longer than "
+                            "the validated one, nor 20 times shorter"))
     terrain: Any = dataclasses.field(default=None, metadata=_doc(
         "None, FrictionField, generator, str, dict",
         "the floor (`earthworm_gym.terrain`, dynamic model only): a fixed friction field, or "
@@ -125,6 +132,9 @@ class EnvOptions:
         if self.start_heading is not None:
             set_(self, "start_heading", checks.finite_real("start_heading", self.start_heading))
         set_(self, "_friction", _friction_ranges(self.randomize_friction))
+        if self.randomize_physics_dt is not None:
+            set_(self, "randomize_physics_dt", checks.real_range(
+                "randomize_physics_dt", self.randomize_physics_dt, lo_bound=0.05, hi_bound=1.0))
         for name in ("randomize_mass", "randomize_actuator_speed"):
             value = getattr(self, name)
             if value is not None:

@@ -184,6 +184,21 @@ def check_floor(grids, geoms, field_of, num_robots: int) -> None:
             raise ValueError(_FLOOR_ERROR)
 
 
+_STEPS_ERROR = ("physics steps: h (B,) > 0 s and n_sub (B,) >= 1, one per robot, expected "
+                "(earthworm_gym.physics.dynamics.step_batch)")
+
+
+@njit(cache=True, error_model="numpy")
+def check_physics_steps(h, n_sub, num_robots: int) -> None:
+    """Refuse per-robot physics steps of the wrong length or out of range (the kernels
+    index them without bounds checks)."""
+    if h.shape[0] != num_robots or n_sub.shape[0] != num_robots:
+        raise ValueError(_STEPS_ERROR)
+    for b in range(num_robots):
+        if not h[b] > 0.0 or n_sub[b] < 1:
+            raise ValueError(_STEPS_ERROR)
+
+
 @njit(cache=True, error_model="numpy")
 def check_segments(n: int) -> None:
     """Refuse robots with more segments than the kernels' stack workspace holds."""
@@ -426,14 +441,17 @@ def make_contact_state(batch: int, n: int) -> np.ndarray:
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def step_batch(phys, body, plan, targets, speed, h: float, n_sub: int, model: int,
+def step_batch(phys, body, plan, targets, speed, h, n_sub, model: int,
                dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
                geoms, field_of) -> None:
-    """Advance B robots by one control interval of ``n_sub`` physics steps of ``h`` s.
+    """Advance B robots by one control interval: robot b by ``n_sub[b]`` physics steps
+    of ``h[b]`` s (one step for all, or each robot its own: the physics step randomised).
 
     Parameters
     ----------
     phys : (B, N_PARAMS) packed parameters, one row per robot (domain randomisation).
+    h : (B,) float64 physics step of each robot (s). n_sub : (B,) int64 its steps per
+        control interval (``h[b] * n_sub[b]`` the control period).
     body : (B, 6) in/out robot states. plan : (B, 2n, 12) in/out actuator plans.
     targets : (B, 2n) actuator targets (m) held over the interval.
     speed : (B, 2n) each actuator's speed limit as a fraction of the row's v_max (1: sound).
@@ -454,6 +472,7 @@ def step_batch(phys, body, plan, targets, speed, h: float, n_sub: int, model: in
     """
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
+    check_physics_steps(h, n_sub, body.shape[0])
     for bi in prange(body.shape[0]):
         # the index as int64 (prange's is unsigned): step_serial's signature, one compile
         _advance_robot(np.int64(bi), phys, body, plan, targets, speed, h, n_sub, model,
@@ -462,7 +481,7 @@ def step_batch(phys, body, plan, targets, speed, h: float, n_sub: int, model: in
 
 
 @njit(cache=True, error_model="numpy")
-def step_serial(phys, body, plan, targets, speed, h: float, n_sub: int, model: int,
+def step_serial(phys, body, plan, targets, speed, h, n_sub, model: int,
                 dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
                 geoms, field_of) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
@@ -471,6 +490,7 @@ def step_serial(phys, body, plan, targets, speed, h: float, n_sub: int, model: i
     (``benchmarks/bench_single_step.py`` measures the single environment's step)."""
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
+    check_physics_steps(h, n_sub, body.shape[0])
     for bi in range(body.shape[0]):
         _advance_robot(bi, phys, body, plan, targets, speed, h, n_sub, model,
                        dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
@@ -478,9 +498,9 @@ def step_serial(phys, body, plan, targets, speed, h: float, n_sub: int, model: i
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_robot(bi: int, phys, body, plan, targets, speed, h: float, n_sub: int,
-                   model: int, dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy,
-                   head, grids, geoms, field_of) -> None:
+def _advance_robot(bi: int, phys, body, plan, targets, speed, h, n_sub, model: int,
+                   dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+                   geoms, field_of) -> None:
     """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables.
     Compiled once and called by both :func:`step_batch` and :func:`step_serial` (one call
     per robot and control interval); the physics steps are inlined into it by LLVM."""
@@ -499,11 +519,12 @@ def _advance_robot(bi: int, phys, body, plan, targets, speed, h: float, n_sub: i
     p = phys[bi]
     body_b = body[bi]
     plan_b = plan[bi]
-    for _ in range(n_sub):
+    h_b = h[bi]
+    for _ in range(n_sub[bi]):
         if model == MODEL_KINEMATIC:  # no friction forces: the floor does not enter
-            e += kinematic_step(p, body_b, plan_b, h, ws)
+            e += kinematic_step(p, body_b, plan_b, h_b, ws)
         else:
-            de, status = dynamic_step(p, body_b, plan_b, h, ws, grid, geom)
+            de, status = dynamic_step(p, body_b, plan_b, h_b, ws, grid, geom)
             e += de
             if status == STATUS_SMOOTHED:
                 bad += 1
