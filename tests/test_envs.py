@@ -256,7 +256,8 @@ def test_params_dt_and_model_arguments():
     dict(randomize_mass=(0.0, 1.0)), dict(randomize_actuator_speed=(0.0, 1.0)),
     dict(randomize_actuator_speed=(1.2, 0.8)), dict(randomize_actuator_speed=(0.5, float("inf"))),
     dict(randomize_physics_dt=(0.5, 1.5)), dict(randomize_physics_dt=(0.01, 1.0)),
-    dict(randomize_physics_dt=(0.8, 0.5)),
+    dict(randomize_physics_dt=(0.8, 0.5)), dict(observation_history=0),
+    dict(observation_history=65), dict(observation_history=2.5),
     dict(ctrl_cost_weight=-1.0), dict(gait_clock_period=0.0),
     dict(lateral_cost_weight=-0.1),
 ])
@@ -787,3 +788,33 @@ def test_physics_step_randomisation_draws_each_episode_its_step():
         o2, r2, *_ = fixed.step(a)
         np.testing.assert_array_equal(o1, o2)
         assert r1 == r2
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_observation_history_stacks_the_last_frames(env_id):
+    """observation_history = k: the observation is the last k frames of the environment
+    without it (same seed, same actions), oldest first; a reset repeats its frame k times;
+    the newest frame keeps the plain names, as controllers read them."""
+    k = 3
+    plain, stacked = gym.make(env_id).unwrapped, gym.make(env_id, observation_history=k).unwrapped
+    D = plain.observation_space.shape[0]
+    assert stacked.observation_space.shape == (k * D,)
+    np.testing.assert_array_equal(stacked.observation_space.low,
+                                  np.tile(plain.observation_space.low, k))
+    names = stacked.observation_names
+    assert len(names) == k * D and names[-D:] == plain.observation_names
+    assert names[:D] == tuple(f"{c}_prev2" for c in plain.observation_names)
+    o1, _ = plain.reset(seed=4)
+    o3, _ = stacked.reset(seed=4)
+    frames = [o1] * k
+    np.testing.assert_array_equal(o3, np.concatenate(frames))
+    rng = np.random.default_rng(1)
+    for _ in range(6):
+        a = rng.uniform(-1, 1, plain.action_space.shape).astype(np.float32)
+        o1, r1, *_ = plain.step(a)
+        o3, r3, *_ = stacked.step(a)
+        frames = frames[1:] + [o1]
+        np.testing.assert_array_equal(o3, np.concatenate(frames))
+        assert r1 == r3 and stacked.observation_space.contains(o3)
+    o3, _ = stacked.reset(seed=5)  # a new episode forgets the old one's frames
+    np.testing.assert_array_equal(o3, np.tile(o3[-D:], k))

@@ -117,10 +117,12 @@ def test_make_vec_builds_native_vector_env(env_id):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_vector_equals_single_envs_through_autoresets(env_id):
     """N = 4 robots equal 4 single envs seeded s..s+3, step for step, across autoresets
-    (each robot with its own physics step, drawn per episode)."""
+    (each robot with its own physics step, drawn per episode, and an observation history
+    that an autoreset must clear)."""
     n, limit, seed = 4, 20, 100
     kw = dict(QUICK_END[env_id], randomize_friction=(0.8, 1.2), randomize_mass=(0.9, 1.1),
-              randomize_actuator_speed=(0.7, 1.2), randomize_physics_dt=(0.5, 1.0))
+              randomize_actuator_speed=(0.7, 1.2), randomize_physics_dt=(0.5, 1.0),
+              observation_history=2)
     vec = make_vec(env_id, n, max_episode_steps=limit, autoreset_mode=AutoresetMode.SAME_STEP,
                    **kw)
     singles = [SINGLE[env_id](**kw) for _ in range(n)]

@@ -60,6 +60,8 @@ COMMON_DOC = r"""
     (1) order `a_1, b_1, ..., a_n, b_n`; -1 fully contracted, +1 relaxed.
     (2) > 0: the segment bends left (its right actuator is the longer).
     (3) only with `gait_clock_period=T`. (4) only with `include_pose=True`.
+    With `observation_history=k` the observation is the last k of these frames, oldest
+    first (`Box` of k D columns).
     The body length is `params.body_length = n l_max` (0.6 m by default).
 
     ## Rewards (common part)
@@ -192,6 +194,7 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
             actions = check_actions(action, self._action_shape).reshape(1, -1)
         robots.advance(actions, self._action_shape)
         obs, info, reward = robots._assemble(robots._all, self._info_row, self._reward_row)
+        obs = robots._stack(obs, robots._all, reset=False)
         if self.render_mode == "human":
             self.render()
         return (obs[0], reward.item(), robots._terminated.item(), False,

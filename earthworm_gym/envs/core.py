@@ -271,6 +271,7 @@ class RobotBatch:
         self.ctrl_cost_weight = options.ctrl_cost_weight
         self.gait_clock_period = options.gait_clock_period
         self.include_pose = options.include_pose
+        self.history = options.observation_history
         self.trail_length = options.drawn_trail_length
 
         n = params.n_segments
@@ -352,12 +353,15 @@ class RobotBatch:
         self.trail_next = np.zeros(B, dtype=np.int64)
         self._all = np.arange(B)
 
-        self.obs_columns = self._make_obs_columns()
-        low = np.array([c[1] for c in self.obs_columns], dtype=np.float32)
-        high = np.array([c[2] for c in self.obs_columns], dtype=np.float32)
+        self.obs_columns = self._make_obs_columns()  # one frame's
+        self._obs_dim = len(self.obs_columns)
+        k = self.history
+        low = np.tile(np.array([c[1] for c in self.obs_columns], dtype=np.float32), k)
+        high = np.tile(np.array([c[2] for c in self.obs_columns], dtype=np.float32), k)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
-        self._obs_dim = len(self.obs_columns)
+        # observation_history: the last k frames of each robot, oldest first
+        self._frames = np.zeros((B, k, self._obs_dim), dtype=np.float32) if k > 1 else None
         # info keys in order (kernels.assemble's columns) and those of a reset's info
         # (pose and task state); ints and bools are converted from the float64 row
         task_keys = [name for name, _ in task.info_columns]
@@ -417,8 +421,27 @@ class RobotBatch:
 
     @property
     def observation_names(self) -> tuple[str, ...]:
-        """Names of the observation columns, in order."""
-        return tuple(c[0] for c in self.obs_columns)
+        """Names of the observation columns, in order (with ``observation_history = k``:
+        the frame j steps back, ``j = k - 1 .. 1``, named ``<name>_prev<j>``, then the
+        newest frame's plain names)."""
+        names = tuple(c[0] for c in self.obs_columns)
+        return tuple(f"{name}_prev{j}" for j in range(self.history - 1, 0, -1)
+                     for name in names) + names
+
+    def _stack(self, obs: np.ndarray, rows: np.ndarray, reset: bool) -> np.ndarray:
+        """The observations ``(k_rows, k D)`` of robots ``rows`` whose newest frames are
+        ``obs`` (``(k_rows, D)``, from :meth:`_assemble`): at a reset every frame of the
+        history is the reset frame, at a step the history moves on by one. Without a
+        history (``k = 1``) ``obs`` itself."""
+        frames = self._frames
+        if frames is None:
+            return obs
+        if reset:
+            frames[rows] = obs[:, None, :]
+        else:
+            frames[rows, :-1] = frames[rows, 1:]
+            frames[rows, -1] = obs
+        return frames[rows].reshape(len(rows), -1)
 
     def _assemble(self, rows: np.ndarray, info: np.ndarray | None = None,
                   reward: np.ndarray | None = None
@@ -576,7 +599,7 @@ class RobotBatch:
             self.trail_next[idx] = 0
             self._push_trail(idx)
         obs, info, _ = self._assemble(idx)
-        return obs, self._info_arrays(info, self._reset_columns)
+        return self._stack(obs, idx, reset=True), self._info_arrays(info, self._reset_columns)
 
     def _set_floor(self, i: int, draw: FieldDraw) -> None:
         """Robot i's floor becomes ``draw``: its header in ``geoms[i]``, its payload in
@@ -649,7 +672,8 @@ class RobotBatch:
         actions = check_actions(actions, (self.num_robots, self.n_actuators))
         self.advance(actions)
         obs, info, reward = self._assemble(self._all)
-        return obs, reward, self._terminated.copy(), self._info_arrays(info)
+        return (self._stack(obs, self._all, reset=False), reward, self._terminated.copy(),
+                self._info_arrays(info))
 
     def advance(self, actions: np.ndarray, shown_shape: tuple[int, ...] | None = None) -> None:
         """The state update of :meth:`step`: maps the ``(B, 2n)`` float64 ``actions`` (as

@@ -116,6 +116,10 @@ class EnvOptions:
         "float or None", "add a gait clock of this period to the observation, s"))
     include_pose: bool = dataclasses.field(default=False, metadata=_doc(
         "bool", "add head x, y and the sin and cos of its heading to the observation"))
+    observation_history: int = dataclasses.field(default=1, metadata=_doc(
+        "int", "the observation is the last k frames, oldest first (k D columns; an "
+               "episode's first frames repeat its reset frame; the newest frame keeps the "
+               "plain column names, frame j back adds `_prev<j>`), 1 <= k <= 64"))
     render_mode: str | None = dataclasses.field(default=None, metadata=_doc(
         "str or None", '`"human"` or `"rgb_array"` (vector environments: `"rgb_array"`)'))
     render_width: int = dataclasses.field(default=640, metadata=_doc("int", "frame width, pixels"))
@@ -152,6 +156,8 @@ class EnvOptions:
             set_(self, "gait_clock_period", checks.positive("gait_clock_period",
                                                             self.gait_clock_period))
         set_(self, "include_pose", bool(self.include_pose))
+        set_(self, "observation_history", checks.integer(
+            "observation_history", self.observation_history, low=1, high=64))
         for name in ("render_width", "render_height"):
             set_(self, name, checks.integer(name, getattr(self, name), low=1))
         set_(self, "trail_length", checks.integer("trail_length", self.trail_length, low=0))

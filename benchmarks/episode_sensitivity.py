@@ -1,0 +1,123 @@
+"""Is an episode's change at a quarter of the physics step integration error, or chaos?
+
+    python benchmarks/episode_sensitivity.py --task waypoint [--runs DIR ...] [--episodes 20] [--seed 20000]
+
+``agents.evaluate --check-physics-dt`` compares each episode's headline metric at the
+nominal physics step and at a quarter of it, and calls an episode *diverging* when it
+changes by 2 % or more. That test means "the policy lives on the integration error" only
+if an episode's metric is a smooth function of the physics: if a change far below any
+modelling error moves episodes as much, the per-episode change measures the sensitivity of
+the closed loop (how fast nearby trajectories separate), not the step.
+
+This script runs every policy on the same episodes (reset seeds ``seed .. seed + K - 1``)
+under four versions of the same robot and prints, per policy, each version's change
+against the nominal one (diverging episodes of K, median and largest change):
+
+* ``quarter step``: ``physics_dt / 4`` (the check's);
+* ``step x 40/41``: 41 physics steps per control period instead of 40 (a step 2.4 %
+  shorter);
+* ``friction x (1 + 1e-9)``: the three friction coefficients one part in a billion larger,
+  the step unchanged (a change below any measurement of a friction coefficient);
+* ``nominal again``: the nominal robot run a second time (must change nothing: the
+  simulation is deterministic).
+
+Policies: each shipped seed of ``--task`` (``earthworm_gym/pretrained/<task>/seeds``), or
+the best models of ``--runs`` (run folders, sweep folders, shipped task folders), and the
+task's hand-designed baselines of ``agents.evaluate --no-search`` (the CMA-ES gaits under
+their controller), all as ``agents.evaluate`` runs them (dynamic model, the policy's
+config, the nominal robot).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from agents.evaluate.evaluation import evaluate_task
+from agents.evaluate.learned import load_learned_policy
+from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE, relative_change
+from agents.evaluate.runs import policy_zips
+from agents.tasks import task_spec
+from earthworm_gym import pretrained
+
+#: friction coefficients perturbed, and by how much (relative)
+FRICTION = ("xi_tp", "xi_tn", "xi_n")
+EPS = 1e-9
+
+
+def versions(params) -> dict[str, tuple[float, object]]:
+    """Name -> (physics_dt factor for evaluate_task, the robot)."""
+    nudged = params.replace(**{k: getattr(params, k) * (1.0 + EPS) for k in FRICTION})
+    return {
+        "nominal again": (1.0, params),
+        "quarter step": (4.0, params),
+        "step x 40/41": (41.0 / 40.0, params),
+        f"friction x (1 + {EPS:g})": (1.0, nudged),
+    }
+
+
+def headline(result: dict, key: str) -> dict[str, np.ndarray]:
+    """Policy name -> its headline metric per episode (NaN where undefined)."""
+    return {r["policy"]: np.array([math.nan if x is None else x for x in r["per_episode"][key]])
+            for r in result["rows"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--task", required=True)
+    ap.add_argument("--runs", nargs="+", type=Path, help="run folders (default: the shipped seeds)")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=20000)
+    args = ap.parse_args()
+    spec = task_spec(args.task)
+    key, label, _ = spec.headline
+    if args.runs:
+        zips = {name: path for d in args.runs for name, path in policy_zips(d).items()}
+    else:
+        zips = {name: paths[0] for name, paths in pretrained.seed_paths(spec.name).items()}
+    if not zips:
+        raise SystemExit(f"no policies for {args.task!r}: pass --runs")
+    quiet = lambda *a, **k: None  # noqa: E731
+    t0 = time.perf_counter()
+    changes: dict[str, dict[str, np.ndarray]] = {}
+    for i, (name, path) in enumerate(zips.items()):
+        _, kw, _ = load_learned_policy(spec.name, path, log=quiet)
+        runs = {}
+        for version, (factor, params) in {"nominal": (1.0, kw["params"]),
+                                          **versions(kw["params"])}.items():
+            result = evaluate_task(spec.name, path, args.episodes, "dynamic", seed=args.seed,
+                                   search=False, physics_dt_factor=factor,
+                                   env_overrides={"params": params}, plots=False,
+                                   baselines=i == 0, log=quiet)
+            runs[version] = headline(result, key)
+        for policy in runs["nominal"]:
+            row = f"{name}" if policy == "learned" else policy
+            changes[row] = {
+                v: np.array([relative_change(a, b) for a, b in
+                             zip(runs["nominal"][policy], runs[v][policy], strict=True)])
+                for v in runs if v != "nominal"}
+    names = list(next(iter(changes.values())))
+    print(f"{spec.name}: {label}, {args.episodes} episodes (seeds {args.seed}.."
+          f"{args.seed + args.episodes - 1}), change of each episode against the nominal "
+          f"robot; cells: diverging episodes (>= {PHYSICS_DT_TOLERANCE:.0%}) / median / "
+          f"largest change (%)  [{time.perf_counter() - t0:.0f} s]\n")
+    print("| policy | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for row, by_version in changes.items():
+        cells = []
+        for v in names:
+            c = by_version[v]
+            finite = c[np.isfinite(c)]
+            div = int(np.sum(~(c < PHYSICS_DT_TOLERANCE) & ~np.isnan(c)))
+            med = f"{100 * np.median(finite):.2f}" if finite.size else "-"
+            top = "inf" if np.isinf(c).any() else (f"{100 * finite.max():.2f}" if finite.size else "-")
+            cells.append(f"{div} / {med} / {top}")
+        print(f"| {row} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
