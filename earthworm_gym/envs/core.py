@@ -229,9 +229,9 @@ class RobotBatch:
 
     Per-episode draws of robot i, in this order, from ``rngs[i]``: the friction
     coefficients (xi_tp, xi_tn, xi_n, those randomised), the mass factor, the actuator-speed
-    factor, the physics-step factor, the start heading, the terrain (a generator's field), the actuator fault (a
-    generator's, :class:`~earthworm_gym.faults.FaultGenerator`), then the task's goal
-    draws.
+    factor, the physics-step factor, the start heading, the terrain (a generator's field),
+    the actuator fault (a generator's, :class:`~earthworm_gym.faults.FaultGenerator`), then
+    the task's goal draws.
 
     State arrays (row i = robot i): ``phys`` (B, N_PARAMS) parameter rows, ``body`` (B, 6)
     and ``plan`` (B, 2n, .) kernel states, ``last_action`` (B, 2n) clipped actions of the
