@@ -38,11 +38,11 @@ from pathlib import Path
 import numpy as np
 
 from agents.evaluate.evaluation import evaluate_task
-from agents.evaluate.learned import load_learned_policy
-from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE, relative_change
+from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE, physics_dt_check
 from agents.evaluate.runs import policy_zips
 from agents.tasks import task_spec
 from earthworm_gym import pretrained
+from earthworm_gym.params import RobotParams
 
 #: friction coefficients perturbed, and by how much (relative)
 FRICTION = ("xi_tp", "xi_tn", "xi_n")
@@ -75,49 +75,54 @@ def main() -> None:
     args = ap.parse_args()
     spec = task_spec(args.task)
     key, label, _ = spec.headline
-    if args.runs:
-        zips = {name: path for d in args.runs for name, path in policy_zips(d).items()}
-    else:
-        zips = {name: paths[0] for name, paths in pretrained.seed_paths(spec.name).items()}
+    sources = args.runs or [pretrained.policy_dir(spec.name)]  # default: the shipped seeds
+    zips = {name: path for d in sources for name, path in policy_zips(d).items()}
     if not zips:
         raise SystemExit(f"no policies for {args.task!r}: pass --runs")
     quiet = lambda *a, **k: None  # noqa: E731
+    seeds = [args.seed + i for i in range(args.episodes)]
     t0 = time.perf_counter()
-    changes: dict[str, dict[str, np.ndarray]] = {}
+
+    def run(path: Path, factor: float, params: RobotParams | None, baselines: bool
+            ) -> tuple[dict, dict[str, np.ndarray]]:
+        """evaluate_task's result and its headline per policy (``params`` None: the
+        policy's config's robot)."""
+        result = evaluate_task(spec.name, path, args.episodes, "dynamic", seed=args.seed,
+                               search=False, physics_dt_factor=factor,
+                               env_overrides=None if params is None else {"params": params},
+                               plots=False, baselines=baselines, log=quiet)
+        return result, headline(result, key)
+
+    # per policy row and version: agents.evaluate's per-episode check against the nominal run
+    checks: dict[str, dict[str, dict]] = {}
     for i, (name, path) in enumerate(zips.items()):
-        _, kw, _ = load_learned_policy(spec.name, path, log=quiet)
-        runs = {}
-        for version, (factor, params) in {"nominal": (1.0, kw["params"]),
-                                          **versions(kw["params"])}.items():
-            result = evaluate_task(spec.name, path, args.episodes, "dynamic", seed=args.seed,
-                                   search=False, physics_dt_factor=factor,
-                                   env_overrides={"params": params}, plots=False,
-                                   baselines=i == 0, log=quiet)
-            runs[version] = headline(result, key)
-        for policy in runs["nominal"]:
-            row = f"{name}" if policy == "learned" else policy
-            changes[row] = {
-                v: np.array([relative_change(a, b) for a, b in
-                             zip(runs["nominal"][policy], runs[v][policy], strict=True)])
-                for v in runs if v != "nominal"}
-    names = list(next(iter(changes.values())))
+        result, nominal = run(path, 1.0, None, i == 0)  # the policy's own robot
+        robot = RobotParams.from_dict(result["robot_params"])
+        runs = {v: run(path, factor, params, i == 0)[1]
+                for v, (factor, params) in versions(robot).items()}
+        for policy, values in nominal.items():
+            row = name if policy == "learned" else policy
+            checks[row] = {v: physics_dt_check({(policy, "dynamic"): values},
+                                               {(policy, "dynamic"): runs[v][policy]}, seeds)[0]
+                           for v in runs}
+    names = list(next(iter(checks.values())))
     print(f"{spec.name}: {label}, {args.episodes} episodes (seeds {args.seed}.."
           f"{args.seed + args.episodes - 1}), change of each episode against the nominal "
           f"robot; cells: diverging episodes (>= {PHYSICS_DT_TOLERANCE:.0%}) / median / "
           f"largest change (%)  [{time.perf_counter() - t0:.0f} s]\n")
     print("| policy | " + " | ".join(names) + " |")
     print("|---|" + "---|" * len(names))
-    for row, by_version in changes.items():
+    for row, by_version in checks.items():
         cells = []
         for v in names:
             c = by_version[v]
-            finite = c[np.isfinite(c)]
-            div = int(np.sum(~(c < PHYSICS_DT_TOLERANCE) & ~np.isnan(c)))
+            change = np.array([e["relative_change"] for e in c["episodes"]])
+            finite = change[np.isfinite(change)]
             med = f"{100 * np.median(finite):.2f}" if finite.size else "-"
-            top = "inf" if np.isinf(c).any() else (f"{100 * finite.max():.2f}" if finite.size else "-")
-            cells.append(f"{div} / {med} / {top}")
+            worst = c["worst_relative_change"]  # NaN: no episode defines it
+            top = "-" if math.isnan(worst) else "inf" if math.isinf(worst) else f"{100 * worst:.2f}"
+            cells.append(f"{c['diverging_episodes']} / {med} / {top}")
         print(f"| {row} | " + " | ".join(cells) + " |")
-
 
 if __name__ == "__main__":
     main()
