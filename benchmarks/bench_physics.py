@@ -52,9 +52,8 @@ from action_kinds import (
 
 from earthworm_gym import RobotParams, gaits, simulate
 from earthworm_gym.physics.actuator import command_targets
-from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+from earthworm_gym.physics.dynamics import MODELS, STEP_KERNELS, make_contact_state
 from earthworm_gym.physics.friction import STATUS_NAMES
-from earthworm_gym.physics.terrain import flat_floor
 from earthworm_gym.simulate import relaxed_state
 from earthworm_gym.terrain import terrain_from_spec
 
@@ -136,10 +135,12 @@ def measure(params: RobotParams, targets: np.ndarray, batch: int, model: str, th
 def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int,
                    repeats: int, floor: tuple[np.ndarray, ...] | None = None) -> float:
     """Best wall time per robot-step (s) over ``repeats`` runs of per-robot targets
-    ``tg`` ``(T, B, 2n)``, every robot from rest, on ``floor`` (default flat)."""
+    ``tg`` ``(T, B, 2n)``, every robot from rest, on ``floor`` (default: the flat floor as
+    the environments pass it, ``grids = geoms = None``)."""
     batch = tg.shape[1]
-    floor = flat_floor(batch) if floor is None else floor
+    floor = (None, None, np.zeros(batch, dtype=np.int64)) if floor is None else floor
     numba.set_num_threads(threads)
+    kernel = STEP_KERNELS[model][0]  # the model's step_batch
     n_sub = params.substeps(DT_CONTROL)
     h = DT_CONTROL / n_sub
     hs, n_subs = np.full(batch, h), np.full(batch, n_sub, dtype=np.int64)  # one step for all
@@ -158,8 +159,8 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
         contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            step_batch(phys, body, plan, tg[t], speed, hs, n_subs, MODELS[model], diss, bad,
-                       contact, *obs, *floor)
+            kernel(phys, body, plan, tg[t], speed, hs, n_subs, diss, bad, contact, *obs,
+                   *floor)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)
 

@@ -56,7 +56,7 @@ def kernel_us(targets: np.ndarray, seed: int) -> float:
     tg = np.ascontiguousarray(targets.reshape(len(targets), 1, -1))
     t0 = time.perf_counter()
     for t in range(len(tg)):
-        step_serial(*arrays, tg[t], r.speed, r.h, r.n_sub, r._model_id, *outs)
+        step_serial(*arrays, tg[t], r.speed, r.h, r.n_sub, *outs)
     return 1e6 * (time.perf_counter() - t0) / len(tg)
 
 

@@ -12,14 +12,13 @@ from .params import RobotParams
 from .physics.actuator import PLAN_SIZE, advance, plans_at_rest, set_targets, shape_at
 from .physics.dynamics import (
     BODY_SIZE,
-    MODELS,
     explicit_rollout,
     records_to_plates,
     rollout,
+    rollout_kinematic,
 )
 from .physics.friction import STATUS_NAMES, STATUS_SMOOTHED
 from .physics.kinematics import head_frame_shape, inertia_and_shape_momentum
-from .physics.terrain import flat_floor
 from .terrain import FrictionField, terrain_model_error
 
 MODEL_NAMES = ("dynamic", "kinematic", "explicit")
@@ -213,15 +212,18 @@ def simulate(
         rec_s = np.empty((K, 2 * n))
         rec_sd = np.empty((K, 2 * n))
         rec_diss = np.empty(K)
-        if terrain is None:
-            grids, geoms, _ = flat_floor()
-            grid, geom = grids[0], geoms[0]
+        if terrain is None:  # the flat floor: the kernel compiled without the field lookup
+            grid = geom = None
         else:
             grid, geom = np.array(terrain.grid), np.array(terrain.geom)  # writable: one
             # compiled kernel for every caller (Numba types read-only arrays apart)
-        endings = np.zeros(len(STATUS_NAMES), dtype=np.int64)
-        rollout(p, body, plan, tg2, h, n_sub, MODELS[model], record_every, rec_body, rec_s,
-                rec_sd, rec_diss, grid, geom, endings)
+        endings = np.zeros(len(STATUS_NAMES), dtype=np.int64)  # none on the kinematic model
+        if model == "dynamic":
+            rollout(p, body, plan, tg2, h, n_sub, record_every, rec_body, rec_s, rec_sd,
+                    rec_diss, grid, geom, endings)
+        else:
+            rollout_kinematic(p, body, plan, tg2, h, n_sub, record_every, rec_body, rec_s,
+                              rec_sd, rec_diss)
         time = np.arange(K) * (record_every * h)
 
     plate_xy = np.empty((K, n + 1, 2))

@@ -225,9 +225,10 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     gives exactly the trajectory simulate() computes in one rollout, for every robot of a
     batch with different targets and its own physics step (the warm start survives the
     interval boundaries; a robot's step is its own, as randomize_physics_dt draws it)."""
-    from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+    from earthworm_gym.physics.dynamics import STEP_KERNELS, make_contact_state
     from earthworm_gym.simulate import relaxed_state
 
+    step_batch = STEP_KERNELS[model][0]
     rng = np.random.default_rng(7)
     T, B, n = 25, 3, P.n_segments
     targets = rng.uniform(P.length_contracted, P.length_relaxed, (B, T, n, 2))
@@ -244,8 +245,8 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     plates = np.empty((T, B, n + 1, 2))
     for t in range(T):
         step_batch(phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
-                   np.ones((B, 2 * n)), 0.1 / n_sub, n_sub, MODELS[model], diss, bad, contact,
-                   s, sdot, beta, plate_xy, head, *flat_floor(B))
+                   np.ones((B, 2 * n)), 0.1 / n_sub, n_sub, diss, bad, contact, s, sdot, beta,
+                   plate_xy, head, *flat_floor(B))
         states[t] = body
         plates[t] = plate_xy
     for i in range(B):
@@ -258,6 +259,47 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
         np.testing.assert_array_equal(tr.plate_xy[1:], plates[:, i])
 
 
+def test_kernels_by_model_and_floor_agree_bit_for_bit():
+    """Each model has its own kernels (STEP_KERNELS, one argument list, so that the
+    environments swap them) and the flat floor may be ``grids = geoms = None`` (compiled
+    without the field lookup): the serial and parallel kernel of each model, on the flat
+    floor passed either way, give the same bits; the kinematic kernels leave the friction
+    solver's state as it was and report no inexact step."""
+    import inspect
+
+    from earthworm_gym.physics.dynamics import STEP_KERNELS, make_contact_state
+    from earthworm_gym.simulate import relaxed_state
+
+    signatures = {str(inspect.signature(k.py_func)) for pair in STEP_KERNELS.values() for k in pair}
+    assert len(signatures) == 1
+    rng = np.random.default_rng(3)
+    B, n, T = 3, P.n_segments, 6
+    targets = rng.uniform(P.length_contracted, P.length_relaxed, (T, B, 2 * n))
+    body0, plan0 = relaxed_state(P)
+    for model, kernels in STEP_KERNELS.items():
+        runs = []
+        for kernel in kernels:
+            for floor in (flat_floor(B), (None, None, np.zeros(B, dtype=np.int64))):
+                body, plan = np.tile(body0, (B, 1)), np.tile(plan0, (B, 1, 1))
+                contact = make_contact_state(B, n)
+                contact0 = contact.copy()
+                diss, bad = np.zeros(B), np.full(B, -1, dtype=np.int64)
+                obs = (np.empty((B, 2 * n)), np.empty((B, 2 * n)), np.empty((B, n + 1)),
+                       np.empty((B, n + 1, 2)), np.empty((B, 6)))
+                for t in range(T):
+                    kernel(np.tile(P.to_array(), (B, 1)), body, plan, targets[t],
+                           np.ones((B, 2 * n)), np.full(B, 0.1 / 40), np.full(B, 40), diss, bad,
+                           contact, *obs, *floor)
+                assert (bad == 0).all()
+                if model == "kinematic":
+                    np.testing.assert_array_equal(contact, contact0)
+                runs.append((body, plan, contact, diss, *obs))
+        for other in runs[1:]:
+            for a, b in zip(runs[0], other, strict=True):
+                np.testing.assert_array_equal(a, b)
+        assert np.abs(runs[0][0][:, :2]).max() > 1e-4  # the robots moved
+
+
 @pytest.mark.parametrize("model", ["dynamic", "kinematic"])
 def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
     """The kernels keep their scratch arrays on the stack (physics/stack.py) so that the
@@ -266,7 +308,13 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
     inlined into any kernel), on random targets, with a robot of 3 segments (a shape the
     6-segment tests do not cover) and one of 6."""
     from earthworm_gym.physics.actuator import set_targets
-    from earthworm_gym.physics.dynamics import MODELS, dynamic_step, kinematic_step, make_workspace, rollout
+    from earthworm_gym.physics.dynamics import (
+        dynamic_step,
+        kinematic_step,
+        make_workspace,
+        rollout,
+        rollout_kinematic,
+    )
     from earthworm_gym.simulate import relaxed_state
 
     rng = np.random.default_rng(11)
@@ -292,15 +340,19 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
         body, plan = relaxed_state(params, (0.0, 0.0, 0.4))
         rec = np.empty((T + 1, 6))
         rec_s, rec_sd, rec_diss = np.empty((T + 1, 2 * n)), np.empty((T + 1, 2 * n)), np.empty(T + 1)
-        rollout(p, body, plan, targets, h, n_sub, MODELS[model], n_sub, rec, rec_s, rec_sd,
-                rec_diss, grids[0], geoms[0], np.zeros(len(STATUS_NAMES), dtype=np.int64))
+        if model == "dynamic":
+            rollout(p, body, plan, targets, h, n_sub, n_sub, rec, rec_s, rec_sd, rec_diss,
+                    grids[0], geoms[0], np.zeros(len(STATUS_NAMES), dtype=np.int64))
+        else:
+            rollout_kinematic(p, body, plan, targets, h, n_sub, n_sub, rec, rec_s, rec_sd,
+                              rec_diss)
         np.testing.assert_array_equal(rec[1:], ref)
         assert np.abs(ref[-1, :2]).max() > 1e-3  # it moved: the comparison is not of rest states
 
 
 def test_more_segments_than_the_kernels_hold_raise():
     from earthworm_gym.params import MAX_SEGMENTS
-    from earthworm_gym.physics.dynamics import MODELS, make_contact_state, step_batch
+    from earthworm_gym.physics.dynamics import make_contact_state, step_batch
 
     assert P.replace(n_segments=MAX_SEGMENTS).n_segments == MAX_SEGMENTS
     with pytest.raises(ValueError, match=f"n_segments = {MAX_SEGMENTS + 1}: must be in "
@@ -311,7 +363,7 @@ def test_more_segments_than_the_kernels_hold_raise():
     with pytest.raises(ValueError, match=rf"\[1, {MAX_SEGMENTS}\] \(earthworm_gym.params.MAX_SEGMENTS"):
         step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)), np.zeros((B, 2 * n, 12)),
                    np.zeros((B, 2 * n)), np.ones((B, 2 * n)), np.full(B, 0.0025),
-                   np.ones(B, dtype=np.int64), MODELS["dynamic"], np.zeros(B),
+                   np.ones(B, dtype=np.int64), np.zeros(B),
                    np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),
                    np.empty((B, 2 * n)), np.empty((B, n + 1)), np.empty((B, n + 1, 2)),
                    np.empty((B, 6)), *flat_floor(B))
@@ -323,7 +375,7 @@ def test_more_segments_than_the_kernels_hold_raise():
         with pytest.raises(ValueError, match=r"physics steps: h \(B,\) > 0 s and n_sub"):
             step_batch(np.tile(P.to_array(), (B, 1)), np.zeros((B, 6)),
                        np.zeros((B, 2 * n, 12)), np.zeros((B, 2 * n)), np.ones((B, 2 * n)),
-                       h, n_sub, MODELS["dynamic"], np.zeros(B), np.zeros(B, dtype=np.int64),
+                       h, n_sub, np.zeros(B), np.zeros(B, dtype=np.int64),
                        make_contact_state(B, n), np.empty((B, 2 * n)), np.empty((B, 2 * n)),
                        np.empty((B, n + 1)), np.empty((B, n + 1, 2)), np.empty((B, 6)),
                        *flat_floor(B))

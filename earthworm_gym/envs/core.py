@@ -40,14 +40,7 @@ from ..faults import INFO_COLUMNS as FAULT_INFO_COLUMNS
 from ..faults import ActuatorFault, fault_from_spec
 from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.actuator import command_targets
-from ..physics.dynamics import (
-    MODELS,
-    make_contact_state,
-    observe_batch,
-    observe_serial,
-    step_batch,
-    step_serial,
-)
+from ..physics.dynamics import STEP_KERNELS, make_contact_state, observe_batch
 from ..physics.terrain import flat_floor, plate_factors
 from ..simulate import relaxed_state
 from ..terrain import FieldDraw, FrictionField
@@ -241,7 +234,7 @@ class RobotBatch:
     robot i's (a fixed :class:`~earthworm_gym.terrain.FrictionField`, shared by all, or a
     generator's draw, a :class:`~earthworm_gym.terrain.FieldDraw` per robot; None: flat),
     as the kernels' ``grids``, ``geoms``, ``field_of`` (:mod:`earthworm_gym.physics.terrain`;
-    a draw is its header and payload, never a grid: a robot's floor costs
+    ``grids = geoms = None`` on the flat floor; a draw is its header and payload, never a grid: a robot's floor costs
     ``FieldDraw.nbytes``), and ``plate_friction`` (B, N) the factors under the plates
     (with a terrain only).
     """
@@ -262,7 +255,6 @@ class RobotBatch:
         self.h = np.full(B, self.dt / self.n_sub_nominal)
         self._physics_dt = options.randomize_physics_dt
         self.model = options.model
-        self._model_id = MODELS[options.model]
         self.start_heading = options.start_heading
         self._friction = [(_FRICTION_COLUMNS[name], lo, hi, is_factor)
                           for name, lo, hi, is_factor in options.friction_ranges]
@@ -320,8 +312,8 @@ class RobotBatch:
         # generator): its header row in geoms and its payload in grids[i, :, 0], no grid
         self.terrain = terrain = options.terrain
         self._terrain_generator = terrain is not None and not isinstance(terrain, FrictionField)
-        if terrain is None:
-            self.grids, self.geoms, _ = flat_floor()
+        if terrain is None:  # the flat floor: kernels compiled without the field lookup
+            self.grids = self.geoms = None
         elif isinstance(terrain, FrictionField):
             self.grids, self.geoms = np.array(terrain.grid)[None], np.array(terrain.geom)[None]
         else:  # flat until each robot's first reset draws its field
@@ -491,9 +483,8 @@ class RobotBatch:
 
     def _observe(self, rows: slice | np.ndarray) -> None:
         """Update the observables (s, sdot, beta, plate_xy, head) of robots ``rows``."""
-        observe = observe_serial if self._serial else observe_batch
         if isinstance(rows, slice):
-            observe(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
+            observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
                     self.plate_xy, self.head)
             return
         k = len(rows)
@@ -503,8 +494,8 @@ class RobotBatch:
         beta = np.empty((k, n + 1))
         plate_xy = np.empty((k, n + 1, 2))
         head = np.empty((k, 6))
-        observe(self.phys[rows], self.body[rows], self.plan[rows], s, sdot, beta, plate_xy,
-                head)
+        observe_batch(self.phys[rows], self.body[rows], self.plan[rows], s, sdot, beta,
+                      plate_xy, head)
         self.s[rows] = s
         self.sdot[rows] = sdot
         self.beta[rows] = beta
@@ -699,9 +690,9 @@ class RobotBatch:
 
         # the physics, then the observables (s, sdot, beta, plate_xy, head), in one call:
         # one robot on this thread (no parallel launch, bit-identical), a batch in parallel
-        kernel = step_serial if self._serial else step_batch
+        kernel = STEP_KERNELS[self.model][1 if self._serial else 0]
         kernel(self.phys, self.body, self.plan, self.targets, self.speed, self.h, self.n_sub,
-               self._model_id, self.dissipation, self.smoothed_steps, self.contact,
+               self.dissipation, self.smoothed_steps, self.contact,
                self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids, self.geoms,
                self.field_of)
         self._read_floor()

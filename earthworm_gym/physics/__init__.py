@@ -14,9 +14,8 @@ from . import compile_notice as _compile_notice  # noqa: F401  (before any kerne
 from .compile_notice import CompileNotice
 from .dynamics import (
     BODY_SIZE,
-    MODEL_DYNAMIC,
-    MODEL_KINEMATIC,
     MODELS,
+    STEP_KERNELS,
     Workspace,
     dynamic_step,
     explicit_rollout,
@@ -24,12 +23,15 @@ from .dynamics import (
     make_contact_state,
     make_workspace,
     rollout,
+    rollout_kinematic,
     step_batch,
+    step_batch_kinematic,
     step_serial,
+    step_serial_kinematic,
 )
 
 __all__ = [
-    "BODY_SIZE", "CompileNotice", "MODELS", "MODEL_DYNAMIC", "MODEL_KINEMATIC", "dynamic_step",
-    "explicit_rollout", "kinematic_step", "make_contact_state", "make_workspace", "rollout", "step_batch",
-    "step_serial", "Workspace",
+    "BODY_SIZE", "CompileNotice", "MODELS", "STEP_KERNELS", "dynamic_step", "explicit_rollout",
+    "kinematic_step", "make_contact_state", "make_workspace", "rollout", "rollout_kinematic",
+    "step_batch", "step_batch_kinematic", "step_serial", "step_serial_kinematic", "Workspace",
 ]

@@ -24,9 +24,12 @@ parallel over robots (``numba.prange``). Each robot's arithmetic is
 independent of the others and of the thread count, so results are bit-identical
 for any batch size and any number of threads.
 
-Speed and compile time: one robot's control interval (:func:`_advance_robot`) is compiled
-once and called by both the parallel and the serial kernel; :func:`rollout` calls the
-per-step functions itself. :func:`dynamic_step` and :func:`kinematic_step` are inlined
+Speed and compile time: one robot's control interval (:func:`_advance_dynamic`) is
+compiled once and called by both the parallel and the serial kernel, and only what is in
+use is compiled: each model has its own kernels (:data:`STEP_KERNELS`) and the flat floor
+is ``grids = None`` (:func:`.terrain.robot_floor`), so a first step on the flat floor
+compiles neither the kinematic model nor the field lookup.
+:func:`rollout` calls the per-step functions itself. :func:`dynamic_step` and :func:`kinematic_step` are inlined
 into their callers by LLVM (``forceinline=True``), so that passing the named
 :data:`Workspace` costs nothing at run time, and each is compiled once. Numba's own
 IR-level inlining (``inline="always"``) copies the callee's IR into every caller, at a
@@ -75,11 +78,10 @@ from .actuator import PLAN_TARGET, advance, set_targets, shape_at
 from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, SolverScratch, solve_friction
 from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
 from .stack import stack_matrix, stack_vector
-from .terrain import G_CELL, GEOM_SIZE, field_factor, field_fits
+from .terrain import G_CELL, GEOM_SIZE, field_factor, field_fits, robot_floor
 
-MODEL_DYNAMIC = 0
-MODEL_KINEMATIC = 1
-MODELS = {"dynamic": MODEL_DYNAMIC, "kinematic": MODEL_KINEMATIC}
+#: the two models (:data:`STEP_KERNELS`: the environments' kernels of each)
+MODELS = ("dynamic", "kinematic")
 
 BODY_SIZE = 6
 
@@ -172,7 +174,9 @@ _FLOOR_ERROR = ("floor arrays: grids (F, ny, nx), geoms (F, GEOM_SIZE) and field
 @njit(cache=True, error_model="numpy")
 def check_floor(grids, geoms, field_of, num_robots: int) -> None:
     """Refuse floor arrays whose shapes or field indices do not match (the kernels index
-    them without bounds checks)."""
+    them without bounds checks); ``grids`` None is the flat floor (nothing to check)."""
+    if grids is None:
+        return
     F = grids.shape[0]
     if geoms.shape[0] != F or geoms.shape[1] != GEOM_SIZE or field_of.shape[0] != num_robots:
         raise ValueError(_FLOOR_ERROR)
@@ -210,7 +214,8 @@ def check_segments(n: int) -> None:
 def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
     """One semi-implicit momentum step of length h (s) with implicit friction (docs/model.md,
     "Time integration"), on the floor ``grid, geom`` (:mod:`.terrain`): each plate's three
-    friction coefficients times the field's factor at its centre at the start of the step.
+    friction coefficients times the field's factor at its centre at the start of the step
+    (``None, None``: the flat floor, compiled without the lookup).
 
     ``ws``: the robot's :data:`Workspace`. Returns the friction energy dissipated in the
     step (J) and how the friction solve ended (:data:`.friction.STATUS_NAMES`; only
@@ -284,8 +289,9 @@ def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
         bb[kn] = -si * qdx + ci * qdy
         hi[kn] = W * p[P_XI_N]
         lo[kn] = W * p[P_XI_N]
-    if geom[G_CELL] > 0.0:  # on a friction field: plate i's bounds times the factor at its
-        # centre at the start of the step (a field of ones leaves them bit for bit)
+    if geom is not None and geom[G_CELL] > 0.0:  # on a friction field: plate i's bounds
+        # times the factor at its centre at the start of the step (a field of ones leaves
+        # them bit for bit; None, the flat floor, compiles without the lookup)
         c0 = math.cos(body[2])
         s0 = math.sin(body[2])
         for i in range(npl):
@@ -441,11 +447,12 @@ def make_contact_state(batch: int, n: int) -> np.ndarray:
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def step_batch(phys, body, plan, targets, speed, h, n_sub, model: int,
-               dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
-               geoms, field_of) -> None:
-    """Advance B robots by one control interval: robot b by ``n_sub[b]`` physics steps
-    of ``h[b]`` s (one step for all, or each robot its own: the physics step randomised).
+def step_batch(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothed_steps, contact,
+               s, sdot, beta, plate_xy, head, grids, geoms, field_of) -> None:
+    """Advance B robots by one control interval on the dynamic model: robot b by
+    ``n_sub[b]`` physics steps of ``h[b]`` s (one step for all, or each robot its own: the
+    physics step randomised). :func:`step_batch_kinematic` is the kinematic model's
+    (:data:`STEP_KERNELS`).
 
     Parameters
     ----------
@@ -467,23 +474,23 @@ def step_batch(phys, body, plan, targets, speed, h, n_sub, model: int,
         :func:`observe_batch` writes them (computed in the same call, which saves the
         environments a second parallel kernel call per control step).
     grids, geoms, field_of : the floors (:mod:`.terrain`): robot b on field
-        ``field_of[b]`` of the stack ``grids`` (F, ny, nx), ``geoms`` (F, GEOM_SIZE)
-        (``terrain.flat_floor()`` and zeros for the flat floor).
+        ``field_of[b]`` of the stack ``grids`` (F, ny, nx), ``geoms`` (F, GEOM_SIZE);
+        ``grids = geoms = None`` for the flat floor everywhere (compiled without the
+        field lookup; ``terrain.flat_floor()``'s arrays give the same numbers).
     """
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
     check_physics_steps(h, n_sub, body.shape[0])
     for bi in prange(body.shape[0]):
         # the index as int64 (prange's is unsigned): step_serial's signature, one compile
-        _advance_robot(np.int64(bi), phys, body, plan, targets, speed, h, n_sub, model,
+        _advance_dynamic(np.int64(bi), phys, body, plan, targets, speed, h, n_sub,
                        dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
                        grids, geoms, field_of)
 
 
 @njit(cache=True, error_model="numpy")
-def step_serial(phys, body, plan, targets, speed, h, n_sub, model: int,
-                dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
-                geoms, field_of) -> None:
+def step_serial(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothed_steps,
+                contact, s, sdot, beta, plate_xy, head, grids, geoms, field_of) -> None:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
     environment) it saves the launch and the thread-mask calls around it
@@ -492,15 +499,15 @@ def step_serial(phys, body, plan, targets, speed, h, n_sub, model: int,
     check_floor(grids, geoms, field_of, body.shape[0])
     check_physics_steps(h, n_sub, body.shape[0])
     for bi in range(body.shape[0]):
-        _advance_robot(bi, phys, body, plan, targets, speed, h, n_sub, model,
+        _advance_dynamic(bi, phys, body, plan, targets, speed, h, n_sub,
                        dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
                        grids, geoms, field_of)
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_robot(bi: int, phys, body, plan, targets, speed, h, n_sub, model: int,
-                   dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
-                   geoms, field_of) -> None:
+def _advance_dynamic(bi: int, phys, body, plan, targets, speed, h, n_sub, dissipation,
+                     smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
+                     field_of) -> None:
     """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables.
     Compiled once and called by both :func:`step_batch` and :func:`step_serial` (one call
     per robot and control interval); the physics steps are inlined into it by LLVM."""
@@ -514,20 +521,16 @@ def _advance_robot(bi: int, phys, body, plan, targets, speed, h, n_sub, model: i
     set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX], speed[bi])
     e = 0.0
     bad = 0
-    grid = grids[field_of[bi]]
-    geom = geoms[field_of[bi]]
+    grid, geom = robot_floor(grids, geoms, field_of, bi)
     p = phys[bi]
     body_b = body[bi]
     plan_b = plan[bi]
     h_b = h[bi]
     for _ in range(n_sub[bi]):
-        if model == MODEL_KINEMATIC:  # no friction forces: the floor does not enter
-            e += kinematic_step(p, body_b, plan_b, h_b, ws)
-        else:
-            de, status = dynamic_step(p, body_b, plan_b, h_b, ws, grid, geom)
-            e += de
-            if status == STATUS_SMOOTHED:
-                bad += 1
+        de, status = dynamic_step(p, body_b, plan_b, h_b, ws, grid, geom)
+        e += de
+        if status == STATUS_SMOOTHED:
+            bad += 1
     for k in range(K):
         contact[bi, k] = code[k]
         contact[bi, K + k] = lam[k]
@@ -538,15 +541,69 @@ def _advance_robot(bi: int, phys, body, plan, targets, speed, h, n_sub, model: i
 
 
 @njit(cache=True, error_model="numpy")
-def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_every: int,
+def _advance_kinematic(bi: int, phys, body, plan, targets, speed, h, n_sub, dissipation,
+                       smoothed_steps, s, sdot, beta, plate_xy, head) -> None:
+    """:func:`_advance_dynamic` on the kinematic model: no friction forces, so no solver
+    state and no floor."""
+    ws = stack_workspace(plan.shape[1] // 2)
+    set_targets(plan[bi], targets[bi], phys[bi, P_V_MAX], phys[bi, P_A_MAX], speed[bi])
+    e = 0.0
+    p = phys[bi]
+    body_b = body[bi]
+    plan_b = plan[bi]
+    h_b = h[bi]
+    for _ in range(n_sub[bi]):
+        e += kinematic_step(p, body_b, plan_b, h_b, ws)
+    dissipation[bi] = e
+    smoothed_steps[bi] = 0
+    _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
+                   head[bi])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def step_batch_kinematic(phys, body, plan, targets, speed, h, n_sub, dissipation,
+                         smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
+                         field_of) -> None:
+    """:func:`step_batch` on the kinematic model, with the same arguments: no friction
+    forces, so ``contact`` and the floor are not read and ``smoothed_steps`` is 0. A
+    kernel of its own, so that the dynamic kernels hold none of its code and a first
+    dynamic step does not wait for it (``benchmarks/compile_times.py``)."""
+    check_segments(plan.shape[1] // 2)
+    check_physics_steps(h, n_sub, body.shape[0])
+    for bi in prange(body.shape[0]):
+        _advance_kinematic(np.int64(bi), phys, body, plan, targets, speed, h, n_sub,
+                           dissipation, smoothed_steps, s, sdot, beta, plate_xy, head)
+
+
+@njit(cache=True, error_model="numpy")
+def step_serial_kinematic(phys, body, plan, targets, speed, h, n_sub, dissipation,
+                          smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+                          geoms, field_of) -> None:
+    """:func:`step_batch_kinematic` on the calling thread (as :func:`step_serial`)."""
+    check_segments(plan.shape[1] // 2)
+    check_physics_steps(h, n_sub, body.shape[0])
+    for bi in range(body.shape[0]):
+        _advance_kinematic(bi, phys, body, plan, targets, speed, h, n_sub, dissipation,
+                           smoothed_steps, s, sdot, beta, plate_xy, head)
+
+
+#: the kernels by model, parallel and serial: ``STEP_KERNELS[model][serial]``, with one
+#: argument list (a kernel compiles only its model's code)
+STEP_KERNELS = {"dynamic": (step_batch, step_serial),
+                "kinematic": (step_batch_kinematic, step_serial_kinematic)}
+
+
+@njit(cache=True, error_model="numpy")
+def rollout(p, body, plan, targets, h: float, n_sub: int, record_every: int,
             rec_body, rec_s, rec_sd, rec_diss, grid, geom, endings) -> None:
-    """Run one robot through ``targets`` (T, 2n) on the floor ``grid, geom``
-    (:mod:`.terrain`), recording every ``record_every`` steps.
+    """Run one robot on the dynamic model through ``targets`` (T, 2n) on the floor
+    ``grid, geom`` (:mod:`.terrain`; ``None, None`` for the flat floor), recording every
+    ``record_every`` steps (:func:`rollout_kinematic` is the kinematic model's).
 
     Records (including the initial state) go to rec_body (K, 6), rec_s and rec_sd (K, 2n)
     actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J).
-    ``endings`` (len(STATUS_NAMES),) int64 out: the dynamic steps per friction-solve
-    ending (:data:`.friction.STATUS_NAMES`; the kinematic model has none).
+    ``endings`` (len(STATUS_NAMES),) int64 out: the steps per friction-solve ending
+    (:data:`.friction.STATUS_NAMES`).
     """
     n = plan.shape[0] // 2
     check_segments(n)
@@ -556,11 +613,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     sd = np.empty(2 * n)
     vmax = p[P_V_MAX]
     amax = p[P_A_MAX]
-    shape_at(plan, 0.0, amax, s, sd)
-    rec_body[0] = body
-    rec_s[0] = s
-    rec_sd[0] = sd
-    rec_diss[0] = 0.0
+    _record(plan, amax, body, 0.0, s, sd, rec_body, rec_s, rec_sd, rec_diss, 0)
     kk = 1
     step = 0
     e = 0.0
@@ -568,20 +621,52 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, model: int, record_eve
     for t in range(targets.shape[0]):
         set_targets(plan, targets[t], vmax, amax, speed)
         for _ in range(n_sub):
-            if model == MODEL_KINEMATIC:
-                e += kinematic_step(p, body, plan, h, ws)
-            else:
-                de, status = dynamic_step(p, body, plan, h, ws, grid, geom)
-                e += de
-                endings[status] += 1
+            de, status = dynamic_step(p, body, plan, h, ws, grid, geom)
+            e += de
+            endings[status] += 1
             step += 1
             if step % record_every == 0:
-                shape_at(plan, 0.0, amax, s, sd)
-                rec_body[kk] = body
-                rec_s[kk] = s
-                rec_sd[kk] = sd
-                rec_diss[kk] = e
+                _record(plan, amax, body, e, s, sd, rec_body, rec_s, rec_sd, rec_diss, kk)
                 kk += 1
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_kinematic(p, body, plan, targets, h: float, n_sub: int, record_every: int,
+                      rec_body, rec_s, rec_sd, rec_diss) -> None:
+    """:func:`rollout` on the kinematic model (no friction forces: no floor, no solve),
+    a kernel of its own so that neither model compiles the other's code."""
+    n = plan.shape[0] // 2
+    check_segments(n)
+    ws = stack_workspace(n)
+    speed = np.ones(2 * n)  # sound actuators
+    s = np.empty(2 * n)
+    sd = np.empty(2 * n)
+    vmax = p[P_V_MAX]
+    amax = p[P_A_MAX]
+    _record(plan, amax, body, 0.0, s, sd, rec_body, rec_s, rec_sd, rec_diss, 0)
+    kk = 1
+    step = 0
+    e = 0.0
+    for t in range(targets.shape[0]):
+        set_targets(plan, targets[t], vmax, amax, speed)
+        for _ in range(n_sub):
+            e += kinematic_step(p, body, plan, h, ws)
+            step += 1
+            if step % record_every == 0:
+                _record(plan, amax, body, e, s, sd, rec_body, rec_s, rec_sd, rec_diss, kk)
+                kk += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _record(plan, amax: float, body, e: float, s, sd, rec_body, rec_s, rec_sd, rec_diss,
+            k: int) -> None:
+    """Record k of a rollout: the body state, the actuator lengths and rates (``s, sd``
+    (2n,) scratch) and the cumulative dissipation ``e`` (J)."""
+    shape_at(plan, 0.0, amax, s, sd)
+    rec_body[k] = body
+    rec_s[k] = s
+    rec_sd[k] = sd
+    rec_diss[k] = e
 
 
 # --------------------------------------------------------------------------- validation
@@ -725,7 +810,7 @@ def _observe_robot(p, body, plan, s, sdot, beta, plate_xy, head) -> None:
     head[5] = w + bd[0]
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     """Observable kinematics of B robots at the plans' current instant.
 
@@ -733,17 +818,11 @@ def observe_batch(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
     heading offsets from the head (rad); plate_xy (B, N, 2) world plate centres (m);
     head (B, 6): head x, y (m), heading (rad), and the head plate's velocity in its
     own frame: forward, lateral (m/s) and yaw rate (rad/s).
+
+    On the calling thread, robot after robot: the environments call it only at resets
+    (the step kernels write the same observables), where a robot costs about a
+    microsecond, less than a parallel launch, and a kernel fewer to compile.
     """
-    check_segments(plan.shape[1] // 2)
-    for bi in prange(body.shape[0]):
-        _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
-                       head[bi])
-
-
-@njit(cache=True, error_model="numpy")
-def observe_serial(phys, body, plan, s, sdot, beta, plate_xy, head) -> None:
-    """:func:`observe_batch` on the calling thread (bit-identical, no parallel launch): the
-    single environment's reset, as :func:`step_serial` is its step."""
     check_segments(plan.shape[1] // 2)
     for bi in range(body.shape[0]):
         _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],

@@ -24,7 +24,9 @@ plain arrays:
   and the bin table, however fine the lattice.
 
 Batched kernels take a stack of fields ``grids`` (F, R, C), ``geoms`` (F, GEOM_SIZE)
-and the field of each robot, ``field_of`` (B,) int64.
+and the field of each robot, ``field_of`` (B,) int64; ``grids = geoms = None`` is the flat
+floor for every robot, a distinct type to Numba, so that the kernels compiled for it hold
+no field lookup (:func:`robot_floor`).
 """
 
 from __future__ import annotations
@@ -32,13 +34,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 __all__ = ["GEOM_SIZE", "G_CELL", "G_COS", "G_INV_CELL", "G_KIND", "G_NODES", "G_OUTSIDE",
            "G_P0", "G_P1", "G_P2", "G_P3", "G_SIN", "G_X0", "G_Y0", "KIND_GAP", "KIND_GRADIENT",
            "KIND_GRID", "KIND_PATCHES", "KIND_STRIPES", "PATCH_BIN", "PATCH_COLUMNS",
            "field_factor", "field_fits", "flat_floor", "node_factors", "patch_bins", "patch_payload", "plate_factors",
-           "sample_points"]
+           "robot_floor", "sample_points"]
 
 G_X0 = 0
 G_Y0 = 1
@@ -297,6 +300,26 @@ def field_factor(grid, geom, x: float, y: float) -> float:
     a = g00 + tx * (g01 - g00)
     b = g10 + tx * (g11 - g10)
     return a + ty * (b - a)
+
+
+def robot_floor(grids, geoms, field_of, b: int):
+    """Robot b's floor in the kernels: ``(grids[f], geoms[f])`` with ``f = field_of[b]``,
+    or ``(None, None)`` when ``grids`` is None (the flat floor for every robot).
+
+    Compiled by type (an ``overload``): for ``None`` the result is ``None`` at compile
+    time, so the step compiled for the flat floor skips the field lookup without compiling
+    it (``benchmarks/compile_times.py``); the arithmetic of either floor is unchanged.
+    """
+    if grids is None:
+        return None, None
+    return grids[field_of[b]], geoms[field_of[b]]
+
+
+@overload(robot_floor)
+def _robot_floor_by_type(grids, geoms, field_of, b):
+    if isinstance(grids, types.NoneType):
+        return lambda grids, geoms, field_of, b: (None, None)
+    return lambda grids, geoms, field_of, b: (grids[field_of[b]], geoms[field_of[b]])
 
 
 @njit(cache=True, error_model="numpy")
