@@ -4,6 +4,7 @@
     python -m agents.optimize_gait --task turn --out agents/data/optimized_gaits/turn.json
     python -m agents.optimize_gait --task straight --terrain straight_terrain --floors 32
     python -m agents.optimize_gait --task straight --terrain straight_terrain --floor-seed 3
+    python -m agents.optimize_gait --task straight --fault 7
 
 The search space is :class:`earthworm_gym.gaits.SegmentGait`, broader than the grid of
 :mod:`agents.gait_search`: a square wave per segment with its own phase and duty cycle,
@@ -36,6 +37,15 @@ goal):
   floor. What it finds knows the floor it runs on, so over the evaluation floors it bounds
   what an open-loop gait of this family can do (up to the optimiser's own shortfall); it
   is an oracle, not a baseline a policy could match without seeing the floor.
+
+``--fault K`` (straight only, flat floor, dynamic model): the per-fault bound of the
+failing-actuator evaluation. The episode is StraightFault-v0's with the held-out fault K
+fixed (:func:`earthworm_gym.faults.held_out_faults`, K from 0; the evaluation's
+:func:`agents.evaluate.faults.fault_metrics`, episode seeded 0, 30 s): maximise the speed
+along the goal line less 100 mm/s per unit of lateral drift, as on the flat floor. The
+environment is rotation invariant, so one episode stands for the evaluation's two (their
+start headings differ). Like the per-floor bound it knows the fault: an oracle over
+open-loop gaits, not a baseline.
 
 CMA-ES (the ``cma`` package, ``pip install earthworm-gym[optimize]``) starts from the
 best phase gait of the grid search (``--start grid``, the default: the search refines the
@@ -122,6 +132,7 @@ class Args:
     floors: int = 32  # straight_terrain: M floors of the robust objective
     floor_seeds_from: int = FIRST_OPTIMIZATION_FLOOR  # straight_terrain: their first seed
     floor_seed: int | None = None  # straight_terrain: optimise on this one floor instead
+    fault: int | None = None  # straight: optimise on held-out fault K (held_out_faults)
     processes: int = 1  # worker processes simulating each generation (results unchanged)
     out: str | None = None  # JSON result (default: runs/optimized_gait_<task>.json)
 
@@ -161,6 +172,11 @@ class Args:
         elif self.floor_seed is not None:
             raise ValueError(f"floor_seed = {self.floor_seed}: needs terrain = "
                              "'straight_terrain' (a floor of it)")
+        if self.fault is not None:
+            self.fault = checks.integer("fault", self.fault, low=0)
+            if self.task != "straight" or self.terrain != "flat" or self.model != "dynamic":
+                raise ValueError(f"fault = {self.fault}: needs task = 'straight', terrain = "
+                                 "'flat' and model = 'dynamic' (StraightFault-v0's episode)")
 
     @property
     def floor_seeds(self) -> tuple[int, ...]:
@@ -231,7 +247,8 @@ def grid_start(params: RobotParams, args: Args) -> np.ndarray:
 
 def fitness(result: dict[str, Any], task: str, terrain: str = "flat") -> float:
     """The value CMA-ES minimises, from :func:`evaluate`'s result: straight on the flat
-    floor, minus (speed mm/s - DRIFT_PENALTY |lateral drift|); on ``straight_terrain``,
+    floor (sound or with a fault), minus (speed mm/s - DRIFT_PENALTY |lateral drift|); on
+    ``straight_terrain``,
     minus the mean speed over the floors (mm/s); turn, minus the heading rate (deg/s)."""
     if task == "straight" and terrain != "flat":
         return -result["speed_mm_s"]
@@ -282,6 +299,29 @@ def terrain_floor(seed: int, env_id: str = TERRAIN_ENV_ID) -> tuple[FrictionFiel
     return generator.sample(rng, heading), heading
 
 
+def fault_episode(params: RobotParams, gait: SegmentGait, fault: int, dt: float,
+                  episode_s: float) -> dict[str, Any]:
+    """``gait`` open loop on StraightFault-v0 with held-out fault ``fault`` (an index of
+    :func:`earthworm_gym.faults.held_out_faults`), one episode seeded 0, measured as the
+    failing-actuator evaluation measures it (:func:`agents.evaluate.faults.fault_metrics`):
+    ``speed_mm_s`` along the goal line, ``lateral_drift`` (|offset| / distance, a fraction).
+    """
+    from agents.evaluate import faults as evaluation  # it imports this module
+    from earthworm_gym.faults import held_out_faults
+    from earthworm_gym.policies import GaitPolicy
+
+    held_out = held_out_faults(params.n_segments)
+    if not 0 <= fault < len(held_out):
+        raise ValueError(f"fault = {fault}: must be in [0, {len(held_out) - 1}] "
+                         "(earthworm_gym.faults.held_out_faults)")
+    kwargs = {**evaluation.fault_kwargs(held_out[fault]), "params": params}
+    m = evaluation.fault_metrics(GaitPolicy(gait, params, dt), kwargs, 1, 0,
+                                 max(1, round(episode_s / dt)))
+    return {"gait": gait, "period": gait.period, "speed_mm_s": m["speed_mm_s"][0],
+            "lateral_drift": m["lateral_drift_pct"][0] / 100.0, "smoothed_steps": 0,
+            "fault": held_out[fault].label}
+
+
 def optimization_floors(args: Args) -> list[tuple[FrictionField, float]]:
     """:func:`terrain_floor` of each of ``args.floor_seeds`` (empty for the flat floor)."""
     return [terrain_floor(seed) for seed in args.floor_seeds]
@@ -311,6 +351,8 @@ def evaluate(params: RobotParams, gait: SegmentGait, args: Args,
     if args.terrain != "flat":
         floors = optimization_floors(args) if floors is None else floors
         return terrain_episodes(params, gait, args.model, args.dt, args.episode_s, floors)
+    if args.fault is not None:
+        return fault_episode(params, gait, args.fault, args.dt, args.episode_s)
     if args.task == "straight":
         return straight_episode(params, gait, args.model, args.dt, args.episode_s)
     return gs.evaluate_gait(params, gait, args.model, args.periods, args.settle_periods, args.dt)
@@ -393,6 +435,9 @@ def optimize(args: Args, params: RobotParams | None = None, log: Any = print) ->
             f"({time.perf_counter() - t0:.0f} s)")
     if args.task != "straight":
         objective = "-(heading rate, deg/s, to the left)"
+    elif args.fault is not None:
+        objective = ("-(StraightFault-v0 episode speed along the goal line mm/s - 100 "
+                     "|lateral drift|), one held-out fault")
     elif args.terrain == "flat":
         objective = "-(episode speed mm/s - 100 |lateral drift|)"
     else:
@@ -413,6 +458,9 @@ def optimize(args: Args, params: RobotParams | None = None, log: Any = print) ->
                                if args.floor_seed is not None else
                                "the robust objective's floors, disjoint from the evaluation "
                                f"floors 0..{EVALUATION_FLOORS - 1}"))
+    if args.fault is not None:
+        out.update(fault_index=args.fault, fault=start["fault"],
+                   fault_is="one held-out fault: the per-fault bound (an oracle)")
     out.update({
         "start": _summary(start, args.task, args.terrain),
         "best": _summary(best_result, args.task, args.terrain),
@@ -434,12 +482,15 @@ def result_path(name: str, results_dir: str | Path | None = None) -> Path:
 
 def default_out(args: Args) -> Path:
     """Where :func:`main` writes a result without ``--out``: ``runs/optimized_gait_<task>``
-    with ``_<terrain>`` and ``_floor<S>`` appended off the flat floor, ``.json``."""
+    with ``_<terrain>`` and ``_floor<S>`` appended off the flat floor, ``_fault<K>`` with a
+    fault, ``.json``."""
     stem = f"optimized_gait_{args.task}"
     if args.terrain != "flat":
         stem += f"_{args.terrain}"
         if args.floor_seed is not None:
             stem += f"_floor{args.floor_seed}"
+    if args.fault is not None:
+        stem += f"_fault{args.fault}"
     return Path("runs") / f"{stem}.json"
 
 

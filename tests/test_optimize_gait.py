@@ -203,3 +203,46 @@ def test_bad_terrain_arguments_name_the_option():
             og.Args(**kw)
     with pytest.raises(SystemExit):
         og.main(["--terrain", "ice"])
+
+
+def test_the_per_fault_bound_measures_as_the_fault_evaluation_does():
+    """``--fault K``: one held-out fault, the gait's episode on StraightFault-v0 as
+    agents.evaluate.faults measures it (a stuck actuator veers the square wave, so its
+    speed along the line drops and it drifts); a tiny run improves on its start or keeps
+    it, and writes where the other bounds write."""
+    from agents.evaluate.faults import fault_kwargs, fault_metrics
+    from earthworm_gym.faults import held_out_faults
+    from earthworm_gym.policies import GaitPolicy
+
+    square = og.load_result("straight")["best"]["gait_object"]
+    k = 3  # actuator b1 (segment 1, right) stuck relaxed
+    fault = held_out_faults(P.n_segments)[k]
+    m = fault_metrics(GaitPolicy(square, P, 0.1), {**fault_kwargs(fault), "params": P}, 2, 0)
+    got = og.fault_episode(P, square, k, 0.1, 30.0)
+    assert got["fault"] == fault.label
+    assert got["speed_mm_s"] == pytest.approx(m["speed_mm_s"][0], rel=1e-12)
+    assert got["speed_mm_s"] == pytest.approx(m["speed_mm_s"][1], rel=1e-9)  # heading-free
+    assert got["lateral_drift"] == pytest.approx(m["lateral_drift_pct"][0] / 100, rel=1e-9)
+    sound = og.straight_episode(P, square, "dynamic", 0.1, 30.0)
+    assert got["speed_mm_s"] < sound["speed_mm_s"] - 1.0
+    # the robot is left-right symmetric: a gait on a right actuator's fault and its mirror
+    # on the left one's (k = 0: a1 stuck relaxed) go as fast and drift as far
+    lopsided = SegmentGait(0.8, (0.0, 0.1, 0.3, 0.2, 0.5, 0.4), (0.5, 0.4, 0.6, 0.5, 0.5, 0.3),
+                           1.0, 0.7)
+    right = og.fault_episode(P, lopsided, k, 0.1, 30.0)
+    left = og.fault_episode(P, lopsided.mirror(), 0, 0.1, 30.0)
+    assert held_out_faults(P.n_segments)[0].label == "a1 stuck 1"
+    assert left["speed_mm_s"] == pytest.approx(right["speed_mm_s"], rel=1e-9)
+    assert left["lateral_drift"] == pytest.approx(right["lateral_drift"], rel=1e-6, abs=1e-12)
+    args = og.Args(task="straight", fault=k, evaluations=16, popsize=8, start="wave")
+    r = og.optimize(args, P, log=lambda *_: None)
+    assert r["fault"] == fault.label and "oracle" in r["fault_is"]
+    assert r["best"]["fitness"] <= r["start"]["fitness"]
+    assert og.default_out(args).name == "optimized_gait_straight_fault3.json"
+    for kw, match in [({"fault": -1}, "fault = -1"),
+                      ({"fault": 0, "task": "turn"}, "needs task = 'straight'"),
+                      ({"fault": 0, "terrain": "straight_terrain"}, "needs task = 'straight'")]:
+        with pytest.raises(ValueError, match=match):
+            og.Args(**kw)
+    with pytest.raises(ValueError, match=r"fault = 36: must be in \[0, 35\]"):
+        og.fault_episode(P, square, 36, 0.1, 30.0)

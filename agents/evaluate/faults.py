@@ -54,7 +54,7 @@ from earthworm_gym.faults import ActuatorFault, held_out_faults
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
-__all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults",
+__all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults", "fault_kwargs",
            "fault_metrics", "fault_paths", "learned_policies", "main", "plot_faults", "tune_feedback"]
 
 TASK = "straight_fault"
@@ -67,7 +67,7 @@ TUNE_GRID = {"gain": (1.0, 2.0, 4.0, 8.0, 16.0), "lookahead_bl": (0.5, 1.0, 2.0,
 EPISODE_STEPS = 300  # the registered 30 s
 
 
-def _kwargs(fault: ActuatorFault | None) -> dict[str, Any]:
+def fault_kwargs(fault: ActuatorFault | None) -> dict[str, Any]:
     """StraightFault-v0's arguments for one fixed fault (None: the sound robot)."""
     return {"actuator_faults": {"probability": 0.0} if fault is None else
             {"segment": fault.segment, "side": fault.side, "kind": fault.kind,
@@ -152,7 +152,7 @@ def fault_paths(policy: Any, fault: ActuatorFault | None, seed: int = 0,
     each ``(steps + 1,)`` in m (the distance past the start line and the signed offset
     from it, the columns the speed and the drift are read from), robot seeded ``seed``."""
     params = params or RobotParams.default()
-    kwargs = {**(observation_kwargs or {}), "params": params, **_kwargs(fault)}
+    kwargs = {**(observation_kwargs or {}), "params": params, **fault_kwargs(fault)}
     ro = run_episodes(policy, TASK, kwargs, 1, seed, steps)
     return ro.data["forward_distance"][:, 0].copy(), ro.data["lateral_offset"][:, 0].copy()
 
@@ -226,7 +226,7 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
         results[name] = {}
         for fault, label in zip(faults, labels, strict=True):
             results[name][label] = fault_metrics(
-                pol, {**obs_kwargs, "params": params, **_kwargs(fault)}, episodes, seed)
+                pol, {**obs_kwargs, "params": params, **fault_kwargs(fault)}, episodes, seed)
         speeds = [np.mean(results[name][lb]["speed_mm_s"]) for lb in labels[1:]]
         log(f"{name}: mean speed over the faults {np.mean(speeds):.2f} mm/s")
     return {"faults": labels, "results": results, "open_loop": open_loop,
