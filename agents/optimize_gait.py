@@ -305,6 +305,7 @@ def fault_episode(params: RobotParams, gait: SegmentGait, fault: int, dt: float,
     :func:`earthworm_gym.faults.held_out_faults`), one episode seeded 0, measured as the
     failing-actuator evaluation measures it (:func:`agents.evaluate.faults.fault_metrics`):
     ``speed_mm_s`` along the goal line, ``lateral_drift`` (|offset| / distance, a fraction).
+    (No ``smoothed_steps``: the environment does not count them over an episode.)
     """
     from agents.evaluate import faults as evaluation  # it imports this module
     from earthworm_gym.faults import held_out_faults
@@ -318,8 +319,7 @@ def fault_episode(params: RobotParams, gait: SegmentGait, fault: int, dt: float,
     m = evaluation.fault_metrics(GaitPolicy(gait, params, dt), kwargs, 1, 0,
                                  max(1, round(episode_s / dt)))
     return {"gait": gait, "period": gait.period, "speed_mm_s": m["speed_mm_s"][0],
-            "lateral_drift": m["lateral_drift_pct"][0] / 100.0, "smoothed_steps": 0,
-            "fault": held_out[fault].label}
+            "lateral_drift": m["lateral_drift_pct"][0] / 100.0, "fault": held_out[fault].label}
 
 
 def optimization_floors(args: Args) -> list[tuple[FrictionField, float]]:
@@ -365,7 +365,7 @@ def _summary(result: dict[str, Any], task: str, terrain: str = "flat") -> dict[s
                   "heading_change_per_period_deg", "cost_of_transport", "smoothed_steps"))
     if terrain != "flat":
         keys += ("floor_speeds_mm_s",)
-    out = {k: result[k] for k in keys}
+    out = {k: result[k] for k in keys if k in result}  # a fault episode has no smoothed_steps
     out["fitness"] = fitness(result, task, terrain)
     out["gait"] = gs.gait_to_dict(result["gait"])
     return out

@@ -234,8 +234,8 @@ class RobotBatch:
     robot i's (a fixed :class:`~earthworm_gym.terrain.FrictionField`, shared by all, or a
     generator's draw, a :class:`~earthworm_gym.terrain.FieldDraw` per robot; None: flat),
     as the kernels' ``grids``, ``geoms``, ``field_of`` (:mod:`earthworm_gym.physics.terrain`;
-    ``grids = geoms = None`` on the flat floor; a draw is its header and payload, never a grid: a robot's floor costs
-    ``FieldDraw.nbytes``), and ``plate_friction`` (B, N) the factors under the plates
+    ``grids = geoms = None`` on the flat floor; a draw is its header and payload, never a
+    grid: a robot's floor costs ``FieldDraw.nbytes``), and ``plate_friction`` (B, N) the factors under the plates
     (with a terrain only).
     """
 
@@ -485,7 +485,7 @@ class RobotBatch:
         """Update the observables (s, sdot, beta, plate_xy, head) of robots ``rows``."""
         if isinstance(rows, slice):
             observe_batch(self.phys, self.body, self.plan, self.s, self.sdot, self.beta,
-                    self.plate_xy, self.head)
+                          self.plate_xy, self.head)
             return
         k = len(rows)
         n = self.n_segments

@@ -613,12 +613,9 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, record_every: int,
     sd = np.empty(2 * n)
     vmax = p[P_V_MAX]
     amax = p[P_A_MAX]
-    shape_at(plan, 0.0, amax, s, sd)
-    _store(rec_body, 0, body)
-    _store(rec_s, 0, s)
-    _store(rec_sd, 0, sd)
-    rec_diss[0] = 0.0
-    kk = 1
+    # record indices as int64 throughout (a constant would compile its own literal copy)
+    _record(plan, amax, body, 0.0, s, sd, rec_body, rec_s, rec_sd, rec_diss, np.int64(0))
+    kk = np.int64(1)
     step = 0
     e = 0.0
     endings[:] = 0
@@ -630,11 +627,7 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, record_every: int,
             endings[status] += 1
             step += 1
             if step % record_every == 0:
-                shape_at(plan, 0.0, amax, s, sd)
-                _store(rec_body, kk, body)
-                _store(rec_s, kk, s)
-                _store(rec_sd, kk, sd)
-                rec_diss[kk] = e
+                _record(plan, amax, body, e, s, sd, rec_body, rec_s, rec_sd, rec_diss, kk)
                 kk += 1
 
 
@@ -651,12 +644,9 @@ def rollout_kinematic(p, body, plan, targets, h: float, n_sub: int, record_every
     sd = np.empty(2 * n)
     vmax = p[P_V_MAX]
     amax = p[P_A_MAX]
-    shape_at(plan, 0.0, amax, s, sd)
-    _store(rec_body, 0, body)
-    _store(rec_s, 0, s)
-    _store(rec_sd, 0, sd)
-    rec_diss[0] = 0.0
-    kk = 1
+    # record indices as int64 throughout (a constant would compile its own literal copy)
+    _record(plan, amax, body, 0.0, s, sd, rec_body, rec_s, rec_sd, rec_diss, np.int64(0))
+    kk = np.int64(1)
     step = 0
     e = 0.0
     for t in range(targets.shape[0]):
@@ -665,20 +655,24 @@ def rollout_kinematic(p, body, plan, targets, h: float, n_sub: int, record_every
             e += kinematic_step(p, body, plan, h, ws)
             step += 1
             if step % record_every == 0:
-                shape_at(plan, 0.0, amax, s, sd)
-                _store(rec_body, kk, body)
-                _store(rec_s, kk, s)
-                _store(rec_sd, kk, sd)
-                rec_diss[kk] = e
+                _record(plan, amax, body, e, s, sd, rec_body, rec_s, rec_sd, rec_diss, kk)
                 kk += 1
 
 
 @njit(cache=True, error_model="numpy")
-def _store(rows, k: int, row) -> None:
-    """``rows[k] = row``, element by element: a slice assignment would compile Numba's
-    shape-mismatch error path (string formatting, about 2 s of a first ``simulate()``)."""
-    for i in range(row.shape[0]):
-        rows[k, i] = row[i]
+def _record(plan, amax: float, body, e: float, s, sd, rec_body, rec_s, rec_sd, rec_diss,
+            k: int) -> None:
+    """Record k of a rollout: the body state, the actuator lengths and rates (into the
+    scratch ``s, sd`` (2n,) first) and the cumulative dissipation ``e`` (J). Copied element
+    by element: a slice assignment would compile Numba's shape-mismatch error path (string
+    formatting, about 2 s of a first ``simulate()``)."""
+    shape_at(plan, 0.0, amax, s, sd)
+    for i in range(body.shape[0]):
+        rec_body[k, i] = body[i]
+    for i in range(s.shape[0]):
+        rec_s[k, i] = s[i]
+        rec_sd[k, i] = sd[i]
+    rec_diss[k] = e
 
 
 # --------------------------------------------------------------------------- validation
