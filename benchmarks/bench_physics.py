@@ -52,7 +52,12 @@ from action_kinds import (
 
 from earthworm_gym import RobotParams, gaits, simulate
 from earthworm_gym.physics.actuator import command_targets
-from earthworm_gym.physics.dynamics import MODELS, STEP_KERNELS, make_contact_state
+from earthworm_gym.physics.dynamics import (
+    MODELS,
+    STEP_KERNELS,
+    finish_deferred,
+    make_contact_state,
+)
 from earthworm_gym.physics.friction import STATUS_NAMES
 from earthworm_gym.simulate import relaxed_state
 from earthworm_gym.terrain import terrain_from_spec
@@ -148,6 +153,7 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
     phys = np.tile(params.to_array(), (batch, 1))
     diss = np.zeros(batch)
     bad = np.zeros(batch, dtype=np.int64)
+    deferred = np.zeros(batch, dtype=np.int64)
     n = params.n_segments  # observables, written at the end of every call
     obs = (np.empty((batch, 2 * n)), np.empty((batch, 2 * n)), np.empty((batch, n + 1)),
            np.empty((batch, n + 1, 2)), np.empty((batch, 6)))
@@ -159,8 +165,10 @@ def measure_tables(params: RobotParams, tg: np.ndarray, model: str, threads: int
         contact = make_contact_state(batch, params.n_segments)
         t0 = time.perf_counter()
         for t in range(len(tg)):
-            kernel(phys, body, plan, tg[t], speed, hs, n_subs, diss, bad, contact, *obs,
-                   *floor)
+            args = (phys, body, plan, tg[t], speed, hs, n_subs, diss, bad, contact, *obs,
+                    *floor, deferred)
+            if kernel(*args):  # a rare friction case: as the environments finish it
+                finish_deferred(*args)
         best = min(best, time.perf_counter() - t0)
     return best / (len(tg) * n_sub * batch)
 

@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 import earthworm_gym  # noqa: F401  (registers the ids)
-from earthworm_gym.physics.dynamics import step_serial
+from earthworm_gym.physics.dynamics import finish_deferred, step_serial
 
 
 def env_step_us(actions: np.ndarray, seed: int) -> tuple[float, np.ndarray]:
@@ -52,11 +52,12 @@ def kernel_us(targets: np.ndarray, seed: int) -> float:
     r = env._robots
     arrays = (r.phys, r.body, r.plan)
     outs = (r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta, r.plate_xy, r.head,
-            r.grids, r.geoms, r.field_of)
+            r.grids, r.geoms, r.field_of, r._deferred)
     tg = np.ascontiguousarray(targets.reshape(len(targets), 1, -1))
     t0 = time.perf_counter()
     for t in range(len(tg)):
-        step_serial(*arrays, tg[t], r.speed, r.h, r.n_sub, *outs)
+        if step_serial(*arrays, tg[t], r.speed, r.h, r.n_sub, *outs):  # a rare friction case
+            finish_deferred(*arrays, tg[t], r.speed, r.h, r.n_sub, *outs)
     return 1e6 * (time.perf_counter() - t0) / len(tg)
 
 

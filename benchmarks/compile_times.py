@@ -9,7 +9,10 @@ makes first, in order, and prints the wall time of each:
 3. a native vector environment (4 robots): ``reset`` and one ``step``;
 4. ``simulate()`` of the rectilinear preset on the dynamic model;
 5. the other tasks' first reset and step (Turn-v1, Waypoint-v0);
-6. the same calls again in a second fresh process that shares the first one's cache
+6. the friction solve's rare stages, compiled apart on their first use (a few physics
+   steps in a million need them; few runs ever do): ``finish_deferred`` forced on one
+   robot of a single environment;
+7. the same calls again in a second fresh process that shares the first one's cache
    (the warm start: loading cached machine code).
 
 Each call's wall time and CPU time (the CPU time is what to compare on a busy machine).
@@ -91,9 +94,22 @@ _CHILD = textwrap.dedent(r"""
     timed("Turn-v1: first reset and step", lambda: single("earthworm_gym/Turn-v1"))
     timed("Waypoint-v0: first reset and step", lambda: single("earthworm_gym/Waypoint-v0"))
 
+    def rare():
+        from earthworm_gym.physics.dynamics import finish_deferred
+        env = gym.make("earthworm_gym/Straight-v0")
+        env.reset(seed=0)
+        r = env.unwrapped.robots
+        r._deferred[:] = 1  # as if the step had met a rare friction case
+        finish_deferred(r.phys, r.body, r.plan, r.targets, r.speed, r.h, r.n_sub,
+                        r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta,
+                        r.plate_xy, r.head, r.grids, r.geoms, r.field_of, r._deferred)
+        env.close()
+
+    timed("rare friction stages: first finish_deferred", rare)
+
     pipelines = {}
     from earthworm_gym.physics import dynamics
-    for name in ("step_serial", "step_batch", "rollout"):
+    for name in ("step_serial", "step_batch", "rollout", "finish_deferred"):
         disp = getattr(dynamics, name)
         for sig in disp.signatures:
             try:

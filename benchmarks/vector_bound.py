@@ -40,7 +40,7 @@ from pathlib import Path
 import earthworm_gym
 
 SOLVE = """    status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
-                            z, ws.code, ws.lam, ws.solver)"""
+                            z, ws.code, ws.lam, ws.solver, rare)"""
 FREE = """    z[0] = zstar[0]  # vector_bound.py: the frictionless minimiser, no solve
     z[1] = zstar[1]
     z[2] = zstar[2]

@@ -219,8 +219,14 @@ def simulate(
             # compiled kernel for every caller (Numba types read-only arrays apart)
         endings = np.zeros(len(STATUS_NAMES), dtype=np.int64)  # none on the kinematic model
         if model == "dynamic":
-            rollout(p, body, plan, tg2, h, n_sub, record_every, rec_body, rec_s, rec_sd,
-                    rec_diss, grid, geom, endings)
+            start = body.copy(), plan.copy()
+            # the fast path first; where a step needs the friction solve's rare stages (a
+            # few in a million), from the start again with the whole solve (compiled then)
+            if rollout(p, body, plan, tg2, h, n_sub, record_every, rec_body, rec_s, rec_sd,
+                       rec_diss, grid, geom, endings, None):
+                body[:], plan[:] = start
+                rollout(p, body, plan, tg2, h, n_sub, record_every, rec_body, rec_s, rec_sd,
+                        rec_diss, grid, geom, endings, True)
         else:
             rollout_kinematic(p, body, plan, tg2, h, n_sub, record_every, rec_body, rec_s,
                               rec_sd, rec_diss)

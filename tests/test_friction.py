@@ -97,7 +97,7 @@ def kernel_solve(A, b, hi, lo, zstar, code=None, lam=None):
     code = np.full(K, CODE_UNKNOWN) if code is None else code.copy()
     lam = np.zeros(K) if lam is None else lam.copy()
     status = solve_friction(A, b, hi, lo, zstar, 1e-7, 50, 1e-9, z, code, lam,
-                            make_solver_scratch())
+                            make_solver_scratch(), True)
     return z, status, code, lam
 
 

@@ -225,7 +225,7 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     gives exactly the trajectory simulate() computes in one rollout, for every robot of a
     batch with different targets and its own physics step (the warm start survives the
     interval boundaries; a robot's step is its own, as randomize_physics_dt draws it)."""
-    from earthworm_gym.physics.dynamics import STEP_KERNELS, make_contact_state
+    from earthworm_gym.physics.dynamics import STEP_KERNELS, finish_deferred, make_contact_state
     from earthworm_gym.simulate import relaxed_state
 
     step_batch = STEP_KERNELS[model][0]
@@ -243,10 +243,13 @@ def test_batched_control_intervals_equal_one_rollout_bit_for_bit(model):
     plate_xy, head = np.empty((B, n + 1, 2)), np.empty((B, 6))
     states = np.empty((T, B, 6))
     plates = np.empty((T, B, n + 1, 2))
+    deferred = np.zeros(B, dtype=np.int64)
     for t in range(T):
-        step_batch(phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
-                   np.ones((B, 2 * n)), 0.1 / n_sub, n_sub, diss, bad, contact, s, sdot, beta,
-                   plate_xy, head, *flat_floor(B))
+        args = (phys, body, plan, np.ascontiguousarray(targets[:, t].reshape(B, 2 * n)),
+                np.ones((B, 2 * n)), 0.1 / n_sub, n_sub, diss, bad, contact, s, sdot, beta,
+                plate_xy, head, *flat_floor(B), deferred)
+        if step_batch(*args):
+            finish_deferred(*args)
         states[t] = body
         plates[t] = plate_xy
     for i in range(B):
@@ -286,10 +289,12 @@ def test_kernels_by_model_and_floor_agree_bit_for_bit():
                 diss, bad = np.zeros(B), np.full(B, -1, dtype=np.int64)
                 obs = (np.empty((B, 2 * n)), np.empty((B, 2 * n)), np.empty((B, n + 1)),
                        np.empty((B, n + 1, 2)), np.empty((B, 6)))
+                deferred = np.full(B, -1, dtype=np.int64)
                 for t in range(T):
-                    kernel(np.tile(P.to_array(), (B, 1)), body, plan, targets[t],
-                           np.ones((B, 2 * n)), np.full(B, 0.1 / 40), np.full(B, 40), diss, bad,
-                           contact, *obs, *floor)
+                    count = kernel(np.tile(P.to_array(), (B, 1)), body, plan, targets[t],
+                                   np.ones((B, 2 * n)), np.full(B, 0.1 / 40), np.full(B, 40),
+                                   diss, bad, contact, *obs, *floor, deferred)
+                    assert count == 0 and (deferred == 0).all()  # no rare friction case
                 assert (bad == 0).all()
                 if model == "kinematic":
                     np.testing.assert_array_equal(contact, contact0)
@@ -298,6 +303,84 @@ def test_kernels_by_model_and_floor_agree_bit_for_bit():
             for a, b in zip(runs[0], other, strict=True):
                 np.testing.assert_array_equal(a, b)
         assert np.abs(runs[0][0][:, :2]).max() > 1e-4  # the robots moved
+
+
+def test_rare_friction_cases_deferred_to_the_whole_solve_bit_for_bit():
+    """The step kernels and rollout are compiled without the friction solve's rare stages
+    (dual Gauss-Seidel, repaired polishes, the smoothed last resort): a robot whose interval
+    needs one is put back as it was and deferred, and finish_deferred runs its interval
+    with the whole solve. The result must be that of the whole solve for every robot, bit
+    for bit, in the serial and the parallel kernel, and in simulate(). Drive: the held
+    posture of seed 8 with 1e-10 m of command noise, which reaches the repaired stage
+    (test_friction.py), beside two robots on random targets that do not."""
+    from earthworm_gym.physics.dynamics import (
+        STEP_KERNELS,
+        finish_deferred,
+        make_contact_state,
+        rollout,
+    )
+    from earthworm_gym.physics.friction import STATUS_NAMES
+    from earthworm_gym.simulate import relaxed_state
+
+    n, lo, hi, T, B = P.n_segments, P.length_contracted, P.length_relaxed, 200, 3
+    rng = np.random.default_rng(8)
+    posture = rng.uniform(lo, hi, (1, n, 2))
+    held = np.clip(posture + 1e-10 * rng.standard_normal((T, n, 2)), lo, hi)
+    rng = np.random.default_rng(0)
+    targets = np.stack([rng.uniform(lo, hi, (T, n, 2)), held, rng.uniform(lo, hi, (T, n, 2))],
+                       axis=1).reshape(T, B, 2 * n)
+    n_sub = P.substeps(0.1)
+    body0, plan0 = relaxed_state(P)
+    floor = (None, None, np.zeros(B, dtype=np.int64))
+
+    def run(kernel):
+        body, plan = np.tile(body0, (B, 1)), np.tile(plan0, (B, 1, 1))
+        out = (np.zeros(B), np.zeros(B, dtype=np.int64), make_contact_state(B, n),
+               np.empty((B, 2 * n)), np.empty((B, 2 * n)), np.empty((B, n + 1)),
+               np.empty((B, n + 1, 2)), np.empty((B, 6)))
+        deferred = np.zeros(B, dtype=np.int64)
+        trace, met = [], np.zeros(B, dtype=np.int64)
+        for t in range(T):
+            args = (np.tile(P.to_array(), (B, 1)), body, plan, targets[t], np.ones((B, 2 * n)),
+                    np.full(B, 0.1 / n_sub), np.full(B, n_sub), *out, *floor, deferred)
+            if kernel is None:  # the whole solve for every robot: finish_deferred alone
+                deferred[:] = 1
+                finish_deferred(*args)
+            else:
+                count = kernel(*args)
+                assert count == deferred.sum()
+                met += deferred
+                kept, body_before = deferred == 0, body.copy()
+                if count:  # it completes the deferred robots and leaves the others alone
+                    finish_deferred(*args)
+                    assert (deferred == 0).all()
+                    assert np.array_equal(body_before[kept], body[kept])
+                    assert not np.array_equal(body_before[~kept], body[~kept])
+            trace.append(np.concatenate([body.ravel(), plan.ravel(),
+                                         *(np.asarray(a, float).ravel() for a in out)]))
+        return np.array(trace), met
+
+    whole, _ = run(None)
+    for kernel in STEP_KERNELS["dynamic"]:
+        fast, met = run(kernel)
+        assert met[1] > 0 and met[0] == met[2] == 0  # the held robot alone was deferred
+        np.testing.assert_array_equal(fast, whole)
+    # simulate(): the rollout stops at the rare case and simulate() runs it again, whole
+    p = P.to_array()
+    endings = np.zeros(len(STATUS_NAMES), dtype=np.int64)
+    recs = [np.empty((T + 1, 6)), np.empty((T + 1, 2 * n)), np.empty((T + 1, 2 * n)),
+            np.empty(T + 1)]
+    body, plan = body0.copy(), plan0.copy()
+    assert rollout(p, body, plan, held.reshape(T, 2 * n), 0.1 / n_sub, n_sub, n_sub, *recs,
+                   None, None, endings, None)
+    body, plan = body0.copy(), plan0.copy()
+    assert not rollout(p, body, plan, held.reshape(T, 2 * n), 0.1 / n_sub, n_sub, n_sub,
+                       *recs, None, None, endings, True)
+    assert endings[STATUS_NAMES.index("repaired")] > 0
+    tr = simulate(P, held, 0.1, model="dynamic", record_every=n_sub)
+    np.testing.assert_array_equal(tr.com_xy, recs[0][:, :2])
+    np.testing.assert_array_equal(tr.com_xy[1:], whole[:, 6 + 0:6 + 2])
+    assert tr.friction_endings == dict(zip(STATUS_NAMES, endings.tolist(), strict=True))
 
 
 @pytest.mark.parametrize("model", ["dynamic", "kinematic"])
@@ -333,7 +416,7 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
                         np.ones(2 * n))
             for _ in range(n_sub):
                 if model == "dynamic":
-                    dynamic_step(p, body, plan, h, ws, grids[0], geoms[0])
+                    dynamic_step(p, body, plan, h, ws, grids[0], geoms[0], True)
                 else:
                     kinematic_step(p, body, plan, h, ws)
             ref[t] = body
@@ -341,8 +424,9 @@ def test_stack_workspace_kernels_equal_heap_workspace_steps_bit_for_bit(model):
         rec = np.empty((T + 1, 6))
         rec_s, rec_sd, rec_diss = np.empty((T + 1, 2 * n)), np.empty((T + 1, 2 * n)), np.empty(T + 1)
         if model == "dynamic":
-            rollout(p, body, plan, targets, h, n_sub, n_sub, rec, rec_s, rec_sd, rec_diss,
-                    grids[0], geoms[0], np.zeros(len(STATUS_NAMES), dtype=np.int64))
+            assert not rollout(p, body, plan, targets, h, n_sub, n_sub, rec, rec_s, rec_sd,
+                               rec_diss, grids[0], geoms[0],
+                               np.zeros(len(STATUS_NAMES), dtype=np.int64), None)
         else:
             rollout_kinematic(p, body, plan, targets, h, n_sub, n_sub, rec, rec_s, rec_sd,
                               rec_diss)
@@ -366,7 +450,7 @@ def test_more_segments_than_the_kernels_hold_raise():
                    np.ones(B, dtype=np.int64), np.zeros(B),
                    np.zeros(B, dtype=np.int64), make_contact_state(B, n), np.empty((B, 2 * n)),
                    np.empty((B, 2 * n)), np.empty((B, n + 1)), np.empty((B, n + 1, 2)),
-                   np.empty((B, 6)), *flat_floor(B))
+                   np.empty((B, 6)), *flat_floor(B), np.zeros(B, dtype=np.int64))
     # and the per-robot physics steps: one per robot, each > 0 s and >= 1 step
     B, n = 2, P.n_segments
     for h, n_sub in ((np.full(1, 0.0025), np.ones(1, dtype=np.int64)),
@@ -378,7 +462,7 @@ def test_more_segments_than_the_kernels_hold_raise():
                        h, n_sub, np.zeros(B), np.zeros(B, dtype=np.int64),
                        make_contact_state(B, n), np.empty((B, 2 * n)), np.empty((B, 2 * n)),
                        np.empty((B, n + 1)), np.empty((B, n + 1, 2)), np.empty((B, 6)),
-                       *flat_floor(B))
+                       *flat_floor(B), np.zeros(B, dtype=np.int64))
 
 
 @pytest.mark.parametrize("name", ["rectilinear", "circular_left"])

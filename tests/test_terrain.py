@@ -105,7 +105,8 @@ def test_robot_over_a_gap_moves_freely():
         body[3], body[4] = 0.05, -0.02  # sliding at 5.4 cm/s
         ws = make_workspace(n)
         for _ in range(400):  # 1 s
-            dynamic_step(p, body, plan, h, ws, np.array(field.grid), np.array(field.geom))
+            dynamic_step(p, body, plan, h, ws, np.array(field.grid), np.array(field.geom),
+                         True)
         if moves:
             np.testing.assert_allclose(body[3:5], [0.05, -0.02], rtol=0, atol=1e-15)
             np.testing.assert_allclose(body[:2], relaxed_state(P)[0][:2] + [0.05, -0.02],

@@ -40,7 +40,12 @@ from ..faults import INFO_COLUMNS as FAULT_INFO_COLUMNS
 from ..faults import ActuatorFault, fault_from_spec
 from ..params import P_INERTIA, P_MASS, P_V_MAX, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from ..physics.actuator import command_targets
-from ..physics.dynamics import STEP_KERNELS, make_contact_state, observe_batch
+from ..physics.dynamics import (
+    STEP_KERNELS,
+    finish_deferred,
+    make_contact_state,
+    observe_batch,
+)
 from ..physics.terrain import flat_floor, plate_factors
 from ..simulate import relaxed_state
 from ..terrain import FieldDraw, FrictionField
@@ -307,6 +312,7 @@ class RobotBatch:
         self._terms = np.zeros((B, len(task.reward_terms)))  # the task's reward terms
         self._terminated = np.zeros(B, dtype=bool)
         self.smoothed_steps = np.zeros(B, dtype=np.int64)
+        self._deferred = np.zeros(B, dtype=np.int64)  # robots the fast kernel left to finish
         self.rngs: list[np.random.Generator | None] = [None] * B
         # the floor: one field for all (flat or fixed), or one draw per robot (a
         # generator): its header row in geoms and its payload in grids[i, :, 0], no grid
@@ -690,11 +696,15 @@ class RobotBatch:
 
         # the physics, then the observables (s, sdot, beta, plate_xy, head), in one call:
         # one robot on this thread (no parallel launch, bit-identical), a batch in parallel
+        # (a robot whose interval needs the friction solve's rare stages is left to
+        # finish_deferred, which compiles on its first use: few runs ever need it)
         kernel = STEP_KERNELS[self.model][1 if self._serial else 0]
-        kernel(self.phys, self.body, self.plan, self.targets, self.speed, self.h, self.n_sub,
-               self.dissipation, self.smoothed_steps, self.contact,
-               self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids, self.geoms,
-               self.field_of)
+        args = (self.phys, self.body, self.plan, self.targets, self.speed, self.h, self.n_sub,
+                self.dissipation, self.smoothed_steps, self.contact,
+                self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids,
+                self.geoms, self.field_of, self._deferred)
+        if kernel(*args):
+            finish_deferred(*args)
         self._read_floor()
         self.global_step += 1
         if self.trail_length:

@@ -19,6 +19,7 @@ from .dynamics import (
     Workspace,
     dynamic_step,
     explicit_rollout,
+    finish_deferred,
     kinematic_step,
     make_contact_state,
     make_workspace,
@@ -32,6 +33,7 @@ from .dynamics import (
 
 __all__ = [
     "BODY_SIZE", "CompileNotice", "MODELS", "STEP_KERNELS", "dynamic_step", "explicit_rollout",
-    "kinematic_step", "make_contact_state", "make_workspace", "rollout", "rollout_kinematic",
-    "step_batch", "step_batch_kinematic", "step_serial", "step_serial_kinematic", "Workspace",
+    "finish_deferred", "kinematic_step", "make_contact_state", "make_workspace", "rollout",
+    "rollout_kinematic", "step_batch", "step_batch_kinematic", "step_serial",
+    "step_serial_kinematic", "Workspace",
 ]

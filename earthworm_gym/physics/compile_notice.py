@@ -5,14 +5,18 @@ sources (``cache=True``), so only the first run after an install or an edit of a
 waits for it; later processes load the cache in about a second. So that the wait is not
 silent, the first compilation of one of this package's kernels in a process issues one
 :class:`CompileNotice` (a ``UserWarning``), printed as one line on stderr.
-Silence it with ``warnings.filterwarnings("ignore", category=CompileNotice)`` or
-``python -W ignore::UserWarning``. ``benchmarks/compile_times.py`` measures the wait.
+The friction solve's rare stages, which few runs ever reach, are compiled on their first
+use, not with the step (:func:`earthworm_gym.physics.dynamics.finish_deferred`); that
+compilation issues one more notice. Silence both with
+``warnings.filterwarnings("ignore", category=CompileNotice)`` or
+``python -W ignore::UserWarning``. ``benchmarks/compile_times.py`` measures the waits.
 """
 
 from __future__ import annotations
 
 import warnings
 
+from numba import types
 from numba.core import event
 
 __all__ = ["CompileNotice"]
@@ -44,4 +48,26 @@ class _FirstCompile(event.Listener):
         pass
 
 
+class _RareCompile(event.Listener):
+    """Warns when the friction solve's rare stages (``friction._rare_stages`` for
+    ``rare=True``) are compiled, the first time a run needs them; then retires."""
+
+    def on_start(self, ev: event.Event) -> None:
+        dispatcher = ev.data["dispatcher"]
+        if (getattr(dispatcher.py_func, "__module__", "") != f"{_PACKAGE}.physics.friction"
+                or dispatcher.py_func.__name__ != "_rare_stages"
+                or isinstance(ev.data["args"][0], types.NoneType)):
+            return
+        event.unregister("numba:compile", self)
+        warnings.warn_explicit(
+            "a physics step needs the friction solve's rare stages (a few steps in a "
+            "million): compiling them and a kernel that uses them, a one-time wait of "
+            "10 to 20 seconds; the machine code is cached",
+            CompileNotice, filename=_PACKAGE, lineno=0, module=_PACKAGE)
+
+    def on_end(self, ev: event.Event) -> None:
+        pass
+
+
 event.register("numba:compile", _FirstCompile())
+event.register("numba:compile", _RareCompile())

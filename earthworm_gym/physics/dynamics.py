@@ -28,7 +28,10 @@ Speed and compile time: one robot's control interval (:func:`_advance_dynamic`) 
 compiled once and called by both the parallel and the serial kernel, and only what is in
 use is compiled: each model has its own kernels (:data:`STEP_KERNELS`) and the flat floor
 is ``grids = None`` (:func:`.terrain.robot_floor`), so a first step on the flat floor
-compiles neither the kinematic model nor the field lookup.
+compiles neither the kinematic model nor the field lookup. Nor the friction solve's rare
+stages (:func:`.friction.solve_friction`, ``rare=None``): a robot whose control interval
+needs one is put back and deferred, and :func:`finish_deferred` runs the interval again with
+the whole solve, compiled on its first use (results are the whole solve's, bit for bit).
 :func:`rollout` calls the per-step functions itself. :func:`dynamic_step` and :func:`kinematic_step` are inlined
 into their callers by LLVM (``forceinline=True``), so that passing the named
 :data:`Workspace` costs nothing at run time, and each is compiled once. Numba's own
@@ -75,9 +78,15 @@ from ..params import (
     P_XI_TP,
 )
 from .actuator import PLAN_TARGET, advance, set_targets, shape_at
-from .friction import CODE_UNKNOWN, STATUS_SMOOTHED, SolverScratch, solve_friction
+from .friction import (
+    CODE_UNKNOWN,
+    STATUS_DEFERRED,
+    STATUS_SMOOTHED,
+    SolverScratch,
+    solve_friction,
+)
 from .kinematics import head_frame_shape, inertia_and_shape_momentum, plate_angles
-from .stack import stack_matrix, stack_vector
+from .stack import stack_matrix, stack_plans, stack_vector
 from .terrain import G_CELL, GEOM_SIZE, field_factor, field_fits, robot_floor
 
 #: the two models (:data:`STEP_KERNELS`: the environments' kernels of each)
@@ -211,7 +220,7 @@ def check_segments(n: int) -> None:
 
 
 @njit(cache=True, error_model="numpy", forceinline=True)
-def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
+def dynamic_step(p, body, plan, h: float, ws, grid, geom, rare) -> tuple[float, int]:
     """One semi-implicit momentum step of length h (s) with implicit friction (docs/model.md,
     "Time integration"), on the floor ``grid, geom`` (:mod:`.terrain`): each plate's three
     friction coefficients times the field's factor at its centre at the start of the step
@@ -219,7 +228,11 @@ def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
 
     ``ws``: the robot's :data:`Workspace`. Returns the friction energy dissipated in the
     step (J) and how the friction solve ended (:data:`.friction.STATUS_NAMES`; only
-    ``STATUS_SMOOTHED`` is inexact).
+    ``STATUS_SMOOTHED`` is inexact). ``rare``: ``True`` for the whole friction solve;
+    ``None`` compiles the step without the solve's rare stages (the kernels' fast path:
+    :func:`.friction.solve_friction`), and a step that needs them returns
+    ``STATUS_DEFERRED`` with ``body``, ``plan`` and ``ws`` part-way through it: the caller
+    discards them.
     """
     s0, sd0, s1, sd1 = ws.s0, ws.sd0, ws.s1, ws.sd1
     cb, sb, bd, q, qd, cb0, sb0, q0 = ws.cb, ws.sb, ws.bd, ws.q, ws.qd, ws.cb0, ws.sb0, ws.q0
@@ -312,7 +325,9 @@ def dynamic_step(p, body, plan, h: float, ws, grid, geom) -> tuple[float, int]:
         q0[i, 1] = q[i, 1]
     # 4. the convex friction step
     status = solve_friction(A, bb, hi, lo, zstar, p[P_SMOOTHING], int(p[P_MAX_ITER]), p[P_TOL],
-                            z, ws.code, ws.lam, ws.solver)
+                            z, ws.code, ws.lam, ws.solver, rare)
+    if status == STATUS_DEFERRED:
+        return 0.0, status
     diss = 0.0
     for k in range(A.shape[0]):
         u = A[k, 0] * z[0] + A[k, 1] * z[1] + A[k, 2] * z[2] + bb[k]
@@ -448,7 +463,7 @@ def make_contact_state(batch: int, n: int) -> np.ndarray:
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_batch(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothed_steps, contact,
-               s, sdot, beta, plate_xy, head, grids, geoms, field_of) -> None:
+               s, sdot, beta, plate_xy, head, grids, geoms, field_of, deferred) -> int:
     """Advance B robots by one control interval on the dynamic model: robot b by
     ``n_sub[b]`` physics steps of ``h[b]`` s (one step for all, or each robot its own: the
     physics step randomised). :func:`step_batch_kinematic` is the kinematic model's
@@ -477,20 +492,35 @@ def step_batch(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothed
         ``field_of[b]`` of the stack ``grids`` (F, ny, nx), ``geoms`` (F, GEOM_SIZE);
         ``grids = geoms = None`` for the flat floor everywhere (compiled without the
         field lookup; ``terrain.flat_floor()``'s arrays give the same numbers).
+    deferred : (B,) int64 out: 1 for a robot whose interval met a step that needs the
+        friction solve's rare stages (a few steps in a million), which this kernel is
+        compiled without: that robot is left as it was before the call (its outputs
+        unwritten), for :func:`finish_deferred` to run the interval with the whole solve.
+        0 for the others.
+
+    Returns the number of deferred robots: call ``finish_deferred`` with the same
+    arguments when it is not 0 (the results are then those of the whole solve, bit for
+    bit, whichever robots deferred).
     """
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
     check_physics_steps(h, n_sub, body.shape[0])
     for bi in prange(body.shape[0]):
         # the index as int64 (prange's is unsigned): step_serial's signature, one compile
-        _advance_dynamic(np.int64(bi), phys, body, plan, targets, speed, h, n_sub,
-                       dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
-                       grids, geoms, field_of)
+        deferred[bi] = _advance_dynamic(np.int64(bi), phys, body, plan, targets, speed, h,
+                                        n_sub, dissipation, smoothed_steps, contact, s,
+                                        sdot, beta, plate_xy, head, grids, geoms, field_of,
+                                        None)
+    count = 0
+    for bi in range(body.shape[0]):
+        count += deferred[bi]
+    return count
 
 
 @njit(cache=True, error_model="numpy")
 def step_serial(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothed_steps,
-                contact, s, sdot, beta, plate_xy, head, grids, geoms, field_of) -> None:
+                contact, s, sdot, beta, plate_xy, head, grids, geoms, field_of,
+                deferred) -> int:
     """:func:`step_batch` on the calling thread, robot after robot: the same arguments and
     bit-identical results, without the parallel launch. For one robot (the single
     environment) it saves the launch and the thread-mask calls around it
@@ -498,19 +528,53 @@ def step_serial(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothe
     check_segments(plan.shape[1] // 2)
     check_floor(grids, geoms, field_of, body.shape[0])
     check_physics_steps(h, n_sub, body.shape[0])
+    count = 0
     for bi in range(body.shape[0]):
-        _advance_dynamic(bi, phys, body, plan, targets, speed, h, n_sub,
-                       dissipation, smoothed_steps, contact, s, sdot, beta, plate_xy, head,
-                       grids, geoms, field_of)
+        d = _advance_dynamic(bi, phys, body, plan, targets, speed, h, n_sub, dissipation,
+                             smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+                             geoms, field_of, None)
+        deferred[bi] = d
+        count += d
+    return count
+
+
+@njit(cache=True, error_model="numpy")
+def finish_deferred(phys, body, plan, targets, speed, h, n_sub, dissipation, smoothed_steps,
+                    contact, s, sdot, beta, plate_xy, head, grids, geoms, field_of,
+                    deferred) -> None:
+    """The control interval of every robot with ``deferred[b] = 1`` (the robots a call of
+    :func:`step_batch` or :func:`step_serial` with these arguments left as they were),
+    with the whole friction solve; resets ``deferred``. Compiled on its first use only:
+    few runs ever need it (a one-time wait of some seconds, then cached)."""
+    for bi in range(body.shape[0]):
+        if deferred[bi] != 0:
+            _advance_dynamic(bi, phys, body, plan, targets, speed, h, n_sub, dissipation,
+                             smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
+                             geoms, field_of, True)
+            deferred[bi] = 0
 
 
 @njit(cache=True, error_model="numpy")
 def _advance_dynamic(bi: int, phys, body, plan, targets, speed, h, n_sub, dissipation,
                      smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
-                     field_of) -> None:
+                     field_of, rare) -> int:
     """Robot ``bi`` of :func:`step_batch`: one control interval, then its observables.
-    Compiled once and called by both :func:`step_batch` and :func:`step_serial` (one call
-    per robot and control interval); the physics steps are inlined into it by LLVM."""
+    Compiled once for both :func:`step_batch` and :func:`step_serial` (one call per robot
+    and control interval; the physics steps are inlined into it by LLVM) with
+    ``rare=None``, and once with ``rare=True`` for :func:`finish_deferred`.
+
+    ``rare=None``: the friction solve without its rare stages. A step that needs them
+    (``STATUS_DEFERRED``) puts the robot back as it was at the start of the interval
+    (``body``, ``plan``; ``contact`` and the outputs are written only at the end) and
+    returns 1; else 0."""
+    if rare is None:  # the start of the interval, to go back to (150 floats, on the stack)
+        body_start = stack_vector((BODY_SIZE,))
+        plan_start = stack_plans((plan.shape[1], plan.shape[2]))
+        for i in range(BODY_SIZE):
+            body_start[i] = body[bi, i]
+        for j in range(plan.shape[1]):
+            for c in range(plan.shape[2]):
+                plan_start[j, c] = plan[bi, j, c]
     ws = stack_workspace(plan.shape[1] // 2)
     code = ws.code
     lam = ws.lam
@@ -527,7 +591,15 @@ def _advance_dynamic(bi: int, phys, body, plan, targets, speed, h, n_sub, dissip
     plan_b = plan[bi]
     h_b = h[bi]
     for _ in range(n_sub[bi]):
-        de, status = dynamic_step(p, body_b, plan_b, h_b, ws, grid, geom)
+        de, status = dynamic_step(p, body_b, plan_b, h_b, ws, grid, geom, rare)
+        if status == STATUS_DEFERRED:
+            if rare is None:  # (always: only the fast path defers)
+                for i in range(BODY_SIZE):
+                    body[bi, i] = body_start[i]
+                for j in range(plan.shape[1]):
+                    for c in range(plan.shape[2]):
+                        plan[bi, j, c] = plan_start[j, c]
+            return 1
         e += de
         if status == STATUS_SMOOTHED:
             bad += 1
@@ -538,6 +610,7 @@ def _advance_dynamic(bi: int, phys, body, plan, targets, speed, h, n_sub, dissip
     smoothed_steps[bi] = bad
     _observe_robot(phys[bi], body[bi], plan[bi], s[bi], sdot[bi], beta[bi], plate_xy[bi],
                    head[bi])
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
@@ -563,39 +636,46 @@ def _advance_kinematic(bi: int, phys, body, plan, targets, speed, h, n_sub, diss
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_batch_kinematic(phys, body, plan, targets, speed, h, n_sub, dissipation,
                          smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids, geoms,
-                         field_of) -> None:
+                         field_of, deferred) -> int:
     """:func:`step_batch` on the kinematic model, with the same arguments: no friction
-    forces, so ``contact`` and the floor are not read and ``smoothed_steps`` is 0. A
-    kernel of its own, so that the dynamic kernels hold none of its code and a first
-    dynamic step does not wait for it (``benchmarks/compile_times.py``)."""
+    forces, so ``contact`` and the floor are not read, ``smoothed_steps`` is 0 and no robot
+    is deferred (``deferred`` 0, returns 0). A kernel of its own, so that the dynamic
+    kernels hold none of its code and a first dynamic step does not wait for it
+    (``benchmarks/compile_times.py``)."""
     check_segments(plan.shape[1] // 2)
     check_physics_steps(h, n_sub, body.shape[0])
     for bi in prange(body.shape[0]):
         _advance_kinematic(np.int64(bi), phys, body, plan, targets, speed, h, n_sub,
                            dissipation, smoothed_steps, s, sdot, beta, plate_xy, head)
+        deferred[bi] = 0
+    return 0
 
 
 @njit(cache=True, error_model="numpy")
 def step_serial_kinematic(phys, body, plan, targets, speed, h, n_sub, dissipation,
                           smoothed_steps, contact, s, sdot, beta, plate_xy, head, grids,
-                          geoms, field_of) -> None:
+                          geoms, field_of, deferred) -> int:
     """:func:`step_batch_kinematic` on the calling thread (as :func:`step_serial`)."""
     check_segments(plan.shape[1] // 2)
     check_physics_steps(h, n_sub, body.shape[0])
     for bi in range(body.shape[0]):
         _advance_kinematic(bi, phys, body, plan, targets, speed, h, n_sub, dissipation,
                            smoothed_steps, s, sdot, beta, plate_xy, head)
+        deferred[bi] = 0
+    return 0
 
 
 #: the kernels by model, parallel and serial: ``STEP_KERNELS[model][serial]``, with one
-#: argument list (a kernel compiles only its model's code)
+#: argument list (a kernel compiles only its model's code). When a call returns a count
+#: of deferred robots (only the dynamic model's can), :func:`finish_deferred` with the
+#: same arguments completes them.
 STEP_KERNELS = {"dynamic": (step_batch, step_serial),
                 "kinematic": (step_batch_kinematic, step_serial_kinematic)}
 
 
 @njit(cache=True, error_model="numpy")
 def rollout(p, body, plan, targets, h: float, n_sub: int, record_every: int,
-            rec_body, rec_s, rec_sd, rec_diss, grid, geom, endings) -> None:
+            rec_body, rec_s, rec_sd, rec_diss, grid, geom, endings, rare) -> bool:
     """Run one robot on the dynamic model through ``targets`` (T, 2n) on the floor
     ``grid, geom`` (:mod:`.terrain`; ``None, None`` for the flat floor), recording every
     ``record_every`` steps (:func:`rollout_kinematic` is the kinematic model's).
@@ -604,6 +684,11 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, record_every: int,
     actuator lengths (m) and rates (m/s), and rec_diss (K,) cumulative dissipation (J).
     ``endings`` (len(STATUS_NAMES),) int64 out: the steps per friction-solve ending
     (:data:`.friction.STATUS_NAMES`).
+
+    ``rare``: ``True`` for the whole friction solve. ``None`` compiles the rollout without
+    the solve's rare stages (:func:`dynamic_step`): at a step that needs them it stops and
+    returns True, its state and records part-way, and the caller runs it again from the
+    start with ``rare=True`` (``earthworm_gym.simulate`` does). Else returns False.
     """
     n = plan.shape[0] // 2
     check_segments(n)
@@ -622,7 +707,9 @@ def rollout(p, body, plan, targets, h: float, n_sub: int, record_every: int,
     for t in range(targets.shape[0]):
         set_targets(plan, targets[t], vmax, amax, speed)
         for _ in range(n_sub):
-            de, status = dynamic_step(p, body, plan, h, ws, grid, geom)
+            de, status = dynamic_step(p, body, plan, h, ws, grid, geom, rare)
+            if status == STATUS_DEFERRED:
+                return True
             e += de
             endings[status] += 1
             step += 1

@@ -37,6 +37,9 @@ decomposition: their multipliers are unique and come from the small Gram system.
    again, each followed by the warm start's repairs (rows sliding slower than even the
    finer smoothing speed, 1e-12 m/s in held postures, make the polish stick one row too
    many).
+Stages 4 and 5 and the last resort are compiled apart (:func:`_rare_stages`): the kernels'
+fast path runs stages 1 to 3 only and defers the few steps that need more to a kernel with
+the whole solve (:func:`earthworm_gym.physics.dynamics.finish_deferred`).
 If no candidate passes, the last Gauss-Seidel iterate is returned (close to the exact
 solution, but not on it) and the status says so; tests assert that this does not happen
 in the presets, in held postures nor under random actions
@@ -65,6 +68,11 @@ STATUS_DUAL = 4  # the active set of projected Gauss-Seidel on the dual
 STATUS_REPAIRED = 5  # a polish at the finer smoothings, repaired one violation at a time
 STATUS_SMOOTHED = 6  # inexact: no candidate passed; the last Gauss-Seidel iterate
 STATUS_NAMES = ("warm", "polish", "polish_wide", "fine", "dual", "repaired", "smoothed")
+#: Not an ending: a solve called with ``rare=None`` (the kernels' fast path, compiled
+#: without stages 4-6, which few steps in a million reach) stops where they would begin;
+#: the kernel then runs the robot's control interval again with the whole solve
+#: (:func:`earthworm_gym.physics.dynamics.finish_deferred`). Never counted.
+STATUS_DEFERRED = len(STATUS_NAMES)
 
 #: The solver's scratch, by name (each (3,) unless said): ``gram`` (3, 3) the sticking
 #: rows' Gram matrix A_S^T A_S, ``vecs`` (3, 3) its eigenvectors, ``hessian`` (3, 3)
@@ -610,7 +618,7 @@ def _dual_pgs(zstar, A, b, hi, lo, tol, z, code, lam, scratch) -> bool:
 
 @njit(cache=True, error_model="numpy", inline="always")
 def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z, code, lam,
-                   scratch) -> int:
+                   scratch, rare) -> int:
     """Minimise F(z) (see module docstring). Writes z (3,); returns the stage that ended
     it: ``STATUS_WARM``, ``STATUS_POLISH``, ``STATUS_POLISH_WIDE``, ``STATUS_FINE``,
     ``STATUS_DUAL`` or ``STATUS_REPAIRED`` (exact), ``STATUS_SMOOTHED`` (inexact, the last
@@ -627,6 +635,9 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     hi, lo : (K,) friction work per unit forward / backward speed (J s/m), >= 0.
     zstar : (3,) frictionless target. eps : smoothing speed (m/s).
     scratch : :data:`SolverScratch`.
+    rare : ``True`` runs every stage; ``None`` (the kernels' fast path) compiles without
+        stages 4 to 6 and returns ``STATUS_DEFERRED`` where they would begin, with ``z``,
+        ``code`` and ``lam`` not a solution (:func:`_rare_stages`).
     """
     if code[0] != CODE_UNKNOWN:
         # the previous step's active set, repaired one violation at a time
@@ -669,6 +680,20 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     if _polish(z_fine, zstar, A, b, hi, lo, fine, fine, tol, z, code, lam, scratch,
                ZSCALE_FLOOR):
         return STATUS_FINE
+    return _rare_stages(rare, zstar, A, b, hi, lo, fine, max_iter, tol, z, code, lam, scratch)
+
+
+@njit(cache=True, error_model="numpy")
+def _rare_stages(rare, zstar, A, b, hi, lo, fine: float, max_iter: int, tol: float, z, code,
+                 lam, scratch) -> int:
+    """Stages 4 to 6 of :func:`solve_friction` (a few steps in a million reach them), after
+    the finer smoothing's polish failed: its minimiser in ``scratch.z_fine``, ``fine`` its
+    smoothing speed (m/s). ``rare=None`` compiles to ``return STATUS_DEFERRED`` (Numba
+    prunes the branch for a ``None`` argument), so that the kernels' fast path compiles
+    none of this code; ``rare=True`` runs the stages."""
+    if rare is None:
+        return STATUS_DEFERRED
+    z_fine = scratch.z_fine
     # Rare (well under 1 % of steps): nearly parallel rows make the smoothed minimiser
     # differ from the exact one by far more than eps. Projected Gauss-Seidel on the
     # dual (box-constrained multipliers) is slow but exact in the limit; its

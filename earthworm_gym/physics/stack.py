@@ -29,11 +29,14 @@ from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
 from ..params import MAX_SEGMENTS
+from .actuator import PLAN_SIZE
 
 #: float64 elements reserved per array: a vector of 2 (n + 1) entries or a matrix of
 #: 2 (n + 1) rows of 3, at the largest n allowed
 VECTOR_CAPACITY = 2 * (MAX_SEGMENTS + 1)
 MATRIX_CAPACITY = 3 * VECTOR_CAPACITY
+#: float64 elements of a robot's actuator plans (2n, PLAN_SIZE) at the largest n allowed
+PLAN_CAPACITY = 2 * MAX_SEGMENTS * PLAN_SIZE
 
 
 def _stack_array(ndim: int, capacity: int):
@@ -72,3 +75,5 @@ def _stack_array(ndim: int, capacity: int):
 stack_vector = _stack_array(1, VECTOR_CAPACITY)
 #: ``stack_matrix((r, c))``: float64 (r, c), r c <= MATRIX_CAPACITY, uninitialised
 stack_matrix = _stack_array(2, MATRIX_CAPACITY)
+#: ``stack_plans((2n, PLAN_SIZE))``: a copy of a robot's actuator plans, uninitialised
+stack_plans = _stack_array(2, PLAN_CAPACITY)
