@@ -7,7 +7,8 @@
 * :mod:`.dynamics` -- dynamic and kinematic steps ("Time integration", "Kinematic model"),
   batched stepping, rollouts and the explicit RK4 validation integrator
 * :mod:`.stack` -- scratch arrays on the stack of a compiled kernel
-* :mod:`.compile_notice` -- the one-line notice of the first compilation
+* :mod:`.compile_notice` -- the one-line notices of the first compilation (and of the
+  friction solve's rare stages, compiled when a run first needs them)
 """
 
 from . import compile_notice as _compile_notice  # noqa: F401  (before any kernel runs)
