@@ -2,7 +2,7 @@
 # scratch (the PPO settings are Straight's), with a 0.8 s gait clock observed (the fastest
 # gait's period) and tracking sigmas wide enough that a robot far from its command still
 # feels the gradient (at 5e-4 (m/s)^2 a 3M-step run stalled at a third of the tracking
-# reward; a residual on CommandController, configs/ppo_command_residual.yaml, lost to it).
+# reward; a residual on CommandController, configs/ppo_command_residual.yaml, barely moves it).
 # python -m agents.train configs/ppo_command.yaml --seed 0   # 6M + 4M steps
 env:
   id: earthworm_gym/Command-v0
