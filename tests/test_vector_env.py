@@ -374,3 +374,42 @@ def test_vector_env_pickles_and_continues():
         for u, v in zip(x[:4], y[:4], strict=True):
             assert np.array_equal(u, v)
         assert_infos_equal(x[4], y[4])
+
+
+def test_the_environments_finish_the_robots_a_step_kernel_defers(monkeypatch):
+    """A robot whose control period needs the friction solve's rare stages is left by the
+    step kernel (``deferred``) for ``finish_deferred`` to run with the whole solve; the
+    environments must always finish it. With a kernel that defers every robot every step,
+    a single environment and a vector environment (on a terrain: the floor passed through)
+    give the same bits as with the real kernels."""
+    from earthworm_gym.physics import dynamics
+
+    def run(vector: bool) -> list[np.ndarray]:
+        if vector:
+            env = gym.make_vec("earthworm_gym/StraightTerrain-v0", num_envs=3,
+                               vectorization_mode="vector_entry_point")
+        else:
+            env = gym.make("earthworm_gym/Straight-v0")
+        obs, _ = env.reset(seed=5)
+        rng = np.random.default_rng(0)
+        out = [obs]
+        for _ in range(12):
+            obs, reward, *_ = env.step(rng.uniform(-1, 1, env.action_space.shape))
+            out += [obs, np.asarray(reward)]
+        env.close()
+        return out
+
+    reference = {vector: run(vector) for vector in (False, True)}
+    calls = []
+
+    def defer_all(*args):
+        calls.append(1)
+        deferred = args[-1]
+        deferred[:] = 1  # every robot left as it was, for finish_deferred
+        return len(deferred)
+
+    monkeypatch.setitem(dynamics.STEP_KERNELS, "dynamic", (defer_all, defer_all))
+    for vector in (False, True):
+        for a, b in zip(run(vector), reference[vector], strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert len(calls) == 24  # the patched kernels did run, every step
