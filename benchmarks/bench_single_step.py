@@ -49,15 +49,13 @@ def kernel_us(targets: np.ndarray, seed: int) -> float:
     """Mean us per ``step_serial`` call (B = 1, this thread) replaying ``targets``."""
     env = gym.make("earthworm_gym/Straight-v0").unwrapped
     env.reset(seed=seed)
-    r = env._robots
-    arrays = (r.phys, r.body, r.plan)
-    outs = (r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta, r.plate_xy, r.head,
-            r.grids, r.geoms, r.field_of, r._deferred)
+    args = env._robots.kernel_args()
+    before, after = args[:3], args[4:]  # around the targets (argument 3), replayed here
     tg = np.ascontiguousarray(targets.reshape(len(targets), 1, -1))
     t0 = time.perf_counter()
     for t in range(len(tg)):
-        if step_serial(*arrays, tg[t], r.speed, r.h, r.n_sub, *outs):  # a rare friction case
-            finish_deferred(*arrays, tg[t], r.speed, r.h, r.n_sub, *outs)
+        if step_serial(*before, tg[t], *after):  # a rare friction case: finished as env.step does
+            finish_deferred(*before, tg[t], *after)
     return 1e6 * (time.perf_counter() - t0) / len(tg)
 
 

@@ -98,11 +98,9 @@ _CHILD = textwrap.dedent(r"""
         from earthworm_gym.physics.dynamics import finish_deferred
         env = gym.make("earthworm_gym/Straight-v0")
         env.reset(seed=0)
-        r = env.unwrapped.robots
-        r._deferred[:] = 1  # as if the step had met a rare friction case
-        finish_deferred(r.phys, r.body, r.plan, r.targets, r.speed, r.h, r.n_sub,
-                        r.dissipation, r.smoothed_steps, r.contact, r.s, r.sdot, r.beta,
-                        r.plate_xy, r.head, r.grids, r.geoms, r.field_of, r._deferred)
+        args = env.unwrapped.robots.kernel_args()
+        args[-1][:] = 1  # deferred: as if the step had met a rare friction case
+        finish_deferred(*args)
         env.close()
 
     timed("rare friction stages: first finish_deferred", rare)

@@ -672,6 +672,15 @@ class RobotBatch:
         return (self._stack(obs, self._all, reset=False), reward, self._terminated.copy(),
                 self._info_arrays(info))
 
+    def kernel_args(self) -> tuple:
+        """The arguments of the step kernels (``physics.dynamics.STEP_KERNELS``) and of
+        ``finish_deferred`` for this batch, in their order: its own arrays, written in
+        place (the floor's arrays as they are now: a terrain draw may replace them)."""
+        return (self.phys, self.body, self.plan, self.targets, self.speed, self.h, self.n_sub,
+                self.dissipation, self.smoothed_steps, self.contact,
+                self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids,
+                self.geoms, self.field_of, self._deferred)
+
     def advance(self, actions: np.ndarray, shown_shape: tuple[int, ...] | None = None) -> None:
         """The state update of :meth:`step`: maps the ``(B, 2n)`` float64 ``actions`` (as
         from :func:`check_actions`) to targets, advances the physics and the task.
@@ -698,12 +707,8 @@ class RobotBatch:
         # one robot on this thread (no parallel launch, bit-identical), a batch in parallel
         # (a robot whose interval needs the friction solve's rare stages is left to
         # finish_deferred, which compiles on its first use: few runs ever need it)
-        kernel = STEP_KERNELS[self.model][1 if self._serial else 0]
-        args = (self.phys, self.body, self.plan, self.targets, self.speed, self.h, self.n_sub,
-                self.dissipation, self.smoothed_steps, self.contact,
-                self.s, self.sdot, self.beta, self.plate_xy, self.head, self.grids,
-                self.geoms, self.field_of, self._deferred)
-        if kernel(*args):
+        args = self.kernel_args()
+        if STEP_KERNELS[self.model][1 if self._serial else 0](*args):
             finish_deferred(*args)
         self._read_floor()
         self.global_step += 1

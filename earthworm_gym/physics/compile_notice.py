@@ -28,45 +28,53 @@ class CompileNotice(UserWarning):
     """The physics kernels are being compiled (once per install; then cached)."""
 
 
-class _FirstCompile(event.Listener):
-    """Warns at the first ``numba:compile`` event of one of the package's kernels (Numba
-    fires the event only when it compiles, not when it loads the cache), then retires."""
+class _OneNotice(event.Listener):
+    """Issues its ``message`` as a :class:`CompileNotice` at the first ``numba:compile``
+    event it ``matches`` (Numba fires the event only when it compiles, not when it loads
+    the cache), then retires."""
+
+    message = ""
+
+    def matches(self, ev: event.Event) -> bool:
+        raise NotImplementedError
 
     def on_start(self, ev: event.Event) -> None:
-        module = getattr(ev.data["dispatcher"].py_func, "__module__", "") or ""
-        if module.split(".")[0] != _PACKAGE:
+        if not self.matches(ev):
             return
         event.unregister("numba:compile", self)
         # one line: attributed to the package rather than to a frame deep inside Numba
-        warnings.warn_explicit(
-            "compiling the physics kernels for this machine, a one-time wait of tens of "
-            "seconds per kind of call (environment step, vector step, simulate); the "
-            "machine code is cached, later runs start in about a second",
-            CompileNotice, filename=_PACKAGE, lineno=0, module=_PACKAGE)
+        warnings.warn_explicit(self.message, CompileNotice, filename=_PACKAGE, lineno=0,
+                               module=_PACKAGE)
 
     def on_end(self, ev: event.Event) -> None:
         pass
 
 
-class _RareCompile(event.Listener):
-    """Warns when the friction solve's rare stages (``friction._rare_stages`` for
-    ``rare=True``) are compiled, the first time a run needs them; then retires."""
+class _FirstCompile(_OneNotice):
+    """The first compilation of one of the package's kernels."""
 
-    def on_start(self, ev: event.Event) -> None:
-        dispatcher = ev.data["dispatcher"]
-        if (getattr(dispatcher.py_func, "__module__", "") != f"{_PACKAGE}.physics.friction"
-                or dispatcher.py_func.__name__ != "_rare_stages"
-                or isinstance(ev.data["args"][0], types.NoneType)):
-            return
-        event.unregister("numba:compile", self)
-        warnings.warn_explicit(
-            "a physics step needs the friction solve's rare stages (a few steps in a "
-            "million): compiling them and a kernel that uses them, a one-time wait of "
-            "10 to 20 seconds; the machine code is cached",
-            CompileNotice, filename=_PACKAGE, lineno=0, module=_PACKAGE)
+    message = ("compiling the physics kernels for this machine, a one-time wait of tens of "
+               "seconds per kind of call (environment step, vector step, simulate); the "
+               "machine code is cached, later runs start in about a second")
 
-    def on_end(self, ev: event.Event) -> None:
-        pass
+    def matches(self, ev: event.Event) -> bool:
+        module = getattr(ev.data["dispatcher"].py_func, "__module__", "") or ""
+        return module.split(".")[0] == _PACKAGE
+
+
+class _RareCompile(_OneNotice):
+    """The friction solve's rare stages (``friction._rare_stages`` for ``rare=True``),
+    compiled the first time a run needs them."""
+
+    message = ("a physics step needs the friction solve's rare stages (a few steps in a "
+               "million): compiling them and a kernel that uses them, a one-time wait of "
+               "10 to 20 seconds; the machine code is cached")
+
+    def matches(self, ev: event.Event) -> bool:
+        func = ev.data["dispatcher"].py_func
+        return (getattr(func, "__module__", "") == f"{_PACKAGE}.physics.friction"
+                and func.__name__ == "_rare_stages"
+                and not isinstance(ev.data["args"][0], types.NoneType))
 
 
 event.register("numba:compile", _FirstCompile())
