@@ -60,13 +60,20 @@ def test_pretrained_files_are_shipped(task):
     assert train.load_config(folder / "config.yaml").env.id == task_spec(task).env_id
 
 
+#: the committed config of a shipped policy where it is not ``configs/ppo_<task>.yaml``:
+#: Command's is the last run of its chain (ppo_command, then ppo_command_sharp and
+#: ppo_command_sharp2, each from the one before's best model with narrower tracking sigmas)
+SHIPPED_CONFIGS = {"command": "ppo_command_sharp2.yaml"}
+
+
 @pytest.mark.parametrize("task", pretrained.TASKS)
 def test_pretrained_policies_come_from_the_committed_configs(task):
     """The resolved config saved beside each policy is the committed config, key for key
     (the step budget included; TRAINING.md gives the command), but for the seed of a policy
     chosen from a sweep (the median seed) and the progress bar, which a sweep turns off."""
     shipped = train.load_config(pretrained.policy_dir(task) / "config.yaml")
-    committed = train.load_config(ROOT / "configs" / f"ppo_{task}.yaml", {"train": {
+    name = SHIPPED_CONFIGS.get(task, f"ppo_{task}.yaml")
+    committed = train.load_config(ROOT / "configs" / name, {"train": {
         "seed": shipped.train.seed, "progress_bar": shipped.train.progress_bar}})
     assert shipped == committed
 

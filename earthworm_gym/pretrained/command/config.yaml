@@ -7,15 +7,15 @@ env:
     gait_clock_period: 0.8
     ctrl_cost_weight: 0.001
     mean_command_interval: 5.0
-    speed_sigma: 0.002
-    yaw_rate_sigma: 0.004
+    speed_sigma: 0.00025
+    yaw_rate_sigma: 0.0005
     energy_cost_weight: 10.0
   residual: null
 robot:
   config: null
   overrides: {}
 ppo:
-  learning_rate: 0.0003
+  learning_rate: 0.0001
   lr_schedule: linear
   n_steps: 128
   batch_size: 2048
@@ -41,13 +41,13 @@ normalize:
   norm_reward: true
   clip_obs: 10.0
 finetune:
-  total_timesteps: 4000000
+  total_timesteps: 0
   learning_rate: 0.0001
-  lr_schedule: linear
-  noise_beta: 1.0
+  lr_schedule: constant
+  noise_beta: 0.0
 train:
-  total_timesteps: 6000000
-  seed: 0
+  total_timesteps: 4000000
+  seed: 2
   eval_every: 20000
   eval_episodes: 8
   best_by: reward
@@ -55,4 +55,4 @@ train:
   torch_threads: 1
   physics_threads: 1
   progress_bar: false
-  init_from: null
+  init_from: runs/command_sharp/s{seed}/best_model.zip
