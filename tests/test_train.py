@@ -515,45 +515,84 @@ def test_a_run_from_a_saved_model_starts_from_its_weights_and_statistics(tmp_pat
     assert cb > ca  # the source's statistics, updated over the new run's steps
 
 
-# ----------------------------------------------------------------------------- robust selection
-def test_robust_selection_checks_every_candidate_and_keeps_the_best_that_passes(tmp_path, monkeypatch):
+# ----------------------------------------------------------------------------- model selection
+def test_select_model_with_the_check_keeps_the_best_candidate_that_passes(tmp_path, monkeypatch):
     from agents.evaluate import evaluate_task
-    from agents.robust_selection import ROBUST_MODEL, SELECTION_CSV, select_robust
+    from agents.select_model import SELECTED_MODEL, SELECTION_CSV, select_model
 
     path = write_tiny_config(tmp_path, max_episode_steps=40, eval_episodes=3)
     out = train.train(train.load_config(path), tmp_path / "run")
-    result = select_robust(out, log=lambda *a: None)
+    result = select_model(out, physics_dt_check=True, log=lambda *a: None)
     chosen = result["chosen"]
     rows = list(csv.DictReader((out / SELECTION_CSV).open()))
     assert [r["candidate"] for r in rows] == ["ppo_128_steps.zip", "ppo_256_steps.zip",
                                               "best_model.zip"]
     # each row is agents.evaluate's quarter-step check of that model on the training
-    # evaluation's episodes (reset seeds seed + EVAL_SEED_OFFSET .., 40 steps)
+    # evaluation's episodes (reset seeds train.seed + EVAL_SEED_OFFSET .., 40 steps)
     res = evaluate_task("straight", out / "checkpoints" / "ppo_128_steps.zip", episodes=3,
-                        seed=train.EVAL_SEED_OFFSET + 0, search=False, check_physics_dt=True,
+                        seed=train.evaluation_seed(train.load_config(path)), search=False, check_physics_dt=True,
                         plots=False, max_episode_steps=40, log=lambda *a: None)
     chk = next(c for c in res["physics_dt_check"] if c["policy"] == "learned")
-    assert float(rows[0]["headline_factor_1"]) == pytest.approx(chk["factor_1"], rel=1e-5)
+    assert float(rows[0]["headline"]) == pytest.approx(chk["factor_1"], rel=1e-5)
     assert float(rows[0]["headline_factor_4"]) == pytest.approx(chk["factor_4"], rel=1e-5)
     assert (rows[0]["ok"] == "True") == bool(chk["ok"])
     alone = evaluate_task("straight", out / "checkpoints" / "ppo_128_steps.zip", episodes=3,
-                          seed=train.EVAL_SEED_OFFSET + 0, search=False, check_physics_dt=True,
+                          seed=train.evaluation_seed(train.load_config(path)), search=False, check_physics_dt=True,
                           plots=False, max_episode_steps=40, baselines=False,
                           log=lambda *a: None)
     assert {r["policy"] for r in alone["rows"]} == {"learned"}  # the baselines not run
     assert alone["physics_dt_check"] == [chk]  # and the learned policy's check unchanged
     passing = [r for r in result["rows"] if r["ok"]]
-    assert passing and chosen["headline_factor_1"] == max(r["headline_factor_1"] for r in passing)
+    assert passing and chosen["headline"] == max(r["headline"] for r in passing)
     source = (out / "checkpoints" / chosen["candidate"] if chosen["candidate"] != "best_model.zip"
               else out / "best_model.zip")
-    assert (out / ROBUST_MODEL).read_bytes() == source.read_bytes()
+    assert (out / SELECTED_MODEL).read_bytes() == source.read_bytes()
     # a run none of whose candidates passes is refused, by name, after writing its table
-    import agents.robust_selection as rs
+    import agents.select_model as sm
 
     failing = {**result["rows"][0], "ok": False}
     failing = {k: v for k, v in failing.items() if k not in ("candidate", "steps")}
-    monkeypatch.setattr(rs, "_check", lambda *a: dict(failing))
+    monkeypatch.setattr(sm, "_check", lambda *a: dict(failing))
     with pytest.raises(ValueError, match="no candidate keeps its headline within 2 %"):
-        select_robust(out, out_dir=tmp_path / "none", log=lambda *a: None)
+        select_model(out, out_dir=tmp_path / "none", physics_dt_check=True, log=lambda *a: None)
     assert (tmp_path / "none" / SELECTION_CSV).is_file()
-    assert not (tmp_path / "none" / ROBUST_MODEL).exists()
+    assert not (tmp_path / "none" / SELECTED_MODEL).exists()
+
+
+def test_select_model_by_errors_relative_to_the_strongest_baseline(tmp_path):
+    """More validation episodes than the training evaluations, and a score summing error
+    metrics in units of the strongest baseline's on the same episodes."""
+    from agents.evaluate import evaluate_task
+    from agents.select_model import SELECTED_MODEL, SELECTION_CSV, select_model
+
+    path = write_tiny_config(tmp_path, max_episode_steps=40, eval_episodes=2)
+    out = train.train(train.load_config(path), tmp_path / "run")
+    errors = ("lateral_drift_pct", "cost_of_transport")
+    result = select_model(out, tmp_path / "sel", episodes=5, by_errors=errors,
+                          log=lambda *a: None)
+    # the baseline: agents.evaluate's rows on the same 5 episodes, the best mean speed
+    res = evaluate_task("straight", out / "best_model.zip", episodes=5,
+                        seed=train.evaluation_seed(train.load_config(path)), search=False, plots=False,
+                        max_episode_steps=40, log=lambda *a: None)
+    base = [r for r in res["rows"] if r["policy"] != "learned" and r["model"] == "dynamic"]
+    best = max(base, key=lambda r: r["mean"]["speed_mm_s"])
+    assert result["baseline_errors"] == {k: pytest.approx(best["mean"][k], rel=1e-12)
+                                         for k in errors}
+    learned = next(r for r in res["rows"] if r["policy"] == "learned")["mean"]
+    row = next(r for r in result["rows"] if r["candidate"] == "best_model.zip")
+    for k in errors:  # each candidate's metrics are agents.evaluate's on those episodes
+        assert row[k] == pytest.approx(learned[k], rel=1e-12)
+    for r in result["rows"]:
+        assert r["score"] == pytest.approx(sum(r[k] / best["mean"][k] for k in errors),
+                                           rel=1e-12)
+    assert result["chosen"]["score"] == min(r["score"] for r in result["rows"])
+    assert "headline_factor_4" not in result["chosen"]  # no quarter-step check asked for
+    header = next(csv.reader((tmp_path / "sel" / SELECTION_CSV).open()))
+    assert header == ["candidate", "steps", "success_rate", "headline", *errors, "score"]
+    assert (tmp_path / "sel" / SELECTED_MODEL).is_file()
+    assert not (out / SELECTED_MODEL).exists()  # --out, not the run folder
+    # bad input is refused by name
+    with pytest.raises(ValueError, match=r"by_errors \['drift'\]: not metrics of task"):
+        select_model(out, tmp_path / "x", by_errors=["drift"], log=lambda *a: None)
+    with pytest.raises(ValueError, match="episodes = 0: must be an integer >= 1"):
+        select_model(out, tmp_path / "x", episodes=0, log=lambda *a: None)

@@ -291,7 +291,7 @@ def evaluate_task(task: str, policy_path: str | Path | None = None, episodes: in
     processes : worker processes of the gait search. refresh_search : ignore the cache.
     plots : write the PNGs (with ``out_dir``). command : recorded command line.
     baselines : run the hand-designed baselines too (False: the learned policy alone, for
-        a caller that needs only its rows, such as :mod:`agents.robust_selection`).
+        a caller that needs only its rows, such as :mod:`agents.select_model`).
 
     Returns
     -------
