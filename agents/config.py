@@ -340,7 +340,11 @@ class TrainLoopConfig(_Section):
     from this saved model (a ``.zip``, with the normalisation statistics beside it as
     ``agents.evaluate`` pairs them; ``{seed}`` is replaced by ``seed``) instead of a new
     network: its weights, optimiser state, hyperparameters and statistics, with this
-    config's learning rate and noise colour; the run counts its steps from 0.
+    config's learning rate and noise colour; the run counts its steps from 0. When this
+    config's environment observes more columns than the saved model's (an option that adds
+    sensors), the network is widened to them with zero weights, matched by column name
+    (:mod:`agents.observation_transfer`): it starts as the saved policy, with a fresh
+    optimiser and the new columns' statistics measured on its own steps.
     """
 
     section: ClassVar[str] = "train"

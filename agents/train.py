@@ -366,6 +366,71 @@ def _load_ppo(stage: Stage, source: Path, env: VecEnv) -> PPO:
     return model
 
 
+def _widened_columns(config: TrainConfig, source: Path, train_env: VecEnv
+                     ) -> np.ndarray | None:
+    """None when the model ``source`` reads ``train_env``'s observation as it is; else the
+    index of each of its observation columns in the new observation (matched by name, from
+    the config beside ``source``: :func:`agents.observation_transfer.column_map`)."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    from .evaluate.learned import policy_config_path
+    from .observation_transfer import column_map
+
+    data, _, _ = load_from_zip_file(source, device="cpu", load_data=True)
+    old_shape = tuple(data["observation_space"].shape)
+    if old_shape == tuple(train_env.observation_space.shape):
+        return None
+    cfg_path = policy_config_path(source)
+    if cfg_path is None:
+        raise ValueError(f"train.init_from: {str(source)!r} observes {old_shape}, the new "
+                         f"environment {train_env.observation_space.shape}, and no config.yaml "
+                         "beside it names its columns")
+    source_cfg = TrainConfig.from_yaml(cfg_path)
+
+    def names(cfg: TrainConfig) -> tuple[str, ...]:
+        env = cfg.env.make_vector_env(1, cfg.robot.params())
+        try:
+            return tuple(env.unwrapped.observation_names)
+        finally:
+            env.close()
+
+    return column_map(names(source_cfg), names(config))
+
+
+def _widened_start(stage: Stage, source: Path, train_env: VecEnv, columns: np.ndarray
+                   ) -> tuple[VecEnv, PPO]:
+    """A new PPO of ``stage`` on ``train_env`` that starts as the model ``source`` (fewer
+    observation columns: ``columns``, their places in the new observation), with its
+    statistics widened, those of the new columns measured on ``max(n_steps,
+    max_episode_steps)`` of its own steps (:mod:`agents.observation_transfer`); a fresh
+    optimiser."""
+    import pickle
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .evaluate.learned import vecnormalize_path
+    from .observation_transfer import calibrate_new_columns, widen_normalization, widen_policy
+
+    config = stage.config
+    n = config.normalize
+    env = VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
+                       clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+    with open(vecnormalize_path(source), "rb") as fh:
+        widen_normalization(pickle.load(fh), env, columns)
+    model = build_ppo(config, env, stage.seed, stage.run.path)
+    old = PPO.load(source, device="cpu")
+    widen_policy(old, model, columns)
+    # one episode's worth of the source policy's steps (at least one rollout)
+    steps = max(config.ppo.n_steps, config.env.max_episode_steps or 0)
+    calibrate_new_columns(env, model, columns, steps)
+    if hasattr(model.policy, "set_noise_beta"):
+        model.policy.set_noise_beta(stage.noise_beta)
+    print(f"widened {source}'s observation from {len(columns)} to "
+          f"{train_env.observation_space.shape[0]} columns (the new ones with zero weights)")
+    return env, model
+
+
 def _continue_noise(model: PPO) -> None:
     """Key a coloured-noise policy's generator to the step count ``model`` starts at (a
     run resumed or initialised from another at ``model.num_timesteps``), so that it does
@@ -419,10 +484,14 @@ def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) 
         source = config.train.init_model()
         from .evaluate.learned import vecnormalize_path
 
-        env = VecNormalize.load(str(vecnormalize_path(source)), train_env)
-        env.training = True
-        env.norm_reward = config.normalize.norm_reward
-        model = _load_ppo(stage, source, env)
+        columns = _widened_columns(config, source, train_env)
+        if columns is None:
+            env = VecNormalize.load(str(vecnormalize_path(source)), train_env)
+            env.training = True
+            env.norm_reward = config.normalize.norm_reward
+            model = _load_ppo(stage, source, env)
+        else:  # the new observation has more columns: the source's network, widened
+            env, model = _widened_start(stage, source, train_env, columns)
         model.num_timesteps = 0
         _write_config(stage)
         for stale in (run.evaluations, run.best_model, run.best_vecnormalize):

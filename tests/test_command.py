@@ -215,6 +215,59 @@ def test_vector_equals_single_envs(mode):
     assert np.all(infos["command_forward_speed"] == 0.05)
 
 
+def test_error_integrals_are_observed_only_when_asked_and_leave_the_rest_alone():
+    """With ``error_integral_time`` two goal columns follow the others: per step
+    I <- exp(-dt / tau) I + dt (x_t - x_c) of the step's body velocity (info) minus the
+    command observed before the step, zeroed at reset; every other observation, reward
+    and info value is bit for bit the default environment's."""
+    tau, dt, seed = 1.5, 0.1, 7
+    kw = dict(mean_command_interval=0.5, gait_clock_period=0.8)
+    plain, with_int = CommandEnv(**kw), CommandEnv(error_integral_time=tau, **kw)
+    names = with_int.observation_names
+    assert names[-4:-2] == ("speed_error_integral", "yaw_rate_error_integral")
+    assert plain.observation_names == names[:-4] + names[-2:]  # the clock stays last
+    keep = [names.index(c) for c in plain.observation_names]
+    iv, iw = names.index("speed_error_integral"), names.index("yaw_rate_error_integral")
+    length = with_int.params.body_length
+    o1, info1 = plain.reset(seed=seed)
+    o2, info2 = with_int.reset(seed=seed)
+    assert np.array_equal(o1, o2[keep]) and o2[iv] == 0.0 and o2[iw] == 0.0
+    assert info1.keys() == info2.keys()
+    rng = np.random.default_rng(3)
+    i_v = i_w = 0.0
+    decay = math.exp(-dt / tau)
+    changes = 0
+    for _ in range(80):
+        a = rng.uniform(-1, 1, N_ACT)
+        cmd_v, cmd_w = info2["command_forward_speed"], info2["command_yaw_rate"]
+        o1, r1, _, _, info1 = plain.step(a)
+        o2, r2, _, _, info2 = with_int.step(a)
+        assert np.array_equal(o1, o2[keep]) and r1 == r2
+        assert all(info1[k] == info2[k] for k in info1)
+        i_v = decay * i_v + dt * (info2["body_forward_speed"] - cmd_v)
+        i_w = decay * i_w + dt * (info2["body_yaw_rate"] - cmd_w)
+        assert o2[iv] == pytest.approx(i_v / length, rel=1e-5, abs=1e-7)  # float32 obs
+        assert o2[iw] == pytest.approx(i_w, rel=1e-5, abs=1e-7)
+        changes = info2["command_changes"]
+    assert changes > 3 and abs(i_w) > 1e-3  # commands changed, the integral moved
+    o2, _ = with_int.reset(seed=seed + 1)
+    assert o2[iv] == 0.0 and o2[iw] == 0.0
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match="error_integral_time"):
+            CommandEnv(error_integral_time=bad)
+
+
+def test_vector_equals_single_envs_with_error_integrals():
+    n, seed = 3, 11
+    kw = dict(mean_command_interval=0.4, error_integral_time=2.0)
+    vec = gym.make_vec(ID, num_envs=n, vectorization_mode="vector_entry_point",
+                       max_episode_steps=20, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
+    singles = [CommandEnv(**kw) for _ in range(n)]
+    reset_alongside(vec, singles, seed)
+    ends = step_alongside(vec, singles, 20, steps=45)
+    assert ends["truncated"] >= 2 * n
+
+
 def test_render_draws_command_and_measured_velocity():
     env = CommandEnv(render_mode="rgb_array", start_heading=0.0)
     env.reset(seed=0, options={"command": (0.1, 0.1)})

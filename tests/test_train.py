@@ -596,3 +596,78 @@ def test_select_model_by_errors_relative_to_the_strongest_baseline(tmp_path):
         select_model(out, tmp_path / "x", by_errors=["drift"], log=lambda *a: None)
     with pytest.raises(ValueError, match="episodes = 0: must be an integer >= 1"):
         select_model(out, tmp_path / "x", episodes=0, log=lambda *a: None)
+
+
+# ----------------------------------------------------------------------------- widened observations
+def test_a_policy_widened_to_more_columns_starts_as_its_source(tmp_path):
+    """A source trained without the gait clock; the same network on the observation with
+    the clock's two columns: the source's weights by column name, zeros on the new
+    columns, so the same actions and values whatever the clock reads; the observation
+    statistics carried over."""
+    import pickle
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.observation_transfer import (
+        calibrate_new_columns,
+        column_map,
+        widen_normalization,
+        widen_policy,
+    )
+
+    src_dir, dst_dir = tmp_path / "src", tmp_path / "dst"
+    src_dir.mkdir(), dst_dir.mkdir()
+    source_run = train.train(train.load_config(write_tiny_config(src_dir, 40, 2)),
+                             tmp_path / "source")
+    cfg = yaml.safe_load((src_dir / "cfg.yaml").read_text())
+    cfg["env"]["kwargs"]["gait_clock_period"] = 0.8
+    (dst_dir / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    wide_cfg = train.load_config(dst_dir / "cfg.yaml")
+    narrow = train.make_vec_env(train.load_config(src_dir / "cfg.yaml"), 1, 0)
+    wide = train.make_vec_env(wide_cfg, 1, 0)
+    old_names = narrow.venv.unwrapped.observation_names
+    new_names = wide.venv.unwrapped.observation_names
+    columns = column_map(old_names, new_names)
+    assert len(new_names) == len(old_names) + 2 and [new_names[c] for c in columns] == list(old_names)
+    with pytest.raises(ValueError, match=r"lacks the source's columns \['clock_sin', 'clock_cos'\]"):
+        column_map(new_names, old_names)
+
+    source = PPO.load(source_run / "best_model.zip", device="cpu")
+    env = VecNormalize(wide, gamma=wide_cfg.ppo.gamma)
+    with open(source_run / "best_vecnormalize.pkl", "rb") as fh:
+        stats = pickle.load(fh)
+    widen_normalization(stats, env, columns)
+    target = train.build_ppo(wide_cfg, env, 0, tmp_path / "dst_run")
+    widen_policy(source, target, columns)
+    x = np.random.default_rng(0).normal(size=(16, len(new_names))).astype(np.float32)
+    with torch.no_grad():
+        a_new = target.policy.get_distribution(torch.as_tensor(x)).mode().numpy()
+        v_new = target.policy.predict_values(torch.as_tensor(x)).numpy()
+        a_old = source.policy.get_distribution(torch.as_tensor(x[:, columns])).mode().numpy()
+        v_old = source.policy.predict_values(torch.as_tensor(x[:, columns])).numpy()
+    np.testing.assert_allclose(a_new, a_old, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(v_new, v_old, rtol=1e-6, atol=1e-7)
+    raw = np.random.default_rng(1).normal(size=(4, len(new_names)))
+    np.testing.assert_allclose(env.normalize_obs(raw)[:, columns], stats.normalize_obs(raw[:, columns]),
+                               rtol=1e-12)
+    assert env.obs_rms.count == stats.obs_rms.count and env.ret_rms is stats.ret_rms
+    # the new columns' statistics from the policy's own steps: the clock's sine and cosine
+    # over five 0.8 s periods (mean 0, variance 1/2); the old columns' left as they were
+    calibrate_new_columns(env, target, columns, 40)
+    new = [new_names.index("clock_sin"), new_names.index("clock_cos")]
+    np.testing.assert_allclose(env.obs_rms.mean[new], 0.0, atol=1e-6)
+    np.testing.assert_allclose(env.obs_rms.var[new], 0.5, rtol=1e-6)
+    assert np.array_equal(env.obs_rms.mean[columns], stats.obs_rms.mean)
+    assert np.array_equal(env.obs_rms.var[columns], stats.obs_rms.var)
+
+    # the same through train.init_from: the run starts from the source's statistics
+    cfg["train"]["init_from"] = str(source_run / "best_model.zip")
+    (dst_dir / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    run = train.train(train.load_config(dst_dir / "cfg.yaml"), tmp_path / "widened")
+    with open(run / "final_vecnormalize.pkl", "rb") as fh:
+        after = pickle.load(fh)
+    assert after.obs_rms.mean.shape == (len(new_names),)
+    assert after.obs_rms.count > stats.obs_rms.count  # continued, not restarted
+    assert PPO.load(run / "final_model.zip", device="cpu").observation_space.shape == (len(new_names),)

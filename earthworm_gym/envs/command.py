@@ -45,6 +45,11 @@ WINDOW_S = 2.4
 COMMAND_REGION = {"max_forward_speed": 0.14, "max_yaw_rate": 0.175, "min_turn_radius": 0.3,
                   "speed_per_yaw_rate": 0.4}
 
+#: The goal columns ``error_integral_time`` adds: the leaky integrals of the step's forward
+#: speed (/ body length) and yaw rate minus the command in force, body lengths and rad.
+INTEGRAL_COLUMNS = (("speed_error_integral", -math.inf, math.inf),
+                    ("yaw_rate_error_integral", -math.inf, math.inf))
+
 # episode step at which a robot's command never changes again
 _NEVER = np.iinfo(np.int64).max
 
@@ -78,14 +83,17 @@ def _body_heading(head_heading: float, beta_row) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _goal_and_info(i, command, mean, step_v, heading, changes, inv_body_length, goal,
-                   info) -> None:
+def _goal_and_info(i, command, mean, step_v, heading, changes, integral, inv_body_length,
+                   goal, info) -> None:
     goal[i, 0] = command[i, 0] * inv_body_length
     goal[i, 1] = command[i, 1]
     goal[i, 2] = mean[i, 0] * inv_body_length
     goal[i, 3] = mean[i, 1]
     goal[i, 4] = mean[i, 2] * inv_body_length
     goal[i, 5] = mean[i, 3]
+    if goal.shape[1] == 8:  # with error_integral_time: the error integrals observed
+        goal[i, 6] = integral[i, 0] * inv_body_length
+        goal[i, 7] = integral[i, 1]
     info[i, 0] = command[i, 0]
     info[i, 1] = command[i, 1]
     info[i, 2] = mean[i, 0]
@@ -100,25 +108,31 @@ def _goal_and_info(i, command, mean, step_v, heading, changes, inv_body_length, 
 
 @njit(cache=True, error_model="numpy")
 def command_step(body, head, beta, dissipation, prev_xy, heading, window, window_pos, mean,
-                 step_v, command, changes, constants, terms, terminated, goal, info) -> None:
+                 step_v, command, changes, integral, constants, terms, terminated, goal,
+                 info) -> None:
     """One step of B robots' Command task (arrays as the attributes of ``CommandTask``).
 
-    ``constants`` (7,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
+    ``constants`` (8,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
     term's weight and sigma, ``-energy_cost_weight / (total weight * body length)``,
-    ``1 / body_length``. Per robot: the step's body velocities (``step_v`` (B, 2)) and
-    the command in force during the step (``command`` (B, 2)) go into the ring buffer
-    ``window`` (B, W, 4) at ``window_pos``; ``mean`` (B, 4) is the buffer's mean: the
-    measured speeds, then the target (the command's mean over the same steps); ``terms``
-    (B, 3): speed tracking, yaw-rate tracking (measured against target) and energy.
-    Writes ``terminated`` (never), the goal columns and the info values.
+    ``1 / body_length``, the error integrals' decay per step ``exp(-dt / tau)``. Per
+    robot: the step's body velocities (``step_v`` (B, 2)) and the command in force during
+    the step (``command`` (B, 2)) go into the ring buffer ``window`` (B, W, 4) at
+    ``window_pos``; ``mean`` (B, 4) is the buffer's mean: the measured speeds, then the
+    target (the command's mean over the same steps); ``integral`` (B, 2) the leaky
+    integrals of the step velocities minus the command (m, rad); ``terms`` (B, 3): speed
+    tracking, yaw-rate tracking (measured against target) and energy. Writes
+    ``terminated`` (never), the goal columns (6, or 8 with the integrals) and the info
+    values.
     """
-    if terms.shape[1] != 3 or goal.shape[1] != 6 or info.shape[1] != 10 \
-            or window.shape[2] != 4 or mean.shape[1] != 4:
-        raise ValueError("command_step: terms (B, 3), goal (B, 6), info (B, 10), window "
-                         "(B, W, 4) and mean (B, 4) expected")
+    if terms.shape[1] != 3 or (goal.shape[1] != 6 and goal.shape[1] != 8) \
+            or info.shape[1] != 10 or window.shape[2] != 4 or mean.shape[1] != 4 \
+            or integral.shape[1] != 2 or constants.shape[0] != 8:
+        raise ValueError("command_step: terms (B, 3), goal (B, 6 or 8), info (B, 10), window "
+                         "(B, W, 4), mean (B, 4), integral (B, 2) and constants (8,) expected")
     inv_dt = constants[0]
     w_v, s_v, w_w, s_w, energy, inv_bl = (constants[1], constants[2], constants[3],
                                           constants[4], constants[5], constants[6])
+    decay, dt = constants[7], 1.0 / constants[0]
     size = window.shape[1]
     for i in range(body.shape[0]):
         theta = _body_heading(head[i, 2], beta[i])
@@ -148,14 +162,19 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
         terms[i, 1] = w_w * math.exp(-ew * ew / s_w)
         terms[i, 2] = energy * dissipation[i]
         terminated[i] = False
-        _goal_and_info(i, command, mean, step_v, heading, changes, inv_bl, goal, info)
+        integral[i, 0] = decay * integral[i, 0] + dt * (step_v[i, 0] - command[i, 0])
+        integral[i, 1] = decay * integral[i, 1] + dt * (step_v[i, 1] - command[i, 1])
+        _goal_and_info(i, command, mean, step_v, heading, changes, integral, inv_bl, goal,
+                       info)
 
 
 @njit(cache=True, error_model="numpy")
 def command_refresh(rows, reset, body, head, beta, prev_xy, heading, window, window_pos,
-                    mean, step_v, command, changes, inv_body_length, goal, info) -> None:
+                    mean, step_v, command, changes, integral, inv_body_length, goal,
+                    info) -> None:
     """Goal columns and info values of robots ``rows``; with ``reset``, first their
-    measurement state at rest (the window zeroed, the pose taken as the previous one)."""
+    measurement state at rest (the window and the error integrals zeroed, the pose taken
+    as the previous one)."""
     for i in rows:
         if reset:
             heading[i] = _body_heading(head[i, 2], beta[i])
@@ -165,8 +184,9 @@ def command_refresh(rows, reset, body, head, beta, prev_xy, heading, window, win
             window_pos[i] = 0
             mean[i] = 0.0
             step_v[i] = 0.0
-        _goal_and_info(i, command, mean, step_v, heading, changes, inv_body_length, goal,
-                       info)
+            integral[i] = 0.0
+        _goal_and_info(i, command, mean, step_v, heading, changes, integral,
+                       inv_body_length, goal, info)
 
 
 class CommandTask(Task):
@@ -211,7 +231,12 @@ class CommandTask(Task):
                  speed_sigma: float = 1e-3,
                  yaw_rate_reward_weight: float = 0.5,
                  yaw_rate_sigma: float = 2.5e-3,
-                 energy_cost_weight: float = 10.0) -> None:
+                 energy_cost_weight: float = 10.0,
+                 error_integral_time: float | None = None) -> None:
+        self.error_integral_time = (None if error_integral_time is None else
+                                    positive("error_integral_time", error_integral_time))
+        if self.error_integral_time is not None:  # before Task.__init__ sizes goal_obs
+            self.obs_columns = (*type(self).obs_columns, *INTEGRAL_COLUMNS)
         super().__init__(num_robots, params, dt)
         self.max_forward_speed = positive("max_forward_speed", max_forward_speed)
         self.max_yaw_rate = positive("max_yaw_rate", max_yaw_rate)
@@ -260,11 +285,15 @@ class CommandTask(Task):
         self._window_pos = np.zeros(B, dtype=np.int64)
         self._mean = np.zeros((B, 4))
         self._step_v = np.zeros((B, 2))
+        self._integral = np.zeros((B, 2))
         weight = params.total_mass * params.gravity
+        decay = (0.0 if self.error_integral_time is None
+                 else math.exp(-self.dt / self.error_integral_time))
         self._constants = np.array([
             1.0 / self.dt, self.speed_reward_weight, self.speed_sigma,
             self.yaw_rate_reward_weight, self.yaw_rate_sigma,
-            -self.energy_cost_weight / (weight * self.body_length), 1.0 / self.body_length])
+            -self.energy_cost_weight / (weight * self.body_length), 1.0 / self.body_length,
+            decay])
 
     # ----------------------------------------------------------------- commands
     def _check_command(self, key: str, speed: Any, yaw_rate: Any) -> tuple[float, float]:
@@ -381,14 +410,14 @@ class CommandTask(Task):
             self.command[i] = self.draw_command(rng)
         command_refresh(idx, True, robots.body, robots.head, robots.beta, self._prev_xy,
                         self._heading, self._window, self._window_pos, self._mean,
-                        self._step_v, self.command, self.changes, self._constants[6],
-                        self.goal_obs, self.info_values)
+                        self._step_v, self.command, self.changes, self._integral,
+                        self._constants[6], self.goal_obs, self.info_values)
 
     def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
         command_step(robots.body, robots.head, robots.beta, robots.dissipation, self._prev_xy,
                      self._heading, self._window, self._window_pos, self._mean, self._step_v,
-                     self.command, self.changes, self._constants, terms, terminated,
-                     self.goal_obs, self.info_values)
+                     self.command, self.changes, self._integral, self._constants, terms,
+                     terminated, self.goal_obs, self.info_values)
         due = np.flatnonzero(robots.steps >= self.next_change)
         if len(due):
             for i in due:
@@ -401,8 +430,8 @@ class CommandTask(Task):
                 self.changes[i] += 1
             command_refresh(due, False, robots.body, robots.head, robots.beta, self._prev_xy,
                             self._heading, self._window, self._window_pos, self._mean,
-                            self._step_v, self.command, self.changes, self._constants[6],
-                            self.goal_obs, self.info_values)
+                            self._step_v, self.command, self.changes, self._integral,
+                            self._constants[6], self.goal_obs, self.info_values)
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         v, w = self.command[i]
@@ -443,6 +472,18 @@ class CommandEnv(EarthwormEnv):
     | 5n+6 | `mean_yaw_rate`: measured yaw rate, window mean | R | rad/s |
     | 5n+7 | `target_forward_speed`: commanded forward speed, window mean / body length | [0, Inf) | body lengths/s |
     | 5n+8 | `target_yaw_rate`: commanded yaw rate, window mean | R | rad/s |
+    | 5n+9 | `speed_error_integral` (with `error_integral_time`): see below / body length | R | body lengths |
+    | 5n+10 | `yaw_rate_error_integral` (with `error_integral_time`): see below | R | rad |
+
+    With `error_integral_time = tau` the robot also observes how far it has fallen behind
+    or run ahead of its commands: per step `I <- exp(-dt / tau) I + dt (x_t - x_c)`, with
+    `x_t` the step's body forward speed or yaw rate (`body_forward_speed`,
+    `body_yaw_rate` in `info`) and `x_c` the command in force during the step, zeroed at
+    reset: the distance and the heading the body is ahead of the commanded motion,
+    forgetting what lies more than about `tau` seconds back. The window means show a
+    policy its present error; a bias too small to cost much reward per step (a slow
+    heading drift) adds up in the integral, which a feed-forward policy can then correct
+    as a controller's integral feedback does (`CommandController`).
 
     ## Rewards
     `reward = reward_speed + reward_yaw_rate + reward_energy + reward_ctrl`, with `v_bar`,
@@ -512,5 +553,6 @@ class CommandEnv(EarthwormEnv):
     | `yaw_rate_reward_weight` | float | `0.5` | weight of `reward_yaw_rate` |
     | `yaw_rate_sigma` | float | `2.5e-3` | its sigma, (rad/s)^2 |
     | `energy_cost_weight` | float | `10.0` | weight of `reward_energy` |
+    | `error_integral_time` | float or None | `None` | observed error integrals' time constant, s |
     """
     task_class = CommandTask
