@@ -4,6 +4,8 @@
 # where a slow drift too small to cost reward per step adds up (seed 4 keeps a yaw-rate bias
 # of 0.3 deg/s). The source network is widened to the two new columns with zero weights
 # (agents/observation_transfer.py), so the run starts as the shipped policy.
+# Tried and not shipped: seed 4 worse, the new columns barely used after 4M steps
+# (docs/results.md, "Command following").
 # python -m agents.train configs/ppo_command_integral.yaml --seed 0 --out runs/command_integral/s0   # 4M steps
 env:
   id: earthworm_gym/Command-v0
