@@ -626,7 +626,7 @@ def test_a_policy_widened_to_more_columns_starts_as_its_source(tmp_path):
     (dst_dir / "cfg.yaml").write_text(yaml.safe_dump(cfg))
     wide_cfg = train.load_config(dst_dir / "cfg.yaml")
     narrow = train.make_vec_env(train.load_config(src_dir / "cfg.yaml"), 1, 0)
-    wide = train.make_vec_env(wide_cfg, 1, 0)
+    wide = train.make_vec_env(wide_cfg, 2, 0)  # n_steps * 2 robots = the batch size
     old_names = narrow.venv.unwrapped.observation_names
     new_names = wide.venv.unwrapped.observation_names
     columns = column_map(old_names, new_names)
