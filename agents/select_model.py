@@ -47,6 +47,7 @@ from agents import train
 from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE
 from agents.run_folder import RunFolder, model_steps
 from agents.tasks import task_for_env_id, task_spec
+from earthworm_gym import checks
 
 __all__ = ["SELECTED_MODEL", "SELECTED_VECNORMALIZE", "SELECTION_CSV", "main", "select_model"]
 
@@ -155,10 +156,8 @@ def select_model(run_dir: str | Path, out_dir: str | Path | None = None,
     if unknown:
         raise ValueError(f"by_errors {unknown}: not metrics of task {task!r}; its metrics: "
                          f"{list(spec.metric_keys)}")
-    if episodes is None:
-        episodes = cfg.train.eval_episodes
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: must be an integer >= 1")
+    episodes = checks.integer("episodes", cfg.train.eval_episodes if episodes is None
+                              else episodes, low=1)
     seed = train.evaluation_seed(cfg)
     candidates = _candidates(run)
     if not candidates:

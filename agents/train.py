@@ -366,6 +366,15 @@ def _load_ppo(stage: Stage, source: Path, env: VecEnv) -> PPO:
     return model
 
 
+def _new_normalization(config: TrainConfig, train_env: VecEnv) -> VecEnv:
+    """Fresh ``VecNormalize`` statistics over ``train_env``, as the ``normalize`` section says."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    n = config.normalize
+    return VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
+                        clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+
+
 def _widened_columns(config: TrainConfig, source: Path, train_env: VecEnv
                      ) -> np.ndarray | None:
     """None when the model ``source`` reads ``train_env``'s observation as it is; else the
@@ -407,15 +416,12 @@ def _widened_start(stage: Stage, source: Path, train_env: VecEnv, columns: np.nd
     import pickle
 
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
 
     from .evaluate.learned import vecnormalize_path
     from .observation_transfer import calibrate_new_columns, widen_normalization, widen_policy
 
     config = stage.config
-    n = config.normalize
-    env = VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
-                       clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+    env = _new_normalization(config, train_env)
     with open(vecnormalize_path(source), "rb") as fh:
         widen_normalization(pickle.load(fh), env, columns)
     model = build_ppo(config, env, stage.seed, stage.run.path)
@@ -424,8 +430,6 @@ def _widened_start(stage: Stage, source: Path, train_env: VecEnv, columns: np.nd
     # one episode's worth of the source policy's steps (at least one rollout)
     steps = max(config.ppo.n_steps, config.env.max_episode_steps or 0)
     calibrate_new_columns(env, model, columns, steps)
-    if hasattr(model.policy, "set_noise_beta"):
-        model.policy.set_noise_beta(stage.noise_beta)
     print(f"widened {source}'s observation from {len(columns)} to "
           f"{train_env.observation_space.shape[0]} columns (the new ones with zero weights)")
     return env, model
@@ -499,9 +503,7 @@ def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) 
         print(f"starting from {source}: learning rate {stage.learning_rate:g} "
               f"({stage.lr_schedule}), noise beta {stage.noise_beta:g}")
     else:
-        n = config.normalize
-        env = VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
-                           clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+        env = _new_normalization(config, train_env)
         model = build_ppo(config, env, stage.seed, run.path)
         _write_config(stage)
         for stale in (run.evaluations, run.best_model, run.best_vecnormalize):  # an earlier attempt's
