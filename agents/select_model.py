@@ -1,6 +1,7 @@
 """Choose a run's model among its checkpoints, on validation episodes.
 
     python -m agents.select_model RUN [--episodes N] [--physics-dt-check]
+                                      [--physics-dt-rule {episodes,mean}]
                                       [--by-errors KEY [KEY ...]] [--out DIR]
 
 ``best_model.zip`` is the best of the training evaluations, a handful of episodes each
@@ -20,7 +21,10 @@ candidate:
   quarter of the physics step (the check of ``agents.evaluate --check-physics-dt``,
   :func:`agents.evaluate.metrics.physics_dt_check`: the mean and every episode within
   :data:`~agents.evaluate.metrics.PHYSICS_DT_TOLERANCE`, 2 %): a model that does not live
-  on integration error.
+  on integration error. ``--physics-dt-rule mean`` asks it of the mean only, for tasks whose
+  closed loop separates nearly equal trajectories whatever the change (docs/results.md, "A
+  diverging episode is the closed loop's sensitivity": on Command-v0 no policy, learned or
+  hand-designed, keeps every episode).
 
 Writes, in the run folder (or ``--out``):
 
@@ -49,13 +53,16 @@ from agents.run_folder import RunFolder, model_steps
 from agents.tasks import task_for_env_id, task_spec
 from earthworm_gym import checks
 
-__all__ = ["SELECTED_MODEL", "SELECTED_VECNORMALIZE", "SELECTION_CSV", "main", "select_model"]
+__all__ = ["PHYSICS_DT_RULES", "SELECTED_MODEL", "SELECTED_VECNORMALIZE", "SELECTION_CSV", "main", "select_model"]
 
 SELECTED_MODEL = "selected_model.zip"
 SELECTED_VECNORMALIZE = "selected_vecnormalize.pkl"
 SELECTION_CSV = "selection.csv"
 CHECK_COLUMNS = ["headline_factor_4", "mean_change", "worst_episode_change",
                  "diverging_episodes", "ok"]
+#: What ``--physics-dt-check`` asks to stay within 2 % at a quarter step: the mean and every
+#: episode, or the mean only.
+PHYSICS_DT_RULES = ("episodes", "mean")
 
 
 def _candidates(run: RunFolder) -> list[tuple[str, int | None, Path, Path]]:
@@ -85,9 +92,11 @@ def _evaluate(task: str, model: Path, episodes: int, seed: int, max_episode_step
 
 
 def _check(task: str, model: Path, episodes: int, seed: int, max_episode_steps: int | None,
-           check_physics_dt: bool, errors: Sequence[str]) -> dict[str, Any]:
+           check_physics_dt: bool, errors: Sequence[str], rule: str = "episodes"
+           ) -> dict[str, Any]:
     """One candidate's row of the table: success rate, headline, the ``errors`` metrics and,
-    with ``check_physics_dt``, the quarter-step check."""
+    with ``check_physics_dt``, the quarter-step check (``ok`` by ``rule``,
+    :data:`PHYSICS_DT_RULES`)."""
     res = _evaluate(task, model, episodes, seed, max_episode_steps, check_physics_dt, False)
     key = res["headline"]["key"]
     mean = next(r for r in res["rows"]
@@ -99,7 +108,8 @@ def _check(task: str, model: Path, episodes: int, seed: int, max_episode_steps: 
         row.update(headline_factor_4=_num(chk["factor_4"]),
                    mean_change=_num(chk["relative_change"]),
                    worst_episode_change=_num(chk["worst_relative_change"]),
-                   diverging_episodes=chk["diverging_episodes"], ok=bool(chk["ok"]))
+                   diverging_episodes=chk["diverging_episodes"],
+                   ok=bool(chk["ok"] if rule == "episodes" else chk["ok_mean"]))
     else:
         row["ok"] = True
     return row
@@ -128,7 +138,7 @@ def _baseline_errors(task: str, model: Path, episodes: int, seed: int,
 
 def select_model(run_dir: str | Path, out_dir: str | Path | None = None,
                  episodes: int | None = None, physics_dt_check: bool = False,
-                 by_errors: Sequence[str] = (),
+                 by_errors: Sequence[str] = (), physics_dt_rule: str = "episodes",
                  log: Callable[[str], Any] = print) -> dict[str, Any]:
     """Evaluate every candidate of the run in ``run_dir`` on its validation episodes and
     keep the best (module docstring).
@@ -139,13 +149,18 @@ def select_model(run_dir: str | Path, out_dir: str | Path | None = None,
     out_dir : where the table and the chosen model go (default: the run folder).
     episodes : validation episodes K >= 1 (default: the config's ``train.eval_episodes``).
     physics_dt_check : choose only among candidates passing the quarter-step check.
+    physics_dt_rule : what the check asks of a candidate (:data:`PHYSICS_DT_RULES`):
+        ``"episodes"``, the mean and every episode within 2 %; ``"mean"``, the mean only.
     by_errors : metric keys of the task (errors, lower is better) whose sum, each divided by
         the strongest baseline's, is minimised; empty: success rate, then the headline.
 
     Returns ``{"rows": [...], "chosen": row, "baseline_errors": {...} or None}``; raises
     ``ValueError`` for a folder without a config or candidates, an unknown metric, a bad
-    ``episodes``, or, with the check, when none passes.
+    ``episodes`` or ``physics_dt_rule``, or, with the check, when none passes.
     """
+    if physics_dt_rule not in PHYSICS_DT_RULES:
+        raise ValueError(f"physics_dt_rule = {physics_dt_rule!r}: must be one of "
+                         f"{list(PHYSICS_DT_RULES)}")
     run = RunFolder(Path(run_dir))
     if not run.config.is_file():
         raise ValueError(f"run_dir {str(run_dir)!r}: no config.yaml (not a run folder)")
@@ -168,7 +183,7 @@ def select_model(run_dir: str | Path, out_dir: str | Path | None = None,
     for name, steps, model, _ in candidates:
         row = {"candidate": name, "steps": steps,
                **_check(task, model, episodes, seed, cfg.env.max_episode_steps,
-                        physics_dt_check, by_errors)}
+                        physics_dt_check, by_errors, physics_dt_rule)}
         if base is not None:
             row["score"] = sum(row[k] / base[k] for k in by_errors)
         rows.append(row)
@@ -190,9 +205,11 @@ def select_model(run_dir: str | Path, out_dir: str | Path | None = None,
             w.writerow([r[c] if not isinstance(r[c], float) else f"{r[c]:.6g}" for c in columns])
     passing = [r for r in rows if r["ok"]]
     if not passing:
+        where = ("on every validation episode" if physics_dt_rule == "episodes"
+                 else "in its mean over the validation episodes")
         raise ValueError(f"run {str(run_dir)!r}: no candidate keeps its headline within "
                          f"{100 * PHYSICS_DT_TOLERANCE:g} % at a quarter of the physics step "
-                         f"on every validation episode (table: {out / SELECTION_CSV})")
+                         f"{where} (table: {out / SELECTION_CSV})")
     sign = 1.0 if spec.headline[2] else -1.0
 
     def score(r: dict[str, Any]) -> tuple[float, ...]:
@@ -217,7 +234,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="validation episodes (default: the config's train.eval_episodes)")
     ap.add_argument("--physics-dt-check", action="store_true",
                     help="choose only among candidates that keep their headline within 2 %% "
-                         "at a quarter of the physics step, on every episode")
+                         "at a quarter of the physics step (--physics-dt-rule)")
+    ap.add_argument("--physics-dt-rule", choices=PHYSICS_DT_RULES, default="episodes",
+                    help="what --physics-dt-check asks: the mean and every episode within "
+                         "2 %% (episodes, the default) or the mean only (mean)")
     ap.add_argument("--by-errors", nargs="+", default=[], metavar="KEY",
                     help="minimise the sum of these error metrics, each divided by the "
                          "strongest baseline's (default: success rate, then the headline)")
@@ -225,7 +245,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         select_model(args.run, args.out, episodes=args.episodes,
-                     physics_dt_check=args.physics_dt_check, by_errors=args.by_errors)
+                     physics_dt_check=args.physics_dt_check, by_errors=args.by_errors,
+                     physics_dt_rule=args.physics_dt_rule)
     except ValueError as exc:
         ap.error(str(exc))
     return 0

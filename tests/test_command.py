@@ -257,9 +257,58 @@ def test_error_integrals_are_observed_only_when_asked_and_leave_the_rest_alone()
             CommandEnv(error_integral_time=bad)
 
 
+def test_heading_drift_is_observed_and_rewarded_only_when_asked():
+    """With ``heading_drift_time`` one goal column follows the others (after the error
+    integrals) and one reward term the task's others: per step D <- exp(-dt / tau) D +
+    dt (w_bar - w_t) of the window-mean yaw rate minus its target (info), zeroed at reset,
+    and reward_heading_drift = weight exp(-D^2 / sigma), added last to the reward; every
+    other observation, reward term and info value is bit for bit the default's."""
+    tau, dt, seed, weight, sigma = 2.0, 0.1, 5, 0.7, 2e-4
+    kw = dict(mean_command_interval=0.5, gait_clock_period=0.8)
+    plain = CommandEnv(**kw)
+    drift = CommandEnv(heading_drift_time=tau, heading_drift_reward_weight=weight,
+                       heading_drift_sigma=sigma, **kw)
+    both = CommandEnv(heading_drift_time=tau, error_integral_time=1.0, **kw)
+    names = drift.observation_names
+    assert names[-3] == "heading_drift" and plain.observation_names == names[:-3] + names[-2:]
+    assert both.observation_names[-5:-2] == ("speed_error_integral",
+                                             "yaw_rate_error_integral", "heading_drift")
+    keep = [names.index(c) for c in plain.observation_names]
+    col = names.index("heading_drift")
+    o1, info1 = plain.reset(seed=seed)
+    o2, info2 = drift.reset(seed=seed)
+    assert np.array_equal(o1, o2[keep]) and o2[col] == 0.0
+    rng = np.random.default_rng(4)
+    d = 0.0
+    decay = math.exp(-dt / tau)
+    for _ in range(80):
+        a = rng.uniform(-1, 1, N_ACT)
+        o1, r1, _, _, info1 = plain.step(a)
+        o2, r2, _, _, info2 = drift.step(a)
+        assert np.array_equal(o1, o2[keep]) and all(info1[k] == info2[k] for k in info1)
+        assert set(info2) - set(info1) == {"reward_heading_drift"}
+        d = decay * d + dt * (info2["mean_yaw_rate"] - info2["target_yaw_rate"])
+        assert o2[col] == pytest.approx(d, rel=1e-5, abs=1e-8)  # float32 observation
+        assert info2["reward_heading_drift"] == pytest.approx(weight * math.exp(-d * d / sigma),
+                                                              rel=1e-12)
+        assert r2 == r1 + info2["reward_heading_drift"]  # the last term of the sum
+    assert abs(d) > 1e-3 and info2["reward_heading_drift"] < 0.99 * weight  # it moved
+    o2, _ = drift.reset(seed=seed + 1)
+    assert o2[col] == 0.0
+    # relaxed, at rest, under a zero command: the drift term's full reward
+    drift.reset(seed=0, options={"command": (0.0, 0.0)})
+    for _ in range(3):
+        _, _, _, _, info = drift.step(np.ones(N_ACT))
+        assert info["dissipation"] == 0.0 and info["reward_heading_drift"] == weight
+    for key, bad in (("heading_drift_time", 0.0), ("heading_drift_time", math.nan),
+                     ("heading_drift_sigma", 0.0), ("heading_drift_reward_weight", -0.1)):
+        with pytest.raises(ValueError, match=key):
+            CommandEnv(**{"heading_drift_time": 1.0, key: bad})
+
+
 def test_vector_equals_single_envs_with_error_integrals():
     n, seed = 3, 11
-    kw = dict(mean_command_interval=0.4, error_integral_time=2.0)
+    kw = dict(mean_command_interval=0.4, error_integral_time=2.0, heading_drift_time=3.0)
     vec = gym.make_vec(ID, num_envs=n, vectorization_mode="vector_entry_point",
                        max_episode_steps=20, autoreset_mode=AutoresetMode.SAME_STEP, **kw)
     singles = [CommandEnv(**kw) for _ in range(n)]

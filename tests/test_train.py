@@ -518,6 +518,7 @@ def test_a_run_from_a_saved_model_starts_from_its_weights_and_statistics(tmp_pat
 # ----------------------------------------------------------------------------- model selection
 def test_select_model_with_the_check_keeps_the_best_candidate_that_passes(tmp_path, monkeypatch):
     from agents.evaluate import evaluate_task
+    from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE
     from agents.select_model import SELECTED_MODEL, SELECTION_CSV, select_model
 
     path = write_tiny_config(tmp_path, max_episode_steps=40, eval_episodes=3)
@@ -547,6 +548,19 @@ def test_select_model_with_the_check_keeps_the_best_candidate_that_passes(tmp_pa
     source = (out / "checkpoints" / chosen["candidate"] if chosen["candidate"] != "best_model.zip"
               else out / "best_model.zip")
     assert (out / SELECTED_MODEL).read_bytes() == source.read_bytes()
+    # the mean rule asks the check of the mean only: the same rows, ok = the mean's verdict
+    mean = select_model(out, tmp_path / "mean", physics_dt_check=True, physics_dt_rule="mean",
+                        log=lambda *a: None)
+    assert mean["rows"][0]["ok"] == bool(chk["ok_mean"])
+    for r_mean, r_all in zip(mean["rows"], result["rows"], strict=True):
+        assert {k: v for k, v in r_mean.items() if k != "ok"} == \
+            {k: v for k, v in r_all.items() if k != "ok"}
+        assert r_mean["ok"] == (r_all["mean_change"] < PHYSICS_DT_TOLERANCE)
+        assert r_mean["ok"] or not r_all["ok"]  # every candidate that passes both passes one
+    with pytest.raises(ValueError, match=r"physics_dt_rule = 'median': must be one of "
+                                         r"\['episodes', 'mean'\]"):
+        select_model(out, tmp_path / "x", physics_dt_check=True, physics_dt_rule="median",
+                     log=lambda *a: None)
     # a run none of whose candidates passes is refused, by name, after writing its table
     import agents.select_model as sm
 

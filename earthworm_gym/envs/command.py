@@ -27,7 +27,8 @@ from ..params import RobotParams
 from .base import COMMON_DOC, EarthwormEnv
 from .core import RobotBatch, Task
 
-__all__ = ["COMMAND_REGION", "MAX_EPISODE_STEPS", "WINDOW_S", "CommandEnv", "CommandTask",
+__all__ = ["COMMAND_REGION", "DRIFT_COLUMNS", "INTEGRAL_COLUMNS", "MAX_EPISODE_STEPS",
+           "WINDOW_S", "CommandEnv", "CommandTask",
            "body_step_velocities", "command_refresh", "command_step", "in_region"]
 
 #: Registered time limit: 600 steps = 60 s at dt = 0.1 s.
@@ -49,6 +50,9 @@ COMMAND_REGION = {"max_forward_speed": 0.14, "max_yaw_rate": 0.175, "min_turn_ra
 #: speed (/ body length) and yaw rate minus the command in force, body lengths and rad.
 INTEGRAL_COLUMNS = (("speed_error_integral", -math.inf, math.inf),
                     ("yaw_rate_error_integral", -math.inf, math.inf))
+#: The goal column ``heading_drift_time`` adds (after the error integrals): the leaky
+#: integral of the window-mean yaw rate minus its target, rad.
+DRIFT_COLUMNS = (("heading_drift", -math.inf, math.inf),)
 
 # episode step at which a robot's command never changes again
 _NEVER = np.iinfo(np.int64).max
@@ -83,17 +87,20 @@ def _body_heading(head_heading: float, beta_row) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _goal_and_info(i, command, mean, step_v, heading, changes, integral, inv_body_length,
-                   goal, info) -> None:
+def _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift,
+                   inv_body_length, goal, info) -> None:
     goal[i, 0] = command[i, 0] * inv_body_length
     goal[i, 1] = command[i, 1]
     goal[i, 2] = mean[i, 0] * inv_body_length
     goal[i, 3] = mean[i, 1]
     goal[i, 4] = mean[i, 2] * inv_body_length
     goal[i, 5] = mean[i, 3]
-    if goal.shape[1] == 8:  # with error_integral_time: the error integrals observed
+    m = goal.shape[1]  # 6 columns, + 2 error integrals (8 or 9), + 1 heading drift (7 or 9)
+    if m >= 8:  # with error_integral_time: the error integrals observed
         goal[i, 6] = integral[i, 0] * inv_body_length
         goal[i, 7] = integral[i, 1]
+    if m == 7 or m == 9:  # with heading_drift_time: the heading drift, last
+        goal[i, m - 1] = drift[i]
     info[i, 0] = command[i, 0]
     info[i, 1] = command[i, 1]
     info[i, 2] = mean[i, 0]
@@ -108,31 +115,35 @@ def _goal_and_info(i, command, mean, step_v, heading, changes, integral, inv_bod
 
 @njit(cache=True, error_model="numpy")
 def command_step(body, head, beta, dissipation, prev_xy, heading, window, window_pos, mean,
-                 step_v, command, changes, integral, constants, terms, terminated, goal,
-                 info) -> None:
+                 step_v, command, changes, integral, drift, constants, terms, terminated,
+                 goal, info) -> None:
     """One step of B robots' Command task (arrays as the attributes of ``CommandTask``).
 
-    ``constants`` (8,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
+    ``constants`` (11,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
     term's weight and sigma, ``-energy_cost_weight / (total weight * body length)``,
-    ``1 / body_length``, the error integrals' decay per step ``exp(-dt / tau)``. Per
+    ``1 / body_length``, the error integrals' decay per step ``exp(-dt / tau)``, the
+    heading drift's decay per step, the drift term's weight and sigma. Per
     robot: the step's body velocities (``step_v`` (B, 2)) and the command in force during
     the step (``command`` (B, 2)) go into the ring buffer ``window`` (B, W, 4) at
     ``window_pos``; ``mean`` (B, 4) is the buffer's mean: the measured speeds, then the
     target (the command's mean over the same steps); ``integral`` (B, 2) the leaky
-    integrals of the step velocities minus the command (m, rad); ``terms`` (B, 3): speed
-    tracking, yaw-rate tracking (measured against target) and energy. Writes
-    ``terminated`` (never), the goal columns (6, or 8 with the integrals) and the info
-    values.
+    integrals of the step velocities minus the command (m, rad); ``drift`` (B,) the
+    leaky integral of the window-mean yaw rate minus its target (rad); ``terms`` (B, 3),
+    or (B, 4) with the drift term: speed tracking, yaw-rate tracking (measured against
+    target), energy, heading drift. Writes ``terminated`` (never), the goal columns (6,
+    + 2 with the integrals, + 1 with the drift) and the info values.
     """
-    if terms.shape[1] != 3 or (goal.shape[1] != 6 and goal.shape[1] != 8) \
-            or info.shape[1] != 10 or window.shape[2] != 4 or mean.shape[1] != 4 \
-            or integral.shape[1] != 2 or constants.shape[0] != 8:
-        raise ValueError("command_step: terms (B, 3), goal (B, 6 or 8), info (B, 10), window "
-                         "(B, W, 4), mean (B, 4), integral (B, 2) and constants (8,) expected")
+    if (terms.shape[1] != 3 and terms.shape[1] != 4) or goal.shape[1] < 6 \
+            or goal.shape[1] > 9 or info.shape[1] != 10 or window.shape[2] != 4 \
+            or mean.shape[1] != 4 or integral.shape[1] != 2 or constants.shape[0] != 11:
+        raise ValueError("command_step: terms (B, 3 or 4), goal (B, 6 to 9), info (B, 10), "
+                         "window (B, W, 4), mean (B, 4), integral (B, 2) and constants (11,) "
+                         "expected")
     inv_dt = constants[0]
     w_v, s_v, w_w, s_w, energy, inv_bl = (constants[1], constants[2], constants[3],
                                           constants[4], constants[5], constants[6])
     decay, dt = constants[7], 1.0 / constants[0]
+    drift_decay, w_d, s_d = constants[8], constants[9], constants[10]
     size = window.shape[1]
     for i in range(body.shape[0]):
         theta = _body_heading(head[i, 2], beta[i])
@@ -164,17 +175,20 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
         terminated[i] = False
         integral[i, 0] = decay * integral[i, 0] + dt * (step_v[i, 0] - command[i, 0])
         integral[i, 1] = decay * integral[i, 1] + dt * (step_v[i, 1] - command[i, 1])
-        _goal_and_info(i, command, mean, step_v, heading, changes, integral, inv_bl, goal,
-                       info)
+        if terms.shape[1] == 4:  # with heading_drift_time
+            drift[i] = drift_decay * drift[i] + dt * ew
+            terms[i, 3] = w_d * math.exp(-drift[i] * drift[i] / s_d)
+        _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift, inv_bl,
+                       goal, info)
 
 
 @njit(cache=True, error_model="numpy")
 def command_refresh(rows, reset, body, head, beta, prev_xy, heading, window, window_pos,
-                    mean, step_v, command, changes, integral, inv_body_length, goal,
+                    mean, step_v, command, changes, integral, drift, inv_body_length, goal,
                     info) -> None:
     """Goal columns and info values of robots ``rows``; with ``reset``, first their
-    measurement state at rest (the window and the error integrals zeroed, the pose taken
-    as the previous one)."""
+    measurement state at rest (the window, the error integrals and the heading drift
+    zeroed, the pose taken as the previous one)."""
     for i in rows:
         if reset:
             heading[i] = _body_heading(head[i, 2], beta[i])
@@ -185,7 +199,8 @@ def command_refresh(rows, reset, body, head, beta, prev_xy, heading, window, win
             mean[i] = 0.0
             step_v[i] = 0.0
             integral[i] = 0.0
-        _goal_and_info(i, command, mean, step_v, heading, changes, integral,
+            drift[i] = 0.0
+        _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift,
                        inv_body_length, goal, info)
 
 
@@ -232,11 +247,25 @@ class CommandTask(Task):
                  yaw_rate_reward_weight: float = 0.5,
                  yaw_rate_sigma: float = 2.5e-3,
                  energy_cost_weight: float = 10.0,
-                 error_integral_time: float | None = None) -> None:
+                 error_integral_time: float | None = None,
+                 heading_drift_time: float | None = None,
+                 heading_drift_reward_weight: float = 0.5,
+                 heading_drift_sigma: float = 1e-3) -> None:
         self.error_integral_time = (None if error_integral_time is None else
                                     positive("error_integral_time", error_integral_time))
-        if self.error_integral_time is not None:  # before Task.__init__ sizes goal_obs
-            self.obs_columns = (*type(self).obs_columns, *INTEGRAL_COLUMNS)
+        self.heading_drift_time = (None if heading_drift_time is None else
+                                   positive("heading_drift_time", heading_drift_time))
+        self.heading_drift_reward_weight = non_negative("heading_drift_reward_weight",
+                                                        heading_drift_reward_weight)
+        self.heading_drift_sigma = positive("heading_drift_sigma", heading_drift_sigma)
+        # the optional columns and term, before Task.__init__ sizes goal_obs
+        columns = type(self).obs_columns
+        if self.error_integral_time is not None:
+            columns = (*columns, *INTEGRAL_COLUMNS)
+        if self.heading_drift_time is not None:
+            columns = (*columns, *DRIFT_COLUMNS)
+            self.reward_terms = (*type(self).reward_terms, "reward_heading_drift")
+        self.obs_columns = columns
         super().__init__(num_robots, params, dt)
         self.max_forward_speed = positive("max_forward_speed", max_forward_speed)
         self.max_yaw_rate = positive("max_yaw_rate", max_yaw_rate)
@@ -286,14 +315,17 @@ class CommandTask(Task):
         self._mean = np.zeros((B, 4))
         self._step_v = np.zeros((B, 2))
         self._integral = np.zeros((B, 2))
+        self._drift = np.zeros(B)
         weight = params.total_mass * params.gravity
         decay = (0.0 if self.error_integral_time is None
                  else math.exp(-self.dt / self.error_integral_time))
+        drift_decay = (0.0 if self.heading_drift_time is None
+                       else math.exp(-self.dt / self.heading_drift_time))
         self._constants = np.array([
             1.0 / self.dt, self.speed_reward_weight, self.speed_sigma,
             self.yaw_rate_reward_weight, self.yaw_rate_sigma,
             -self.energy_cost_weight / (weight * self.body_length), 1.0 / self.body_length,
-            decay])
+            decay, drift_decay, self.heading_drift_reward_weight, self.heading_drift_sigma])
 
     # ----------------------------------------------------------------- commands
     def _check_command(self, key: str, speed: Any, yaw_rate: Any) -> tuple[float, float]:
@@ -411,13 +443,13 @@ class CommandTask(Task):
         command_refresh(idx, True, robots.body, robots.head, robots.beta, self._prev_xy,
                         self._heading, self._window, self._window_pos, self._mean,
                         self._step_v, self.command, self.changes, self._integral,
-                        self._constants[6], self.goal_obs, self.info_values)
+                        self._drift, self._constants[6], self.goal_obs, self.info_values)
 
     def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
         command_step(robots.body, robots.head, robots.beta, robots.dissipation, self._prev_xy,
                      self._heading, self._window, self._window_pos, self._mean, self._step_v,
-                     self.command, self.changes, self._integral, self._constants, terms,
-                     terminated, self.goal_obs, self.info_values)
+                     self.command, self.changes, self._integral, self._drift, self._constants,
+                     terms, terminated, self.goal_obs, self.info_values)
         due = np.flatnonzero(robots.steps >= self.next_change)
         if len(due):
             for i in due:
@@ -431,7 +463,7 @@ class CommandTask(Task):
             command_refresh(due, False, robots.body, robots.head, robots.beta, self._prev_xy,
                             self._heading, self._window, self._window_pos, self._mean,
                             self._step_v, self.command, self.changes, self._integral,
-                            self._constants[6], self.goal_obs, self.info_values)
+                            self._drift, self._constants[6], self.goal_obs, self.info_values)
 
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         v, w = self.command[i]
@@ -474,6 +506,7 @@ class CommandEnv(EarthwormEnv):
     | 5n+8 | `target_yaw_rate`: commanded yaw rate, window mean | R | rad/s |
     | 5n+9 | `speed_error_integral` (with `error_integral_time`): see below / body length | R | body lengths |
     | 5n+10 | `yaw_rate_error_integral` (with `error_integral_time`): see below | R | rad |
+    | next | `heading_drift` (with `heading_drift_time`): see below | R | rad |
 
     With `error_integral_time = tau` the robot also observes how far it has fallen behind
     or run ahead of its commands: per step `I <- exp(-dt / tau) I + dt (x_t - x_c)`, with
@@ -485,8 +518,18 @@ class CommandEnv(EarthwormEnv):
     heading drift) adds up in the integral, which a feed-forward policy can then correct
     as a controller's integral feedback does (`CommandController`).
 
+    With `heading_drift_time = tau_d` the robot observes, and is rewarded on, its heading
+    drift: per step `D <- exp(-dt / tau_d) D + dt (w_bar - w_t)`, the leaky integral of
+    the yaw-rate error the task scores (window mean against target, below), zeroed at
+    reset: the heading a persistent yaw-rate bias has turned the body away from its
+    command over about the last `tau_d` seconds. Unlike `yaw_rate_error_integral` it does
+    not charge the window's lag after a command change (both sides are window means), so
+    a policy cannot lower it by overshooting the new command; a bias of 0.3 deg/s held
+    for 5 s gives 1.5 degrees of drift.
+
     ## Rewards
-    `reward = reward_speed + reward_yaw_rate + reward_energy + reward_ctrl`, with `v_bar`,
+    `reward = reward_speed + reward_yaw_rate + reward_energy (+ reward_heading_drift) +
+    reward_ctrl`, with `v_bar`,
     `w_bar` the window means of the measured speeds after the step and `v_t`, `w_t` the
     target: the window means, over the same steps, of the command in force during each
     step (the one observed before it). The target is what a robot that moved at every
@@ -501,10 +544,13 @@ class CommandEnv(EarthwormEnv):
     - `reward_energy = -energy_cost_weight * dissipation / (M g L)`, the friction energy of
       the step (J; the actuators' work ends up there) over the robot's weight `M g` times
       its body length `L` (the fastest gait costs about 0.05 a step at the default weight);
+    - with `heading_drift_time`: `reward_heading_drift = heading_drift_reward_weight *
+      exp(-D^2 / heading_drift_sigma)` (rad);
     - `reward_ctrl`, the action-rate cost: see above (`ctrl_cost_weight`).
 
     A robot at rest under a zero command gets the full tracking reward
-    (`speed_reward_weight + yaw_rate_reward_weight`) and no energy cost.
+    (`speed_reward_weight + yaw_rate_reward_weight`, + `heading_drift_reward_weight` with
+    the drift) and no energy cost.
 
     Task `info` keys: `command_forward_speed` (m/s), `command_yaw_rate` (rad/s),
     `mean_forward_speed` (m/s), `mean_yaw_rate` (rad/s) (the window means),
@@ -554,5 +600,8 @@ class CommandEnv(EarthwormEnv):
     | `yaw_rate_sigma` | float | `2.5e-3` | its sigma, (rad/s)^2 |
     | `energy_cost_weight` | float | `10.0` | weight of `reward_energy` |
     | `error_integral_time` | float or None | `None` | observed error integrals' time constant, s |
+    | `heading_drift_time` | float or None | `None` | heading drift's time constant, s: observed and rewarded |
+    | `heading_drift_reward_weight` | float | `0.5` | weight of `reward_heading_drift` |
+    | `heading_drift_sigma` | float | `1e-3` | its sigma, rad^2 (1.8 degrees of drift give exp(-1)) |
     """
     task_class = CommandTask
