@@ -30,7 +30,8 @@ Writes, in the run folder (or ``--out``):
 
 * ``selection.csv``: one row per candidate (steps, success rate, headline, the
   ``--by-errors`` metrics and their score, and with the check the headline at factor 4, the
-  mean's change, the worst episode's change, the diverging episodes, ok);
+  mean's change, the worst episode's change, the diverging episodes, the rule and whether
+  the candidate passes it);
 * ``selected_model.zip`` and ``selected_vecnormalize.pkl``: the chosen candidate, which
   ``agents.evaluate --policy RUN/selected_model.zip`` evaluates with the run's config.
 
@@ -59,7 +60,7 @@ SELECTED_MODEL = "selected_model.zip"
 SELECTED_VECNORMALIZE = "selected_vecnormalize.pkl"
 SELECTION_CSV = "selection.csv"
 CHECK_COLUMNS = ["headline_factor_4", "mean_change", "worst_episode_change",
-                 "diverging_episodes", "ok"]
+                 "diverging_episodes", "rule", "ok"]
 #: What ``--physics-dt-check`` asks to stay within 2 % at a quarter step: the mean and every
 #: episode, or the mean only.
 PHYSICS_DT_RULES = ("episodes", "mean")
@@ -108,7 +109,7 @@ def _check(task: str, model: Path, episodes: int, seed: int, max_episode_steps: 
         row.update(headline_factor_4=_num(chk["factor_4"]),
                    mean_change=_num(chk["relative_change"]),
                    worst_episode_change=_num(chk["worst_relative_change"]),
-                   diverging_episodes=chk["diverging_episodes"],
+                   diverging_episodes=chk["diverging_episodes"], rule=rule,
                    ok=bool(chk["ok"] if rule == "episodes" else chk["ok_mean"]))
     else:
         row["ok"] = True
@@ -235,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--physics-dt-check", action="store_true",
                     help="choose only among candidates that keep their headline within 2 %% "
                          "at a quarter of the physics step (--physics-dt-rule)")
-    ap.add_argument("--physics-dt-rule", choices=PHYSICS_DT_RULES, default="episodes",
+    ap.add_argument("--physics-dt-rule", choices=PHYSICS_DT_RULES, default=None,
                     help="what --physics-dt-check asks: the mean and every episode within "
                          "2 %% (episodes, the default) or the mean only (mean)")
     ap.add_argument("--by-errors", nargs="+", default=[], metavar="KEY",
@@ -243,10 +244,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                          "strongest baseline's (default: success rate, then the headline)")
     ap.add_argument("--out", type=Path, help="where the table and the model go (default: the run)")
     args = ap.parse_args(argv)
+    if args.physics_dt_rule is not None and not args.physics_dt_check:
+        ap.error("--physics-dt-rule: only with --physics-dt-check")
     try:
         select_model(args.run, args.out, episodes=args.episodes,
                      physics_dt_check=args.physics_dt_check, by_errors=args.by_errors,
-                     physics_dt_rule=args.physics_dt_rule)
+                     physics_dt_rule=args.physics_dt_rule or "episodes")
     except ValueError as exc:
         ap.error(str(exc))
     return 0

@@ -12,12 +12,14 @@ again on its own, many times, timed by the stage that ended it
 start for the first polish are timed part by part: the warm start's failed repairs, the
 semismooth Newton on the smoothed problem, the polish. Also counted: how many of those
 problems revisit an active set during the repairs (a cycle, after which every remaining
-repair fails too).
+try fails too), and how many of their tries a check for that would skip.
 
 The solves run on the heap workspace of
 :func:`earthworm_gym.physics.dynamics.make_workspace`, one call per problem, so they cost
-more than inside the kernels (where the step is inlined and its scratch on the stack): the
-ratios between stages are the figure, not the nanoseconds. One thread.
+more than inside the kernels, where the step is inlined and its scratch on the stack: a
+warm solve here costs about twice what it does there (a fixed cost per call, which weighs
+most on the cheapest solves), so the ratios to it understate the kernels'. Best of
+:data:`ROUNDS` timings each. One thread.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import argparse
 import time
 
 import numpy as np
-from action_kinds import ACTION_KINDS, action_series
+from action_kinds import ACTION_KINDS, MIN_STEPS, action_series
 from bench_physics import DT_CONTROL, action_targets
 from numba import njit
 
@@ -41,8 +43,10 @@ from earthworm_gym.simulate import relaxed_state
 FIELDS = ("rows", "speed0", "hi", "lo", "zstar", "code", "lam")
 #: the parts of a solve that left the warm start, timed apart
 PARTS = ("warm repairs", "smoothed Newton", "polish")
-#: the warm start's repairs before the solve moves on (friction.solve_friction's loop)
-WARM_REPAIRS = 6
+#: timings of each stage and part; the best is kept
+ROUNDS = 3
+#: the action kinds that need no recorded policy
+KINDS = tuple(k for k in ACTION_KINDS if k != "policy")
 
 
 @njit(cache=True)
@@ -83,11 +87,12 @@ def _smoothed(rows, speed0, hi, lo, zstar, p) -> np.ndarray:
 
 
 @njit(cache=True)
-def _solve(rows, speed0, hi, lo, zstar, code0, lam0, z_smooth, p, part, reps) -> float:
-    """Solve every problem ``reps`` times: ``part`` -1 the whole fast-path solve, else one
-    of :data:`PARTS` (0, 1, 2), as :func:`.friction.solve_friction` runs it (the polish
-    from ``z_smooth``, :func:`_smoothed`'s). Returns a sum of the results (so that nothing
-    is optimised away)."""
+def _solve(rows, speed0, hi, lo, zstar, code0, lam0, z_smooth, p, part, reps, rare) -> float:
+    """Solve every problem ``reps`` times: ``part`` -1 the whole solve (``rare``: ``None``
+    the kernels' fast path, ``True`` with the rare stages), else one of :data:`PARTS` (0,
+    1, 2), as :func:`.friction.solve_friction` runs it (the polish from ``z_smooth``,
+    :func:`_smoothed`'s). Returns a sum of the results (so that nothing is optimised
+    away)."""
     K = rows.shape[1]
     sc = make_workspace(K // 2 - 1).solver
     z = np.empty(3)
@@ -101,10 +106,10 @@ def _solve(rows, speed0, hi, lo, zstar, code0, lam0, z_smooth, p, part, reps) ->
             code[:] = code0[i]
             lam[:] = lam0[i]
             if part == -1:
-                fr.solve_friction(A, b, h, lo_i, zs, eps, max_iter, tol, z, code, lam, sc, None)
+                fr.solve_friction(A, b, h, lo_i, zs, eps, max_iter, tol, z, code, lam, sc, rare)
             elif part == 0:
                 if code[0] != fr.CODE_UNKNOWN:
-                    for _r in range(WARM_REPAIRS):
+                    for _r in range(fr.WARM_TRIES):
                         if fr._active_set(zs, A, b, h, lo_i, code, lam, tol, z, sc,
                                           fr.ZSCALE_FLOOR):
                             break
@@ -124,34 +129,44 @@ def _solve(rows, speed0, hi, lo, zstar, code0, lam0, z_smooth, p, part, reps) ->
 
 
 @njit(cache=True)
-def _cycles(rows, speed0, hi, lo, zstar, code0, lam0, p) -> int:
-    """How many problems revisit an (active set, multipliers) state in the warm repairs."""
+def _cycles(rows, speed0, hi, lo, zstar, code0, lam0, p) -> tuple[int, int, int]:
+    """Over the problems with a warm start: (problems whose repairs lead back to an
+    (active set, multipliers) state already tried before the last try, tries made, tries
+    a check for that would skip)."""
     K = rows.shape[1]
+    n_tries = fr.WARM_TRIES
     sc = make_workspace(K // 2 - 1).solver
     z = np.empty(3)
     code = np.empty(K)
     lam = np.empty(K)
-    seen_code = np.empty((WARM_REPAIRS + 1, K))
-    seen_lam = np.empty((WARM_REPAIRS + 1, K))
-    count = 0
+    seen_code = np.empty((n_tries, K))
+    seen_lam = np.empty((n_tries, K))
+    problems = tries = skipped = 0
     for i in range(rows.shape[0]):
+        if code0[i, 0] == fr.CODE_UNKNOWN:  # no warm start: no tries
+            continue
         code[:] = code0[i]
         lam[:] = lam0[i]
-        found = False
-        for t in range(WARM_REPAIRS):
+        for t in range(n_tries):
             seen_code[t] = code
             seen_lam[t] = lam
+            tries += 1
             if fr._active_set(zstar[i], rows[i], speed0[i], hi[i], lo[i], code, lam, p[P_TOL],
                               z, sc, fr.ZSCALE_FLOOR):
                 break
             k = int(sc.fix[0])
             code[k] = sc.fix[1]
             lam[k] = sc.fix[2]
-            for u in range(t + 1):
-                if (seen_code[u] == code).all() and (seen_lam[u] == lam).all():
-                    found = True
-        count += found
-    return count
+            if t + 1 < n_tries:  # a try follows: does it repeat one already made?
+                again = False
+                for u in range(t + 1):
+                    if (seen_code[u] == code).all() and (seen_lam[u] == lam).all():
+                        again = True
+                if again:
+                    problems += 1
+                    skipped += n_tries - (t + 1)
+                    break
+    return problems, tries, skipped
 
 
 def record(params: RobotParams, kind: str, robots: int, seconds: float) -> dict[str, np.ndarray]:
@@ -175,25 +190,29 @@ def record(params: RobotParams, kind: str, robots: int, seconds: float) -> dict[
 
 
 def per_solve_ns(problems: dict[str, np.ndarray], mask: np.ndarray, p: np.ndarray, part: int,
-                 solves: int = 200_000) -> float:
-    """Nanoseconds per solve (``part``: see :func:`_solve`) of the problems in ``mask``."""
+                 rare: bool | None = None, solves: int = 200_000) -> float:
+    """Nanoseconds per solve (``part``, ``rare``: see :func:`_solve`) of the problems in
+    ``mask``, the best of :data:`ROUNDS`."""
     args = [np.ascontiguousarray(problems[k][mask]) for k in FIELDS]
     args.append(_smoothed(*args[:5], p))
-    _solve(*[a[:1] for a in args], p, part, 1)  # compiled and warm
+    _solve(*[a[:1] for a in args], p, part, 1, rare)  # compiled and warm
     reps = max(1, solves // int(mask.sum()))
-    t0 = time.perf_counter()
-    _solve(*args, p, part, reps)
-    return (time.perf_counter() - t0) / (reps * int(mask.sum())) * 1e9
+    best = np.inf
+    for _ in range(ROUNDS):
+        t0 = time.perf_counter()
+        _solve(*args, p, part, reps, rare)
+        best = min(best, time.perf_counter() - t0)
+    return best / (reps * int(mask.sum())) * 1e9
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--actions", nargs="+", default=["uniform", "held"], choices=ACTION_KINDS)
+    ap.add_argument("--actions", nargs="+", default=["uniform", "held"], choices=KINDS)
     ap.add_argument("--robots", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=20.0, help="each series' length (s)")
     args = ap.parse_args()
-    if args.robots < 1 or args.seconds < 2 * DT_CONTROL:
-        ap.error(f"--robots must be >= 1 and --seconds >= {2 * DT_CONTROL:g}")
+    if args.robots < 1 or args.seconds < MIN_STEPS * DT_CONTROL:
+        ap.error(f"--robots must be >= 1 and --seconds >= {MIN_STEPS * DT_CONTROL:g}")
     params = RobotParams.default()
     p = params.to_array()
     print("| actions | ending | share of steps | ns per solve | / warm |")
@@ -205,7 +224,8 @@ def main() -> None:
         warm_ns = None
         for s in np.unique(status):
             mask = status == s
-            ns = per_solve_ns(problems, mask, p, -1)
+            # the kernels' fast path, but the whole solve where it ended in a rare stage
+            ns = per_solve_ns(problems, mask, p, -1, True if s >= fr.STATUS_DUAL else None)
             warm_ns = ns if s == fr.STATUS_WARM else warm_ns
             ratio = f"{ns / warm_ns:.1f}" if warm_ns else "-"
             print(f"| {kind} | {fr.STATUS_NAMES[s]} | {100 * mask.mean():.2f} % | {ns:.0f} | "
@@ -213,14 +233,17 @@ def main() -> None:
         polish = status == fr.STATUS_POLISH
         if polish.any():
             cyc = _cycles(*[np.ascontiguousarray(problems[k][polish]) for k in FIELDS], p)
+            cyc = (*cyc, int(polish.sum()))
             ns = [per_solve_ns(problems, polish, p, j) for j in range(len(PARTS))]
-            parts.append((kind, ns, cyc, int(polish.sum())))
+            parts.append((kind, ns, cyc))
     print("\nSolves that ended at the first polish, by part (ns per solve):\n")
-    print(f"| actions | {' | '.join(PARTS)} | problems | revisiting an active set |")
-    print("|---|" + "---|" * (len(PARTS) + 2))
-    for kind, ns, cyc, total in parts:
+    print(f"| actions | {' | '.join(PARTS)} | problems | revisiting a tried active set | "
+          "tries a check for that would skip |")
+    print("|---|" + "---|" * (len(PARTS) + 3))
+    for kind, ns, (revisit, tries, skipped, total) in parts:
         print(f"| {kind} | {' | '.join(f'{x:.0f}' for x in ns)} | {total} | "
-              f"{cyc} ({100 * cyc / total:.0f} %) |")
+              f"{revisit} ({100 * revisit / total:.0f} %) | {skipped} of {tries} "
+              f"({100 * skipped / max(tries, 1):.1f} %) |")
 
 
 if __name__ == "__main__":

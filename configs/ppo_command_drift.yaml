@@ -2,8 +2,8 @@
 # models) fine-tuned observing and rewarded on its heading drift (heading_drift_time 5 s, the
 # mean time between command changes): the leaky integral of the window-mean yaw-rate error
 # the task scores, so that a persistent bias (seed 4 keeps 0.3 deg/s at held straight
-# commands, 1.5 degrees of drift over 5 s) costs reward at every step instead of 5 % of the
-# yaw-rate term. The source network is widened to the new column with zero weights
+# commands; held, the drift tends to 1.5 degrees) costs a fifth of this term at every step
+# instead of 5 % of the yaw-rate term. The source network is widened to the new column with zero weights
 # (agents/observation_transfer.py), so the run starts as the shipped policy.
 # Tried and not shipped: the yaw rate better, the speed worse, seed 4's bias still there
 # (docs/results.md, "Command following").

@@ -273,6 +273,19 @@ def test_heading_drift_is_observed_and_rewarded_only_when_asked():
     assert names[-3] == "heading_drift" and plain.observation_names == names[:-3] + names[-2:]
     assert both.observation_names[-5:-2] == ("speed_error_integral",
                                              "yaw_rate_error_integral", "heading_drift")
+    # with both options each column holds what it holds with its option alone
+    integrals = CommandEnv(error_integral_time=1.0, **kw)
+    alone = CommandEnv(heading_drift_time=tau, **kw)
+    for env in (both, integrals, alone):
+        env.reset(seed=seed)
+    rng = np.random.default_rng(8)
+    for _ in range(30):
+        a = rng.uniform(-1, 1, N_ACT)
+        ob, rb, _, _, ib = both.step(a)
+        oi, _, _, _, _ = integrals.step(a)
+        oa, ra, _, _, ia = alone.step(a)
+        assert np.array_equal(ob[-5:-3], oi[-4:-2]) and ob[-3] == oa[-3]
+        assert rb == ra and ib["reward_heading_drift"] == ia["reward_heading_drift"]
     keep = [names.index(c) for c in plain.observation_names]
     col = names.index("heading_drift")
     o1, info1 = plain.reset(seed=seed)

@@ -553,17 +553,48 @@ def test_select_model_with_the_check_keeps_the_best_candidate_that_passes(tmp_pa
                         log=lambda *a: None)
     assert mean["rows"][0]["ok"] == bool(chk["ok_mean"])
     for r_mean, r_all in zip(mean["rows"], result["rows"], strict=True):
-        assert {k: v for k, v in r_mean.items() if k != "ok"} == \
-            {k: v for k, v in r_all.items() if k != "ok"}
+        assert r_mean.keys() == r_all.keys() and (r_mean["rule"], r_all["rule"]) == \
+            ("mean", "episodes")
+        for k in r_mean.keys() - {"ok", "rule"}:  # the same evaluation (NaN: no success rate)
+            assert r_mean[k] == r_all[k] or (r_mean[k] != r_mean[k] and r_all[k] != r_all[k])
         assert r_mean["ok"] == (r_all["mean_change"] < PHYSICS_DT_TOLERANCE)
         assert r_mean["ok"] or not r_all["ok"]  # every candidate that passes both passes one
     with pytest.raises(ValueError, match=r"physics_dt_rule = 'median': must be one of "
                                          r"\['episodes', 'mean'\]"):
         select_model(out, tmp_path / "x", physics_dt_check=True, physics_dt_rule="median",
                      log=lambda *a: None)
-    # a run none of whose candidates passes is refused, by name, after writing its table
+    # a candidate whose mean passes and one of whose episodes does not: the mean rule keeps
+    # it, the per-episode rule refuses every candidate, and no mean passing refuses the rule
     import agents.select_model as sm
 
+    real = sm._evaluate
+
+    def verdicts(mean_ok):
+        def evaluate(task, model, *args):
+            res = real(task, model, *args)
+            for c in res.get("physics_dt_check") or []:
+                if c["policy"] == "learned":
+                    c.update(ok=False, ok_mean=mean_ok(model.name))
+            return res
+        return evaluate
+
+    monkeypatch.setattr(sm, "_evaluate", verdicts(lambda name: name == "ppo_128_steps.zip"))
+    only = select_model(out, tmp_path / "only", physics_dt_check=True, physics_dt_rule="mean",
+                        log=lambda *a: None)
+    assert only["chosen"]["candidate"] == "ppo_128_steps.zip"
+    assert [r["ok"] for r in only["rows"]] == [True, False, False]
+    assert {r["rule"] for r in csv.DictReader((tmp_path / "only" / SELECTION_CSV).open())} \
+        == {"mean"}
+    with pytest.raises(ValueError, match="on every validation episode"):
+        select_model(out, tmp_path / "x", physics_dt_check=True, log=lambda *a: None)
+    monkeypatch.setattr(sm, "_evaluate", verdicts(lambda name: False))
+    with pytest.raises(ValueError, match="in its mean over the validation episodes"):
+        select_model(out, tmp_path / "x", physics_dt_check=True, physics_dt_rule="mean",
+                     log=lambda *a: None)
+    monkeypatch.setattr(sm, "_evaluate", real)
+    with pytest.raises(SystemExit):  # the rule alone, without the check, is refused
+        sm.main([str(out), "--physics-dt-rule", "mean"])
+    # a run none of whose candidates passes is refused, by name, after writing its table
     failing = {**result["rows"][0], "ok": False}
     failing = {k: v for k, v in failing.items() if k not in ("candidate", "steps")}
     monkeypatch.setattr(sm, "_check", lambda *a: dict(failing))

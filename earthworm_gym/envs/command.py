@@ -133,12 +133,14 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
     target), energy, heading drift. Writes ``terminated`` (never), the goal columns (6,
     + 2 with the integrals, + 1 with the drift) and the info values.
     """
-    if (terms.shape[1] != 3 and terms.shape[1] != 4) or goal.shape[1] < 6 \
+    with_drift = goal.shape[1] == 7 or goal.shape[1] == 9
+    if terms.shape[1] != (4 if with_drift else 3) or goal.shape[1] < 6 \
             or goal.shape[1] > 9 or info.shape[1] != 10 or window.shape[2] != 4 \
-            or mean.shape[1] != 4 or integral.shape[1] != 2 or constants.shape[0] != 11:
-        raise ValueError("command_step: terms (B, 3 or 4), goal (B, 6 to 9), info (B, 10), "
-                         "window (B, W, 4), mean (B, 4), integral (B, 2) and constants (11,) "
-                         "expected")
+            or mean.shape[1] != 4 or integral.shape[1] != 2 or constants.shape[0] != 11 \
+            or drift.shape[0] != body.shape[0]:
+        raise ValueError("command_step: terms (B, 3), or (B, 4) with the drift column, goal "
+                         "(B, 6 to 9: 7 or 9 with it), info (B, 10), window (B, W, 4), mean "
+                         "(B, 4), integral (B, 2), drift (B,) and constants (11,) expected")
     inv_dt = constants[0]
     w_v, s_v, w_w, s_w, energy, inv_bl = (constants[1], constants[2], constants[3],
                                           constants[4], constants[5], constants[6])
@@ -506,7 +508,7 @@ class CommandEnv(EarthwormEnv):
     | 5n+8 | `target_yaw_rate`: commanded yaw rate, window mean | R | rad/s |
     | 5n+9 | `speed_error_integral` (with `error_integral_time`): see below / body length | R | body lengths |
     | 5n+10 | `yaw_rate_error_integral` (with `error_integral_time`): see below | R | rad |
-    | next | `heading_drift` (with `heading_drift_time`): see below | R | rad |
+    | 5n+9 (5n+11 with the integrals) | `heading_drift` (with `heading_drift_time`): see below | R | rad |
 
     With `error_integral_time = tau` the robot also observes how far it has fallen behind
     or run ahead of its commands: per step `I <- exp(-dt / tau) I + dt (x_t - x_c)`, with
@@ -524,8 +526,9 @@ class CommandEnv(EarthwormEnv):
     reset: the heading a persistent yaw-rate bias has turned the body away from its
     command over about the last `tau_d` seconds. Unlike `yaw_rate_error_integral` it does
     not charge the window's lag after a command change (both sides are window means), so
-    a policy cannot lower it by overshooting the new command; a bias of 0.3 deg/s held
-    for 5 s gives 1.5 degrees of drift.
+    a policy cannot lower it by overshooting the new command; a bias `b` held tends to
+    `b tau_d` (0.3 deg/s: 1.5 degrees at `tau_d` = 5 s; 0.95 degrees after 5 s). The
+    drift term's weight and sigma act only with `heading_drift_time`.
 
     ## Rewards
     `reward = reward_speed + reward_yaw_rate + reward_energy (+ reward_heading_drift) +

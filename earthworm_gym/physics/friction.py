@@ -260,6 +260,10 @@ FINE_SMOOTHING = 1e-5
 #: arithmetic is a hundred times slower).
 ZSCALE_FLOOR = 1e-20
 
+#: The warm start (``STATUS_WARM``): at most this many tries of the previous step's active
+#: set, each failed one repaired at its worst KKT violation before the next.
+WARM_TRIES = 6
+
 #: The last stage (``STATUS_REPAIRED``): at most this many repairs of each polish (the warm
 #: start's repair, one violation at a time), at the finer smoothing and at
 #: ``REPAIR_LEVELS - 1`` smoothings each ``REPAIR_REFINE`` times finer again. A held
@@ -642,7 +646,7 @@ def solve_friction(A, b, hi, lo, zstar, eps: float, max_iter: int, tol: float, z
     if code[0] != CODE_UNKNOWN:
         # the previous step's active set, repaired one violation at a time
         fix = scratch.fix
-        for _repair in range(6):
+        for _repair in range(WARM_TRIES):
             if _active_set(zstar, A, b, hi, lo, code, lam, tol, z, scratch, ZSCALE_FLOOR):
                 return STATUS_WARM
             k = int(fix[0])
