@@ -1,0 +1,56 @@
+# PPO on earthworm_gym/Command-v0: configs/ppo_command_drift.yaml at three times the learning
+# rate (3e-4, linear to 0), to see whether the policies then use the heading-drift column
+# they were widened to: after ppo_command_drift.yaml their first-layer weights on it were a
+# tenth of the others'. Otherwise the same, from the same shipped models.
+# A pilot (seeds 4 and 1, then stopped), not shipped: the weights on the column stay small
+# and the policies get worse (docs/results.md, "Command following").
+# python -m agents.train configs/ppo_command_drift_lr.yaml --seed 0 --out runs/command_drift_lr/s0   # 4M steps
+env:
+  id: earthworm_gym/Command-v0
+  num_envs: 64
+  max_episode_steps: 600  # 60 s episodes at dt = 0.1 s
+  kwargs:
+    dt: 0.1
+    gait_clock_period: 0.8
+    ctrl_cost_weight: 0.001
+    mean_command_interval: 5.0
+    speed_sigma: 0.00025              # (m/s)^2: 16 mm/s of error gives exp(-1)
+    yaw_rate_sigma: 0.0005            # (rad/s)^2: 1.3 deg/s gives exp(-1)
+    energy_cost_weight: 10.0
+    heading_drift_time: 5.0           # s: the heading drift's memory (observed, rewarded)
+    heading_drift_reward_weight: 0.5  # as the yaw-rate term
+    heading_drift_sigma: 0.003        # rad^2: 3.1 degrees of drift give exp(-1)
+robot:
+  config: null
+  overrides: {}
+ppo:
+  learning_rate: 0.0003
+  lr_schedule: linear     # from 3e-4 to 0 over total_timesteps
+  n_steps: 128
+  batch_size: 2048
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  net_arch: [64, 64]
+  log_std_init: -0.5
+  activation: tanh
+  noise_beta: 1.0
+  noise_steps: 1000
+normalize:
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+train:
+  total_timesteps: 4000000
+  seed: 0
+  eval_every: 20000
+  eval_episodes: 8
+  checkpoint_every: 100000
+  torch_threads: 1
+  physics_threads: 1
+  progress_bar: false
+  init_from: runs/command_sharp2/s{seed}/best_model.zip
