@@ -87,6 +87,19 @@ def _body_heading(head_heading: float, beta_row) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _with_integrals(goal_columns: int) -> bool:
+    """Whether a goal of this width holds the error integrals: 6 columns, + 2 with the
+    error integrals (8 or 9), + 1 with the heading drift (7 or 9)."""
+    return goal_columns >= 8
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _with_drift(goal_columns: int) -> bool:
+    """Whether a goal of this width holds the heading drift (its last column)."""
+    return goal_columns == 7 or goal_columns == 9
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift,
                    inv_body_length, goal, info) -> None:
     goal[i, 0] = command[i, 0] * inv_body_length
@@ -95,11 +108,11 @@ def _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift,
     goal[i, 3] = mean[i, 1]
     goal[i, 4] = mean[i, 2] * inv_body_length
     goal[i, 5] = mean[i, 3]
-    m = goal.shape[1]  # 6 columns, + 2 error integrals (8 or 9), + 1 heading drift (7 or 9)
-    if m >= 8:  # with error_integral_time: the error integrals observed
+    m = goal.shape[1]
+    if _with_integrals(m):  # with error_integral_time: the error integrals observed
         goal[i, 6] = integral[i, 0] * inv_body_length
         goal[i, 7] = integral[i, 1]
-    if m == 7 or m == 9:  # with heading_drift_time: the heading drift, last
+    if _with_drift(m):  # with heading_drift_time: the heading drift, last
         goal[i, m - 1] = drift[i]
     info[i, 0] = command[i, 0]
     info[i, 1] = command[i, 1]
@@ -128,12 +141,14 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
     ``window_pos``; ``mean`` (B, 4) is the buffer's mean: the measured speeds, then the
     target (the command's mean over the same steps); ``integral`` (B, 2) the leaky
     integrals of the step velocities minus the command (m, rad); ``drift`` (B,) the
-    leaky integral of the window-mean yaw rate minus its target (rad); ``terms`` (B, 3),
+    leaky integral of the window-mean yaw rate minus its target (rad), each updated only
+    where the goal observes it; ``terms`` (B, 3),
     or (B, 4) with the drift term: speed tracking, yaw-rate tracking (measured against
     target), energy, heading drift. Writes ``terminated`` (never), the goal columns (6,
     + 2 with the integrals, + 1 with the drift) and the info values.
     """
-    with_drift = goal.shape[1] == 7 or goal.shape[1] == 9
+    with_integrals = _with_integrals(goal.shape[1])
+    with_drift = _with_drift(goal.shape[1])
     if terms.shape[1] != (4 if with_drift else 3) or goal.shape[1] < 6 \
             or goal.shape[1] > 9 or info.shape[1] != 10 or window.shape[2] != 4 \
             or mean.shape[1] != 4 or integral.shape[1] != 2 or constants.shape[0] != 11 \
@@ -175,9 +190,10 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
         terms[i, 1] = w_w * math.exp(-ew * ew / s_w)
         terms[i, 2] = energy * dissipation[i]
         terminated[i] = False
-        integral[i, 0] = decay * integral[i, 0] + dt * (step_v[i, 0] - command[i, 0])
-        integral[i, 1] = decay * integral[i, 1] + dt * (step_v[i, 1] - command[i, 1])
-        if terms.shape[1] == 4:  # with heading_drift_time
+        if with_integrals:  # with error_integral_time
+            integral[i, 0] = decay * integral[i, 0] + dt * (step_v[i, 0] - command[i, 0])
+            integral[i, 1] = decay * integral[i, 1] + dt * (step_v[i, 1] - command[i, 1])
+        if with_drift:  # with heading_drift_time
             drift[i] = drift_decay * drift[i] + dt * ew
             terms[i, 3] = w_d * math.exp(-drift[i] * drift[i] / s_d)
         _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift, inv_bl,
