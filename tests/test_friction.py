@@ -16,6 +16,7 @@ import pytest
 from earthworm_gym.physics.friction import (
     CODE_BACKWARD,
     CODE_FORWARD,
+    CODE_FREE,
     CODE_STICK,
     CODE_UNKNOWN,
     DIRECT_MIN_GRAM,
@@ -137,6 +138,33 @@ def test_warm_start_from_a_neighbouring_problem_gives_the_same_solution(straight
         np.testing.assert_allclose(warm, dual_solution(A, b2, hi, lo, z2), rtol=0,
                                    atol=1e-9 * np.abs(z2).max())
 
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_row_set_free_over_a_gap_is_not_kept_once_it_has_friction(seed):
+    """A warm start from a step over a gap: the rows of the plates that were over it are
+    free (no friction, ``CODE_FREE``), and now they have friction again. The solve must not
+    accept them as free: it gives the cold solve's solution, the dual's, with no free row."""
+    rng = np.random.default_rng(100 + seed)
+    A, b, hi, lo, zstar = random_problem(rng, seed % 2 == 0, SPEEDS[seed % len(SPEEDS)])
+    over = np.repeat(rng.random(7) < 0.5, 2)  # the plates that were over the gap
+    over[2 * (seed % 7):2 * (seed % 7) + 2] = True
+    gap_hi, gap_lo = np.where(over, 0.0, hi), np.where(over, 0.0, lo)
+    _, _, code, lam = kernel_solve(A, b, gap_hi, gap_lo, zstar)
+    assert np.all(code[over] == CODE_FREE)
+    warm, status, code, lam = kernel_solve(A, b, hi, lo, zstar, code, lam)
+    cold, _, _, _ = kernel_solve(A, b, hi, lo, zstar)
+    assert status != STATUS_SMOOTHED and not np.any(code == CODE_FREE)
+    scale = np.abs(zstar).max()
+    np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(warm, dual_solution(A, b, hi, lo, zstar), rtol=0,
+                               atol=1e-9 * scale)
+    # and back over the gap, from that active set: the rows without friction push nothing
+    # (whatever their code), and the solution is the dual's
+    again, status, _, _ = kernel_solve(A, b, gap_hi, gap_lo, zstar, code, lam)
+    assert status != STATUS_SMOOTHED
+    np.testing.assert_allclose(again, dual_solution(A, b, gap_hi, gap_lo, zstar), rtol=0,
+                               atol=1e-9 * scale)
 
 
 def test_small_independent_sticking_sets_match_the_dual():

@@ -13,6 +13,7 @@ from earthworm_gym import RobotParams, gaits, simulate
 from earthworm_gym.envs import StraightEnv
 from earthworm_gym.params import P_INERTIA
 from earthworm_gym.physics.dynamics import dynamic_step, make_workspace
+from earthworm_gym.physics.friction import CODE_FREE
 from earthworm_gym.physics.kinematics import head_frame_shape, inertia_and_shape_momentum
 from earthworm_gym.physics.terrain import (
     G_INV_CELL,
@@ -125,6 +126,35 @@ def test_robot_over_a_gap_moves_freely():
         inertia, shape_momentum = inertia_and_shape_momentum(q, qd, bd, P.plate_mass,
                                                              p[P_INERTIA])
         assert abs(inertia * traj.angular_velocity[k] + shape_momentum) < 1e-15
+
+
+@pytest.mark.parametrize("width", [0.2, 0.3])
+def test_plates_regain_friction_after_a_gap(width):
+    """The square wave across a gap band: no friction row stays free (``CODE_FREE``, no
+    friction) once its plate is off the gap, and beyond it the robot crawls at its
+    flat-floor speed (the gap's last 10 s against the flat floor's, within 1 %). The warm
+    start once carried the free rows off the gap: the robot then slid on frictionless
+    plates for the rest of the episode, at 113-116 mm/s instead of 145."""
+    spec = {"kind": "gap", "width": (width, width), "distance": (0.3, 0.6),
+            "orientation": "across"}
+    n = P.n_segments
+    speeds = []
+    for terrain in (spec, None):
+        env = gym.make("earthworm_gym/Straight-v0", terrain=terrain).unwrapped
+        env.reset(seed=0)
+        distance, crossed = [], 0
+        for k in range(300):
+            *_, info = env.step(np.full(2 * n, -1.0 if k % 8 < 4 else 1.0, dtype=np.float32))
+            distance.append(info["forward_distance"])
+            if terrain is None:
+                continue
+            factors = np.array([info[f"friction_factor_{i}"] for i in range(1, n + 2)])
+            codes = env.robots.contact[0, :2 * (n + 1)]
+            crossed += bool(np.any(factors == 0.0))
+            assert not np.any((codes == CODE_FREE) & (np.repeat(factors, 2) > 0.0)), k
+        assert terrain is None or crossed > 0  # the robot did cross the gap
+        speeds.append((distance[-1] - distance[199]) / 10.0)
+    assert abs(speeds[0] / speeds[1] - 1.0) < 0.01, speeds
 
 
 def test_gap_band_under_some_plates_only():

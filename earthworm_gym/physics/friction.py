@@ -501,13 +501,26 @@ def _active_set(zstar, A, b, hi, lo, code, lam, tol, z_out, scratch, zfloor) -> 
     j = 0  # sticking rows seen (index into vals on the direct path)
     for k in range(K):
         ck = code[k]
-        if ck == CODE_FREE:
+        if ck == CODE_FREE and hi[k] == 0.0 and lo[k] == 0.0:
             continue
         a0 = A[k, 0]
         a1 = A[k, 1]
         a2 = A[k, 2]
         u = a0 * z0 + a1 * z1 + a2 * z2 + b[k]
         uscale = (abs(a0) + abs(a1) + abs(a2)) * zscale + bscale
+        if ck == CODE_FREE:
+            # a row set free where its plate had no friction (over a gap), which has
+            # friction now (the warm start carried the set off the gap): never a solution,
+            # and repaired first, to slide as its speed without a force says or to stick
+            worst = math.inf
+            fix_row = k
+            if u > tol * uscale:
+                fix_code, fix_lam = CODE_FORWARD, hi[k]
+            elif u < -tol * uscale:
+                fix_code, fix_lam = CODE_BACKWARD, -lo[k]
+            else:
+                fix_code, fix_lam = CODE_STICK, 0.0
+            continue
         if ck == CODE_FORWARD:
             if u < -tol * uscale and -u / uscale > worst:  # a sliding row reversed
                 worst = -u / uscale
