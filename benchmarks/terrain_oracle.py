@@ -1,0 +1,208 @@
+"""What could feedback gain on uneven floors? A model-predictive oracle against the square wave.
+
+    python benchmarks/terrain_oracle.py [--floors 0-19] [--families] [--horizon 16] [--average 8]
+
+Issue 23 item 4 asks learned control to beat the best open-loop gait on StraightTerrain-v0's
+floors by 5 % (IQM) and on gaps by 10 %. This script measures how much any feedback could
+gain there, with a controller that knows everything: at each control step (0.1 s) it
+simulates, from the robot's true state on the true floor, every per-segment pattern of
+full-stroke commands (contract or relax each segment, left = right: 2^n first actions), each
+continued by the per-segment stroke-complete rule (a segment reverses when its actuators
+are within 10 % of the end of their stroke: the square wave's closed-loop form, which on
+flat ground plays the 0.8 s square wave exactly), ``--horizon`` steps ahead, and plays the
+first action of the pattern whose centre of mass, averaged over the horizon's last
+``--average`` steps, gets furthest along the goal. It is an oracle (it reads the floor and
+the state through the simulator), so it is not a baseline a policy could match; being
+greedy over a short horizon, it is not the optimum either: a lower bound on what feedback
+with full knowledge gains.
+
+The candidates run as one native vector environment of 2^n robots, each a copy of the real
+robot (every per-robot state array of the batch and its task). The copy is checked at every
+step, bit for bit, or the script stops: the candidate the oracle plays must give the real
+robot's next observation, and another candidate (in turn) the observation that a deep copy
+of the real environment gives under its pattern.
+
+Floors: ``--floors`` StraightTerrain-v0 episodes (its reset seeds, 0-19 its evaluation
+floors); ``--families`` also Straight-v0 on the floor families of
+``benchmarks/robustness.py --terrain`` at their strongest severities (stripes across 0.9,
+patches 0.9, gaps 0.2 and 0.3 m), its episode seeds 0-7, and the flat floor. 30 s
+episodes; speed = centre of mass along the goal / 30 s, the tasks' metric.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import itertools
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import earthworm_gym  # noqa: F401  (registers the ids)
+from earthworm_gym import RobotParams
+
+EPISODE_STEPS = 300  # 30 s at the registered 0.1 s control period
+REVERSE_AT = 0.1  # the stroke-complete rule reverses within this fraction of the stroke's end
+FAMILIES = {  # benchmarks/robustness.py's floors at their strongest severities
+    "flat": None,
+    "patches 0.9": {"kind": "patches", "density": 1.0, "factor": (0.1, 1.9)},
+    "stripes across 0.9": {"kind": "stripes", "width": 0.3, "factors": (0.1, 1.9),
+                           "orientation": "across"},
+    "gap 0.2 m": {"kind": "gap", "width": (0.2, 0.2), "distance": (0.3, 0.6),
+                  "orientation": "across"},
+    "gap 0.3 m": {"kind": "gap", "width": (0.3, 0.3), "distance": (0.3, 0.6),
+                  "orientation": "across"},
+}
+
+
+def stroke_rule(s: np.ndarray, command: np.ndarray, params: RobotParams) -> np.ndarray:
+    """The per-segment stroke-complete rule: commands (K, n) in {-1, +1} (-1 contract) ->
+    the next ones, given actuator lengths ``s`` (K, 2n) m: a contracting segment relaxes
+    once both its actuators are within ``REVERSE_AT`` of the stroke of ``l_min``, a relaxing
+    one contracts once both are within it of ``l_max``."""
+    seg = s.reshape(len(s), -1, 2)
+    lo = params.length_contracted + REVERSE_AT * params.stroke
+    hi = params.length_relaxed - REVERSE_AT * params.stroke
+    out = command.copy()
+    out[(command < 0) & (seg.max(axis=2) <= lo)] = 1.0
+    out[(command > 0) & (seg.min(axis=2) >= hi)] = -1.0
+    return out
+
+
+def copy_robot(dst: Any, src: Any) -> None:
+    """Every robot of the batch ``dst`` becomes a copy of ``src``'s only robot: each
+    per-robot array of the batch and of its task (first axis the robot), and the step
+    counter. The index arrays are left as they are: ``_all`` (every robot's row) and
+    ``field_of`` (with a floor generator each robot reads its own row of ``grids``, which
+    is copied)."""
+    for d, s in ((dst, src), (dst.task, src.task)):
+        for name, value in vars(s).items():
+            target = vars(d).get(name)
+            if name in ("_all", "field_of") or not isinstance(value, np.ndarray) or value.ndim == 0:
+                continue
+            if value.shape[0] == 1 and isinstance(target, np.ndarray) and \
+                    target.shape == (dst.num_robots, *value.shape[1:]):
+                target[...] = value
+    dst.global_step = src.global_step
+
+
+def square_wave_speed(env_id: str, seed: int, kwargs: dict[str, Any]) -> float:
+    """Speed (mm/s) of the 0.8 s square wave (every actuator 4 steps contracted, 4 relaxed)."""
+    env = gym.make(env_id, **kwargs).unwrapped
+    env.reset(seed=seed)
+    wave = np.array([-1.0] * 4 + [1.0] * 4, dtype=np.float32)
+    info: dict[str, Any] = {}
+    for k in range(EPISODE_STEPS):
+        *_, info = env.step(np.full(env.action_space.shape, wave[k % 8]))
+    return 1e3 * info["forward_distance"] / (EPISODE_STEPS * env.dt)
+
+
+def oracle_actions(env_id: str, seed: int, kwargs: dict[str, Any], horizon: int,
+                   average: int) -> tuple[float, np.ndarray]:
+    """Speed (mm/s) of the oracle on episode ``seed`` of ``env_id`` (see the module), and
+    the actions it played (EPISODE_STEPS, 2n)."""
+    real = gym.make(env_id, **kwargs).unwrapped
+    real.reset(seed=seed)
+    params = real.robots.params
+    n = params.n_segments
+    patterns = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
+    K = len(patterns)
+    # no time limit on the candidates: their steps count on from the real robot's
+    vec = gym.make_vec(env_id, num_envs=K, vectorization_mode="vector_entry_point",
+                       max_episode_steps=10 ** 9, **kwargs).unwrapped
+    vec.reset(seed=[seed] * K)
+    info: dict[str, Any] = {}
+    played = np.empty((EPISODE_STEPS, 2 * n), dtype=np.float32)
+    for k in range(EPISODE_STEPS):
+        check = copy.deepcopy(real)  # the independent replay of candidate k mod K
+        copy_robot(vec._robots, real.robots)
+        command = patterns.copy()
+        score = np.zeros(K)
+        for j in range(horizon):
+            if j > 0:
+                command = stroke_rule(vec._robots.s, command, params)
+            obs, *_, cinfo = vec.step(np.repeat(command, 2, axis=1).astype(np.float32))
+            if j == 0:
+                first_obs = obs.copy()
+            if j >= horizon - average:
+                score += cinfo["forward_distance"]
+        other = k % K
+        check_obs, *_ = check.step(np.repeat(patterns[other], 2).astype(np.float32))
+        if not np.array_equal(check_obs, first_obs[other]):
+            raise RuntimeError(f"candidate {other} does not replay a copy of the real robot: "
+                               "copy_robot misses part of the state")
+        b = int(np.argmax(score))
+        played[k] = np.repeat(patterns[b], 2)
+        real_obs, *_, info = real.step(played[k])
+        if not np.array_equal(real_obs, first_obs[b]):
+            raise RuntimeError("a candidate robot does not replay the real one: copy_robot "
+                               "misses part of the state")
+    return 1e3 * info["forward_distance"] / (EPISODE_STEPS * real.dt), played
+
+
+def replay_speed(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.ndarray,
+                 physics_dt_factor: float) -> float:
+    """Speed (mm/s) of ``actions`` replayed open loop on episode ``seed`` with the physics
+    step times ``physics_dt_factor``."""
+    params = RobotParams.default()
+    params = params.replace(physics_dt=params.physics_dt * physics_dt_factor)
+    env = gym.make(env_id, params=params, **kwargs).unwrapped
+    env.reset(seed=seed)
+    info: dict[str, Any] = {}
+    for a in actions:
+        *_, info = env.step(a)
+    return 1e3 * info["forward_distance"] / (len(actions) * env.dt)
+
+
+def _seeds(text: str) -> list[int]:
+    if text == "none":
+        return []
+    lo, _, hi = text.partition("-")
+    return list(range(int(lo), int(hi or lo) + 1))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--floors", default="0-19", help="StraightTerrain-v0 reset seeds, A-B, or none")
+    ap.add_argument("--families", action="store_true",
+                    help="also the floor families of robustness.py (episode seeds 0-7)")
+    ap.add_argument("--horizon", type=int, default=16, help="control steps simulated ahead")
+    ap.add_argument("--average", type=int, default=8,
+                    help="score: the mean progress over the horizon's last this many steps")
+    args = ap.parse_args()
+    if not 1 <= args.average <= args.horizon:
+        raise SystemExit(f"--average must be in [1, --horizon = {args.horizon}], got {args.average}")
+    cases = [("StraightTerrain-v0", "earthworm_gym/StraightTerrain-v0", s, {})
+             for s in _seeds(args.floors)]
+    if args.families:
+        cases += [(name, "earthworm_gym/Straight-v0", s, {"terrain": spec})
+                  for name, spec in FAMILIES.items() for s in (range(1) if spec is None else range(8))]
+    print(f"horizon {args.horizon} steps, score averaged over the last {args.average}\n")
+    print("| floors | seed | square wave (mm/s) | oracle (mm/s) | oracle / square wave | "
+          "its actions at a quarter physics step (mm/s) | wall s |")
+    print("|---|---|---|---|---|---|---|")
+    by_family: dict[str, list[tuple[float, float]]] = {}
+    for name, env_id, seed, kwargs in cases:
+        t0 = time.perf_counter()
+        sq = square_wave_speed(env_id, seed, kwargs)
+        mpc, actions = oracle_actions(env_id, seed, kwargs, args.horizon, args.average)
+        quarter = replay_speed(env_id, seed, kwargs, actions, 0.25)
+        by_family.setdefault(name, []).append((sq, mpc, quarter))
+        print(f"| {name} | {seed} | {sq:.2f} | {mpc:.2f} | {mpc / sq:.4f} | {quarter:.2f} | "
+              f"{time.perf_counter() - t0:.0f} |", flush=True)
+    print("\n| floors | episodes | square wave, mean | oracle, mean | ratio of means | "
+          "episodes the oracle is faster | its actions at a quarter step, mean | episodes "
+          "changing by more than 2 % |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, rows in by_family.items():
+        sq, mpc, quarter = np.array(rows).T
+        moved = int((np.abs(quarter / mpc - 1.0) > 0.02).sum())
+        print(f"| {name} | {len(rows)} | {sq.mean():.2f} | {mpc.mean():.2f} | "
+              f"{mpc.mean() / sq.mean():.4f} | {int((mpc > sq).sum())} | {quarter.mean():.2f} | "
+              f"{moved} |")
+
+
+if __name__ == "__main__":
+    main()
