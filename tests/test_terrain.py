@@ -450,11 +450,13 @@ def test_a_drawn_floor_moves_the_robot_as_its_explicit_grid_does(gen):
 
 
 # ----------------------------------------------------------------------------- environments
-def test_seeded_terrain_resampling_is_repeatable_and_vector_equals_single():
+@pytest.mark.parametrize("extra", [{}, {"observe_floor": True, "observation_history": 2}])
+def test_seeded_terrain_resampling_is_repeatable_and_vector_equals_single(extra):
     """Each robot draws its field per episode from its own seeded generator: the vector
     environment equals single environments seeded s, s + 1, ... through time-limit resets
-    (observations, rewards, infos with the factors under the plates), and reruns repeat."""
-    kw = {"terrain": {"kind": "mixture", "of": ["patches", "stripes"]}}
+    (observations, rewards, infos with the factors under the plates), and reruns repeat;
+    also with the floor observed (``observe_floor``) over a history of frames."""
+    kw = {"terrain": {"kind": "mixture", "of": ["patches", "stripes"]}, **extra}
     n, limit = 3, 10
     fields = []
     for _ in range(2):
@@ -497,3 +499,42 @@ def test_terrain_changes_the_motion_and_shows_in_info_and_render():
     flat.close()
     # the gap's colour fills the background where the flat floor shows its own
     assert (frame[5, 5] == (60, 60, 60)).all() and not (flat_frame[5, 5] == (60, 60, 60)).all()
+
+
+# ----------------------------------------------------------------------------- observe_floor
+def test_observe_floor_adds_the_factors_under_the_plates():
+    """``observe_floor=True``: the observation ends with the factor under each plate (the
+    info's ``friction_factor_*`` as float32), at the reset and every step; every other
+    column is the plain environment's, bit for bit; on the flat floor the factors are 1."""
+    n = P.n_segments
+    plain = gym.make("earthworm_gym/StraightTerrain-v0")
+    sensed = gym.make("earthworm_gym/StraightTerrain-v0", observe_floor=True)
+    names = sensed.unwrapped.observation_names
+    assert names[-(n + 1):] == tuple(f"floor_{i}" for i in range(1, n + 2))
+    assert sensed.observation_space.shape == (plain.observation_space.shape[0] + n + 1,)
+    assert np.all(sensed.observation_space.low[-(n + 1):] == 0.0)
+    rng = np.random.default_rng(4)
+    (o0, i0), (o1, i1) = plain.reset(seed=5), sensed.reset(seed=5)
+    factors_seen = set()
+    for _ in range(40):
+        floor = np.array([i1[f"friction_factor_{k}"] for k in range(1, n + 2)], np.float32)
+        np.testing.assert_array_equal(o1[-(n + 1):], floor)
+        np.testing.assert_array_equal(o1[:-(n + 1)], o0)
+        assert sensed.observation_space.contains(o1)
+        factors_seen.update(floor.tolist())
+        action = rng.uniform(-1, 1, plain.action_space.shape).astype(np.float32)
+        o0, r0, *_, i0 = plain.step(action)
+        o1, r1, *_, i1 = sensed.step(action)
+        assert r0 == r1
+    assert len(factors_seen) > 1  # the floor did vary under the plates
+    flat = gym.make("earthworm_gym/Straight-v0", observe_floor=True)
+    obs, _ = flat.reset(seed=0)
+    np.testing.assert_array_equal(obs[-(n + 1):], np.ones(n + 1, np.float32))
+    obs, *_ = flat.step(flat.action_space.sample())
+    np.testing.assert_array_equal(obs[-(n + 1):], np.ones(n + 1, np.float32))
+
+
+@pytest.mark.parametrize("value", ["yes", 1, None])
+def test_observe_floor_must_be_a_bool(value):
+    with pytest.raises(ValueError, match="observe_floor"):
+        StraightEnv(observe_floor=value)

@@ -56,10 +56,12 @@ COMMON_DOC = r"""
     | next 2 (3) | `sin(2 pi t / T)`, `cos(2 pi t / T)`, t the episode time | [-1, 1] | - |
     | next 2 (4) | head plate x, y | R | m |
     | next 2 (4) | sin, cos of the head heading | [-1, 1] | - |
+    | next n+1 (5) | friction factor of the floor under each plate, head first | [0, inf) | - |
 
     (1) order `a_1, b_1, ..., a_n, b_n`; -1 fully contracted, +1 relaxed.
     (2) > 0: the segment bends left (its right actuator is the longer).
     (3) only with `gait_clock_period=T`. (4) only with `include_pose=True`.
+    (5) only with `observe_floor=True` (1 on the flat floor; a privileged sensor).
     With `observation_history=k` the observation is the last k of these frames, oldest
     first (`Box` of k D columns).
     The body length is `params.body_length = n l_max` (0.6 m by default).

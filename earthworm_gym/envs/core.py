@@ -268,6 +268,7 @@ class RobotBatch:
         self.ctrl_cost_weight = options.ctrl_cost_weight
         self.gait_clock_period = options.gait_clock_period
         self.include_pose = options.include_pose
+        self.observe_floor = options.observe_floor
         self.history = options.observation_history
         self.trail_length = options.drawn_trail_length
 
@@ -415,6 +416,8 @@ class RobotBatch:
         if self.include_pose:
             cols += [("head_x", -inf, inf), ("head_y", -inf, inf), ("heading_sin", -1.0, 1.0),
                      ("heading_cos", -1.0, 1.0)]
+        if self.observe_floor:
+            cols += [(f"floor_{i}", 0.0, inf) for i in range(1, n + 2)]
         return tuple(cols)
 
     @property
@@ -450,7 +453,8 @@ class RobotBatch:
         ``info`` and ``reward`` are written into when given, else fresh. After a reset only
         the observation and the pose and task columns of the info are meaningful."""
         k = len(rows)
-        obs = np.empty((k, self._obs_dim), dtype=np.float32)
+        n_floor = self.n_segments + 1 if self.observe_floor else 0  # appended below
+        obs = np.empty((k, self._obs_dim - n_floor), dtype=np.float32)
         if info is None:
             info = np.empty((k, len(self.info_keys)))
         if reward is None:
@@ -470,6 +474,10 @@ class RobotBatch:
                  self._change_sq, self.global_step, self.episode_start, self._terms,
                  task.goal_obs, task_info, self._scales, self._clock_factor,
                  self.gait_clock_period is not None, self.include_pose, obs, info, reward)
+        if n_floor:  # the factors under the plates, as read after the step (1: flat floor)
+            floor = np.ones((len(rows), n_floor), dtype=np.float32) \
+                if self.plate_friction is None else self.plate_friction[rows].astype(np.float32)
+            obs = np.concatenate([obs, floor], axis=1)
         return obs, info, reward
 
     def _info_arrays(self, info: np.ndarray, columns: np.ndarray | None = None

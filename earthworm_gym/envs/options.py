@@ -14,6 +14,8 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from .. import checks
 from ..faults import faults_from_spec
 from ..params import RobotParams
@@ -116,6 +118,10 @@ class EnvOptions:
         "float or None", "add a gait clock of this period to the observation, s"))
     include_pose: bool = dataclasses.field(default=False, metadata=_doc(
         "bool", "add head x, y and the sin and cos of its heading to the observation"))
+    observe_floor: bool = dataclasses.field(default=False, metadata=_doc(
+        "bool", "add the friction factor under each plate to the observation (`floor_1..N`, "
+                "N = n + 1 plates, head first; 1 on the flat floor): a privileged floor "
+                "sensor, what a real robot would have to estimate from its plates' slip"))
     observation_history: int = dataclasses.field(default=1, metadata=_doc(
         "int", "the observation is the last k frames, oldest first (k D columns; an "
                "episode's first frames repeat its reset frame; the newest frame keeps the "
@@ -156,6 +162,9 @@ class EnvOptions:
             set_(self, "gait_clock_period", checks.positive("gait_clock_period",
                                                             self.gait_clock_period))
         set_(self, "include_pose", bool(self.include_pose))
+        if not isinstance(self.observe_floor, (bool, np.bool_)):
+            raise ValueError(f"observe_floor = {self.observe_floor!r}: must be True or False")
+        set_(self, "observe_floor", bool(self.observe_floor))
         set_(self, "observation_history", checks.integer(
             "observation_history", self.observation_history, low=1, high=64))
         for name in ("render_width", "render_height"):
