@@ -1,6 +1,7 @@
 """What could feedback gain on uneven floors? A model-predictive oracle against the square wave.
 
     python benchmarks/terrain_oracle.py [--floors 0-19] [--families] [--horizon 16] [--average 8]
+        [--refine N]
 
 Issue 23 item 4 asks learned control to beat the best open-loop gait on StraightTerrain-v0's
 floors by 5 % (IQM) and on gaps by 10 %. This script measures how much any feedback could
@@ -18,15 +19,18 @@ with full knowledge gains.
 
 The candidates run as one native vector environment of 2^n robots, each a copy of the real
 robot (every per-robot state array of the batch and its task). The copy is checked at every
-step, bit for bit, or the script stops: the candidate the oracle plays must give the real
-robot's next observation, and another candidate (in turn) the observation that a deep copy
-of the real environment gives under its pattern.
+step, bit for bit, or the script stops: after its first step, the candidate the oracle plays
+must equal the real robot after its step, and another candidate (in turn) a deep copy of
+the real environment stepped with its pattern: the observation, the forward distance, and
+the body, actuator-plan, friction warm-start and target arrays.
 
 Floors: ``--floors`` StraightTerrain-v0 episodes (its reset seeds, 0-19 its evaluation
 floors); ``--families`` also Straight-v0 on the floor families of
 ``benchmarks/robustness.py --terrain`` at their strongest severities (stripes across 0.9,
 patches 0.9, gaps 0.2 and 0.3 m), its episode seeds 0-7, and the flat floor. 30 s
-episodes; speed = centre of mass along the goal / 30 s, the tasks' metric.
+episodes; speed = centre of mass along the goal / 30 s, the tasks' metric. ``--refine N``
+also runs a local search of N candidates over each episode's whole action sequence from the
+oracle's (:func:`refine`).
 """
 
 from __future__ import annotations
@@ -76,16 +80,26 @@ def copy_robot(dst: Any, src: Any) -> None:
     per-robot array of the batch and of its task (first axis the robot), and the step
     counter. The index arrays are left as they are: ``_all`` (every robot's row) and
     ``field_of`` (with a floor generator each robot reads its own row of ``grids``, which
-    is copied)."""
+    is copied). Lists (the robots' generators, floor draws and faults) are not: the
+    candidates were reset with the real robot's seed, so they hold its floor already, and
+    they never reset. A per-robot array whose shape differs raises."""
     for d, s in ((dst, src), (dst.task, src.task)):
         for name, value in vars(s).items():
             target = vars(d).get(name)
-            if name in ("_all", "field_of") or not isinstance(value, np.ndarray) or value.ndim == 0:
+            if name in ("_all", "field_of") or not isinstance(value, np.ndarray) or \
+                    value.ndim == 0 or value.shape[0] != 1:
                 continue
-            if value.shape[0] == 1 and isinstance(target, np.ndarray) and \
-                    target.shape == (dst.num_robots, *value.shape[1:]):
-                target[...] = value
+            if not isinstance(target, np.ndarray) or \
+                    target.shape != (dst.num_robots, *value.shape[1:]):
+                raise RuntimeError(f"copy_robot: {name} has shape {value.shape} in the real "
+                                   f"robot's batch and {getattr(target, 'shape', None)} in the "
+                                   "candidates'")
+            target[...] = value
     dst.global_step = src.global_step
+
+
+#: The float64 state compared, besides the observation, between a candidate and its replay.
+CHECKED_STATE = ("body", "plan", "contact", "targets")
 
 
 def square_wave_speed(env_id: str, seed: int, kwargs: dict[str, Any]) -> float:
@@ -124,22 +138,31 @@ def oracle_actions(env_id: str, seed: int, kwargs: dict[str, Any], horizon: int,
             if j > 0:
                 command = stroke_rule(vec._robots.s, command, params)
             obs, *_, cinfo = vec.step(np.repeat(command, 2, axis=1).astype(np.float32))
-            if j == 0:
-                first_obs = obs.copy()
+            if j == 0:  # what each candidate's first step gave, to check its replays
+                first = {"obs": obs.copy(), "forward_distance": cinfo["forward_distance"].copy(),
+                         **{k: getattr(vec._robots, k).copy() for k in CHECKED_STATE}}
             if j >= horizon - average:
                 score += cinfo["forward_distance"]
         other = k % K
-        check_obs, *_ = check.step(np.repeat(patterns[other], 2).astype(np.float32))
-        if not np.array_equal(check_obs, first_obs[other]):
-            raise RuntimeError(f"candidate {other} does not replay a copy of the real robot: "
-                               "copy_robot misses part of the state")
+        check_obs, *_, check_info = check.step(np.repeat(patterns[other], 2).astype(np.float32))
+        _check_replay(first, other, check_obs, check_info, check.robots, "a deep copy of it")
         b = int(np.argmax(score))
         played[k] = np.repeat(patterns[b], 2)
         real_obs, *_, info = real.step(played[k])
-        if not np.array_equal(real_obs, first_obs[b]):
-            raise RuntimeError("a candidate robot does not replay the real one: copy_robot "
-                               "misses part of the state")
+        _check_replay(first, b, real_obs, info, real.robots, "the real robot")
     return 1e3 * info["forward_distance"] / (EPISODE_STEPS * real.dt), played
+
+
+def _check_replay(first: dict[str, np.ndarray], row: int, obs: np.ndarray, info: dict,
+                  robots: Any, what: str) -> None:
+    """Raise unless ``robots`` (one robot) after its step equals candidate ``row`` after its
+    first step, bit for bit: observation, forward distance and :data:`CHECKED_STATE`."""
+    same = np.array_equal(obs, first["obs"][row]) and \
+        info["forward_distance"] == first["forward_distance"][row] and \
+        all(np.array_equal(getattr(robots, k)[0], first[k][row]) for k in CHECKED_STATE)
+    if not same:
+        raise RuntimeError(f"candidate {row} does not replay {what}: copy_robot misses part "
+                           "of the state")
 
 
 def replay_speed(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.ndarray,
@@ -154,6 +177,35 @@ def replay_speed(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.nda
     for a in actions:
         *_, info = env.step(a)
     return 1e3 * info["forward_distance"] / (len(actions) * env.dt)
+
+
+def refine(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.ndarray,
+           iterations: int) -> float:
+    """Speed (mm/s) after a (1+1) local search over the whole episode's action sequence,
+    from ``actions`` (the oracle's): each candidate reverses the commands of 1 to 6 random
+    segments (left = right) over 1 to 8 consecutive control steps, kept if faster. An
+    estimate of how far the oracle is from the best sequence near its own."""
+    env = gym.make(env_id, **kwargs).unwrapped
+    n = env.robots.n_segments
+
+    def speed(seq: np.ndarray) -> float:
+        env.reset(seed=seed)
+        info: dict[str, Any] = {}
+        for a in seq:
+            *_, info = env.step(np.repeat(a, 2).astype(np.float32))
+        return 1e3 * info["forward_distance"] / (len(seq) * env.dt)
+
+    rng = np.random.default_rng(0)
+    best_seq = actions[:, ::2].astype(np.float64)
+    best = speed(best_seq)
+    for _ in range(iterations):
+        cand = best_seq.copy()
+        k, width = rng.integers(0, len(cand)), rng.integers(1, 9)
+        cand[k:k + width, rng.integers(0, n, rng.integers(1, n + 1))] *= -1.0
+        value = speed(cand)
+        if value > best:
+            best, best_seq = value, cand
+    return best
 
 
 def _seeds(text: str) -> list[int]:
@@ -171,7 +223,11 @@ def main() -> None:
     ap.add_argument("--horizon", type=int, default=16, help="control steps simulated ahead")
     ap.add_argument("--average", type=int, default=8,
                     help="score: the mean progress over the horizon's last this many steps")
+    ap.add_argument("--refine", type=int, default=0, metavar="N",
+                    help="also search N candidates around each episode's oracle sequence")
     args = ap.parse_args()
+    if args.refine < 0:
+        raise SystemExit(f"--refine must be >= 0, got {args.refine}")
     if not 1 <= args.average <= args.horizon:
         raise SystemExit(f"--average must be in [1, --horizon = {args.horizon}], got {args.average}")
     cases = [("StraightTerrain-v0", "earthworm_gym/StraightTerrain-v0", s, {})
@@ -190,8 +246,12 @@ def main() -> None:
         mpc, actions = oracle_actions(env_id, seed, kwargs, args.horizon, args.average)
         quarter = replay_speed(env_id, seed, kwargs, actions, 0.25)
         by_family.setdefault(name, []).append((sq, mpc, quarter))
-        print(f"| {name} | {seed} | {sq:.2f} | {mpc:.2f} | {mpc / sq:.4f} | {quarter:.2f} | "
-              f"{time.perf_counter() - t0:.0f} |", flush=True)
+        refined = ""
+        if args.refine:
+            best = refine(env_id, seed, kwargs, actions, args.refine)
+            refined = f" (searched around it: {best:.2f}, {best / sq:.4f})"
+        print(f"| {name} | {seed} | {sq:.2f} | {mpc:.2f}{refined} | {mpc / sq:.4f} | "
+              f"{quarter:.2f} | {time.perf_counter() - t0:.0f} |", flush=True)
     print("\n| floors | episodes | square wave, mean | oracle, mean | ratio of means | "
           "episodes the oracle is faster | its actions at a quarter step, mean | episodes "
           "changing by more than 2 % |")

@@ -3,7 +3,8 @@
 # (scale 2: any action), with less initial noise. What a model-predictive oracle that knows
 # the floor gains on these floors (benchmarks/terrain_oracle.py: 1.8 %, 4 % on stripes) is
 # information a policy without the floor does not have; this asks whether PPO finds it
-# when it has it. An experiment, not shipped (docs/results.md, "Robustness to terrain").
+# when it has it. An experiment, not shipped (docs/results.md, "With the floor observed,
+# PPO still stays below the gait").
 # python -m agents.train configs/ppo_straight_terrain_floor.yaml --seed 0
 env:
   id: earthworm_gym/StraightTerrain-v0

@@ -21,6 +21,7 @@ from earthworm_gym.physics.friction import (
     CODE_UNKNOWN,
     DIRECT_MIN_GRAM,
     STATUS_SMOOTHED,
+    STATUS_WARM,
     ZSCALE_FLOOR,
     _active_set,
     _project_few,
@@ -140,21 +141,25 @@ def test_warm_start_from_a_neighbouring_problem_gives_the_same_solution(straight
 
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(8))
 def test_a_row_set_free_over_a_gap_is_not_kept_once_it_has_friction(seed):
     """A warm start from a step over a gap: the rows of the plates that were over it are
     free (no friction, ``CODE_FREE``), and now they have friction again. The solve must not
-    accept them as free: it gives the cold solve's solution, the dual's, with no free row."""
+    accept them as free: it gives the cold solve's solution, the dual's, with no free row.
+    Seeds 6 and 7 leave one plate's gap (two free rows), which the warm start's repairs
+    settle themselves; wider ones may leave that to the polish."""
     rng = np.random.default_rng(100 + seed)
     A, b, hi, lo, zstar = random_problem(rng, seed % 2 == 0, SPEEDS[seed % len(SPEEDS)])
-    over = np.repeat(rng.random(7) < 0.5, 2)  # the plates that were over the gap
-    over[2 * (seed % 7):2 * (seed % 7) + 2] = True
+    over = np.repeat(rng.random(7) < 0.5, 2) if seed < 6 else np.zeros(14, dtype=bool)
+    over[2 * (seed % 7):2 * (seed % 7) + 2] = True  # the plates that were over the gap
     gap_hi, gap_lo = np.where(over, 0.0, hi), np.where(over, 0.0, lo)
     _, _, code, lam = kernel_solve(A, b, gap_hi, gap_lo, zstar)
     assert np.all(code[over] == CODE_FREE)
     warm, status, code, lam = kernel_solve(A, b, hi, lo, zstar, code, lam)
     cold, _, _, _ = kernel_solve(A, b, hi, lo, zstar)
     assert status != STATUS_SMOOTHED and not np.any(code == CODE_FREE)
+    if seed >= 6:
+        assert status == STATUS_WARM
     scale = np.abs(zstar).max()
     np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12 * scale)
     np.testing.assert_allclose(warm, dual_solution(A, b, hi, lo, zstar), rtol=0,

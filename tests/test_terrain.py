@@ -128,21 +128,24 @@ def test_robot_over_a_gap_moves_freely():
         assert abs(inertia * traj.angular_velocity[k] + shape_momentum) < 1e-15
 
 
-@pytest.mark.parametrize("width", [0.2, 0.3])
-def test_plates_regain_friction_after_a_gap(width):
+@pytest.mark.parametrize("width, seed", [(0.2, 0), (0.3, 0), (0.3, 6)])
+def test_plates_regain_friction_after_a_gap(width, seed):
     """The square wave across a gap band: no friction row stays free (``CODE_FREE``, no
     friction) once its plate is off the gap, and beyond it the robot crawls at its
     flat-floor speed (the gap's last 10 s against the flat floor's, within 1 %). The warm
     start once carried the free rows off the gap: the robot then slid on frictionless
-    plates for the rest of the episode, at 113-116 mm/s instead of 145."""
+    plates for the rest of the episode, at 110-116 mm/s instead of about 142. (A row's code
+    is from the start of the control period's last physics step, the factor in info from
+    its end: a plate counts as off the gap when it was at the previous step's end too.)"""
     spec = {"kind": "gap", "width": (width, width), "distance": (0.3, 0.6),
             "orientation": "across"}
     n = P.n_segments
     speeds = []
     for terrain in (spec, None):
         env = gym.make("earthworm_gym/Straight-v0", terrain=terrain).unwrapped
-        env.reset(seed=0)
+        _, info = env.reset(seed=seed)
         distance, crossed = [], 0
+        previous = np.zeros(n + 1)
         for k in range(300):
             *_, info = env.step(np.full(2 * n, -1.0 if k % 8 < 4 else 1.0, dtype=np.float32))
             distance.append(info["forward_distance"])
@@ -151,7 +154,9 @@ def test_plates_regain_friction_after_a_gap(width):
             factors = np.array([info[f"friction_factor_{i}"] for i in range(1, n + 2)])
             codes = env.robots.contact[0, :2 * (n + 1)]
             crossed += bool(np.any(factors == 0.0))
-            assert not np.any((codes == CODE_FREE) & (np.repeat(factors, 2) > 0.0)), k
+            off_gap = np.repeat((factors > 0.0) & (previous > 0.0), 2)
+            assert not np.any((codes == CODE_FREE) & off_gap), k
+            previous = factors
         assert terrain is None or crossed > 0  # the robot did cross the gap
         speeds.append((distance[-1] - distance[199]) / 10.0)
     assert abs(speeds[0] / speeds[1] - 1.0) < 0.01, speeds

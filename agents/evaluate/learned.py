@@ -27,7 +27,7 @@ DROPPED_ENV_KWARGS = ("randomize_friction", "randomize_mass", "randomize_actuato
 #: The environment arguments a learned policy brings from its training config that only add
 #: observation columns: an evaluation that runs its own episodes (physics, floors, faults)
 #: passes these to each policy's environment, and nothing else of the config.
-OBSERVATION_KWARGS = ("gait_clock_period", "include_pose", "observation_history")
+OBSERVATION_KWARGS = ("gait_clock_period", "include_pose", "observation_history", "observe_floor")
 
 
 class LearnedPolicy:
