@@ -43,21 +43,20 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from robustness import TERRAINS  # benchmarks/robustness.py, beside this script
 
 import earthworm_gym  # noqa: F401  (registers the ids)
 from earthworm_gym import RobotParams
 
 EPISODE_STEPS = 300  # 30 s at the registered 0.1 s control period
 REVERSE_AT = 0.1  # the stroke-complete rule reverses within this fraction of the stroke's end
-FAMILIES = {  # benchmarks/robustness.py's floors at their strongest severities
+#: benchmarks/robustness.py's floors (TERRAINS), at their strongest severities
+FAMILIES = {
     "flat": None,
-    "patches 0.9": {"kind": "patches", "density": 1.0, "factor": (0.1, 1.9)},
-    "stripes across 0.9": {"kind": "stripes", "width": 0.3, "factors": (0.1, 1.9),
-                           "orientation": "across"},
-    "gap 0.2 m": {"kind": "gap", "width": (0.2, 0.2), "distance": (0.3, 0.6),
-                  "orientation": "across"},
-    "gap 0.3 m": {"kind": "gap", "width": (0.3, 0.3), "distance": (0.3, 0.6),
-                  "orientation": "across"},
+    "patches 0.9": TERRAINS["patches"][2](0.9),
+    "stripes across 0.9": TERRAINS["stripes across"][2](0.9),
+    "gap 0.2 m": TERRAINS["gap (width, m)"][2](0.2),
+    "gap 0.3 m": TERRAINS["gap (width, m)"][2](0.3),
 }
 
 
@@ -102,15 +101,21 @@ def copy_robot(dst: Any, src: Any) -> None:
 CHECKED_STATE = ("body", "plan", "contact", "targets")
 
 
+def episode_speed(env: Any, seed: int, actions: np.ndarray) -> float:
+    """Speed (mm/s) of ``actions`` (T, 2n) played open loop from ``env``'s reset with
+    ``seed``: the centre of mass along the goal / (T dt)."""
+    env.reset(seed=seed)
+    info: dict[str, Any] = {}
+    for a in actions:
+        *_, info = env.step(a)
+    return 1e3 * info["forward_distance"] / (len(actions) * env.dt)
+
+
 def square_wave_speed(env_id: str, seed: int, kwargs: dict[str, Any]) -> float:
     """Speed (mm/s) of the 0.8 s square wave (every actuator 4 steps contracted, 4 relaxed)."""
     env = gym.make(env_id, **kwargs).unwrapped
-    env.reset(seed=seed)
-    wave = np.array([-1.0] * 4 + [1.0] * 4, dtype=np.float32)
-    info: dict[str, Any] = {}
-    for k in range(EPISODE_STEPS):
-        *_, info = env.step(np.full(env.action_space.shape, wave[k % 8]))
-    return 1e3 * info["forward_distance"] / (EPISODE_STEPS * env.dt)
+    wave = np.where(np.arange(EPISODE_STEPS) % 8 < 4, -1.0, 1.0).astype(np.float32)
+    return episode_speed(env, seed, np.repeat(wave[:, None], env.action_space.shape[0], axis=1))
 
 
 def oracle_actions(env_id: str, seed: int, kwargs: dict[str, Any], horizon: int,
@@ -140,7 +145,7 @@ def oracle_actions(env_id: str, seed: int, kwargs: dict[str, Any], horizon: int,
             obs, *_, cinfo = vec.step(np.repeat(command, 2, axis=1).astype(np.float32))
             if j == 0:  # what each candidate's first step gave, to check its replays
                 first = {"obs": obs.copy(), "forward_distance": cinfo["forward_distance"].copy(),
-                         **{k: getattr(vec._robots, k).copy() for k in CHECKED_STATE}}
+                         **{name: getattr(vec._robots, name).copy() for name in CHECKED_STATE}}
             if j >= horizon - average:
                 score += cinfo["forward_distance"]
         other = k % K
@@ -171,12 +176,7 @@ def replay_speed(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.nda
     step times ``physics_dt_factor``."""
     params = RobotParams.default()
     params = params.replace(physics_dt=params.physics_dt * physics_dt_factor)
-    env = gym.make(env_id, params=params, **kwargs).unwrapped
-    env.reset(seed=seed)
-    info: dict[str, Any] = {}
-    for a in actions:
-        *_, info = env.step(a)
-    return 1e3 * info["forward_distance"] / (len(actions) * env.dt)
+    return episode_speed(gym.make(env_id, params=params, **kwargs).unwrapped, seed, actions)
 
 
 def refine(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.ndarray,
@@ -188,12 +188,8 @@ def refine(env_id: str, seed: int, kwargs: dict[str, Any], actions: np.ndarray,
     env = gym.make(env_id, **kwargs).unwrapped
     n = env.robots.n_segments
 
-    def speed(seq: np.ndarray) -> float:
-        env.reset(seed=seed)
-        info: dict[str, Any] = {}
-        for a in seq:
-            *_, info = env.step(np.repeat(a, 2).astype(np.float32))
-        return 1e3 * info["forward_distance"] / (len(seq) * env.dt)
+    def speed(seq: np.ndarray) -> float:  # per-segment commands (T, n), left = right
+        return episode_speed(env, seed, np.repeat(seq, 2, axis=1).astype(np.float32))
 
     rng = np.random.default_rng(0)
     best_seq = actions[:, ::2].astype(np.float64)

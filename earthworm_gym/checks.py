@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "boolean",
     "finite_real",
     "integer",
     "is_integer",
@@ -36,6 +37,13 @@ def is_real(value: Any) -> bool:
 def is_integer(value: Any) -> bool:
     """True for an int (Python or NumPy), False for a bool or anything else."""
     return isinstance(value, _INT_TYPES) and not isinstance(value, (bool, np.bool_))
+
+
+def boolean(name: str, value: Any) -> bool:
+    """``value`` as a bool: True or False (Python or NumPy), nothing else."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} = {value!r}: must be True or False")
+    return bool(value)
 
 
 def finite_real(name: str, value: Any) -> float:

@@ -14,8 +14,6 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
 from .. import checks
 from ..faults import faults_from_spec
 from ..params import RobotParams
@@ -162,9 +160,7 @@ class EnvOptions:
             set_(self, "gait_clock_period", checks.positive("gait_clock_period",
                                                             self.gait_clock_period))
         set_(self, "include_pose", bool(self.include_pose))
-        if not isinstance(self.observe_floor, (bool, np.bool_)):
-            raise ValueError(f"observe_floor = {self.observe_floor!r}: must be True or False")
-        set_(self, "observe_floor", bool(self.observe_floor))
+        set_(self, "observe_floor", checks.boolean("observe_floor", self.observe_floor))
         set_(self, "observation_history", checks.integer(
             "observation_history", self.observation_history, low=1, high=64))
         for name in ("render_width", "render_height"):
