@@ -17,12 +17,13 @@ the state through the simulator), so it is not a baseline a policy could match; 
 greedy over a short horizon, it is not the optimum either: a lower bound on what feedback
 with full knowledge gains.
 
-The candidates run as one native vector environment of 2^n robots, each a copy of the real
-robot (every per-robot state array of the batch and its task). The copy is checked at every
-step, bit for bit, or the script stops: after its first step, the candidate the oracle plays
-must equal the real robot after its step, and another candidate (in turn) a deep copy of
-the real environment stepped with its pattern: the observation, the forward distance, and
-the body, actuator-plan, friction warm-start and target arrays.
+The candidates run as one native vector environment of 2^n robots, each given the real
+robot's state at every step (``vec.set_state(j, real.get_state())``, docs/environments.md,
+"Saving and restoring a state"). The copy is checked at every step, bit for bit, or the
+script stops: after its first step, the candidate the oracle plays must equal the real robot
+after its step, and another candidate (in turn) a deep copy of the real environment stepped
+with its pattern: the observation, the forward distance, and the body, actuator-plan,
+friction warm-start and target arrays.
 
 Floors: ``--floors`` StraightTerrain-v0 episodes (its reset seeds, 0-19 its evaluation
 floors); ``--families`` also Straight-v0 on the floor families of
@@ -74,29 +75,6 @@ def stroke_rule(s: np.ndarray, command: np.ndarray, params: RobotParams) -> np.n
     return out
 
 
-def copy_robot(dst: Any, src: Any) -> None:
-    """Every robot of the batch ``dst`` becomes a copy of ``src``'s only robot: each
-    per-robot array of the batch and of its task (first axis the robot), and the step
-    counter. The index arrays are left as they are: ``_all`` (every robot's row) and
-    ``field_of`` (with a floor generator each robot reads its own row of ``grids``, which
-    is copied). Lists (the robots' generators, floor draws and faults) are not: the
-    candidates were reset with the real robot's seed, so they hold its floor already, and
-    they never reset. A per-robot array whose shape differs raises."""
-    for d, s in ((dst, src), (dst.task, src.task)):
-        for name, value in vars(s).items():
-            target = vars(d).get(name)
-            if name in ("_all", "field_of") or not isinstance(value, np.ndarray) or \
-                    value.ndim == 0 or value.shape[0] != 1:
-                continue
-            if not isinstance(target, np.ndarray) or \
-                    target.shape != (dst.num_robots, *value.shape[1:]):
-                raise RuntimeError(f"copy_robot: {name} has shape {value.shape} in the real "
-                                   f"robot's batch and {getattr(target, 'shape', None)} in the "
-                                   "candidates'")
-            target[...] = value
-    dst.global_step = src.global_step
-
-
 #: The float64 state compared, besides the observation, between a candidate and its replay.
 CHECKED_STATE = ("body", "plan", "contact", "targets")
 
@@ -136,16 +114,18 @@ def oracle_actions(env_id: str, seed: int, kwargs: dict[str, Any], horizon: int,
     played = np.empty((EPISODE_STEPS, 2 * n), dtype=np.float32)
     for k in range(EPISODE_STEPS):
         check = copy.deepcopy(real)  # the independent replay of candidate k mod K
-        copy_robot(vec._robots, real.robots)
+        state = real.get_state()
+        for j in range(K):
+            vec.set_state(j, state)
         command = patterns.copy()
         score = np.zeros(K)
         for j in range(horizon):
             if j > 0:
-                command = stroke_rule(vec._robots.s, command, params)
+                command = stroke_rule(vec.robots.s, command, params)
             obs, *_, cinfo = vec.step(np.repeat(command, 2, axis=1).astype(np.float32))
             if j == 0:  # what each candidate's first step gave, to check its replays
                 first = {"obs": obs.copy(), "forward_distance": cinfo["forward_distance"].copy(),
-                         **{name: getattr(vec._robots, name).copy() for name in CHECKED_STATE}}
+                         **{name: getattr(vec.robots, name).copy() for name in CHECKED_STATE}}
             if j >= horizon - average:
                 score += cinfo["forward_distance"]
         other = k % K
@@ -166,7 +146,7 @@ def _check_replay(first: dict[str, np.ndarray], row: int, obs: np.ndarray, info:
         info["forward_distance"] == first["forward_distance"][row] and \
         all(np.array_equal(getattr(robots, k)[0], first[k][row]) for k in CHECKED_STATE)
     if not same:
-        raise RuntimeError(f"candidate {row} does not replay {what}: copy_robot misses part "
+        raise RuntimeError(f"candidate {row} does not replay {what}: set_state misses part "
                            "of the state")
 
 

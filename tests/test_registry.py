@@ -79,6 +79,7 @@ class StayTask(Task):
     reward_terms = ("reward_drift",)
     info_columns = (("drift", float), ("is_success", bool))
     reset_options = ("origin",)
+    state_fields = ("origin",)  # per-robot goal state: what get_state / set_state copy
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  radius: float = 0.01) -> None:
@@ -182,6 +183,24 @@ def test_the_extra_task_steps_single_and_vectorised_alike():
     assert info["drift"] > 0.0
     assert reward == pytest.approx(info["reward_drift"] + info["reward_ctrl"])
     assert info["reward_drift"] == pytest.approx(-info["drift"] / singles[0].unwrapped.params.body_length)
+
+
+def test_the_extra_task_state_restores_bit_for_bit():
+    """Its declared state_fields are all a robot of it carries: a state taken from a
+    single environment, restored into robot 1 of a vector one, continues alike."""
+    env = gym.make(STAY.id).unwrapped
+    env.reset(seed=2, options={"origin": (0.01, -0.02)})
+    rng = np.random.default_rng(4)
+    for a in rng.uniform(-1, 1, (3, N_ACT)):
+        env.step(a)
+    vec = make_vec(STAY.id, 2).unwrapped
+    vec.reset(seed=8)
+    vec.set_state(1, env.get_state())
+    for a in rng.uniform(-1, 1, (5, N_ACT)):
+        obs, reward, *_ = env.step(a)
+        vobs, vreward, *_ = vec.step(np.stack([a, a]))
+        assert np.array_equal(obs, vobs[1]) and reward == vreward[1]
+    assert np.array_equal(vec.task.origin[1], [0.01, -0.02])
 
 
 def test_the_extra_task_pickles_single_and_vectorised():

@@ -539,7 +539,8 @@ def test_observe_floor_adds_the_factors_under_the_plates():
     np.testing.assert_array_equal(obs[-(n + 1):], np.ones(n + 1, np.float32))
 
 
+@pytest.mark.parametrize("field", ["observe_floor", "include_pose"])
 @pytest.mark.parametrize("value", ["yes", 1, None])
-def test_observe_floor_must_be_a_bool(value):
-    with pytest.raises(ValueError, match="observe_floor"):
-        StraightEnv(observe_floor=value)
+def test_observation_switches_must_be_bools(field, value):
+    with pytest.raises(ValueError, match=f"{field} = .*must be True or False"):
+        StraightEnv(**{field: value})

@@ -21,7 +21,7 @@ under its own name (read from the registry). The stable-baselines3 adapter is
 """
 
 from .base import EarthwormEnv
-from .core import RobotBatch, Task
+from .core import RobotBatch, RobotState, Task
 from .options import EnvOptions
 from .registration import (
     BUILTIN_ENTRIES,
@@ -56,6 +56,7 @@ __all__ = [
     "EnvOptions",
     "Evaluation",
     "RobotBatch",
+    "RobotState",
     "Task",
     "register_envs",
     "register_task",

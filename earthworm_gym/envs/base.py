@@ -18,7 +18,14 @@ import gymnasium as gym
 import numpy as np
 
 from ..params import RobotParams
-from .core import RobotBatch, Task, check_actions, check_reset_options, render_fps_for
+from .core import (
+    RobotBatch,
+    RobotState,
+    Task,
+    check_actions,
+    check_reset_options,
+    render_fps_for,
+)
 from .options import EnvOptions, options_table
 from .rendering import RobotRenderer
 
@@ -96,9 +103,11 @@ COMMON_DOC = r"""
     10 cm scale bar. `metadata["render_fps"]` is `1 / dt`. `"rgb_array"` works
     headless (`SDL_VIDEODRIVER=dummy` is set if unset).
 
-    ## Pickling
+    ## Pickling and saved states
     The environment pickles with its full state (the renderer is dropped and rebuilt
-    on the next `render`), so a copy continues bit-identically.
+    on the next `render`), so a copy continues bit-identically. `get_state()` copies the
+    robot's state and `set_state(state)` restores it, here or in another environment
+    made with the same arguments (docs/environments.md, "Saving and restoring a state").
 """
 
 
@@ -201,6 +210,25 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
             self.render()
         return (obs[0], reward.item(), robots._terminated.item(), False,
                 robots.info_scalars(info[0]))
+
+    def get_state(self) -> RobotState:
+        """A copy of the robot's whole state (:class:`~earthworm_gym.envs.core.RobotState`:
+        body, actuators, friction warm start, task, random generator, floor and fault),
+        for :meth:`set_state` here or in another environment built with the same
+        arguments (``gym.make`` with the same id and keywords), or in one robot of such a
+        vector environment. Call ``reset`` first. Wrappers' state (``TimeLimit``'s step
+        count) is not part of it."""
+        return self._robots.robot_state(0)
+
+    def set_state(self, state: RobotState) -> np.ndarray:
+        """Continue from ``state`` (:meth:`get_state`'s), bit for bit: the same actions then
+        give the same observations, rewards, infos and later resets as they gave after
+        the state was taken. Returns the observation at that state. A state this
+        environment cannot hold (another task, robot or set of options) raises
+        ``ValueError`` naming the field, and changes nothing."""
+        obs = self._robots.set_robot_state(0, state)
+        self._np_random = self._robots.rngs[0]  # the env's generator is the robot's
+        return obs
 
     def render(self) -> np.ndarray | None:
         """A frame (``rgb_array``: ``(render_height, render_width, 3)`` uint8) or None."""

@@ -27,8 +27,10 @@ SI units; angles in rad, counter-clockwise positive.
 from __future__ import annotations
 
 import abc
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -56,6 +58,7 @@ __all__ = [
     "InfoColumn",
     "ObsColumn",
     "RobotBatch",
+    "RobotState",
     "Task",
     "check_actions",
     "check_reset_options",
@@ -170,13 +173,19 @@ class Task(abc.ABC):
     Subclasses set :attr:`obs_columns`, :attr:`reward_terms` (the info keys of their
     reward terms, in summation order), :attr:`info_columns` and :attr:`reset_options`
     (the keys :meth:`reset` reads from ``options``; the environments refuse any other key,
-    :func:`check_reset_options`), and implement the abstract methods.
+    :func:`check_reset_options`) and :attr:`state_fields` (the attributes that hold robot
+    i's goal state in row or item i: arrays of first axis ``B`` and lists of length ``B``,
+    what :meth:`robot_state` copies), and implement the abstract methods.
     """
 
     obs_columns: ClassVar[tuple[ObsColumn, ...]] = ()
     reward_terms: ClassVar[tuple[str, ...]] = ()
     info_columns: ClassVar[tuple[InfoColumn, ...]] = ()
     reset_options: ClassVar[tuple[str, ...]] = ()
+    state_fields: ClassVar[tuple[str, ...]] = ()
+    #: Of :attr:`state_fields`, those whose rows may differ in length along their first axis
+    #: between two tasks of the same class (a subclass trims and grows them).
+    variable_length_fields: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float) -> None:
         self.num_robots = B = int(num_robots)
@@ -209,6 +218,101 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def render_goal(self, robots: RobotBatch, i: int) -> dict[str, Any]:
         """The goal of robot ``i`` in :meth:`RobotRenderer.draw`'s ``goal`` format."""
+
+    def robot_state(self, i: int) -> dict[str, Any]:
+        """Copies of robot ``i``'s rows of ``goal_obs``, ``info_values`` and the
+        :attr:`state_fields` (list items deep-copied: a generator keeps its state)."""
+        return {name: _row_copy(getattr(self, name), i)
+                for name in ("goal_obs", "info_values", *self.state_fields)}
+
+    def set_robot_state(self, i: int, values: Mapping[str, Any]) -> None:
+        """Robot ``i``'s task state becomes ``values`` (from :meth:`robot_state` of a task
+        of the same class and arguments' shapes; checked by
+        :meth:`RobotBatch.set_robot_state` before anything is written)."""
+        for name, value in values.items():
+            _set_row(getattr(self, name), i, value)
+
+    def check_robot_state(self, values: Mapping[str, Any]) -> None:
+        """``ValueError`` naming the first field of ``values`` that robot rows of this task
+        cannot hold (a missing or extra field, another shape or dtype)."""
+        _check_rows("task", {name: getattr(self, name) for name in
+                             ("goal_obs", "info_values", *self.state_fields)}, values,
+                    free_length=self.variable_length_fields)
+
+
+def _row_copy(source: np.ndarray | list, i: int) -> Any:
+    """A copy of row or item ``i`` of a per-robot array (an array, 0-d for a scalar row) or
+    list (deep: a generator keeps its state)."""
+    if isinstance(source, list):
+        return copy.deepcopy(source[i])
+    return np.array(source[i])
+
+
+def _set_row(target: np.ndarray | list, i: int, value: Any) -> None:
+    """Row or item ``i`` of a per-robot array or list becomes ``value`` (a list item is
+    deep-copied, so that a state restored twice gives the same draws twice)."""
+    if isinstance(target, list):
+        target[i] = copy.deepcopy(value)
+    else:
+        target[i] = value
+
+
+def _check_rows(owner: str, targets: Mapping[str, np.ndarray | list], values: Mapping[str, Any],
+                free_length: Sequence[str] = ()) -> None:
+    """``ValueError`` naming the first field of ``values`` that is missing from
+    ``targets``, extra, or not a row of its target (an array of the target's row shape and
+    dtype; for ``free_length`` fields any length along the row's first axis)."""
+    missing = [name for name in targets if name not in values]
+    extra = [name for name in values if name not in targets]
+    if missing or extra:
+        raise ValueError(f"{owner} state: fields {missing} missing and {extra} unknown; "
+                         f"expected {list(targets)} (a state of a robot whose environment "
+                         "was built with the same arguments)")
+    for name, target in targets.items():
+        if isinstance(target, list):
+            continue
+        value = values[name]
+        row = target.shape[1:]
+        if not isinstance(value, np.ndarray) or value.dtype != target.dtype or (
+                value.shape[1:] != row[1:] if name in free_length else value.shape != row):
+            got = f"{value.dtype} array of shape {value.shape}" \
+                if isinstance(value, np.ndarray) else type(value).__name__
+            raise ValueError(
+                f"{owner} state field {name!r}: {got}, expected a {target.dtype} array of "
+                f"shape {row} (a state of a robot whose environment was built with the "
+                "same arguments)")
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """Everything robot ``i`` of a :class:`RobotBatch` carries from one step to the next,
+    copied (:meth:`RobotBatch.robot_state`): restored into any robot of an environment
+    built with the same arguments (:meth:`RobotBatch.set_robot_state`), that robot then
+    continues bit for bit as the original would, the same actions giving the same
+    observations, rewards, infos and random draws (its domain-randomisation draws, floor
+    and fault included). Not part of it: wrappers' state (``TimeLimit``'s step count) and
+    the head trail kept for rendering, which is copied only between environments that keep
+    the same trail.
+
+    Attributes
+    ----------
+    task : the task's class name. steps : control steps into the episode.
+    arrays : the robot's rows of :data:`RobotBatch.STATE_ARRAYS` (those the batch has).
+    task_state : :meth:`Task.robot_state`'s fields.
+    rng : the robot's random generator (its state: the draws of its next reset).
+    fault : its actuator fault (None: sound). floor : its floor draw (a terrain
+        generator's; None with a fixed or flat floor).
+    trail : the head trail (positions, count, next slot) or None.
+    """
+
+    task: str
+    steps: int
+    arrays: Mapping[str, np.ndarray]
+    task_state: Mapping[str, Any]
+    rng: np.random.Generator | None
+    fault: ActuatorFault | None
+    floor: FieldDraw | None
+    trail: tuple[np.ndarray, int, int] | None
 
 
 # ----------------------------------------------------------------------------- robots
@@ -649,6 +753,95 @@ class RobotBatch:
         if self._terrain_generator:
             return self._floor_draws[i]
         return self.terrain
+
+    # ----------------------------------------------------------------- state
+    #: The per-robot arrays (row i = robot i) of a robot's :class:`RobotState`; the
+    #: option that adds those a batch has only with it. The others are the robots' index
+    #: arrays, the floor's (restored from the floor draw), scratch and output buffers.
+    STATE_ARRAYS: ClassVar[tuple[str, ...]] = (
+        "phys", "body", "plan", "contact", "last_action", "targets", "speed", "n_sub", "h",
+        "dissipation", "smoothed_steps", "_change_sq", "_terms", "_terminated",
+        "s", "sdot", "beta", "plate_xy", "head", "plate_friction", "_stuck", "_stuck_targets",
+        "_fault_info", "_frames")
+    #: The other per-robot attributes: taken apart into the :class:`RobotState`
+    #: (``episode_start`` as ``steps``, ``rngs``, ``fault_of``, the floor draw with its
+    #: ``grids`` and ``geoms`` rows, the trail), constant (``_all``, ``field_of``,
+    #: ``is_reset``: True in every state) or scratch written before it is read.
+    STATE_APART: ClassVar[tuple[str, ...]] = (
+        "episode_start", "rngs", "fault_of", "_floor_draws", "grids", "geoms", "trail",
+        "trail_count", "trail_next", "_all", "field_of", "is_reset", "_action", "_deferred",
+        "_task_info_full")
+    _STATE_OPTION: ClassVar[dict[str, str]] = {
+        "plate_friction": "terrain", "_stuck": "actuator_faults",
+        "_stuck_targets": "actuator_faults", "_fault_info": "actuator_faults",
+        "_frames": "observation_history > 1"}
+
+    def _state_arrays(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name) for name in self.STATE_ARRAYS
+                if getattr(self, name, None) is not None}
+
+    def robot_state(self, i: int) -> RobotState:
+        """A copy of robot ``i``'s state (:class:`RobotState`); it must have been reset."""
+        i = checks.integer("robot index", i, low=0, high=self.num_robots - 1)
+        if not self.is_reset[i]:
+            raise ResetNeeded(f"robot {i} has not been reset: it has no state to take")
+        trail = None
+        if self.trail_length:
+            trail = (self.trail[i].copy(), int(self.trail_count[i]), int(self.trail_next[i]))
+        return RobotState(
+            task=type(self.task).__name__, steps=int(self.global_step - self.episode_start[i]),
+            arrays={name: _row_copy(a, i) for name, a in self._state_arrays().items()},
+            task_state=self.task.robot_state(i), rng=copy.deepcopy(self.rngs[i]),
+            fault=self.fault_of[i], floor=self._floor_draws[i], trail=trail)
+
+    def set_robot_state(self, i: int, state: RobotState) -> np.ndarray:
+        """Robot ``i`` takes ``state`` (from :meth:`robot_state` of a robot of an
+        environment built with the same arguments) and continues from it bit for bit.
+        Everything is checked before anything is written: a state another environment
+        cannot hold raises ``ValueError`` naming the field. Returns robot i's observation
+        at that state (the one its last step or reset returned), ``(D,)`` float32."""
+        i = checks.integer("robot index", i, low=0, high=self.num_robots - 1)
+        if not isinstance(state, RobotState):
+            raise TypeError(f"state must be a RobotState (from get_state()), got "
+                            f"{type(state).__name__}")
+        if state.task != type(self.task).__name__:
+            raise ValueError(f"state.task = {state.task!r}: this environment's task is "
+                             f"{type(self.task).__name__!r}")
+        arrays = self._state_arrays()
+        for name in self._STATE_OPTION:
+            if (name in arrays) != (name in state.arrays):
+                has, lacks = ("this environment", "the state") if name in arrays else \
+                    ("the state", "this environment")
+                raise ValueError(f"state field {name!r}: {has} has it and {lacks} does not "
+                                 f"(built with another {self._STATE_OPTION[name]})")
+        _check_rows("robot", arrays, state.arrays)
+        self.task.check_robot_state(state.task_state)
+        if self._terrain_generator != (state.floor is not None):
+            raise ValueError("state.floor: a terrain generator's draw goes with an "
+                             "environment built with a terrain generator, and only there")
+        if state.fault is not None and self.faults is None:
+            raise ValueError("state.fault: the state has an actuator fault and this "
+                             "environment was built without actuator_faults")
+        for name, a in arrays.items():
+            a[i] = state.arrays[name]
+        self.task.set_robot_state(i, state.task_state)
+        self.rngs[i] = copy.deepcopy(state.rng)
+        self.fault_of[i] = state.fault
+        if state.floor is not None:
+            self._set_floor(i, state.floor)
+        self.episode_start[i] = self.global_step - state.steps
+        self.is_reset[i] = True
+        self._ready = bool(self.is_reset.all())
+        if self.trail_length:  # the trail of a state that kept the same one, else restarted
+            if state.trail is not None and state.trail[0].shape == self.trail[i].shape:
+                self.trail[i], self.trail_count[i], self.trail_next[i] = state.trail
+            else:
+                self.trail_count[i] = 0
+                self.trail_next[i] = 0
+                self._push_trail(np.array([i]))
+        if self._frames is not None:
+            return self._frames[i].reshape(-1).copy()
+        return self._assemble(np.array([i], dtype=np.int64))[0][0]
 
     # ----------------------------------------------------------------- step
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,

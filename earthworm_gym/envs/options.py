@@ -159,7 +159,7 @@ class EnvOptions:
         if self.gait_clock_period is not None:
             set_(self, "gait_clock_period", checks.positive("gait_clock_period",
                                                             self.gait_clock_period))
-        set_(self, "include_pose", bool(self.include_pose))
+        set_(self, "include_pose", checks.boolean("include_pose", self.include_pose))
         set_(self, "observe_floor", checks.boolean("observe_floor", self.observe_floor))
         set_(self, "observation_history", checks.integer(
             "observation_history", self.observation_history, low=1, high=64))

@@ -87,6 +87,7 @@ class StraightTask(Task):
     info_columns = (("lateral_offset", float), ("forward_distance", float),
                     ("goal_direction", float))
     reset_options = ()  # the goal is the start heading: nothing to override
+    state_fields = ("origin", "direction", "axes", "_distance", "_offset")
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  forward_reward_weight: float = 1.0, lateral_cost_weight: float = 0.1) -> None:

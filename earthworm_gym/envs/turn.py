@@ -166,6 +166,7 @@ class _TargetHeadingTask(Task):
 
     reward_terms = ("reward_heading", "reward_success")
     reset_options = ("target_heading",)
+    state_fields = ("target", "_abs_error", "_error", "hold", "success")
     #: :data:`HEAD_HEADING` or :data:`BODY_HEADING`, the kernels' ``mode``.
     heading_mode: ClassVar[int]
 

@@ -43,7 +43,15 @@ from gymnasium.vector.utils import batch_space
 
 from .. import checks
 from .base import EarthwormEnv, draw_robot, make_robot_batch
-from .core import RobotBatch, Task, check_actions, check_reset_options, render_fps_for, seeds_for
+from .core import (
+    RobotBatch,
+    RobotState,
+    Task,
+    check_actions,
+    check_reset_options,
+    render_fps_for,
+    seeds_for,
+)
 from .options import EnvOptions
 from .rendering import RobotRenderer
 
@@ -227,6 +235,24 @@ class EarthwormVectorEnv(VectorEnv):
         self._ended = terminated | truncated
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, infos
+
+    def get_state(self, index: int) -> RobotState:
+        """A copy of robot ``index``'s whole state (see the single environment's
+        :meth:`~earthworm_gym.envs.base.EarthwormEnv.get_state`); it must have been reset."""
+        return self._robots.robot_state(index)
+
+    def set_state(self, index: int, state: RobotState) -> np.ndarray:
+        """Robot ``index`` continues from ``state`` (a single environment's or a robot's of a
+        vector environment built with the same arguments), bit for bit; the others are
+        unchanged. Returns its observation at that state, ``(D,)`` float32. Its episode has
+        ended when the state's has (terminated, or ``max_episode_steps`` reached): the next
+        step then resets it as ``autoreset_mode`` says."""
+        obs = self._robots.set_robot_state(index, state)
+        i = int(index)
+        self._obs[i] = obs
+        self._ended[i] = bool(self._robots._terminated[i]) or (
+            self.max_episode_steps is not None and state.steps >= self.max_episode_steps)
+        return obs
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One ``(render_height, render_width, 3)`` uint8 frame per robot, or None."""

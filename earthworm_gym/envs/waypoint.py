@@ -110,6 +110,7 @@ class WaypointTask(Task):
     )
     reward_terms = ("reward_progress", "reward_reach")
     reset_options = ("waypoints",)
+    state_fields = ("waypoints", "reached", "_current", "_distance")
     info_columns = (("waypoints_reached", int), ("distance_to_waypoint", float),
                     ("waypoint_x", float), ("waypoint_y", float), ("is_success", bool))
 
