@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -66,7 +67,7 @@ def test_a_restored_state_continues_bit_for_bit(env_id, kwargs):
     other.reset(seed=99)
     for a in _actions(other, 3, 2):
         other.step(a)
-    for _ in range(2):
+    for state in (state, pickle.loads(pickle.dumps(state))):  # twice; and saved to a file
         np.testing.assert_array_equal(other.set_state(state), obs)
         restored = other.get_state()  # every field, at once
         for name, value in (*state.arrays.items(), *state.task_state.items()):
