@@ -223,11 +223,14 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
     def set_state(self, state: RobotState) -> np.ndarray:
         """Continue from ``state`` (:meth:`get_state`'s), bit for bit: the same actions then
         give the same observations, rewards, infos and later resets as they gave after
-        the state was taken. Returns the observation at that state. A state this
-        environment cannot hold (another task, robot or set of options) raises
-        ``ValueError`` naming the field, and changes nothing."""
+        the state was taken. Returns the observation at that state. A state of another
+        task, robot (parameters, segments), control period, model, floor or set of
+        observation and fault options raises ``ValueError`` naming the field, and changes
+        nothing; other arguments (reward weights, goal ranges) may differ, and the robot then
+        continues under this environment's. Behind Gymnasium's wrappers, reset the
+        environment once before its first ``set_state`` (the order-enforcing wrapper)."""
         obs = self._robots.set_robot_state(0, state)
-        self._np_random = self._robots.rngs[0]  # the env's generator is the robot's
+        self.np_random = self._robots.rngs[0]  # the env's generator is the robot's (seed -1)
         return obs
 
     def render(self) -> np.ndarray | None:

@@ -252,7 +252,7 @@ class CommandTask(Task):
     state_fields = ("command", "next_change", "changes", "scheduled", "schedule", "schedule_len",
                     "schedule_next", "_rngs", "_prev_xy", "_heading", "_window", "_window_pos",
                     "_mean", "_step_v", "_integral", "_drift")
-    variable_length_fields = ("schedule",)  # robot i's entries only (grown on restore)
+    variable_length_fields = ("schedule",)  # as long as the batch's longest (grown on restore)
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
                  max_forward_speed: float = COMMAND_REGION["max_forward_speed"],
@@ -428,19 +428,6 @@ class CommandTask(Task):
             grown = np.zeros((self.num_robots, size, 3))
             grown[:, :self.schedule.shape[1]] = self.schedule
             self.schedule = grown
-
-    def robot_state(self, i: int) -> dict[str, Any]:
-        """:meth:`Task.robot_state`, the schedule trimmed to robot i's entries."""
-        state = super().robot_state(i)
-        state["schedule"] = state["schedule"][:self.schedule_len[i]]
-        return state
-
-    def set_robot_state(self, i: int, values: Mapping[str, Any]) -> None:
-        rows = values["schedule"]
-        self._grow_schedule(len(rows))
-        self.schedule[i] = 0.0
-        self.schedule[i, :len(rows)] = rows
-        super().set_robot_state(i, {k: v for k, v in values.items() if k != "schedule"})
 
     def _advance_schedule(self, i: int) -> None:
         """Robot i's next schedule entry comes into force."""

@@ -29,6 +29,7 @@ from __future__ import annotations
 import abc
 import copy
 import math
+import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -228,13 +229,27 @@ class Task(abc.ABC):
     def set_robot_state(self, i: int, values: Mapping[str, Any]) -> None:
         """Robot ``i``'s task state becomes ``values`` (from :meth:`robot_state` of a task
         of the same class and arguments' shapes; checked by
-        :meth:`RobotBatch.set_robot_state` before anything is written)."""
+        :meth:`RobotBatch.set_robot_state` before anything is written). A
+        :attr:`variable_length_fields` array grows along its second axis to hold a longer
+        row; a shorter one is padded with zeros."""
         for name, value in values.items():
-            _set_row(getattr(self, name), i, value)
+            target = getattr(self, name)
+            if name in self.variable_length_fields:
+                if len(value) > target.shape[1]:
+                    grown = np.zeros((target.shape[0], len(value), *target.shape[2:]),
+                                     dtype=target.dtype)
+                    grown[:, :target.shape[1]] = target
+                    setattr(self, name, grown)
+                    target = grown
+                target[i] = 0
+                target[i, :len(value)] = value
+            else:
+                _set_row(target, i, value)
 
     def check_robot_state(self, values: Mapping[str, Any]) -> None:
         """``ValueError`` naming the first field of ``values`` that robot rows of this task
-        cannot hold (a missing or extra field, another shape or dtype)."""
+        cannot hold (a missing or extra field, an array of another shape or dtype; the
+        items of list fields are taken as they are)."""
         _check_rows("task", {name: getattr(self, name) for name in
                              ("goal_obs", "info_values", *self.state_fields)}, values,
                     free_length=self.variable_length_fields)
@@ -261,7 +276,8 @@ def _check_rows(owner: str, targets: Mapping[str, np.ndarray | list], values: Ma
                 free_length: Sequence[str] = ()) -> None:
     """``ValueError`` naming the first field of ``values`` that is missing from
     ``targets``, extra, or not a row of its target (an array of the target's row shape and
-    dtype; for ``free_length`` fields any length along the row's first axis)."""
+    dtype; for ``free_length`` fields any length along the row's first axis; a list
+    target's item is not checked)."""
     missing = [name for name in targets if name not in values]
     extra = [name for name in values if name not in targets]
     if missing or extra:
@@ -283,20 +299,23 @@ def _check_rows(owner: str, targets: Mapping[str, np.ndarray | list], values: Ma
                 "same arguments)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RobotState:
     """Everything robot ``i`` of a :class:`RobotBatch` carries from one step to the next,
     copied (:meth:`RobotBatch.robot_state`): restored into any robot of an environment
     built with the same arguments (:meth:`RobotBatch.set_robot_state`), that robot then
     continues bit for bit as the original would, the same actions giving the same
     observations, rewards, infos and random draws (its domain-randomisation draws, floor
-    and fault included). Not part of it: wrappers' state (``TimeLimit``'s step count) and
-    the head trail kept for rendering, which is copied only between environments that keep
-    the same trail.
+    and fault included). Not part of it: wrappers' state (``TimeLimit``'s step count). The
+    head trail kept for rendering is restored only into an environment that keeps a trail
+    of the same length (else that one's restarts at the head).
 
     Attributes
     ----------
     task : the task's class name. steps : control steps into the episode.
+    built_with : what the state's physics depends on and a restore checks: ``params`` (the
+        :class:`RobotParams`), ``dt`` (s), ``model`` and ``floor`` (flat, a fixed field's
+        fingerprint, or a generator's).
     arrays : the robot's rows of :data:`RobotBatch.STATE_ARRAYS` (those the batch has).
     task_state : :meth:`Task.robot_state`'s fields.
     rng : the robot's random generator (its state: the draws of its next reset).
@@ -307,6 +326,7 @@ class RobotState:
 
     task: str
     steps: int
+    built_with: Mapping[str, Any]
     arrays: Mapping[str, np.ndarray]
     task_state: Mapping[str, Any]
     rng: np.random.Generator | None
@@ -432,6 +452,16 @@ class RobotBatch:
             self.geoms = np.tile(flat_floor()[1][0], (B, 1))
         self.field_of = np.arange(B) if self._terrain_generator else np.zeros(B, dtype=np.int64)
         self._floor_draws: list[FieldDraw | None] = [None] * B
+        # what a saved state's physics depends on beyond its own arrays (RobotState.built_with)
+        if terrain is None:
+            floor_key: Any = "flat"
+        elif isinstance(terrain, FrictionField):
+            floor_key = ("field", zlib.crc32(np.ascontiguousarray(self.grids).tobytes()),
+                         tuple(self.geoms[0].tolist()))
+        else:
+            floor_key = "generator"
+        self._built_with = {"params": params, "dt": self.dt, "model": self.model,
+                            "floor": floor_key}
         self.plate_friction = np.ones((B, n + 1)) if terrain is not None else None
         # kernels.assemble's task_info: the task's values, then the plates' friction factors
         # (with a terrain), then the fault (with faults)
@@ -696,6 +726,7 @@ class RobotBatch:
         self.episode_start[idx] = self.global_step
         self.dissipation[idx] = 0.0
         self.smoothed_steps[idx] = 0
+        self._terminated[idx] = False  # a fresh episode (read only by get_state before a step)
         self.is_reset[idx] = True
         self._ready = bool(self.is_reset.all())
         rows: slice | np.ndarray = slice(None) if len(idx) == self.num_robots and \
@@ -790,23 +821,32 @@ class RobotBatch:
             trail = (self.trail[i].copy(), int(self.trail_count[i]), int(self.trail_next[i]))
         return RobotState(
             task=type(self.task).__name__, steps=int(self.global_step - self.episode_start[i]),
+            built_with=dict(self._built_with),
             arrays={name: _row_copy(a, i) for name, a in self._state_arrays().items()},
             task_state=self.task.robot_state(i), rng=copy.deepcopy(self.rngs[i]),
             fault=self.fault_of[i], floor=self._floor_draws[i], trail=trail)
 
-    def set_robot_state(self, i: int, state: RobotState) -> np.ndarray:
-        """Robot ``i`` takes ``state`` (from :meth:`robot_state` of a robot of an
-        environment built with the same arguments) and continues from it bit for bit.
-        Everything is checked before anything is written: a state another environment
-        cannot hold raises ``ValueError`` naming the field. Returns robot i's observation
-        at that state (the one its last step or reset returned), ``(D,)`` float32."""
-        i = checks.integer("robot index", i, low=0, high=self.num_robots - 1)
+    def check_state(self, state: Any) -> None:
+        """Raise unless ``state`` is a :class:`RobotState` a robot of this batch can take:
+        ``TypeError`` for another object, ``ValueError`` naming the first field that does
+        not fit (another task, robot parameters, control period, model or floor; arrays of
+        other shapes or dtypes, as another number of segments, waypoints or frames gives;
+        a floor draw, fault or frame history where this batch has none, or the reverse)."""
         if not isinstance(state, RobotState):
             raise TypeError(f"state must be a RobotState (from get_state()), got "
                             f"{type(state).__name__}")
         if state.task != type(self.task).__name__:
             raise ValueError(f"state.task = {state.task!r}: this environment's task is "
                              f"{type(self.task).__name__!r}")
+        for key, value in self._built_with.items():
+            if state.built_with.get(key) != value:
+                raise ValueError(f"state.built_with[{key!r}] = {state.built_with.get(key)!r}: "
+                                 f"this environment's is {value!r} (a state goes with an "
+                                 "environment of the same robot, control period, model and "
+                                 "floor)")
+        checks.integer("state.steps", state.steps, low=0)
+        if not isinstance(state.rng, np.random.Generator):
+            raise ValueError(f"state.rng: a numpy Generator, got {type(state.rng).__name__}")
         arrays = self._state_arrays()
         for name in self._STATE_OPTION:
             if (name in arrays) != (name in state.arrays):
@@ -816,13 +856,36 @@ class RobotBatch:
                                  f"(built with another {self._STATE_OPTION[name]})")
         _check_rows("robot", arrays, state.arrays)
         self.task.check_robot_state(state.task_state)
-        if self._terrain_generator != (state.floor is not None):
-            raise ValueError("state.floor: a terrain generator's draw goes with an "
-                             "environment built with a terrain generator, and only there")
-        if state.fault is not None and self.faults is None:
-            raise ValueError("state.fault: the state has an actuator fault and this "
-                             "environment was built without actuator_faults")
-        for name, a in arrays.items():
+        if state.fault is not None and not isinstance(state.fault, ActuatorFault):
+            raise ValueError(f"state.fault: an ActuatorFault or None, got "
+                             f"{type(state.fault).__name__}")
+        if self._terrain_generator:
+            draw = state.floor
+            if not isinstance(draw, FieldDraw) or draw.geom.shape != self.geoms.shape[1:] \
+                    or draw.payload.ndim != 1:
+                raise ValueError(f"state.floor: a FieldDraw with a header of shape "
+                                 f"{self.geoms.shape[1:]} (a terrain generator's draw), got "
+                                 f"{type(draw).__name__}")
+        elif state.floor is not None:
+            raise ValueError("state.floor: a terrain generator's draw, and this environment "
+                             "has no terrain generator")
+        if state.trail is not None:
+            positions, count, slot = state.trail
+            if not isinstance(positions, np.ndarray) or positions.ndim != 2 or \
+                    positions.shape[1] != 2 or not 0 <= count <= len(positions) or \
+                    not 0 <= slot < max(len(positions), 1):
+                raise ValueError("state.trail: (positions (L, 2), count in [0, L], next slot "
+                                 "in [0, L)) expected")
+
+    def set_robot_state(self, i: int, state: RobotState) -> np.ndarray:
+        """Robot ``i`` takes ``state`` (from :meth:`robot_state` of a robot of an
+        environment built with the same arguments) and continues from it bit for bit.
+        Everything is checked first (:meth:`check_state`), so that a state this batch
+        cannot hold changes nothing. Returns robot i's observation at that state (the one
+        its last step or reset returned), ``(D,)`` float32."""
+        i = checks.integer("robot index", i, low=0, high=self.num_robots - 1)
+        self.check_state(state)
+        for name, a in self._state_arrays().items():
             a[i] = state.arrays[name]
         self.task.set_robot_state(i, state.task_state)
         self.rngs[i] = copy.deepcopy(state.rng)

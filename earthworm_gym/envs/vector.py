@@ -244,14 +244,23 @@ class EarthwormVectorEnv(VectorEnv):
     def set_state(self, index: int, state: RobotState) -> np.ndarray:
         """Robot ``index`` continues from ``state`` (a single environment's or a robot's of a
         vector environment built with the same arguments), bit for bit; the others are
-        unchanged. Returns its observation at that state, ``(D,)`` float32. Its episode has
-        ended when the state's has (terminated, or ``max_episode_steps`` reached): the next
-        step then resets it as ``autoreset_mode`` says."""
-        obs = self._robots.set_robot_state(index, state)
-        i = int(index)
-        self._obs[i] = obs
-        self._ended[i] = bool(self._robots._terminated[i]) or (
+        unchanged. Returns its observation at that state, ``(D,)`` float32. A state whose
+        episode has ended (terminated, or ``max_episode_steps`` reached): with ``NEXT_STEP``
+        the next step resets the robot, with ``DISABLED`` it raises ``ResetNeeded`` until
+        the robot is reset; ``SAME_STEP`` never holds an ended robot between steps, so such
+        a state raises ``ValueError`` there. Checked before anything is written."""
+        robots = self._robots
+        i = checks.integer("robot index", index, low=0, high=self.num_envs - 1)
+        robots.check_state(state)
+        ended = bool(state.arrays["_terminated"]) or (
             self.max_episode_steps is not None and state.steps >= self.max_episode_steps)
+        if ended and self.autoreset_mode is AutoresetMode.SAME_STEP:
+            raise ValueError("state: its episode has ended, and a SAME_STEP vector "
+                             "environment resets a robot in the step that ends its episode "
+                             "(restore it with NEXT_STEP or DISABLED, or reset)")
+        obs = robots.set_robot_state(i, state)
+        self._obs[i] = obs
+        self._ended[i] = ended
         return obs
 
     def render(self) -> tuple[np.ndarray, ...] | None:
