@@ -1,9 +1,9 @@
 # PPO on earthworm_gym/Command-v0: configs/ppo_command.yaml (run 1 of the shipped chain) with
 # the tracking-error integrals observed from the start (error_integral_time 5 s), so that the
 # network is trained with them rather than widened to them later (configs/ppo_command_integral.yaml,
-# whose policies barely used the new columns). Tried, not shipped: after runs 1 and 2 every
-# seed's yaw-rate error is under the controller's, the speed errors worse than the shipped
-# chain's (docs/results.md, "Command following").
+# whose policies barely used the new columns). Tried, not shipped: after the chain's three runs
+# every seed is below the controller on both errors, the IQMs worse than the shipped chain's
+# (docs/results.md, "Command following").
 # python -m agents.train configs/ppo_command_integral_scratch.yaml --seed 0 --out runs/command_integral_scratch/s0   # 6M + 4M steps
 env:
   id: earthworm_gym/Command-v0

@@ -1,7 +1,8 @@
 # PPO on earthworm_gym/Command-v0, third run of the error-integral chain: each seed of
 # configs/ppo_command_integral_scratch_sharp.yaml fine-tuned as configs/ppo_command_sharp2.yaml
 # does the shipped chain's (the sigmas halved again), the integrals observed.
-# Not run yet (docs/results.md, "Command following").
+# Tried, not shipped: every seed below the controller on both errors, the IQM bar missed
+# (docs/results.md, "Command following").
 # python -m agents.train configs/ppo_command_integral_scratch_sharp2.yaml --seed 0 --out runs/command_integral_sharp2/s0   # 4M steps
 env:
   id: earthworm_gym/Command-v0
