@@ -223,8 +223,11 @@ class Task(abc.ABC):
     def robot_state(self, i: int) -> dict[str, Any]:
         """Copies of robot ``i``'s rows of ``goal_obs``, ``info_values`` and the
         :attr:`state_fields` (list items deep-copied: a generator keeps its state)."""
-        return {name: _row_copy(getattr(self, name), i)
-                for name in ("goal_obs", "info_values", *self.state_fields)}
+        return {name: _row_copy(target, i) for name, target in self._state_targets().items()}
+
+    def _state_targets(self) -> dict[str, np.ndarray | list]:
+        return {name: getattr(self, name) for name in
+                ("goal_obs", "info_values", *self.state_fields)}
 
     def set_robot_state(self, i: int, values: Mapping[str, Any]) -> None:
         """Robot ``i``'s task state becomes ``values`` (from :meth:`robot_state` of a task
@@ -250,8 +253,7 @@ class Task(abc.ABC):
         """``ValueError`` naming the first field of ``values`` that robot rows of this task
         cannot hold (a missing or extra field, an array of another shape or dtype; the
         items of list fields are taken as they are)."""
-        _check_rows("task", {name: getattr(self, name) for name in
-                             ("goal_obs", "info_values", *self.state_fields)}, values,
+        _check_rows("task", self._state_targets(), values,
                     free_length=self.variable_length_fields)
 
 
@@ -885,6 +887,10 @@ class RobotBatch:
         its last step or reset returned), ``(D,)`` float32."""
         i = checks.integer("robot index", i, low=0, high=self.num_robots - 1)
         self.check_state(state)
+        return self._write_state(i, state)
+
+    def _write_state(self, i: int, state: RobotState) -> np.ndarray:
+        """:meth:`set_robot_state` after :meth:`check_state` passed."""
         for name, a in self._state_arrays().items():
             a[i] = state.arrays[name]
         self.task.set_robot_state(i, state.task_state)

@@ -258,7 +258,7 @@ class EarthwormVectorEnv(VectorEnv):
             raise ValueError("state: its episode has ended, and a SAME_STEP vector "
                              "environment resets a robot in the step that ends its episode "
                              "(restore it with NEXT_STEP or DISABLED, or reset)")
-        obs = robots.set_robot_state(i, state)
+        obs = robots._write_state(i, state)  # checked above
         self._obs[i] = obs
         self._ended[i] = ended
         return obs
