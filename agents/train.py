@@ -395,15 +395,16 @@ def _widened_columns(config: TrainConfig, source: Path, train_env: VecEnv
                          f"environment {train_env.observation_space.shape}, and no config.yaml "
                          "beside it names its columns")
     source_cfg = TrainConfig.from_yaml(cfg_path)
+    return column_map(observation_names(source_cfg), observation_names(config))
 
-    def names(cfg: TrainConfig) -> tuple[str, ...]:
-        env = cfg.env.make_vector_env(1, cfg.robot.params())
-        try:
-            return tuple(env.unwrapped.observation_names)
-        finally:
-            env.close()
 
-    return column_map(names(source_cfg), names(config))
+def observation_names(config: TrainConfig) -> tuple[str, ...]:
+    """The observation's column names of ``config``'s environment (``observation_names``)."""
+    env = config.env.make_vector_env(1, config.robot.params())
+    try:
+        return tuple(env.unwrapped.observation_names)
+    finally:
+        env.close()
 
 
 def _widened_start(stage: Stage, source: Path, train_env: VecEnv, columns: np.ndarray

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -29,8 +30,8 @@ from .gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
 from .params import RobotParams
 
 __all__ = ["COMMAND_LIBRARY_PATH", "CommandController", "GaitPolicy", "HeadingFeedbackController",
-           "LibraryGait", "TurnController", "WaypointController", "command_library",
-           "targets_to_action"]
+           "LibraryGait", "StrokeCompleteController", "TurnController", "WaypointController",
+           "command_library", "targets_to_action"]
 
 
 def targets_to_action(targets: np.ndarray, params: RobotParams) -> np.ndarray:
@@ -342,6 +343,65 @@ class HeadingFeedbackController:
         act[:, 0::2] = np.where(c < 0, left - c * (1.0 - left), left)
         act = act.astype(np.float32)
         return (act[0] if single else act), clock + 1
+
+
+class StrokeCompleteController:
+    """The stroke-complete rule, a closed-loop gait without a clock: every actuator gets
+    the same command; while the actuators contract (their mean observed rate < 0) they go
+    on until every one is within ``lo`` of the stroke of its contracted length, then relax;
+    while they relax, until every one is within ``hi`` of its relaxed length, then
+    contract; at rest they go the other way (contract from the relaxed half). It reads only
+    the actuator lengths and rates of the observation, so it is memoryless, and on flat
+    ground it plays the 0.8 s square wave of every segment together, the best
+    hand-designed straight gait, for thresholds from 0.1 to 0.25 (on the 0.1 s control
+    grid; ``benchmarks/straight_ceiling.py --feedback``).
+
+    Parameters
+    ----------
+    observation_names : the environment's column names (``env.unwrapped.observation_names``;
+        its ``length_*`` and ``rate_*`` columns are read).
+    lo, hi : the fractions of the stroke left when the actuators reverse, contracting and
+        relaxing, in (0, 1).
+    """
+
+    def __init__(self, observation_names: Sequence[str], lo: float = 0.25,
+                 hi: float = 0.25) -> None:
+        names = list(observation_names)
+        # the newest frame's columns (with observation_history, older frames end in _prevK)
+        self._lengths = np.array([i for i, c in enumerate(names) if re.fullmatch(r"length_[ab]\d+", c)])
+        self._rates = np.array([i for i, c in enumerate(names) if re.fullmatch(r"rate_[ab]\d+", c)])
+        if len(self._lengths) == 0 or len(self._lengths) != len(self._rates):
+            raise ValueError("observation_names must name as many length_* as rate_* columns "
+                             "(an earthworm_gym observation)")
+        self.lo, self.hi = self.check_thresholds(lo, hi)
+
+    @staticmethod
+    def check_thresholds(lo: Any, hi: Any) -> tuple[float, float]:
+        """``(lo, hi)`` as floats, or ``ValueError`` naming the one outside (0, 1)."""
+        out = []
+        for name, value in (("lo", lo), ("hi", hi)):
+            v = finite_real(name, value)
+            if not 0.0 < v < 1.0:
+                raise ValueError(f"{name} = {value!r}: must be a fraction of the stroke in (0, 1)")
+            out.append(v)
+        return out[0], out[1]
+
+    def actions(self, obs: np.ndarray) -> np.ndarray:
+        """Actions (N, 2n) float32 in {-1, +1} for observations (N, D)."""
+        s = obs[:, self._lengths]
+        rate = obs[:, self._rates].mean(axis=1)
+        relax = np.where(s.max(axis=1) <= -1.0 + 2.0 * self.lo, 1.0, -1.0)    # was contracting
+        contract = np.where(s.min(axis=1) >= 1.0 - 2.0 * self.hi, -1.0, 1.0)  # was relaxing
+        at_rest = np.where(s.mean(axis=1) > 0.0, -1.0, 1.0)
+        command = np.where(rate < 0.0, relax, np.where(rate > 0.0, contract, at_rest))
+        return np.repeat(command[:, None], len(self._lengths), axis=1).astype(np.float32)
+
+    def predict(self, observation: np.ndarray, state: np.ndarray | None = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, None]:
+        obs, single = _batch(observation)
+        act = self.actions(obs)
+        return (act[0] if single else act), None
 
 
 #: The command controller's gait library (written by ``benchmarks/command_gaits.py --write``).
