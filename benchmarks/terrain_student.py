@@ -18,8 +18,9 @@ teacher is the planner itself):
 - DAgger (Ross et al. 2011): round 0 labels the oracle's own episodes on training floors
   (StraightTerrain-v0 reset seeds 1000 + k, never the evaluation floors 0-19), each later
   round the student's own episodes on new training floors, every visited state labelled
-  with the oracle's choice from it; the student is fitted (binary cross-entropy) to all the
-  labels so far, its network initialised from ``--seeds``;
+  with the oracle's choice from it (seed k's rounds on floors of its own, after round 0's);
+  the student is fitted (binary cross-entropy) to all the labels so far, its network
+  initialised from ``--seeds``;
 - the students are evaluated on the evaluation floors 0-19 against the square wave (the
   robust open-loop baseline) and the oracle (``terrain_oracle.py``'s numbers).
 
@@ -137,6 +138,23 @@ def episode(args: tuple[int, bytes | None, bool, bool, float | None]) -> dict[st
             "speed": 1e3 * info["forward_distance"] / (EPISODE_STEPS * real.dt)}
 
 
+def quarter_step_speeds(student: Student, floor: bool, floors: range) -> list[float]:
+    """Speeds (mm/s) of ``student`` on ``floors`` with a quarter of the physics step."""
+    from earthworm_gym import RobotParams
+
+    params = RobotParams.default()
+    params = params.replace(physics_dt=params.physics_dt / 4.0)
+    speeds = []
+    for seed in floors:
+        env = gym.make(ENV_ID, params=params, **env_kwargs(floor)).unwrapped
+        obs, _ = env.reset(seed=seed)
+        info: dict[str, Any] = {}
+        for _ in range(EPISODE_STEPS):
+            obs, *_, info = env.step(np.repeat(student.act(obs), 2).astype(np.float32))
+        speeds.append(1e3 * info["forward_distance"] / (EPISODE_STEPS * env.dt))
+    return speeds
+
+
 def _buffer(data: bytes):  # noqa: ANN202
     import io
 
@@ -186,7 +204,24 @@ def main() -> None:
                     help="label the stroke-complete rule's continuation when within M (m, "
                          "summed over the scoring window) of the best pattern")
     ap.add_argument("--out", type=Path, default=Path("eval_out/terrain_student"))
+    ap.add_argument("--quarter-step", action="store_true",
+                    help="only re-evaluate the students saved in --out at a quarter of the "
+                         "physics step (adds them to its results.json)")
     a = ap.parse_args()
+    if a.quarter_step:
+        path = a.out / "results.json"
+        results = json.loads(path.read_text())
+        results["quarter_step"] = {}
+        for seed in results["seeds"]:
+            student = torch.load(a.out / f"student_s{seed}.pt", weights_only=False)
+            speeds = quarter_step_speeds(student, results["floor_observed"], range(20))
+            change = np.abs(np.array(speeds) / np.array(results["seeds"][seed]) - 1.0)
+            print(f"seed {seed}: at a quarter physics step {np.mean(speeds):.2f} mm/s, "
+                  f"{int((change >= 0.02).sum())} of 20 floors change by 2 % or more",
+                  flush=True)
+            results["quarter_step"][seed] = speeds
+        path.write_text(json.dumps(results, indent=1))
+        return
     lo, _, hi = a.seeds.partition("-")
     seeds = list(range(int(lo), int(hi or lo) + 1))
     floor = not a.no_floor
@@ -197,9 +232,10 @@ def main() -> None:
                                for k in range(a.episodes)])
     print(f"round 0: {a.episodes} teacher episodes, {np.mean([e['speed'] for e in base]):.2f} "
           f"mm/s, {time.perf_counter() - t0:.0f} s", flush=True)
-    next_floor = TRAIN_FLOOR_BASE + a.episodes
     results: dict[str, Any] = {"floor_observed": floor, "seeds": {}}
     for seed in seeds:
+        # each seed's own training floors, whichever seeds this run covers
+        next_floor = TRAIN_FLOOR_BASE + a.episodes + seed * a.rounds * a.round_episodes
         data = list(base)
         student = fit(np.concatenate([e["obs"] for e in data]),
                       np.concatenate([e["labels"] for e in data]), seed)
