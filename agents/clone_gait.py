@@ -33,7 +33,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from earthworm_gym.policies import StrokeCompleteController
 
@@ -47,7 +46,9 @@ from .train import (
     make_vec_env,
     observation_names,
     run_episodes,
+    set_threads,
     task_metric,
+    write_config,
 )
 
 
@@ -126,11 +127,7 @@ def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict
         raise ValueError("env.residual: a residual policy corrects a controller's actions; "
                          "cloning a gait needs the environment's own actions (null)")
     torch.manual_seed(t.seed)
-    torch.set_num_threads(t.torch_threads)
-    if t.physics_threads is not None:
-        import numba
-
-        numba.set_num_threads(min(t.physics_threads, numba.config.NUMBA_NUM_THREADS))
+    set_threads(t)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = _new_normalization(config, VecMonitor(make_vec_env(config, config.env.num_envs, t.seed)))
@@ -195,8 +192,7 @@ def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict
               "policy and the statistics frozen", flush=True)
     model.save(out / "model.zip")
     env.save(str(out / "vecnormalize.pkl"))
-    with (out / "config.yaml").open("w") as fh:  # the environment the clone was fitted in
-        yaml.safe_dump(config.to_dict(), fh, sort_keys=False)
+    write_config(config, out / "config.yaml")  # the environment the clone was fitted in
     env.close()
     return report
 

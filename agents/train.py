@@ -63,7 +63,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from agents.config import TrainConfig
+from agents.config import TrainConfig, TrainLoopConfig
 from agents.run_folder import Evaluation, RunFolder, best_score, best_so_far, model_steps
 from agents.tasks import task_for_env_id
 from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
@@ -445,9 +445,26 @@ def _continue_noise(model: PPO) -> None:
         model.policy.reseed_noise(model.num_timesteps)
 
 
+def write_config(config: TrainConfig, path: Path) -> None:
+    """``config`` as the YAML file ``path`` (a run folder's ``config.yaml``)."""
+    with Path(path).open("w") as fh:
+        yaml.safe_dump(config.to_dict(), fh, sort_keys=False)
+
+
 def _write_config(stage: Stage) -> None:
-    with stage.run.config.open("w") as fh:
-        yaml.safe_dump(stage.config.to_dict(), fh, sort_keys=False)
+    write_config(stage.config, stage.run.config)
+
+
+def set_threads(t: TrainLoopConfig) -> None:
+    """torch's threads ``train.torch_threads``, Numba's ``train.physics_threads`` (None:
+    Numba's default)."""
+    import torch
+
+    torch.set_num_threads(t.torch_threads)
+    if t.physics_threads is not None:
+        import numba
+
+        numba.set_num_threads(min(t.physics_threads, numba.config.NUMBA_NUM_THREADS))
 
 
 def _run_stage(stage: Stage, train_env: VecEnv, eval_env: VecEnv, resume: bool) -> None:
@@ -531,15 +548,10 @@ def train(config: TrainConfig, out: Path, resume: bool = False) -> Path:
     ``config.yaml`` in ``out`` is ``config``. ``resume``: continue from the last checkpoint
     (each run resumes as a single run does; finished runs are kept).
     """
-    import torch
     from stable_baselines3.common.vec_env import VecMonitor
 
     t = config.train
-    torch.set_num_threads(t.torch_threads)
-    if t.physics_threads is not None:
-        import numba
-
-        numba.set_num_threads(min(t.physics_threads, numba.config.NUMBA_NUM_THREADS))
+    set_threads(t)
     out = Path(out)
     if resume and not RunFolder(out).resumable():
         raise ValueError(f"--resume {str(out)!r}: no checkpoint in {str(out / 'checkpoints')!r}")

@@ -115,22 +115,24 @@ def episode(args: tuple[int, bytes | None, bool, bool, float | None]) -> dict[st
     the speed (mm/s)."""
     seed, student_bytes, floor, label, margin = args
     torch.set_num_threads(1)
+    student = None if student_bytes is None else torch.load(_buffer(student_bytes),
+                                                            weights_only=False)
+    if student is not None and not label:
+        return {"obs": np.empty((0,)), "labels": np.empty((0,)), "seed": seed,
+                "speed": student_speed(student, seed, floor)}
     real = gym.make(ENV_ID, **env_kwargs(floor)).unwrapped
     obs, _ = real.reset(seed=seed)
     n = real.robots.params.n_segments
-    teacher = Teacher(n, env_kwargs(floor)) if (label or student_bytes is None) else None
-    student = None if student_bytes is None else torch.load(_buffer(student_bytes),
-                                                            weights_only=False)
+    teacher = Teacher(n, env_kwargs(floor))
     observations, labels = [], []
     info: dict[str, Any] = {}
     last = np.ones(n)  # at rest, relaxed: the rule contracts first
     for _ in range(EPISODE_STEPS):
-        if teacher is not None:
-            rule = None if margin is None else stroke_rule(real.robots.s.reshape(1, -1),
-                                                          last[None], real.robots.params)[0]
-            best = teacher.patterns[teacher.choose(real, rule, margin or 0.0)]
-            observations.append(obs.copy())
-            labels.append(best)
+        rule = None if margin is None else stroke_rule(real.robots.s.reshape(1, -1),
+                                                      last[None], real.robots.params)[0]
+        best = teacher.patterns[teacher.choose(real, rule, margin or 0.0)]
+        observations.append(obs.copy())
+        labels.append(best)
         command = best if student is None else student.act(obs)
         last = command
         obs, *_, info = real.step(np.repeat(command, 2).astype(np.float32))
@@ -138,21 +140,22 @@ def episode(args: tuple[int, bytes | None, bool, bool, float | None]) -> dict[st
             "speed": 1e3 * info["forward_distance"] / (EPISODE_STEPS * real.dt)}
 
 
-def quarter_step_speeds(student: Student, floor: bool, floors: range) -> list[float]:
-    """Speeds (mm/s) of ``student`` on ``floors`` with a quarter of the physics step."""
-    from earthworm_gym import RobotParams
+def student_speed(student: Student, seed: int, floor: bool,
+                  physics_dt_factor: float = 1.0) -> float:
+    """Speed (mm/s) of ``student`` on floor ``seed``, the physics step divided by
+    ``physics_dt_factor``."""
+    kwargs = env_kwargs(floor)
+    if physics_dt_factor != 1.0:
+        from earthworm_gym import RobotParams
 
-    params = RobotParams.default()
-    params = params.replace(physics_dt=params.physics_dt / 4.0)
-    speeds = []
-    for seed in floors:
-        env = gym.make(ENV_ID, params=params, **env_kwargs(floor)).unwrapped
-        obs, _ = env.reset(seed=seed)
-        info: dict[str, Any] = {}
-        for _ in range(EPISODE_STEPS):
-            obs, *_, info = env.step(np.repeat(student.act(obs), 2).astype(np.float32))
-        speeds.append(1e3 * info["forward_distance"] / (EPISODE_STEPS * env.dt))
-    return speeds
+        params = RobotParams.default()
+        kwargs["params"] = params.replace(physics_dt=params.physics_dt / physics_dt_factor)
+    env = gym.make(ENV_ID, **kwargs).unwrapped
+    obs, _ = env.reset(seed=seed)
+    info: dict[str, Any] = {}
+    for _ in range(EPISODE_STEPS):
+        obs, *_, info = env.step(np.repeat(student.act(obs), 2).astype(np.float32))
+    return 1e3 * info["forward_distance"] / (EPISODE_STEPS * env.dt)
 
 
 def _buffer(data: bytes):  # noqa: ANN202
@@ -214,7 +217,8 @@ def main() -> None:
         results["quarter_step"] = {}
         for seed in results["seeds"]:
             student = torch.load(a.out / f"student_s{seed}.pt", weights_only=False)
-            speeds = quarter_step_speeds(student, results["floor_observed"], range(20))
+            speeds = [student_speed(student, f, results["floor_observed"], 4.0)
+                      for f in range(20)]
             change = np.abs(np.array(speeds) / np.array(results["seeds"][seed]) - 1.0)
             print(f"seed {seed}: at a quarter physics step {np.mean(speeds):.2f} mm/s, "
                   f"{int((change >= 0.02).sum())} of 20 floors change by 2 % or more",
