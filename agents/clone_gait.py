@@ -7,7 +7,8 @@ The demonstrator is the stroke-complete rule,
 :class:`earthworm_gym.policies.StrokeCompleteController`: every actuator reverses together
 once every one has completed its stroke. It reads only the observation (actuator lengths and
 rates), so a memoryless policy can represent it, and on flat ground it plays the 0.8 s square
-wave, the best hand-designed gait (145.6 mm/s).
+wave, the best gait of the grid search and of CMA-ES (145.6 mm/s; a table that times a
+segment's two actuators apart is faster, 149.9 mm/s, docs/results.md).
 
 The policy of the config's ``ppo`` section (its network, ``log_std_init``) is fitted to the
 rule by DAgger (Ross et al. 2011): round 0 rolls out the rule with Gaussian noise of the

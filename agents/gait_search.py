@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from earthworm_gym import metrics
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait
+from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, TableGait
 from earthworm_gym.params import RobotParams
 from earthworm_gym.simulate import simulate
 
@@ -123,11 +123,12 @@ _GRID_EPS = 1e-9
 
 # ---------------------------------------------------------------------------- candidates
 def gait_to_dict(gait: Gait) -> dict[str, Any]:
-    """A JSON-able description of a :class:`DiscreteGait`, :class:`PhaseGait` or
-    :class:`SegmentGait`."""
-    if isinstance(gait, (DiscreteGait, PhaseGait, SegmentGait)):
+    """A JSON-able description of a :class:`DiscreteGait`, :class:`PhaseGait`,
+    :class:`SegmentGait` or :class:`TableGait`."""
+    if isinstance(gait, (DiscreteGait, PhaseGait, SegmentGait, TableGait)):
         return {"type": type(gait).__name__, **dataclasses.asdict(gait)}
-    raise ValueError(f"gait = {gait!r}: only DiscreteGait, PhaseGait and SegmentGait serialise")
+    raise ValueError(f"gait = {gait!r}: only DiscreteGait, PhaseGait, SegmentGait and TableGait "
+                     "serialise")
 
 
 def gait_from_dict(data: Mapping[str, Any]) -> Gait:
@@ -141,7 +142,10 @@ def gait_from_dict(data: Mapping[str, Any]) -> Gait:
     if kind == "SegmentGait":
         return SegmentGait(**{k: tuple(v) if isinstance(v, list) else v
                               for k, v in fields.items()})
-    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait', 'PhaseGait' or 'SegmentGait'")
+    if kind == "TableGait":
+        return TableGait(**fields)
+    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait', 'PhaseGait', 'SegmentGait' "
+                     "or 'TableGait'")
 
 
 def _on_grid(x: float, dt: float) -> bool:
@@ -274,6 +278,8 @@ def gait_label(gait: Gait, params: RobotParams) -> str:
         frac = Fraction(gait.lag / gait.period).limit_denominator(1000)
         return (f"phase T={gait.period:g}s lag={gait.lag:.4g}s ({frac}T) "
                 f"A={gait.amplitude_left:g}/{gait.amplitude_right:g} duty={gait.duty:g}")
+    if isinstance(gait, TableGait):
+        return f"table of {len(gait.contraction)} steps (T={gait.period:g}s)"
     return repr(gait)
 
 

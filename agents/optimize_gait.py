@@ -495,8 +495,9 @@ def default_out(args: Args) -> Path:
 
 
 def load_result(name: str, results_dir: str | Path | None = None) -> dict[str, Any] | None:
-    """The committed result ``name`` (:func:`result_path`; its ``best.gait`` rebuilt as a
-    :class:`SegmentGait` in ``best["gait_object"]``), or None if there is none."""
+    """The committed result ``name`` (:func:`result_path`; its ``best.gait`` rebuilt, a
+    :class:`SegmentGait` for a CMA-ES result, a :class:`TableGait` for ``straight_table``,
+    in ``best["gait_object"]``), or None if there is none."""
     path = result_path(name, results_dir)
     if not path.is_file():
         return None

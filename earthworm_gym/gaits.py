@@ -20,6 +20,11 @@ and, broader than both (the space ``agents.optimize_gait`` searches with CMA-ES)
 - :class:`SegmentGait`: a square wave per segment, each with its own phase and duty
   cycle, per-side amplitudes and one period.
 
+and, broadest, any periodic table on a time grid:
+
+- :class:`TableGait`: one row of per-actuator contractions per step of the period, left
+  and right free (``benchmarks/straight_ceiling.py --actuators`` searches these).
+
 A discrete gait's step duration may be left unset (``state_duration=None``); it is then
 taken from ``params.gait_state_duration`` wherever ``params`` is passed, and
 :attr:`DiscreteGait.period` raises until it is resolved (use :meth:`Gait.period_for`,
@@ -37,7 +42,7 @@ import numpy as np
 from earthworm_gym.checks import finite_real, integer, positive, real_in
 from earthworm_gym.params import RobotParams
 
-__all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "SegmentGait", "preset"]
+__all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "SegmentGait", "TableGait", "preset"]
 
 # Sampling at k * dt_control lands exactly on step / phase boundaries in exact
 # arithmetic; this relative slack keeps float rounding (3 * 0.1 = 0.30000000000000004,
@@ -367,6 +372,60 @@ class SegmentGait(Gait):
         c = (phase < np.array(self.duties)[None, :]).astype(np.float64)
         amp = np.array([self.amplitude_left, self.amplitude_right])
         out = params.length_relaxed - c[..., None] * amp * params.stroke
+        return np.clip(out, params.length_contracted, params.length_relaxed)
+
+
+@dataclasses.dataclass(frozen=True)
+class TableGait(Gait):
+    """A periodic table of contractions: row ``k`` of ``contraction`` holds during
+    ``[k, k + 1) period / L`` of each period (L rows).
+
+    ``contraction[k][2i]`` and ``contraction[k][2i + 1]`` are segment ``i``'s left and right
+    actuator contractions as fractions of the stroke (0 relaxed, 1 fully contracted):
+    targets ``l_max - c stroke``. Every :class:`SegmentGait` whose phase boundaries lie on
+    the rows' grid is such a table; unlike it, a table may time a segment's left and right
+    actuators differently.
+
+    Parameters
+    ----------
+    period : s, > 0.
+    contraction : L >= 1 rows of 2n entries (a1 b1 a2 b2 ..), each in [0, 1].
+    """
+
+    period: float
+    contraction: tuple[tuple[float, ...], ...]
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "period", positive("TableGait.period", self.period))
+        try:
+            rows = tuple(tuple(row) for row in self.contraction)
+        except TypeError:
+            raise ValueError(f"TableGait.contraction = {self.contraction!r}: must be a sequence "
+                             "of rows, each a sequence of 2n contractions in [0, 1]") from None
+        width = len(rows[0]) if rows else 0
+        if width == 0 or width % 2 or any(len(row) != width for row in rows):
+            raise ValueError("TableGait.contraction: needs at least one row, every row of the "
+                             f"same even length 2n (a1 b1 .. an bn), got row lengths "
+                             f"{[len(row) for row in rows]}")
+        set_(self, "contraction", tuple(
+            tuple(real_in(f"TableGait.contraction[{k}][{j}]", v, 0.0, 1.0)
+                  for j, v in enumerate(row)) for k, row in enumerate(rows)))
+
+    @property
+    def n_segments(self) -> int:  # type: ignore[override]
+        return len(self.contraction[0]) // 2
+
+    def mirror(self) -> TableGait:
+        c = np.array(self.contraction)
+        c = c.reshape(len(c), -1, 2)[:, :, ::-1].reshape(len(c), -1)
+        return dataclasses.replace(self, contraction=tuple(map(tuple, c.tolist())))
+
+    def _targets_at(self, t: np.ndarray, params: RobotParams) -> np.ndarray:
+        c = np.array(self.contraction)
+        row = np.floor(np.mod(t / self.period + _EPS, 1.0) * len(c)).astype(np.int64)
+        out = params.length_relaxed - c[np.minimum(row, len(c) - 1)].reshape(
+            len(t), -1, 2) * params.stroke
         return np.clip(out, params.length_contracted, params.length_relaxed)
 
 

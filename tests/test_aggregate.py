@@ -287,7 +287,8 @@ def test_runs_end_to_end(tiny_runs, tmp_path, capsys) -> None:
         assert len(r["per_episode"][key]) == K and r["steps"] == [STEPS] * K
         assert r["mean"][key] == pytest.approx(np.mean(r["per_episode"][key]))
         assert r["period_s"] == 3.0  # the gait clock of the config
-    assert [b["policy"] for b in res["baselines"]] == ["rectilinear", "sidewinding", "cmaes"]
+    assert [b["policy"] for b in res["baselines"]] == ["rectilinear", "sidewinding", "cmaes",
+                                                       "table"]
     assert res["config_differences"] == {}
 
     agg = res["aggregates"]["dynamic"]

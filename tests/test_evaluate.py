@@ -139,7 +139,7 @@ def _check_markdown_matches_json(res: dict, out: Path, stem: str) -> None:
 def test_straight_every_column_learned_and_baselines(straight_result) -> None:
     res, out = straight_result
     _check_columns(res, ["learned", "rectilinear", "sidewinding", "search_discrete",
-                         "search_phase", "cmaes"])
+                         "search_phase", "cmaes", "table"])
     assert res["seeds"] == [3, 4] and res["max_episode_steps"] == STEPS
     rows = {r["policy"]: r for r in res["rows"]}
     # the learned policy got its training observation layout (gait clock) and a period
@@ -237,7 +237,7 @@ def test_cli_baselines_only_kinematic(tmp_path, capsys) -> None:
     assert status == 0  # the console script's exit status
     res = json.loads((tmp_path / "straight_kinematic.json").read_text())
     assert [r["policy"] for r in res["rows"]] == ["learned", "rectilinear", "sidewinding",
-                                                  "cmaes"]
+                                                  "cmaes", "table"]
     assert (tmp_path / "straight_kinematic.md").is_file()
     printed = capsys.readouterr().out
     assert "| rectilinear | kinematic |" in printed
@@ -320,8 +320,10 @@ def test_vecnormalize_pairing() -> None:
 
 def test_gait_roundtrip_and_search_cache(tmp_path, monkeypatch) -> None:
     from agents import gait_search as gs
+    from earthworm_gym.gaits import TableGait
 
-    for g in (DiscreteGait("210000", 1, 0.5), PhaseGait(1.2, 0.2, 1.0, 0.25, 0.75, 6)):
+    for g in (DiscreteGait("210000", 1, 0.5), PhaseGait(1.2, 0.2, 1.0, 0.25, 0.75, 6),
+              TableGait(0.8, ((1.0, 0.0) * 6, (0.0, 0.5) * 6))):
         assert ev.gait_from_dict(json.loads(json.dumps(ev.gait_to_dict(g)))) == g
     calls = []
     disc, phase = DiscreteGait("111000", 1, 0.2), PhaseGait(1.2, 0.2)

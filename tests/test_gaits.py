@@ -191,3 +191,52 @@ def test_phase_n_segments_must_match_params() -> None:
         PhaseGait(2.0, 0.1, n_segments=4).targets(P, 0.1, 1)
     assert PhaseGait(2.0, 0.1, n_segments=4).targets(P.replace(n_segments=4), 0.1, 1).shape == (
         20, 4, 2)
+
+
+def test_table_gait_equals_the_segment_gait_it_tabulates() -> None:
+    """A table of the square wave, and of a per-segment phase pattern on its grid, gives the
+    same targets as the SegmentGait, bit for bit, at every control step of two periods."""
+    from earthworm_gym.gaits import SegmentGait, TableGait
+
+    p = RobotParams.default()
+    for phases in ((0.0,) * 6, (0.0, 0.125, 0.25, 0.375, 0.5, 0.625)):
+        seg = SegmentGait(0.8, phases, (0.5,) * 6)
+        # row k: segment i contracted while (k / 8 - phase_i) mod 1 < 1/2
+        rows = tuple(tuple(float((k / 8 - ph) % 1.0 < 0.5) for ph in phases for _ in "ab")
+                     for k in range(8))
+        table = TableGait(0.8, rows)
+        assert table.n_segments == 6
+        np.testing.assert_array_equal(table.targets(p, 0.1, 2), seg.targets(p, 0.1, 2))
+
+
+def test_table_gait_left_and_right_free_and_mirror() -> None:
+    from earthworm_gym.gaits import TableGait
+
+    p = RobotParams.default()
+    rows = ((1.0, 0.0) + (0.5, 0.5) * 5, (0.0, 0.25) + (0.0, 0.0) * 5)
+    g = TableGait(0.4, rows)
+    tab = g.targets(p, 0.1, 1)   # 4 rows: each table row held 0.2 s
+    assert tab.shape == (4, 6, 2)
+    assert tab[0, 0, 0] == tab[1, 0, 0] == p.length_contracted
+    assert tab[0, 0, 1] == p.length_relaxed
+    assert tab[2, 0, 1] == p.length_relaxed - 0.25 * p.stroke
+    np.testing.assert_array_equal(g.mirror().targets(p, 0.1, 1), tab[:, :, ::-1])
+    assert g.mirror().mirror() == g
+
+
+@pytest.mark.parametrize("rows, field", [
+    ((), "TableGait.contraction"),
+    (None, "TableGait.contraction"),
+    ((0.0, 1.0), "TableGait.contraction"),
+    (((0.0, 1.0, 0.5),), "TableGait.contraction"),
+    (((0.0, 1.0), (0.0,)), "TableGait.contraction"),
+    (((0.0, 1.5),), "TableGait.contraction[0][1]"),
+    (((float("nan"), 0.0),), "TableGait.contraction[0][0]"),
+])
+def test_table_gait_invalid_inputs(rows: tuple, field: str) -> None:
+    from earthworm_gym.gaits import TableGait
+
+    with pytest.raises(ValueError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        TableGait(0.8, rows)
+    with pytest.raises(ValueError, match="TableGait.period"):
+        TableGait(0.0, ((0.0, 0.0),))

@@ -246,3 +246,33 @@ def test_the_per_fault_bound_measures_as_the_fault_evaluation_does():
             og.Args(**kw)
     with pytest.raises(ValueError, match=r"fault = 36: must be in \[0, 35\]"):
         og.fault_episode(P, square, 36, 0.1, 30.0)
+
+
+def test_the_committed_table_gait_is_what_straight_measures():
+    """The committed full-stroke table (benchmarks/straight_ceiling.py --actuators): a
+    TableGait of 0/1 contractions on the 0.1 s grid, faster than the square wave it started
+    from; played by GaitPolicy on Straight-v0 for its 30 s episode it goes the recorded
+    speed, and it is the Straight task's strongest baseline."""
+    import gymnasium as gym
+
+    from agents.evaluate import baseline_policies, observation_names
+    from earthworm_gym.gaits import TableGait
+    from earthworm_gym.policies import GaitPolicy
+
+    r = og.load_result("straight_table")
+    assert r is not None and r["task"] == "straight" and r["model"] == "dynamic"
+    gait = r["best"]["gait_object"]
+    assert isinstance(gait, TableGait) and gait.n_segments == P.n_segments
+    table = np.array(gait.contraction)
+    assert set(np.unique(table)) <= {0.0, 1.0} and len(table) * 0.1 == pytest.approx(gait.period)
+    assert r["best"]["speed_mm_s"] > r["start"]["speed_mm_s"]
+    env = gym.make("earthworm_gym/Straight-v0")
+    obs, _ = env.reset(seed=0)
+    policy, clock = GaitPolicy(gait, P, 0.1), None
+    for _ in range(300):
+        action, clock = policy.predict(obs, clock)
+        obs, _, _, _, info = env.step(action)
+    assert 1e3 * info["forward_distance"] / 30.0 == pytest.approx(r["best"]["speed_mm_s"],
+                                                                 rel=1e-9)
+    got = {b.name: b for b in baseline_policies("straight", P, 0.1, observation_names("straight", {}))}
+    assert "steepest ascent over full-stroke tables" in got["table"].label

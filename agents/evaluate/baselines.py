@@ -216,9 +216,14 @@ def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
                for r in results):
             return None
         gaits = [r["best"]["gait_object"] for r in results]
-        inner = "CMA-ES: " + " + ".join(
-            f"{r['task']}{_floors_label(r)} ({r['evaluations']} evaluations, seed "
-            f"{r['seed']}, period {r['best']['period']:.2f} s)" for r in results)
+        methods = [r.get("method", "CMA-ES") for r in results]  # CMA-ES results say none
+        parts = [f"{r['task']}{_floors_label(r)} ({r['evaluations']} evaluations"
+                 + ("" if r["seed"] is None else f", seed {r['seed']}")  # None: deterministic
+                 + f", period {r['best']['period']:.2f} s)" for r in results]
+        if len(set(methods)) == 1:
+            inner = f"{methods[0]}: " + " + ".join(parts)
+        else:
+            inner = " + ".join(f"{m}: {part}" for m, part in zip(methods, parts, strict=True))
     elif not spec.gaits:  # the controller brings its own gaits (CommandController's library)
         gaits, inner = [], "gait library"
     else:

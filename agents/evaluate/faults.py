@@ -88,11 +88,11 @@ def fault_metrics(policy: Any, env_kwargs: Mapping[str, Any], episodes: int, see
 
 def _open_loop_gaits(params: RobotParams) -> dict[str, gaits.Gait]:
     out = {}
-    for name in ("straight", "straight_terrain"):
+    for name, key in (("straight", "cmaes"), ("straight_terrain", "cmaes_terrain"),
+                      ("straight_table", "table")):
         result = optimize_gait.load_result(name)
         if result is not None and result["best"]["gait_object"].n_segments == params.n_segments:
-            out["cmaes" if name == "straight" else "cmaes_terrain"] = \
-                result["best"]["gait_object"]
+            out[key] = result["best"]["gait_object"]
     for name in ("rectilinear", "sidewinding"):
         out[name] = gaits.preset(name, params)
     return out

@@ -97,10 +97,12 @@ class BaselineSpec:
         ``straight`` (the faster of the two), ``turn`` (the fastest left-turning gait).
     searched : the gaits come from the gait search; the baseline is left out when the
         search did not run or found none of them.
-    optimized : the gaits are the CMA-ES results of ``agents.optimize_gait``
-        (``straight``, ``turn``: on the flat floor; ``straight_terrain``: on
-        StraightTerrain-v0's floors; ``agents/data/optimized_gaits/<name>.json``); the
-        baseline is left out for a robot with another number of segments.
+    optimized : the gaits are the committed optimisation results that
+        ``agents.optimize_gait.load_result`` reads, ``agents/data/optimized_gaits/<name>.json``
+        (CMA-ES: ``straight``, ``turn`` on the flat floor, ``straight_terrain`` on
+        StraightTerrain-v0's floors; ``straight_table``: the steepest-ascent table of
+        ``benchmarks/straight_ceiling.py --actuators``); the baseline is left out for a
+        robot with another number of segments.
     score : its value of the task's training metric on the registered environment (the
         default robot and options), where a :class:`Threshold` refers to it; None: not
         recorded (docs/results.md has the measured tables).
@@ -320,6 +322,10 @@ _STRAIGHT_EVALUATION = Evaluation(
         # CMA-ES search finds the same), mm/s over a 30 s episode
         BaselineSpec("search_phase", "gait", ("phase",), searched=True, score=145.63),
         BaselineSpec("cmaes", "gait", ("straight",), optimized=True),
+        # the fastest open-loop gait known: a full-stroke table whose head and tail
+        # segments time their left and right actuators apart (149.89 mm/s;
+        # benchmarks/straight_ceiling.py --actuators)
+        BaselineSpec("table", "gait", ("straight_table",), optimized=True),
     ),
     period_metrics=("speed_bl_per_period",),
     threshold=Threshold(0.95, of="search_phase"),
