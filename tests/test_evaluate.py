@@ -207,8 +207,8 @@ def test_turn_and_waypoint_untrained_policy(tmp_path) -> None:
                                max_episode_steps=steps, env_overrides=overrides,
                                check_physics_dt=task == "waypoint", video=task == "turn",
                                log=_quiet, command="test")
-        names = ["learned"] + (["circular_left", "cmaes_turn"] if task == "turn"
-                               else ["presets", "cmaes"])
+        names = ["learned"] + (["circular_left", "cmaes_turn", "table_turn"] if task == "turn"
+                               else ["presets", "cmaes", "table"])
         _check_columns(res, names)
         _check_markdown_matches_json(res, out, f"{task}_dynamic")
         assert res["learned"]["vecnormalize"].endswith("vecnormalize.pkl")
@@ -225,7 +225,8 @@ def test_turn_and_waypoint_untrained_policy(tmp_path) -> None:
             assert all(r >= 1.0 - 1e-9 for r in base["per_episode"]["path_ratio"])
             check = res["physics_dt_check"]
             assert [(c["policy"], c["model"]) for c in check] == [
-                ("learned", "dynamic"), ("presets", "dynamic"), ("cmaes", "dynamic")]
+                ("learned", "dynamic"), ("presets", "dynamic"), ("cmaes", "dynamic"),
+                ("table", "dynamic")]
             assert "physics_dt check" in (out / "waypoint_dynamic.md").read_text()
         assert Path(res["files"]["trajectories"]).is_file()
 

@@ -276,3 +276,27 @@ def test_the_committed_table_gait_is_what_straight_measures():
                                                                  rel=1e-9)
     got = {b.name: b for b in baseline_policies("straight", P, 0.1, observation_names("straight", {}))}
     assert "steepest ascent over full-stroke tables" in got["table"].label
+
+
+def test_the_committed_turning_table_is_what_its_measure_gives():
+    """The committed turning table (benchmarks/turn_table.py): a TableGait on the 0.1 s grid
+    that starts from the CMA-ES turning gait, tabulated, and turns faster; its heading rate
+    is what CMA-ES's own measure gives, and the Turn and Waypoint tasks compare with it."""
+    from agents import gait_search as gs
+    from agents.tasks import task_spec
+    from earthworm_gym.gaits import TableGait
+
+    r, cmaes = og.load_result("turn_table"), og.load_result("turn")
+    assert r is not None and r["task"] == "turn" and r["model"] == "dynamic"
+    gait = r["best"]["gait_object"]
+    assert isinstance(gait, TableGait) and gait.period == cmaes["best"]["period"]
+    assert len(gait.contraction) * 0.1 == pytest.approx(gait.period)
+    rate = gs.evaluate_gait(P, gait, "dynamic", r["periods"], r["settle_periods"], 0.1)
+    assert rate["heading_rate_deg_s"] == pytest.approx(r["best"]["heading_rate_deg_s"], rel=1e-12)
+    assert r["start"]["heading_rate_deg_s"] == pytest.approx(
+        cmaes["best"]["heading_rate_deg_s"], rel=1e-12)
+    assert r["best"]["heading_rate_deg_s"] > r["start"]["heading_rate_deg_s"]
+    turn = {b.name: b for b in task_spec("turn").baselines}
+    assert turn["table_turn"].gaits == ("turn_table",) and turn["table_turn"].optimized
+    waypoint = {b.name: b for b in task_spec("waypoint").baselines}
+    assert waypoint["table"].gaits == ("straight_table", "turn_table")

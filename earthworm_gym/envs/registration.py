@@ -100,8 +100,9 @@ class BaselineSpec:
     optimized : the gaits are the committed optimisation results that
         ``agents.optimize_gait.load_result`` reads, ``agents/data/optimized_gaits/<name>.json``
         (CMA-ES: ``straight``, ``turn`` on the flat floor, ``straight_terrain`` on
-        StraightTerrain-v0's floors; ``straight_table``: the steepest-ascent table of
-        ``benchmarks/straight_ceiling.py --actuators``); the baseline is left out for a
+        StraightTerrain-v0's floors; ``straight_table``, ``turn_table``: the steepest-ascent
+        tables of ``benchmarks/straight_ceiling.py --actuators`` and
+        ``benchmarks/turn_table.py``); the baseline is left out for a
         robot with another number of segments.
     score : its value of the task's training metric on the registered environment (the
         default robot and options), where a :class:`Threshold` refers to it; None: not
@@ -355,6 +356,9 @@ _TURN_EVALUATION = Evaluation(
         BaselineSpec("circular_left", "turn", ("circular_left",)),
         BaselineSpec("search_turn", "turn", ("turn",), searched=True),
         BaselineSpec("cmaes_turn", "turn", ("turn",), optimized=True),
+        # the CMA-ES turning gait tabulated and improved entry by entry (24.9 against 20.3
+        # deg/s; benchmarks/turn_table.py)
+        BaselineSpec("table_turn", "turn", ("turn_table",), optimized=True),
     ),
     threshold=Threshold(0.95),  # the success rate the recipe aims at
 )
@@ -375,6 +379,8 @@ _WAYPOINT_EVALUATION = Evaluation(
         BaselineSpec("presets", "waypoint", ("rectilinear", "circular_left")),
         BaselineSpec("search", "waypoint", ("straight", "turn"), searched=True),
         BaselineSpec("cmaes", "waypoint", ("straight", "turn"), optimized=True),
+        # the tables: the fastest straight gait known and the faster turning table
+        BaselineSpec("table", "waypoint", ("straight_table", "turn_table"), optimized=True),
     ),
     threshold=Threshold(0.9),  # the success rate the recipe aims at
 )
