@@ -251,7 +251,8 @@ def test_task_registry_and_default_policy(tmp_path, monkeypatch):
                         env_overrides={"turn_range_deg": (1.0, 2.0), "success_hold_time": 0.5},
                         plots=False, log=logged.append)
     assert res["learned"] is None and [r["policy"] for r in res["rows"]] == ["circular_left",
-                                                                          "cmaes_turn"]
+                                                                          "cmaes_turn",
+                                                                          "table_turn"]
     assert any("no learned policy" in line and "baselines only" in line for line in logged)
     assert res["rows"][0]["mean"]["success_rate"] == 1.0
 
