@@ -1,6 +1,7 @@
 """A faster turning gait? A search over tables of contractions, from the CMA-ES turning gait.
 
     python benchmarks/turn_table.py [--levels 5] [--save agents/data/optimized_gaits/turn_table.json]
+    python benchmarks/turn_table.py --tune-controller
 
 The turning baselines (``cmaes_turn``, ``agents.optimize_gait --task turn``) drive the
 ``TurnController`` and ``WaypointController`` with the fastest left turn CMA-ES finds in
@@ -15,6 +16,12 @@ levels (0 .. 1, evenly spaced) and moves to the fastest, until none is faster. T
 is CMA-ES's own, ``agents.gait_search.evaluate_gait``: the head's heading rate over 6
 periods after one settling period, dynamic model, to the left (deg/s). The fastest table is
 also measured at a quarter of the physics step.
+
+``--tune-controller`` grids the ``TurnController``'s tolerance and hysteresis
+(``tolerance_deg``, ``resume_deg``) on the committed table, on Turn-v1 episodes seeded
+1000-1039 (the evaluation uses 0-19): the success rate and the mean episode time (s) of each
+setting; the registry's ``table_turn`` baseline takes the fastest setting that succeeds on
+every episode, the smallest tolerance and resume among ties.
 """
 
 from __future__ import annotations
@@ -68,6 +75,44 @@ def ascent(params: RobotParams, start: np.ndarray, period: float, levels: np.nda
         log(f"  {best:.3f} deg/s")
 
 
+TUNE_SEEDS = range(1000, 1040)
+TUNE_GRID = {"tolerance_deg": (2.0, 2.5, 3.0, 3.5, 4.0), "resume_deg": (3.0, 4.0, 5.0, 6.0, 8.0)}
+
+
+def tune_controller(params: RobotParams, log=print) -> list[tuple[float, float, float, float]]:  # noqa: ANN001
+    """``(tolerance, resume, success rate, mean episode time s)`` of every setting of
+    :data:`TUNE_GRID` with ``resume >= tolerance``, the TurnController on the committed
+    turning table, Turn-v1 episodes :data:`TUNE_SEEDS` (600 steps at most)."""
+    import gymnasium as gym
+
+    import earthworm_gym  # noqa: F401  (registers the ids)
+    from earthworm_gym.policies import TurnController
+
+    gait = optimize_gait.load_result("turn_table")["best"]["gait_object"]
+    env = gym.make("earthworm_gym/Turn-v1").unwrapped
+    rows = []
+    for tol in TUNE_GRID["tolerance_deg"]:
+        for res in (r for r in TUNE_GRID["resume_deg"] if r >= tol):
+            successes, times = 0, []
+            for seed in TUNE_SEEDS:
+                policy = TurnController(gait, params, DT, env.observation_names,
+                                        tolerance_deg=tol, resume_deg=res)
+                obs, _ = env.reset(seed=seed)
+                state, info, steps = None, {}, 0
+                while steps < 600:
+                    action, state = policy.predict(obs, state)
+                    obs, _, terminated, truncated, info = env.step(action)
+                    steps += 1
+                    if terminated or truncated:
+                        break
+                successes += bool(info.get("is_success"))
+                times.append(steps * DT)
+            rows.append((tol, res, successes / len(TUNE_SEEDS), float(np.mean(times))))
+            log(f"tolerance {tol:g} deg, resume {res:g} deg: success {rows[-1][2]:.3f}, "
+                f"mean episode {rows[-1][3]:.2f} s")
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--levels", type=int, default=5,
@@ -75,10 +120,20 @@ def main() -> None:
     ap.add_argument("--save", type=Path, default=None, metavar="JSON",
                     help="write the fastest table as a result agents.optimize_gait.load_result "
                          "reads (agents/data/optimized_gaits/turn_table.json is the committed one)")
+    ap.add_argument("--tune-controller", action="store_true",
+                    help="grid the TurnController's tolerance and hysteresis on the committed table")
     args = ap.parse_args()
     if args.levels < 2:
         ap.error(f"--levels must be >= 2, got {args.levels}")
     p = RobotParams.default()
+    if args.tune_controller:
+        rows = tune_controller(p)
+        ok = [r for r in rows if r[2] == 1.0]
+        if ok:
+            best = min(ok, key=lambda r: (round(r[3], 9), r[0], r[1]))
+            print(f"fastest setting that succeeds on every episode: tolerance {best[0]:g} deg, "
+                  f"resume {best[1]:g} deg ({best[3]:.2f} s)")
+        return
     result = optimize_gait.load_result("turn")
     cmaes = result["best"]["gait_object"]
     period = cmaes.period_for(p)

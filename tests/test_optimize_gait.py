@@ -298,5 +298,26 @@ def test_the_committed_turning_table_is_what_its_measure_gives():
     assert r["best"]["heading_rate_deg_s"] > r["start"]["heading_rate_deg_s"]
     turn = {b.name: b for b in task_spec("turn").baselines}
     assert turn["table_turn"].gaits == ("turn_table",) and turn["table_turn"].optimized
+    assert dict(turn["table_turn"].options) == {"tolerance_deg": 3.0, "resume_deg": 5.0}
+    from agents.evaluate import baseline_policies, observation_names
+
+    got = {b.name: b for b in baseline_policies("turn", P, 0.1, observation_names("turn", {}))}
+    controller = got["table_turn"].policy
+    assert np.degrees(controller.tolerance) == pytest.approx(3.0)
+    assert np.degrees(controller.resume) == pytest.approx(5.0)
+    assert got["table_turn"].label.endswith("; tolerance_deg 3, resume_deg 5)")
+    default = got["cmaes_turn"].policy  # a baseline without options keeps the defaults
+    assert np.degrees(default.tolerance) == pytest.approx(2.0)
     waypoint = {b.name: b for b in task_spec("waypoint").baselines}
     assert waypoint["table"].gaits == ("straight_table", "turn_table")
+
+
+def test_baseline_options_are_checked():
+    from earthworm_gym.envs.registration import BaselineSpec
+
+    with pytest.raises(ValueError, match="options are for the 'turn' controller"):
+        BaselineSpec("x", "gait", ("rectilinear",), options=(("tolerance_deg", 3.0),))
+    with pytest.raises(ValueError, match="option 'gain'"):
+        BaselineSpec("x", "turn", ("circular_left",), options=(("gain", 3.0),))
+    with pytest.raises(ValueError, match="option resume_deg"):
+        BaselineSpec("x", "turn", ("circular_left",), options=(("resume_deg", -1.0),))

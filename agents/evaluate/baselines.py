@@ -160,8 +160,9 @@ def _gait_policy(gaits: Sequence[Gait], params: RobotParams, dt: float,
 
 
 def _turn_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
-                     observation_names: Sequence[str]) -> tuple[Any, float | None]:
-    return TurnController(gaits[0], params, dt, observation_names), None
+                     observation_names: Sequence[str], **options: float
+                     ) -> tuple[Any, float | None]:
+    return TurnController(gaits[0], params, dt, observation_names, **options), None
 
 
 def _waypoint_controller(gaits: Sequence[Gait], params: RobotParams, dt: float,
@@ -232,7 +233,9 @@ def _baseline(spec: BaselineSpec, params: RobotParams, dt: float,
         if len(gaits) == 1:
             inner += f": {gs.gait_label(gaits[0], params)}"
     wrapper, build = _CONTROLLERS[spec.controller]
-    policy, period = build(gaits, params, dt, observation_names)
+    policy, period = build(gaits, params, dt, observation_names, **dict(spec.options))
+    if spec.options:  # BaselineSpec checks they are the turn controller's
+        inner += "; " + ", ".join(f"{k} {v:g}" for k, v in spec.options)
     label = inner if wrapper is None else f"{wrapper}({inner})"
     return Baseline(spec.name, label, policy, period)
 

@@ -107,6 +107,9 @@ class BaselineSpec:
     score : its value of the task's training metric on the registered environment (the
         default robot and options), where a :class:`Threshold` refers to it; None: not
         recorded (docs/results.md has the measured tables).
+    options : keyword arguments of the controller, ``((name, number), ...)`` (the ``turn``
+        controller's ``tolerance_deg`` and ``resume_deg``), tuned for its gaits off the
+        evaluation episodes; empty: the controller's defaults.
     """
 
     name: str
@@ -115,6 +118,7 @@ class BaselineSpec:
     searched: bool = False
     optimized: bool = False
     score: float | None = None
+    options: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -128,6 +132,14 @@ class BaselineSpec:
         if self.score is not None:
             object.__setattr__(self, "score", checks.finite_real(
                 f"BaselineSpec {self.name!r}: score", self.score))
+        if self.options and self.controller != "turn":
+            raise ValueError(f"BaselineSpec {self.name!r}: options are for the 'turn' controller, "
+                             f"not {self.controller!r}")
+        for key, value in self.options:
+            if key not in ("tolerance_deg", "resume_deg"):
+                raise ValueError(f"BaselineSpec {self.name!r}: option {key!r}: must be "
+                                 "'tolerance_deg' or 'resume_deg'")
+            checks.positive(f"BaselineSpec {self.name!r}: option {key}", value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -357,8 +369,10 @@ _TURN_EVALUATION = Evaluation(
         BaselineSpec("search_turn", "turn", ("turn",), searched=True),
         BaselineSpec("cmaes_turn", "turn", ("turn",), optimized=True),
         # the CMA-ES turning gait tabulated and improved entry by entry (24.9 against 20.3
-        # deg/s; benchmarks/turn_table.py)
-        BaselineSpec("table_turn", "turn", ("turn_table",), optimized=True),
+        # deg/s), the controller's tolerance and hysteresis tuned for it on episodes 1000-1039
+        # (benchmarks/turn_table.py --tune-controller; the defaults, 2 and 4 deg, fail half)
+        BaselineSpec("table_turn", "turn", ("turn_table",), optimized=True,
+                     options=(("tolerance_deg", 3.0), ("resume_deg", 5.0))),
     ),
     threshold=Threshold(0.95),  # the success rate the recipe aims at
 )
