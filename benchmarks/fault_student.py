@@ -51,7 +51,13 @@ from terrain_student import Student, _buffer, _bytes, fit
 
 import earthworm_gym  # noqa: F401  (registers the ids)
 from agents.evaluate.aggregate import aggregate
-from agents.evaluate.faults import EPISODE_STEPS, _policies, fault_kwargs, fault_metrics
+from agents.evaluate.faults import (
+    EPISODE_STEPS,
+    _policies,
+    fault_kwargs,
+    fault_metrics,
+    policy_summary,
+)
 from earthworm_gym import RobotParams
 from earthworm_gym.faults import held_out_faults
 
@@ -125,15 +131,10 @@ def _evaluate_job(args: tuple[str, bytes | None, float]) -> tuple[tuple[str, flo
     return (name, factor), evaluate(policy, factor)
 
 
-def summary(metrics: dict[str, dict[str, list[float]]]) -> dict[str, float]:
-    """Mean speed over the 36 faults (mm/s), the worst fault's, the worst drift (%) and the
-    faults whose mean drift is 5 % or more."""
-    faults = {k: v for k, v in metrics.items() if k != "sound"}
-    speed = np.array([np.mean(v["speed_mm_s"]) for v in faults.values()])
-    drift = np.array([np.mean(v["lateral_drift_pct"]) for v in faults.values()])
-    return {"sound": float(np.mean(metrics["sound"]["speed_mm_s"])), "faults": float(speed.mean()),
-            "worst": float(speed.min()), "worst_drift": float(np.nanmax(drift)),
-            "drifting": int((drift >= 5.0).sum())}
+def summary(metrics: dict[str, dict[str, list[float]]]) -> dict[str, float | int]:
+    """:func:`agents.evaluate.faults.policy_summary` over the held-out faults, as the
+    fault evaluation summarises the learned policies."""
+    return policy_summary(metrics, [k for k in metrics if k != "sound"])
 
 
 def main() -> None:
@@ -198,10 +199,8 @@ def main() -> None:
         torch.save(student, a.out / f"student_s{seed}.pt")
         evals = {key[1]: m for key, m in pool.map(
             _evaluate_job, [(f"student_s{seed}", _bytes(student), f) for f in (1.0, 0.25)])}
-        results["seeds"][str(seed)] = {"metrics": evals[1.0], "summary": summary(evals[1.0]),
-                                       "quarter_step": evals[0.25],
-                                       "quarter_step_summary": summary(evals[0.25])}
-        print(f"seed {seed}: {results['seeds'][str(seed)]['summary']}, "
+        results["seeds"][str(seed)] = {"metrics": evals[1.0], "quarter_step": evals[0.25]}
+        print(f"seed {seed}: {summary(evals[1.0])}, "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
         path.write_text(json.dumps(results))
     pool.close()
@@ -213,17 +212,21 @@ def report(results: dict[str, Any]) -> None:
     print("\n| policy | sound (mm/s) | over the 36 faults (mm/s) | worst fault (mm/s) | "
           "worst drift (%) | faults drifting >= 5 % |")
     print("|---|---|---|---|---|---|")
+    def row(s: dict[str, Any]) -> str:
+        return (f"{s['sound_speed_mm_s']:.2f} | {s['mean_speed_mm_s']:.2f} | "
+                f"{s['worst_speed_mm_s']:.2f} | {s['worst_drift_pct']:.2f} | "
+                f"{s['faults_over_5pct']} |")
+
     for name, m in results["baselines"].items():
-        s = summary(m)
-        print(f"| {name} | {s['sound']:.2f} | {s['faults']:.2f} | {s['worst']:.2f} | "
-              f"{s['worst_drift']:.2f} | {s['drifting']} |")
+        print(f"| {name} | {row(summary(m))}")
     for seed, r in results["seeds"].items():
-        s, q = r["summary"], r["quarter_step_summary"]
-        print(f"| student s{seed} | {s['sound']:.2f} | {s['faults']:.2f} | {s['worst']:.2f} | "
-              f"{s['worst_drift']:.2f} | {s['drifting']} |  at a quarter step: {q['faults']:.2f} "
-              f"({100 * (q['faults'] / s['faults'] - 1):+.2f} %)")
+        s, q = summary(r["metrics"]), summary(r["quarter_step"])
+        change = 100 * (q["mean_speed_mm_s"] / s["mean_speed_mm_s"] - 1)
+        print(f"| student s{seed} | {row(s)}  at a quarter step: {q['mean_speed_mm_s']:.2f} "
+              f"({change:+.2f} %)")
     if len(results["seeds"]) >= 2:
-        agg = aggregate([r["summary"]["faults"] for r in results["seeds"].values()])
+        agg = aggregate([summary(r["metrics"])["mean_speed_mm_s"]
+                         for r in results["seeds"].values()], rng=np.random.default_rng(0))
         low, high = agg["iqm_ci"]
         print(f"\nstudents over the faults: IQM {agg['iqm']:.2f} [{low:.2f}, {high:.2f}]")
 

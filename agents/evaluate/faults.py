@@ -55,7 +55,8 @@ from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
 __all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults", "fault_kwargs",
-           "fault_metrics", "fault_paths", "learned_policies", "main", "plot_faults", "tune_feedback"]
+           "fault_metrics", "fault_paths", "learned_policies", "main", "plot_faults",
+           "policy_summary", "tune_feedback"]
 
 TASK = "straight_fault"
 #: The feedback baseline's gain (per rad) and look-ahead (body lengths), from
@@ -234,6 +235,20 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
             "seed": seed, "feedback_settings": dict(FEEDBACK)}
 
 
+def policy_summary(per_fault: Mapping[str, Mapping[str, Sequence[float]]],
+                   labels: Sequence[str]) -> dict[str, float | int]:
+    """One policy's ``{fault label: fault_metrics}`` (with ``sound``) summarised over the
+    faults ``labels``: the sound robot's speed, the mean and the worst fault's speed (each
+    fault's the mean of its episodes, mm/s), the worst drift and the faults drifting 5 % or
+    more (each fault's drift the worse of its episodes, %)."""
+    speeds = np.array([np.mean(per_fault[lb]["speed_mm_s"]) for lb in labels])
+    drifts = np.array([np.nanmax(per_fault[lb]["lateral_drift_pct"]) for lb in labels])
+    return {"sound_speed_mm_s": float(np.mean(per_fault["sound"]["speed_mm_s"])),
+            "mean_speed_mm_s": float(np.mean(speeds)), "worst_speed_mm_s": float(np.min(speeds)),
+            "worst_drift_pct": float(np.max(drifts)),
+            "faults_over_5pct": int(np.sum(drifts >= 5.0))}
+
+
 def summarize(report: Mapping[str, Any], reps: int = 2000) -> dict[str, Any]:
     """Per policy: mean speed over the faults (of the episode means), worst fault's speed,
     worst drift; the best open-loop gait; per learned seed the share of faults on which it
@@ -241,15 +256,8 @@ def summarize(report: Mapping[str, Any], reps: int = 2000) -> dict[str, Any]:
     by fault, ties 1/2); the learned seeds' IQM with its interval, the ratios to the best
     open-loop gait and to the feedback baseline and the mean P(beat) over the seeds."""
     labels = report["faults"][1:]
-    out: dict[str, Any] = {"policies": {}}
-    for name, per_fault in report["results"].items():
-        speeds = np.array([np.mean(per_fault[lb]["speed_mm_s"]) for lb in labels])
-        drifts = np.array([np.nanmax(per_fault[lb]["lateral_drift_pct"]) for lb in labels])
-        out["policies"][name] = {
-            "sound_speed_mm_s": float(np.mean(per_fault["sound"]["speed_mm_s"])),
-            "mean_speed_mm_s": float(np.mean(speeds)), "worst_speed_mm_s": float(np.min(speeds)),
-            "worst_drift_pct": float(np.max(drifts)),
-            "faults_over_5pct": int(np.sum(drifts >= 5.0))}
+    out: dict[str, Any] = {"policies": {name: policy_summary(per_fault, labels)
+                                        for name, per_fault in report["results"].items()}}
     pol = out["policies"]
     best = max(report["open_loop"], key=lambda n: pol[n]["mean_speed_mm_s"])
     out["best_open_loop"] = best
