@@ -51,7 +51,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from terrain_oracle import CHECKED_STATE, REVERSE_AT, _check_replay, _seeds  # beside this script
+from terrain_oracle import (  # beside this script
+    CHECKED_STATE,
+    REVERSE_AT,
+    _check_replay,
+    _seeds,
+    replay_speed,
+)
 
 import earthworm_gym  # noqa: F401  (registers the ids)
 from agents.evaluate.faults import EPISODE_STEPS, _policies, fault_kwargs, fault_metrics
@@ -166,19 +172,6 @@ def oracle_episode(fault: ActuatorFault | None, seed: int, horizon: int, average
             "actions": played}
 
 
-def replay(fault: ActuatorFault | None, seed: int, actions: np.ndarray,
-           physics_dt_factor: float) -> float:
-    """Speed along the line (mm/s) of ``actions`` replayed open loop with the physics step
-    times ``physics_dt_factor``."""
-    params = RobotParams.default()
-    params = params.replace(physics_dt=params.physics_dt * physics_dt_factor)
-    env = gym.make(ENV_ID, params=params, **fault_kwargs(fault)).unwrapped
-    env.reset(seed=seed)
-    for a in actions:
-        *_, info = env.step(a)
-    return 1e3 * info["forward_distance"] / (len(actions) * env.dt)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--faults", default="0-35",
@@ -215,7 +208,7 @@ def main() -> None:
                 for name in ("cmaes", "heading_feedback")}
         result = oracle_episode(fault, args.seed, args.horizon, args.average, args.lateral_weight,
                                 args.lookahead_bl * RobotParams.default().body_length)
-        quarter = replay(fault, args.seed, result["actions"], 0.25)
+        quarter = replay_speed(ENV_ID, args.seed, fault_kwargs(fault), result["actions"], 0.25)
         sq, fb = base["cmaes"]["speed_mm_s"][0], base["heading_feedback"]["speed_mm_s"][0]
         rows.append({"fault": "sound" if fault is None else fault.label, "square_wave": sq,
                      "heading_feedback": fb, "oracle": result["speed_mm_s"],

@@ -35,8 +35,10 @@ import numpy as np
 
 from agents import gait_search as gs
 from agents import optimize_gait
+from agents.evaluate.rollouts import observation_names, run_episodes
 from earthworm_gym import RobotParams
 from earthworm_gym.gaits import TableGait
+from earthworm_gym.policies import TurnController
 
 DT = 0.1  # s, the registered environments' control period
 PERIODS, SETTLE = 6, 1  # as the committed CMA-ES turn result measures
@@ -83,31 +85,15 @@ def tune_controller(params: RobotParams, log=print) -> list[tuple[float, float, 
     """``(tolerance, resume, success rate, mean episode time s)`` of every setting of
     :data:`TUNE_GRID` with ``resume >= tolerance``, the TurnController on the committed
     turning table, Turn-v1 episodes :data:`TUNE_SEEDS` (600 steps at most)."""
-    import gymnasium as gym
-
-    import earthworm_gym  # noqa: F401  (registers the ids)
-    from earthworm_gym.policies import TurnController
-
     gait = optimize_gait.load_result("turn_table")["best"]["gait_object"]
-    env = gym.make("earthworm_gym/Turn-v1").unwrapped
+    names = observation_names("turn", {})
     rows = []
     for tol in TUNE_GRID["tolerance_deg"]:
         for res in (r for r in TUNE_GRID["resume_deg"] if r >= tol):
-            successes, times = 0, []
-            for seed in TUNE_SEEDS:
-                policy = TurnController(gait, params, DT, env.observation_names,
-                                        tolerance_deg=tol, resume_deg=res)
-                obs, _ = env.reset(seed=seed)
-                state, info, steps = None, {}, 0
-                while steps < 600:
-                    action, state = policy.predict(obs, state)
-                    obs, _, terminated, truncated, info = env.step(action)
-                    steps += 1
-                    if terminated or truncated:
-                        break
-                successes += bool(info.get("is_success"))
-                times.append(steps * DT)
-            rows.append((tol, res, successes / len(TUNE_SEEDS), float(np.mean(times))))
+            policy = TurnController(gait, params, DT, names, tolerance_deg=tol, resume_deg=res)
+            ro = run_episodes(policy, "turn", {}, len(TUNE_SEEDS), TUNE_SEEDS[0], 600)
+            rows.append((tol, res, float(np.mean(ro.last("is_success") > 0.5)),
+                         float(np.mean(ro.steps * ro.dt))))
             log(f"tolerance {tol:g} deg, resume {res:g} deg: success {rows[-1][2]:.3f}, "
                 f"mean episode {rows[-1][3]:.2f} s")
     return rows
