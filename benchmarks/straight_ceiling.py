@@ -45,6 +45,19 @@ DT = 0.1  # s, the registered environments' control period
 SETTLE, MEASURE = 2, 5  # cycles
 
 
+def square_wave(cycle: int, columns: int) -> np.ndarray:
+    """The square wave as a table (cycle, columns) of actions: the first half of the cycle
+    contracted (-1), the rest relaxed (+1), every column alike."""
+    wave = np.array([-1.0] * (cycle // 2) + [1.0] * (cycle - cycle // 2))
+    return np.repeat(wave[:, None], columns, axis=1)
+
+
+def print_table(table: np.ndarray) -> None:
+    """A full-stroke table, one row per control step (- contract, + relax)."""
+    for row in table:
+        print("   ", " ".join("+" if v > 0 else "-" for v in row))
+
+
 def speed_mm_s(params: RobotParams, table: np.ndarray) -> float:
     """Speed (mm/s) of the periodic gait ``table`` (L, n) of actions in [-1, 1] (left = right)."""
     lmax, lmin = params.length_relaxed, params.length_contracted
@@ -184,8 +197,7 @@ def _actuator_search(p: RobotParams, cycles: list[int], left_equals_right: bool,
     found: list[dict] = []
     for L in cycles:
         t0 = time.perf_counter()
-        square = np.repeat(np.array([-1.0] * (L // 2) + [1.0] * (L - L // 2))[:, None],
-                           2 * p.n_segments, axis=1)
+        square = square_wave(L, 2 * p.n_segments)
         sq = float(episode_speeds(p, square[None])[0][0])
         evaluations = [0]
         best, table = binary_ascent(p, square[:, ::2] if left_equals_right else square,
@@ -198,8 +210,7 @@ def _actuator_search(p: RobotParams, cycles: list[int], left_equals_right: bool,
               f"({best / sq:.4f}; drift {abs(drift[0]):.3f} %); at a quarter physics step "
               f"{q_sq:.2f} and {q_best:.2f} ({q_best / q_sq:.4f}); {time.perf_counter() - t0:.0f} s")
         print("  the table, one row per control step, actuators a1 b1 .. a6 b6 (- contract, + relax):")
-        for row in table:
-            print("   ", " ".join("+" if v > 0 else "-" for v in row))
+        print_table(table)
         found.append({"period": L * DT, "speed_mm_s": best, "lateral_drift": float(drift[0]) / 100,
                       "evaluations": evaluations[0], "table": table,
                       "square_wave_mm_s": sq})
@@ -220,7 +231,7 @@ def _terrain_search(p: RobotParams, n_floors: int, max_order: int) -> None:
                          f"training floors), got {n_floors}")
     train = seeds[:n_floors]
     flat = np.array(optimize_gait.load_result("straight_table")["best"]["gait_object"].contraction)
-    square = np.repeat(np.array([-1.0] * 4 + [1.0] * 4)[:, None], 2 * p.n_segments, axis=1)
+    square = square_wave(8, 2 * p.n_segments)
     evaluation = list(range(20))
     print(f"full-stroke tables, 0.8 s, left and right free; mean over StraightTerrain-v0 "
           f"floors {train[0]}-{train[-1]}; up to {max_order} entries reversed\n")
@@ -232,8 +243,7 @@ def _terrain_search(p: RobotParams, n_floors: int, max_order: int) -> None:
         print(f"from the {name}: training floors {s0:.2f} -> {best:.2f} mm/s; evaluation floors "
               f"0-19: square wave {ev[0]:.2f}, start {ev[1]:.2f}, found {ev[2]:.2f} mm/s "
               f"({ev[2] / ev[0]:.4f} of the square wave); {time.perf_counter() - t0:.0f} s")
-        for row in table:
-            print("   ", " ".join("+" if v > 0 else "-" for v in row))
+        print_table(table)
 
 
 def _save(path: Path, best: dict, left_equals_right: bool) -> None:
@@ -311,8 +321,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for L in args.cycles:
         t0 = time.perf_counter()
-        square = np.repeat(np.array([-1.0] * (L // 2) + [1.0] * (L - L // 2))[:, None],
-                           p.n_segments, axis=1)
+        square = square_wave(L, p.n_segments)
         sq = speed_mm_s(p, square)
         uni, _ = local_search(p, square, args.iterations // 2, rng, uniform=True)
         seg, _ = local_search(p, square, args.iterations, rng, uniform=False)
