@@ -40,11 +40,10 @@ Conventions.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import multiprocessing
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from fractions import Fraction
 from itertools import product
 from typing import Any
@@ -52,7 +51,14 @@ from typing import Any
 import numpy as np
 
 from earthworm_gym import metrics
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, TableGait
+from earthworm_gym.gaits import (  # gait_to_dict, gait_from_dict: re-exported here
+    DiscreteGait,
+    Gait,
+    PhaseGait,
+    TableGait,
+    gait_from_dict,
+    gait_to_dict,
+)
 from earthworm_gym.params import RobotParams
 from earthworm_gym.simulate import simulate
 
@@ -122,32 +128,6 @@ _GRID_EPS = 1e-9
 
 
 # ---------------------------------------------------------------------------- candidates
-def gait_to_dict(gait: Gait) -> dict[str, Any]:
-    """A JSON-able description of a :class:`DiscreteGait`, :class:`PhaseGait`,
-    :class:`SegmentGait` or :class:`TableGait`."""
-    if isinstance(gait, (DiscreteGait, PhaseGait, SegmentGait, TableGait)):
-        return {"type": type(gait).__name__, **dataclasses.asdict(gait)}
-    raise ValueError(f"gait = {gait!r}: only DiscreteGait, PhaseGait, SegmentGait and TableGait "
-                     "serialise")
-
-
-def gait_from_dict(data: Mapping[str, Any]) -> Gait:
-    """Inverse of :func:`gait_to_dict`."""
-    fields = {k: v for k, v in data.items() if k != "type"}
-    kind = data.get("type")
-    if kind == "DiscreteGait":
-        return DiscreteGait(**fields)
-    if kind == "PhaseGait":
-        return PhaseGait(**fields)
-    if kind == "SegmentGait":
-        return SegmentGait(**{k: tuple(v) if isinstance(v, list) else v
-                              for k, v in fields.items()})
-    if kind == "TableGait":
-        return TableGait(**fields)
-    raise ValueError(f"gait type {kind!r}: must be 'DiscreteGait', 'PhaseGait', 'SegmentGait' "
-                     "or 'TableGait'")
-
-
 def _on_grid(x: float, dt: float) -> bool:
     """Whether ``x`` (s) is a whole number of control intervals ``dt``."""
     q = x / dt

@@ -36,13 +36,16 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from earthworm_gym.checks import finite_real, integer, positive, real_in
 from earthworm_gym.params import RobotParams
 
-__all__ = ["PRESETS", "DiscreteGait", "Gait", "PhaseGait", "SegmentGait", "TableGait", "preset"]
+__all__ = ["GAIT_TYPES", "PRESETS", "DiscreteGait", "Gait", "PhaseGait", "SegmentGait", "TableGait",
+           "gait_from_dict", "gait_to_dict", "preset"]
 
 # Sampling at k * dt_control lands exactly on step / phase boundaries in exact
 # arithmetic; this relative slack keeps float rounding (3 * 0.1 = 0.30000000000000004,
@@ -427,6 +430,28 @@ class TableGait(Gait):
         out = params.length_relaxed - c[np.minimum(row, len(c) - 1)].reshape(
             len(t), -1, 2) * params.stroke
         return np.clip(out, params.length_contracted, params.length_relaxed)
+
+
+#: The gait classes that serialise (:func:`gait_to_dict`), by their ``type`` name.
+GAIT_TYPES: dict[str, type[Gait]] = {cls.__name__: cls for cls in
+                                     (DiscreteGait, PhaseGait, SegmentGait, TableGait)}
+
+
+def gait_to_dict(gait: Gait) -> dict[str, Any]:
+    """A JSON-able description of a gait of :data:`GAIT_TYPES`: ``type`` and its fields."""
+    if GAIT_TYPES.get(type(gait).__name__) is not type(gait):
+        raise ValueError(f"gait = {gait!r}: only {', '.join(GAIT_TYPES)} serialise")
+    return {"type": type(gait).__name__, **dataclasses.asdict(gait)}
+
+
+def gait_from_dict(data: Mapping[str, Any]) -> Gait:
+    """Inverse of :func:`gait_to_dict` (JSON lists read back as tuples)."""
+    name = data.get("type")
+    kind = GAIT_TYPES.get(name) if isinstance(name, str) else None
+    if kind is None:
+        raise ValueError(f"gait type {name!r}: must be one of {sorted(GAIT_TYPES)}")
+    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()
+                   if k != "type"})
 
 
 #: Preset name -> (head of the state string, nP); the string is padded with '0' to n.

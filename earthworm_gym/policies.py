@@ -19,14 +19,14 @@ import dataclasses
 import json
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .checks import finite_real, non_negative, positive
-from .gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
+from .gaits import Gait, gait_from_dict, preset
 from .params import RobotParams
 
 __all__ = ["COMMAND_LIBRARY_PATH", "CommandController", "GaitPolicy", "HeadingFeedbackController",
@@ -407,10 +407,6 @@ class StrokeCompleteController:
 #: The command controller's gait library (written by ``benchmarks/command_gaits.py --write``).
 COMMAND_LIBRARY_PATH = Path(__file__).resolve().parent / "data" / "command_gaits.json"
 
-_GAIT_TYPES: dict[str, type[Gait]] = {"DiscreteGait": DiscreteGait, "PhaseGait": PhaseGait,
-                                      "SegmentGait": SegmentGait}
-
-
 @dataclasses.dataclass(frozen=True)
 class LibraryGait:
     """One gait of :class:`CommandController`'s library: the gait, its measured forward
@@ -424,21 +420,12 @@ class LibraryGait:
     label: str = ""
 
 
-def _gait_from_dict(data: Mapping[str, Any]) -> Gait:
-    """A gait from its JSON description (``type`` and the dataclass fields)."""
-    kind = _GAIT_TYPES.get(data.get("type", ""))
-    if kind is None:
-        raise ValueError(f"gait type {data.get('type')!r}: must be one of {sorted(_GAIT_TYPES)}")
-    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()
-                   if k != "type"})
-
-
 def command_library(path: str | Path | None = None) -> list[LibraryGait]:
     """The gait library of ``path`` (default :data:`COMMAND_LIBRARY_PATH`: the
     grid-searched and CMA-ES gaits and their slowed versions, measured on the default
     robot; docs/environments.md, "Command-v0")."""
     data = json.loads(Path(COMMAND_LIBRARY_PATH if path is None else path).read_text())
-    return [LibraryGait(_gait_from_dict(e["gait"]), float(e["forward_speed"]),
+    return [LibraryGait(gait_from_dict(e["gait"]), float(e["forward_speed"]),
                         float(e["yaw_rate"]), float(e.get("power", math.nan)),
                         str(e.get("label", ""))) for e in data["gaits"]]
 

@@ -240,3 +240,25 @@ def test_table_gait_invalid_inputs(rows: tuple, field: str) -> None:
         TableGait(0.8, rows)
     with pytest.raises(ValueError, match="TableGait.period"):
         TableGait(0.0, ((0.0, 0.0),))
+
+
+def test_every_gait_type_round_trips_through_json_and_bad_types_are_named() -> None:
+    import json
+
+    from earthworm_gym.gaits import GAIT_TYPES, SegmentGait, TableGait, gait_from_dict, gait_to_dict
+
+    gaits = (DiscreteGait("210000", 1, 0.5), PhaseGait(1.2, 0.2, 1.0, 0.25, 0.75, 6),
+             SegmentGait(0.8, (0.0,) * 6, (0.5,) * 6, 1.0, 0.5),
+             TableGait(0.8, ((1.0, 0.0) * 6, (0.0, 0.5) * 6)))
+    assert {type(g).__name__ for g in gaits} == set(GAIT_TYPES)
+    for g in gaits:
+        assert gait_from_dict(json.loads(json.dumps(gait_to_dict(g)))) == g
+    for bad in ({"type": "Crawl"}, {"type": ["TableGait"]}, {}):
+        with pytest.raises(ValueError, match="gait type .*: must be one of"):
+            gait_from_dict(bad)
+
+    class Other(TableGait):
+        pass
+
+    with pytest.raises(ValueError, match="only DiscreteGait, PhaseGait, SegmentGait, TableGait"):
+        gait_to_dict(Other(0.8, ((0.0, 0.0),)))
