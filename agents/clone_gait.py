@@ -2,13 +2,20 @@
 
     python -m agents.clone_gait configs/ppo_straight_demo.yaml --seed S --out runs/straight_demo_bc/sS
     python -m agents.train configs/ppo_straight_demo.yaml --seed S --out runs/straight_demo/sS
+    python -m agents.clone_gait configs/ppo_straight_table_demo.yaml --seed S --out runs/straight_table_bc/sS \
+        --gait agents/data/optimized_gaits/straight_table.json
 
 The demonstrator is the stroke-complete rule,
 :class:`earthworm_gym.policies.StrokeCompleteController`: every actuator reverses together
 once every one has completed its stroke. It reads only the observation (actuator lengths and
 rates), so a memoryless policy can represent it, and on flat ground it plays the 0.8 s square
-wave, the best gait of the grid search and of CMA-ES (145.6 mm/s; a table that times a
-segment's two actuators apart is faster, 149.9 mm/s, docs/results.md).
+wave, the best gait of the grid search and of CMA-ES (145.6 mm/s).
+
+With ``--gait PATH`` (a committed optimisation result, such as
+``agents/data/optimized_gaits/straight_table.json``, the table that times a segment's two
+actuators apart, 149.9 mm/s) the demonstrator is that periodic gait made a rule of the
+observation, :class:`NearestPhaseRule`: it plays the gait's row for the phase whose
+limit-cycle observation is nearest.
 
 The policy of the config's ``ppo`` section (its network, ``log_std_init``) is fitted to the
 rule by DAgger (Ross et al. 2011): round 0 rolls out the rule with Gaussian noise of the
@@ -30,12 +37,14 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from earthworm_gym.policies import StrokeCompleteController
+from earthworm_gym.gaits import Gait, gait_from_dict
+from earthworm_gym.policies import GaitPolicy, StrokeCompleteController
 
 from .config import TrainConfig
 from .train import (
@@ -90,6 +99,50 @@ def _set_actor_trainable(model, trainable: bool) -> None:  # noqa: ANN001
         p.requires_grad_(trainable)
 
 
+class NearestPhaseRule:
+    """A periodic gait as a memoryless rule of the observation (actions (N, 2n) for raw
+    observations (N, D)): the gait is played open loop in ``config``'s environment (robot 0,
+    reset seed 0) for ``cycles`` periods, the last period's actuator lengths and rates
+    (the ``length_*`` and ``rate_*`` columns) are recorded phase by phase, and a state gets
+    the gait's action of the phase whose record is nearest, each column scaled by its
+    standard deviation over the recorded period. On the limit cycle it plays the gait
+    itself, so it needs the recorded phases distinct (``ValueError`` otherwise); from rest
+    it falls into the cycle within a period or two.
+    """
+
+    def __init__(self, config: TrainConfig, gait: Gait, cycles: int = 10) -> None:
+        env = config.env.make_vector_env(1, config.robot.params()).unwrapped
+        try:
+            names = env.observation_names
+            self._columns = np.array([i for i, c in enumerate(names)
+                                      if re.fullmatch(r"(length|rate)_[ab]\d+", c)])
+            policy = GaitPolicy(gait, env.params, env.dt)
+            steps = cycles * policy.period_steps
+            if steps > env.max_episode_steps:
+                raise ValueError(f"cycles = {cycles}: {steps} control steps pass the "
+                                 f"episode's {env.max_episode_steps}")
+            obs, _ = env.reset(seed=0)
+            record = []
+            for k in range(steps):
+                record.append(obs[0, self._columns])
+                obs, *_ = env.step(policy.actions_at(np.array([k])))
+        finally:
+            env.close()
+        #: Phase k's actuator lengths and rates (L, 4n) and action (L, 2n).
+        self.orbit = np.array(record[-policy.period_steps:])
+        self.table = policy.actions_at(np.arange(steps - policy.period_steps, steps))
+        self._scale = self.orbit.std(axis=0)
+        self._scale[self._scale == 0.0] = 1.0
+        gaps = np.linalg.norm((self.orbit[:, None] - self.orbit[None]) / self._scale, axis=2)
+        if np.any(gaps[~np.eye(len(gaps), dtype=bool)] < 1e-6):
+            raise ValueError("gait: two phases of its cycle have the same actuator lengths "
+                             "and rates; a memoryless rule cannot tell them apart")
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = (obs[:, None, self._columns] - self.orbit[None]) / self._scale
+        return self.table[np.argmin(np.einsum("npk,npk->np", x, x), axis=1)]
+
+
 @dataclasses.dataclass(frozen=True)
 class CloneArgs:
     """How the gait is cloned (the command line's options)."""
@@ -100,8 +153,9 @@ class CloneArgs:
     batch_size: int = 1024
     learning_rate: float = 1e-3  # of the fit (Adam)
     critic_steps: int = 200_000  # PPO steps with the policy frozen
-    lo: float = 0.25
+    lo: float = 0.25             # the stroke-complete rule's thresholds
     hi: float = 0.25
+    gait: Path | None = None     # a gait optimisation's JSON: NearestPhaseRule of its best
 
     def __post_init__(self) -> None:
         for name in ("rounds", "steps_per_round", "epochs", "batch_size"):
@@ -112,10 +166,23 @@ class CloneArgs:
         if not self.learning_rate > 0.0:
             raise ValueError(f"learning_rate = {self.learning_rate!r}: must be > 0")
         StrokeCompleteController.check_thresholds(self.lo, self.hi)
+        if self.gait is not None and not Path(self.gait).is_file():
+            raise ValueError(f"gait = {str(self.gait)!r}: no such file (a gait optimisation's "
+                             "JSON, e.g. agents/data/optimized_gaits/straight_table.json)")
+
+    def demonstrator(self, config: TrainConfig):  # noqa: ANN201  (obs (N, D) -> actions)
+        """The rule cloned: :class:`NearestPhaseRule` of ``gait``'s best, or the
+        stroke-complete rule."""
+        if self.gait is None:
+            return StrokeCompleteController(observation_names(config), self.lo, self.hi).actions
+        import json
+
+        with open(self.gait) as f:
+            return NearestPhaseRule(config, gait_from_dict(json.load(f)["best"]["gait"]))
 
 
 def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict[str, float]:
-    """Fit a new PPO of ``config`` to the stroke-complete rule (module docstring) and save
+    """Fit a new PPO of ``config`` to the demonstrator (module docstring) and save
     it as ``out/model.zip`` and ``out/vecnormalize.pkl``; returns the fit's numbers (the
     last round's loss, the share of the rule's actions whose sign the deterministic policy
     matches on the last round's states, the training metric of the rule and of the cloned
@@ -133,7 +200,7 @@ def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict
     out.mkdir(parents=True, exist_ok=True)
     env = _new_normalization(config, VecMonitor(make_vec_env(config, config.env.num_envs, t.seed)))
     model = build_ppo(config, env, t.seed, out)
-    rule = StrokeCompleteController(observation_names(config), args.lo, args.hi).actions
+    rule = args.demonstrator(config)
     generator = np.random.default_rng(t.seed)
     raw_all: list[np.ndarray] = []
     label_all: list[np.ndarray] = []
@@ -216,8 +283,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, required=True, help="the folder of model.zip")
     defaults = CloneArgs()
     for f in dataclasses.fields(CloneArgs):
-        ap.add_argument("--" + f.name.replace("_", "-"), type=type(getattr(defaults, f.name)),
-                        default=getattr(defaults, f.name))
+        kind = Path if f.name == "gait" else type(getattr(defaults, f.name))
+        ap.add_argument("--" + f.name.replace("_", "-"), type=kind, default=getattr(defaults, f.name))
     a = ap.parse_args(argv)
     overrides = {"train": {"seed": a.seed}} if a.seed is not None else {}
     try:

@@ -209,3 +209,59 @@ def test_a_residual_config_is_refused(tmp_path):
     with pytest.raises(ValueError, match="env.residual"):
         clone_gait.clone(cfg, tmp_path / "never", TINY)
     assert not (tmp_path / "never").exists()
+
+
+def _table_rule(rows=None):
+    import json
+
+    from earthworm_gym.gaits import TableGait, gait_from_dict
+
+    cfg = train.load_config(ROOT / "configs" / "ppo_straight_table_demo.yaml")
+    if rows is None:
+        path = ROOT / "agents" / "data" / "optimized_gaits" / "straight_table.json"
+        gait = gait_from_dict(json.loads(path.read_text())["best"]["gait"])
+    else:
+        gait = TableGait(period=0.8, contraction=rows)
+    return clone_gait.NearestPhaseRule(cfg, gait), gait
+
+
+def test_the_nearest_phase_rule_falls_into_the_tables_cycle_and_plays_it():
+    """The straight table made a rule of the observation: each recorded phase maps to its
+    own row, and played closed loop from rest it settles, within 3 cycles, into the table's
+    rows in their cyclic order and keeps them (so it goes the table's speed, less a start)."""
+    rule, gait = _table_rule()
+    assert rule.orbit.shape == (8, 4 * P.n_segments) and rule.table.shape == (8, 2 * P.n_segments)
+    # the rows are the open-loop gait's actions (independently: GaitPolicy of the gait)
+    table = GaitPolicy(gait, P, 0.1).actions_at(np.arange(8))
+    names = _straight(1).observation_names
+    obs = np.zeros((8, len(names)))
+    cols = [i for i, c in enumerate(names) if c.startswith(("length_", "rate_"))]
+    obs[:, cols] = rule.orbit
+    np.testing.assert_array_equal(rule(obs), rule.table)
+    env = _straight(300)
+    ob, _ = env.reset(seed=0)
+    played = []
+    for _ in range(300):
+        action = rule(ob[None])[0]
+        played.append(action)
+        ob, *_, info = env.step(action)
+    played = np.array(played)
+    phase = [int(np.flatnonzero((table == a).all(axis=1))[0]) for a in played[24:]]
+    assert all((b - a) % 8 == 1 for a, b in zip(phase, phase[1:], strict=False))
+    speed = 1e3 * info["forward_distance"] / 30.0
+    assert 149.0 < speed < 149.9  # the open-loop table: 149.89 from the same rest
+
+
+def test_the_nearest_phase_rule_refuses_a_gait_whose_phases_it_cannot_tell_apart():
+    with pytest.raises(ValueError, match="same actuator lengths and rates"):
+        _table_rule([[1.0] * 12] * 8)  # held contracted: every phase the same state
+
+
+def test_the_command_line_refuses_a_missing_gait_file_before_writing(tmp_path, capsys):
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exc:
+        clone_gait.main([str(ROOT / "configs" / "ppo_straight_table_demo.yaml"), "--out",
+                         str(out), "--gait", str(tmp_path / "nope.json")])
+    assert exc.value.code == 2
+    assert "nope.json': no such file" in capsys.readouterr().err
+    assert not out.exists()

@@ -171,33 +171,49 @@ def test_pretrained_command_follows_a_schedule_and_holds_still():
     assert m["hold_drift_mm_s"][0] < 5.0
 
 
-def test_straight_from_a_demonstration_ships_five_seeds_that_play_the_square_wave():
-    """pretrained/straight/from_demonstration (configs/ppo_straight_demo.yaml): five seeds,
-    the default byte for byte the median of the committed table, its config the committed
-    one; each seed, driven through its saved statistics, crawls as the 0.8 s square wave
-    over 12 s (to float rounding; docs/results_over_seeds/straight_demo.md), and within 2 %
-    of it at a quarter of the physics step."""
+def _demonstration_gait(name: str, params):
+    """The open-loop gait a demonstration recipe started from, and how close its seeds keep
+    to its speed over STEPS steps from rest (relative)."""
+    import json
+
+    from earthworm_gym.gaits import PhaseGait, gait_from_dict
+
+    if name == "from_demonstration":  # the stroke-complete rule: the square wave exactly
+        return PhaseGait(period=0.8, lag=0.0, n_segments=params.n_segments), 1e-9
+    path = ROOT / "agents" / "data" / "optimized_gaits" / "straight_table.json"
+    return gait_from_dict(json.loads(path.read_text())["best"]["gait"]), 0.01
+
+
+@pytest.mark.parametrize(("name", "config", "report"), [
+    ("from_demonstration", "ppo_straight_demo.yaml", "straight_demo.md"),
+    ("from_table", "ppo_straight_table_demo.yaml", "straight_table_demo.md")])
+def test_straight_from_a_demonstration_ships_five_seeds_that_play_its_gait(name, config, report):
+    """pretrained/straight/from_demonstration (configs/ppo_straight_demo.yaml, the
+    stroke-complete rule) and from_table (configs/ppo_straight_table_demo.yaml, the straight
+    table): five seeds, the default byte for byte the median of the committed table, its
+    config the committed one; each seed, driven through its saved statistics, crawls as the
+    gait it was cloned from over 12 s (the square wave to float rounding; the table within
+    1 %, from rest: docs/results_over_seeds/), and within 2 % of that at a quarter of the
+    physics step."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from earthworm_gym.gaits import PhaseGait
-
-    folder = pretrained.policy_dir("straight") / "from_demonstration"
+    folder = pretrained.policy_dir("straight") / name
     seeds = {d.name: d for d in sorted((folder / "seeds").iterdir())}
     assert list(seeds) == ["s0", "s1", "s2", "s3", "s4"]
     shipped = train.load_config(folder / "config.yaml")
-    assert shipped == train.load_config(ROOT / "configs" / "ppo_straight_demo.yaml", {"train": {
+    assert shipped == train.load_config(ROOT / "configs" / config, {"train": {
         "seed": shipped.train.seed}})
     assert (folder / "model.zip").read_bytes() == (seeds[f"s{shipped.train.seed}"] / "model.zip").read_bytes()
-    table = (ROOT / "docs" / "results_over_seeds" / "straight_demo.md").read_text()
+    table = (ROOT / "docs" / "results_over_seeds" / report).read_text()
     rows = [line.split("|")[1:4] for line in table.splitlines()
             if line.startswith("| s") and line.count("|") > 5][:5]
     values = {run.strip(): float(v) for run, _, v in rows}
     assert sorted(values, key=lambda r: (values[r], r))[2] == f"s{shipped.train.seed}"
 
     params = shipped.robot.params()
-    gait = GaitPolicy(PhaseGait(period=0.8, lag=0.0, n_segments=params.n_segments), params, 0.1)
-    wave = straight_speed(gait, seeds=1)
+    gait, rel = _demonstration_gait(name, params)
+    wave = straight_speed(GaitPolicy(gait, params, 0.1), seeds=1)
     for run, d in seeds.items():
         for factor in (1.0, 4.0):
             cfg = train.load_config(folder / "config.yaml", {
@@ -211,6 +227,6 @@ def test_straight_from_a_demonstration_ships_five_seeds_that_play_the_square_wav
                 obs, _, _, infos = venv.step(model.predict(obs, deterministic=True)[0])
             speed = 1e3 * infos[0]["forward_distance"] / (STEPS * 0.1)
             if factor == 1.0:
-                assert speed == pytest.approx(wave[0], rel=1e-9), run
+                assert speed == pytest.approx(wave[0], rel=rel), run
             else:
-                assert speed == pytest.approx(wave[0], rel=0.02), run
+                assert speed == pytest.approx(wave[0], rel=rel + 0.02), run

@@ -28,11 +28,13 @@ median headline metric, not the best (``TRAINING.md`` gives the per-seed table).
 baseline's actions (its ``config.yaml``'s ``env.residual``), which ``agents.evaluate`` adds
 back (``earthworm_gym.wrappers.ResidualPolicy``); a plain ``PPO.load`` gives the correction.
 
-``straight/from_demonstration/`` holds another Straight-v0 recipe laid out as a task's
-folder (its own ``config.yaml``, ``TRAINING.md``, default and ``seeds/``): PPO started from
-the stroke-complete rule by behaviour cloning (``configs/ppo_straight_demo.yaml``), which
-plays the square wave; ``agents.evaluate --runs`` takes the folder. The default Straight
-policy stays the one trained from a random network.
+``straight/from_demonstration/`` and ``straight/from_table/`` hold two more Straight-v0
+recipes, each laid out as a task's folder (its own ``config.yaml``, ``TRAINING.md``, default
+and ``seeds/``): PPO started by behaviour cloning from the stroke-complete rule, which plays
+the square wave (``configs/ppo_straight_demo.yaml``), or from the straight table made a rule
+of the observation (``configs/ppo_straight_table_demo.yaml``); ``agents.evaluate --runs``
+takes either folder. The default Straight policy stays the one trained from a random
+network.
 
 ``turn`` was trained on ``earthworm_gym/Turn-v1`` (the body's heading scored; the median of
 five seeds), ``turn_v0`` on ``earthworm_gym/Turn-v0`` (the head plate's heading scored).
