@@ -4,13 +4,15 @@ the library of :class:`earthworm_gym.policies.CommandController`.
     python benchmarks/command_gaits.py                 # measure, print the tables (~2 min)
     python benchmarks/command_gaits.py --write         # ... and write the controller's library
                                                        # (earthworm_gym/data/command_gaits.json)
+    python benchmarks/command_gaits.py --tables --write /tmp/with_tables.json   # the tables too
 
 Every gait of the grid search (:mod:`agents.gait_search`: the straight and the
-left-turning candidates), the CMA-ES gaits (``agents/data/optimized_gaits``), the paper's
-presets, and slowed versions of the fastest of them (period x 2 and x 3, amplitudes x 0.25,
-0.5 and 0.75, and both) runs from rest on the dynamic model at the 0.1 s control period for
-whole periods spanning at least :data:`SETTLE_S` to settle and then whole periods
-spanning at least :data:`MEASURE_S`. Measured
+left-turning candidates), the CMA-ES gaits (``agents/data/optimized_gaits``; with
+``--tables`` also the straight and turning tables there), the paper's presets, and slowed
+versions of the fastest of them (period x 2 and x 3, amplitudes x 0.25, 0.5 and 0.75, and both) runs from rest on
+the dynamic model at the 0.1 s control period for whole periods spanning at least
+:data:`SETTLE_S` to settle and then whole periods spanning at least :data:`MEASURE_S`.
+Measured
 over those periods with Command-v0's own definitions
 (:func:`earthworm_gym.envs.command.body_step_velocities`): the forward speed of the body
 (the centre of mass's velocity along the plates' mean heading, m/s) and its yaw rate (the
@@ -40,7 +42,7 @@ import numpy as np
 from agents import gait_search as gs
 from agents import optimize_gait
 from earthworm_gym.envs.command import WINDOW_S, body_step_velocities
-from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, preset
+from earthworm_gym.gaits import DiscreteGait, Gait, PhaseGait, SegmentGait, TableGait, preset
 from earthworm_gym.params import RobotParams
 from earthworm_gym.simulate import simulate
 
@@ -69,6 +71,9 @@ def slowed(gait: Gait, params: RobotParams, factor: int = 1, amplitude: float = 
         return dataclasses.replace(gait, period=gait.period * factor,
                                    amplitude_left=gait.amplitude_left * amplitude,
                                    amplitude_right=gait.amplitude_right * amplitude)
+    if isinstance(gait, TableGait):  # every contraction scaled: a shorter stroke
+        return dataclasses.replace(gait, period=gait.period * factor, contraction=tuple(
+            tuple(c * amplitude for c in row) for row in gait.contraction))
     raise ValueError(f"cannot slow {gait!r}")
 
 
@@ -101,15 +106,26 @@ def measure(params: RobotParams, gait: Gait, source: str) -> dict[str, Any]:
             "gait": gait}
 
 
-def candidates(params: RobotParams) -> list[tuple[Gait, str]]:
+def optimised_source(result: dict[str, Any], name: str) -> str:
+    """The source label of committed optimisation result ``name``: "cma-es NAME", or
+    "table search NAME" for a table (``benchmarks/straight_ceiling.py``, ``turn_table.py``)."""
+    table = result["best"]["gait"]["type"] == TableGait.__name__
+    return f"{'table search' if table else 'cma-es'} {name}"
+
+
+def candidates(params: RobotParams, tables: bool = False) -> list[tuple[Gait, str]]:
+    """The gaits measured: the grid's straight and turning candidates, the presets, the
+    CMA-ES gaits and, with ``tables``, the straight and turning tables."""
     out: list[tuple[Gait, str]] = []
     out += [(g, "grid straight") for g in gs.straight_candidates(params)]
     out += [(g, "grid turn") for g in gs.turn_candidates(params)]
     out += [(preset(name, params), "preset") for name in ("rectilinear", "circular_left")]
-    for name in ("straight", "turn", "straight_terrain"):
+    names = ("straight", "turn", "straight_terrain") + (("straight_table", "turn_table")
+                                                         if tables else ())
+    for name in names:
         result = optimize_gait.load_result(name)
         if result is not None:
-            out.append((result["best"]["gait_object"], f"cma-es {name}"))
+            out.append((result["best"]["gait_object"], optimised_source(result, name)))
     return out
 
 
@@ -126,15 +142,16 @@ def slowed_versions(params: RobotParams, seeds: list[tuple[Gait, str]]) -> list[
     return out
 
 
-def library(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """The lowest-power window-compatible gait in each (speed, |yaw rate|) cell, mirrored."""
+def library(results: list[dict[str, Any]], bins: int = BINS) -> list[dict[str, Any]]:
+    """The lowest-power window-compatible gait in each of ``bins`` x ``bins`` (speed,
+    |yaw rate|) cells, mirrored."""
     usable = [r for r in results if r["on_window"] and r["forward_speed"] > 0]
     v_max = max(r["forward_speed"] for r in usable)
     w_max = max(abs(r["yaw_rate"]) for r in usable)
     cells: dict[tuple[Any, int], dict[str, Any]] = {}
     for r in usable:
-        key = (min(BINS - 1, int(BINS * r["forward_speed"] / v_max)),
-               min(BINS - 1, int(BINS * abs(r["yaw_rate"]) / w_max)))
+        key = (min(bins - 1, int(bins * r["forward_speed"] / v_max)),
+               min(bins - 1, int(bins * abs(r["yaw_rate"]) / w_max)))
         if key not in cells or r["power"] < cells[key]["power"]:
             cells[key] = r
     # the reachable extremes stay, whatever their power: the fastest gait, the fastest turner
@@ -166,18 +183,26 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", nargs="?", const=str(LIBRARY_PATH), default=None,
                     help=f"write the library JSON (default path {LIBRARY_PATH})")
+    ap.add_argument("--tables", action="store_true",
+                    help="also the straight and turning tables (benchmarks/straight_ceiling.py, "
+                         "turn_table.py) and their slowed versions; the committed library "
+                         "leaves them out (docs/results.md, command following)")
+    ap.add_argument("--bins", type=int, default=BINS,
+                    help=f"cells per axis of the library's binning (default {BINS})")
     args = ap.parse_args(argv)
+    if args.bins < 1:
+        raise SystemExit(f"--bins: {args.bins!r} must be >= 1")
     params = RobotParams.default()
     t0 = time.perf_counter()
-    base = candidates(params)
+    base = candidates(params, args.tables)
     results = [measure(params, g, s) for g, s in base]
     # slowed versions of the notable gaits: the fastest straight gait of each family, the
-    # CMA-ES gaits, the fastest turning gaits
+    # optimised gaits (CMA-ES, tables), the fastest turning gaits
     straight = [r for r in results if r["source"] == "grid straight"]
     turning = [r for r in results if r["source"] == "grid turn"]
     seeds = [max((r for r in straight if r["gait"].__class__ is cls and abs(r["yaw_rate"]) < 1e-3),
                  key=lambda r: r["forward_speed"]) for cls in (DiscreteGait, PhaseGait)]
-    seeds += [r for r in results if r["source"].startswith("cma-es")]
+    seeds += [r for r in results if r["source"].startswith(("cma-es", "table search"))]
     seeds += sorted(turning, key=lambda r: -abs(r["yaw_rate"]))[:3]
     results += [measure(params, g, s) for g, s in
                 slowed_versions(params, [(r["gait"], r["source"]) for r in seeds])]
@@ -219,9 +244,9 @@ def main(argv: list[str] | None = None) -> None:
               f"| {1e3 * min(speeds):.1f} | {1e3 * max(speeds):.1f} "
               f"| {min(radii) if radii else math.inf:.3f} |")
 
-    lib = library(results)
+    lib = library(results, args.bins)
     print(f"\n## Library ({len(lib)} gaits: periods dividing {WINDOW_S:g} s, the lowest-power "
-          f"gait of each of {BINS} x {BINS} cells and the extremes, mirrored)\n")
+          f"gait of each of {args.bins} x {args.bins} cells and the extremes, mirrored)\n")
     print(HEAD)
     for r in lib:
         print(row(r))

@@ -4,9 +4,10 @@ each forward speed.
     python benchmarks/energy_frontier.py [--bands 10] [--width 0.05] [--cmaes 600] [--out docs/energy_frontier.png]
 
 Every straight candidate of the grid search (:func:`agents.gait_search.straight_candidates`:
-discrete waves and phase gaits), the CMA-ES straight gaits (``agents/data/optimized_gaits``)
-and the rectilinear preset, each also slowed (period x 2 and x 3; a phase or segment gait
-also at amplitudes x 0.25, 0.5 and 0.75, with and without the longer period), runs from rest
+discrete waves and phase gaits), the CMA-ES straight gaits and the straight table
+(``agents/data/optimized_gaits``) and the rectilinear preset, each also slowed (period x 2
+and x 3; a phase, segment or table gait also at amplitudes x 0.25, 0.5 and 0.75, with and
+without the longer period), runs from rest
 on the dynamic model (``benchmarks/command_gaits.measure``: whole periods settled, then whole
 periods measured): its forward speed of the body v (m/s), its yaw rate and its friction power
 P (W, the friction dissipation per second: the actuation's energy ends there). Its cost of
@@ -36,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from command_gaits import measure, slowed_versions
+from command_gaits import measure, optimised_source, slowed_versions
 
 from agents import gait_search as gs
 from agents import optimize_gait
@@ -52,10 +53,10 @@ def straight_gaits(params: RobotParams) -> list[tuple[Gait, str]]:
     """The candidates and their slowed versions, with where each comes from."""
     base: list[tuple[Gait, str]] = [(g, "grid") for g in gs.straight_candidates(params)]
     base.append((preset("rectilinear", params), "preset"))
-    for name in ("straight", "straight_terrain"):
+    for name in ("straight", "straight_terrain", "straight_table"):
         result = optimize_gait.load_result(name)
         if result is not None:
-            base.append((result["best"]["gait_object"], f"cma-es {name}"))
+            base.append((result["best"]["gait_object"], optimised_source(result, name)))
     return base + slowed_versions(params, base)
 
 

@@ -544,7 +544,7 @@ def test_command_controller_scores_on_the_target() -> None:
 def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
     """command_frontier holds the command and measures the last 40 s of a 60 s episode: the
     same speed and power as the recorded infos give, and the CoT formula P / (m g v)."""
-    from agents.evaluate.frontier import command_frontier, hand_frontier, steady_measures
+    from agents.evaluate.frontier import command_frontier, format_frontier_markdown, hand_frontier, steady_measures
     from agents.evaluate.rollouts import observation_names, run_episodes
     from earthworm_gym.policies import CommandController
 
@@ -567,6 +567,10 @@ def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
         m["power"] / (P.total_mass * P.gravity * m["forward_speed"]))
     assert rows[0]["ratio"] == pytest.approx(rows[0]["cost_of_transport"]
                                              / band["gait"]["cost_of_transport"])
+    # the table names the speed the bands are shares of: the top band's (share 1)
+    assert table[-1]["share"] == 1.0
+    assert f"target (share of {1e3 * table[-1]['target_speed']:.1f} mm/s)" in \
+        format_frontier_markdown(rows)
     # the controller holds the commanded speed within 2 % and goes straight
     assert abs(rows[0]["forward_speed"] / band["target_speed"] - 1) < 0.02
     assert abs(rows[0]["yaw_rate"]) < 1e-3

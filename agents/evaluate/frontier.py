@@ -132,11 +132,13 @@ def format_frontier_markdown(rows: Sequence[Mapping[str, Any]], command: str | N
     if command:
         lines += [f"- command: `{command}`"]
     episodes = rows[0]["episodes"] if rows else EPISODES
+    # the bands are shares of the fastest straight gait's speed, which the frontier fixes
+    top = f"{1e3 * rows[0]['target_speed'] / rows[0]['share']:.1f} mm/s" if rows else "-"
     lines += [f"- each policy: {episodes} episodes of {HOLD_S:g} s per speed with the command "
               f"fixed (yaw rate 0), measured over the last {MEASURE_S:g} s; the hand-designed "
               "frontier: the lowest cost of transport of the straight gaits within 5 % of "
               "the target (benchmarks/energy_frontier.py)", "",
-              "| policy | target (share of 145.8 mm/s) | command (mm/s) | measured (mm/s) | "
+              f"| policy | target (share of {top}) | command (mm/s) | measured (mm/s) | "
               "yaw rate (deg/s) | power (mW) | cost of transport | hand-designed frontier | "
               "ratio |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
