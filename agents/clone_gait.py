@@ -29,7 +29,8 @@ policy and those statistics frozen (PPO updates of the value network only,
 rate held constant), so that the
 fine-tuning run's first advantages are not a random critic's. The result, ``model.zip`` and
 ``vecnormalize.pkl`` in ``--out`` with the ``config.yaml`` it was fitted in, is what a
-config's ``train.init_from`` starts from.
+config's ``train.init_from`` starts from; ``clone.json`` there records the cloning's
+settings (the demonstrator's gait file among them) and its numbers.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import json
 import re
 import sys
 from pathlib import Path
@@ -103,21 +105,35 @@ class NearestPhaseRule:
     """A periodic gait as a memoryless rule of the observation (actions (N, 2n) for raw
     observations (N, D)): the gait is played open loop in ``config``'s environment (robot 0,
     reset seed 0) for ``cycles`` periods, the last period's actuator lengths and rates
-    (the ``length_*`` and ``rate_*`` columns) are recorded phase by phase, and a state gets
-    the gait's action of the phase whose record is nearest, each column scaled by its
-    standard deviation over the recorded period. On the limit cycle it plays the gait
-    itself, so it needs the recorded phases distinct (``ValueError`` otherwise); from rest
-    it falls into the cycle within a period or two.
+    (the newest frame's ``length_*`` and ``rate_*`` columns) are recorded phase by phase,
+    and a state gets the gait's action of the phase whose record is nearest, each column
+    scaled by its standard deviation over the recorded period (at least
+    :data:`MIN_SCALE`, so that a column that hardly moves does not outweigh the others). On
+    the limit cycle it plays the gait itself; ``ValueError`` (naming ``gait``) for a gait of
+    another number of segments, one whose period is not a whole number of control steps or
+    whose actuators do not repeat from the last period but one to the last, and one with two
+    phases of the same record, which a memoryless rule cannot tell apart.
     """
 
+    #: The smallest column scale (the observation's lengths and rates lie in [-1, 1]).
+    MIN_SCALE = 0.05
+
     def __init__(self, config: TrainConfig, gait: Gait, cycles: int = 10) -> None:
-        env = config.env.make_vector_env(1, config.robot.params()).unwrapped
+        params = config.robot.params()
+        if gait.n_segments != params.n_segments:
+            raise ValueError(f"gait: {gait.n_segments} segments, the config's robot has "
+                             f"{params.n_segments}")
+        env = config.env.make_vector_env(1, params).unwrapped
         try:
             names = env.observation_names
             self._columns = np.array([i for i, c in enumerate(names)
                                       if re.fullmatch(r"(length|rate)_[ab]\d+", c)])
             policy = GaitPolicy(gait, env.params, env.dt)
-            steps = cycles * policy.period_steps
+            length = policy.period_steps
+            if abs(gait.period_for(params) / env.dt - length) > 1e-9:
+                raise ValueError(f"gait: its period {gait.period_for(params):g} s is not a "
+                                 f"whole number of control steps (dt = {env.dt:g} s)")
+            steps = max(2, cycles) * length
             if steps > env.max_episode_steps:
                 raise ValueError(f"cycles = {cycles}: {steps} control steps pass the "
                                  f"episode's {env.max_episode_steps}")
@@ -129,10 +145,12 @@ class NearestPhaseRule:
         finally:
             env.close()
         #: Phase k's actuator lengths and rates (L, 4n) and action (L, 2n).
-        self.orbit = np.array(record[-policy.period_steps:])
-        self.table = policy.actions_at(np.arange(steps - policy.period_steps, steps))
-        self._scale = self.orbit.std(axis=0)
-        self._scale[self._scale == 0.0] = 1.0
+        self.orbit = np.array(record[-length:])
+        self.table = policy.actions_at(np.arange(steps - length, steps))
+        self._scale = np.maximum(self.orbit.std(axis=0), self.MIN_SCALE)
+        if np.max(np.abs(self.orbit - np.array(record[-2 * length:-length])) / self._scale) > 1e-6:
+            raise ValueError(f"gait: its actuators do not repeat from period to period after "
+                             f"{cycles} periods from rest")
         gaps = np.linalg.norm((self.orbit[:, None] - self.orbit[None]) / self._scale, axis=2)
         if np.any(gaps[~np.eye(len(gaps), dtype=bool)] < 1e-6):
             raise ValueError("gait: two phases of its cycle have the same actuator lengths "
@@ -166,19 +184,30 @@ class CloneArgs:
         if not self.learning_rate > 0.0:
             raise ValueError(f"learning_rate = {self.learning_rate!r}: must be > 0")
         StrokeCompleteController.check_thresholds(self.lo, self.hi)
-        if self.gait is not None and not Path(self.gait).is_file():
+        if self.gait is not None:
+            if (self.lo, self.hi) != (CloneArgs.lo, CloneArgs.hi):
+                raise ValueError(f"lo = {self.lo!r}, hi = {self.hi!r}: the stroke-complete "
+                                 "rule's thresholds, which a gait's rule (gait) does not use")
+            self.load_gait()
+
+    def load_gait(self) -> Gait:
+        """``gait``'s best gait (``ValueError`` naming ``gait`` for a missing or bad file)."""
+        path = Path(self.gait)
+        if not path.is_file():
             raise ValueError(f"gait = {str(self.gait)!r}: no such file (a gait optimisation's "
                              "JSON, e.g. agents/data/optimized_gaits/straight_table.json)")
+        try:
+            return gait_from_dict(json.loads(path.read_text())["best"]["gait"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"gait = {str(self.gait)!r}: not a gait optimisation's result "
+                             f"(a JSON whose best.gait is a serialised gait): {exc!r}") from None
 
     def demonstrator(self, config: TrainConfig):  # noqa: ANN201  (obs (N, D) -> actions)
         """The rule cloned: :class:`NearestPhaseRule` of ``gait``'s best, or the
         stroke-complete rule."""
         if self.gait is None:
             return StrokeCompleteController(observation_names(config), self.lo, self.hi).actions
-        import json
-
-        with open(self.gait) as f:
-            return NearestPhaseRule(config, gait_from_dict(json.load(f)["best"]["gait"]))
+        return NearestPhaseRule(config, self.load_gait())
 
 
 def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict[str, float]:
@@ -194,13 +223,13 @@ def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict
     if config.env.residual is not None:
         raise ValueError("env.residual: a residual policy corrects a controller's actions; "
                          "cloning a gait needs the environment's own actions (null)")
+    rule = args.demonstrator(config)  # its errors before anything is written
     torch.manual_seed(t.seed)
     set_threads(t)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = _new_normalization(config, VecMonitor(make_vec_env(config, config.env.num_envs, t.seed)))
     model = build_ppo(config, env, t.seed, out)
-    rule = args.demonstrator(config)
     generator = np.random.default_rng(t.seed)
     raw_all: list[np.ndarray] = []
     label_all: list[np.ndarray] = []
@@ -227,7 +256,7 @@ def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict
         with torch.no_grad():
             mean = _policy_mean(model, torch.as_tensor(env.normalize_obs(raw_round_arr),
                                                        dtype=torch.float32)).numpy()
-        agree = float(np.mean(np.sign(mean) == label_all[-1]))
+        agree = float(np.mean(np.sign(mean) == np.sign(label_all[-1])))
         print(f"round {r}: {len(raw_cat)} states, loss {loss:.4f}, sign agreement on this "
               f"round's states {agree:.4f}", flush=True)
         report.update(loss=loss, sign_agreement=agree)
@@ -261,6 +290,9 @@ def clone(config: TrainConfig, out: Path, args: CloneArgs = CloneArgs()) -> dict
     model.save(out / "model.zip")
     env.save(str(out / "vecnormalize.pkl"))
     write_config(config, out / "config.yaml")  # the environment the clone was fitted in
+    settings = {f.name: (str(v) if isinstance(v := getattr(args, f.name), Path) else v)
+                for f in dataclasses.fields(args)}
+    (out / "clone.json").write_text(json.dumps({"args": settings, "report": report}, indent=1))
     env.close()
     return report
 
@@ -290,10 +322,10 @@ def main(argv: list[str] | None = None) -> None:
     try:
         config = load_config(a.config, overrides)
         args = CloneArgs(**{f.name: getattr(a, f.name) for f in dataclasses.fields(CloneArgs)})
+        clone(config, a.out, args)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
-    clone(config, a.out, args)
 
 
 if __name__ == "__main__":

@@ -258,8 +258,10 @@ def gait_label(gait: Gait, params: RobotParams) -> str:
         frac = Fraction(gait.lag / gait.period).limit_denominator(1000)
         return (f"phase T={gait.period:g}s lag={gait.lag:.4g}s ({frac}T) "
                 f"A={gait.amplitude_left:g}/{gait.amplitude_right:g} duty={gait.duty:g}")
-    if isinstance(gait, TableGait):
-        return f"table of {len(gait.contraction)} steps (T={gait.period:g}s)"
+    if isinstance(gait, TableGait):  # the largest contraction, when short of the full stroke
+        top = max(max(row) for row in gait.contraction)
+        return (f"table of {len(gait.contraction)} steps (T={gait.period:g}s)"
+                + (f" A={top:g}" if top < 1.0 else ""))
     return repr(gait)
 
 

@@ -20,9 +20,11 @@ rate of the plates' mean heading, rad/s), and the friction power (W).
 
 The library is the gaits whose period divides Command-v0's averaging window
 (:data:`earthworm_gym.envs.command.WINDOW_S`, 2.4 s; so that the window spans whole
-periods of every library gait), binned on a grid of :data:`BINS` x :data:`BINS` cells of
-(forward speed, |yaw rate|), the lowest-power gait of each cell kept, and the fastest
-gait and the fastest turner; the left-turners mirrored into right-turners. Printed: the
+periods of every library gait), binned on a grid of :data:`BINS` x :data:`BINS` cells
+(``--bins``) of (forward speed, |yaw rate|), the lowest-power gait of each cell kept, and
+the fastest gait and the fastest turner; the left-turners mirrored into right-turners. The
+committed library leaves the tables out (``--tables`` puts them in; docs/results.md,
+"Command following", says why it stays without them). Printed: the
 notable gaits, the reachable envelope (the fastest and the slowest forward speed at each
 turn rate) and the library.
 """

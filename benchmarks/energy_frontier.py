@@ -19,9 +19,10 @@ frontier is the lowest cost of transport among the straight gaits whose speed li
 ``--width`` (a fraction) of that speed: the hand-designed comparator a learned policy that
 holds that speed must beat on energy (issue 24, item 4). ``--cmaes N`` adds, per target
 speed, a CMA-ES search over segment gaits (:func:`cmaes_band`) of the lowest cost of
-transport within the band, from the band's best grid gait; the frontier is then the lower
-of the two. Printed: the frontier table (speed,
-the gait, its measured speed, cost of transport, power) and how many gaits were measured;
+transport within the band, from the band's best gait where it is a phase or segment gait
+(else from the optimiser's straight start); the frontier is then the lower of the two.
+Printed: the frontier table (speed, the gait, its measured speed, cost of transport, power)
+and how many gaits were measured;
 ``--out`` draws every gait's cost of transport against its speed with the frontier, and
 writes the table as JSON to ``--table`` (default ``agents/data/energy_frontier.json``, the
 hand-designed frontier ``python -m agents.evaluate --task command`` compares with).

@@ -227,8 +227,9 @@ def _table_rule(rows=None):
 
 def test_the_nearest_phase_rule_falls_into_the_tables_cycle_and_plays_it():
     """The straight table made a rule of the observation: each recorded phase maps to its
-    own row, and played closed loop from rest it settles, within 3 cycles, into the table's
-    rows in their cyclic order and keeps them (so it goes the table's speed, less a start)."""
+    own row, and played closed loop from rest it plays the table's rows in their cyclic
+    order from its first step, starting at the second row, so it goes the table's speed less
+    a little of its start."""
     rule, gait = _table_rule()
     assert rule.orbit.shape == (8, 4 * P.n_segments) and rule.table.shape == (8, 2 * P.n_segments)
     # the rows are the open-loop gait's actions (independently: GaitPolicy of the gait)
@@ -237,7 +238,8 @@ def test_the_nearest_phase_rule_falls_into_the_tables_cycle_and_plays_it():
     obs = np.zeros((8, len(names)))
     cols = [i for i, c in enumerate(names) if c.startswith(("length_", "rate_"))]
     obs[:, cols] = rule.orbit
-    np.testing.assert_array_equal(rule(obs), rule.table)
+    np.testing.assert_array_equal(rule.table, table)
+    np.testing.assert_array_equal(rule(obs), table)
     env = _straight(300)
     ob, _ = env.reset(seed=0)
     played = []
@@ -246,7 +248,8 @@ def test_the_nearest_phase_rule_falls_into_the_tables_cycle_and_plays_it():
         played.append(action)
         ob, *_, info = env.step(action)
     played = np.array(played)
-    phase = [int(np.flatnonzero((table == a).all(axis=1))[0]) for a in played[24:]]
+    phase = [int(np.flatnonzero((table == a).all(axis=1))[0]) for a in played]
+    assert phase[0] == 1
     assert all((b - a) % 8 == 1 for a, b in zip(phase, phase[1:], strict=False))
     speed = 1e3 * info["forward_distance"] / 30.0
     assert 149.0 < speed < 149.9  # the open-loop table: 149.89 from the same rest
@@ -257,11 +260,35 @@ def test_the_nearest_phase_rule_refuses_a_gait_whose_phases_it_cannot_tell_apart
         _table_rule([[1.0] * 12] * 8)  # held contracted: every phase the same state
 
 
-def test_the_command_line_refuses_a_missing_gait_file_before_writing(tmp_path, capsys):
+def _table_json(tmp_path, name, period, rows):
+    import json
+
+    path = tmp_path / name
+    path.write_text(json.dumps({"best": {"gait": {"type": "TableGait", "period": period,
+                                                    "contraction": rows}}}))
+    return path
+
+
+@pytest.mark.parametrize(("make", "extra", "message"), [
+    (lambda d: d / "nope.json", [], "nope.json': no such file"),
+    (lambda d: (d / "bare.json").write_text('{"gait": {}}') and d / "bare.json", [],
+     "not a gait optimisation's result"),
+    (lambda d: _table_json(d, "four.json", 0.8, [[1.0] * 8, [0.0] * 8]), [],
+     "gait: 4 segments, the config's robot has 6"),
+    (lambda d: _table_json(d, "odd.json", 0.75, [[1.0] * 12, [0.0] * 12]), [],
+     "is not a whole number of control steps"),
+    (lambda d: _table_json(d, "ok.json", 0.8, [[1.0] * 12, [0.0] * 12]), ["--lo", "0.2"],
+     "which a gait's rule (gait) does not use"),
+])
+def test_the_command_line_refuses_a_bad_gait_before_writing(tmp_path, capsys, make, extra,
+                                                             message):
+    """A missing or malformed gait file, a gait of another robot or of a period off the
+    control grid, and thresholds the gait's rule ignores: exit 2 naming the field, and
+    nothing written."""
     out = tmp_path / "never"
     with pytest.raises(SystemExit) as exc:
         clone_gait.main([str(ROOT / "configs" / "ppo_straight_table_demo.yaml"), "--out",
-                         str(out), "--gait", str(tmp_path / "nope.json")])
+                         str(out), "--gait", str(make(tmp_path)), *extra])
     assert exc.value.code == 2
-    assert "nope.json': no such file" in capsys.readouterr().err
+    assert message in capsys.readouterr().err
     assert not out.exists()

@@ -109,3 +109,14 @@ def test_invalid_arguments() -> None:
         gs.evaluate_gait(P, preset("rectilinear", P), model="nope")
     with pytest.raises(ValueError, match="periods"):
         gs.evaluate_gait(P, preset("rectilinear", P), periods=1)
+
+
+def test_a_table_label_names_its_rows_period_and_a_short_stroke() -> None:
+    """A full-stroke table is labelled by its rows and period; one scaled short of the full
+    stroke (benchmarks' slowed versions) also by its largest contraction."""
+    from earthworm_gym.gaits import TableGait
+
+    full = TableGait(period=0.8, contraction=[[1.0] * 12, [0.0] * 12])
+    half = TableGait(period=1.6, contraction=[[0.5] * 12, [0.0] * 12])
+    assert gs.gait_label(full, P) == "table of 2 steps (T=0.8s)"
+    assert gs.gait_label(half, P) == "table of 2 steps (T=1.6s) A=0.5"

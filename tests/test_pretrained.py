@@ -193,8 +193,8 @@ def test_straight_from_a_demonstration_ships_five_seeds_that_play_its_gait(name,
     table): five seeds, the default byte for byte the median of the committed table, its
     config the committed one; each seed, driven through its saved statistics, crawls as the
     gait it was cloned from over 12 s (the square wave to float rounding; the table within
-    1 %, from rest: docs/results_over_seeds/), and within 2 % of that at a quarter of the
-    physics step."""
+    1 %, from rest: docs/results_over_seeds/), and within 2 % of its own speed at a quarter
+    of the physics step."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -215,6 +215,7 @@ def test_straight_from_a_demonstration_ships_five_seeds_that_play_its_gait(name,
     gait, rel = _demonstration_gait(name, params)
     wave = straight_speed(GaitPolicy(gait, params, 0.1), seeds=1)
     for run, d in seeds.items():
+        speed = {}
         for factor in (1.0, 4.0):
             cfg = train.load_config(folder / "config.yaml", {
                 "robot": {"overrides": {"physics_dt": params.physics_dt / factor}},
@@ -225,8 +226,6 @@ def test_straight_from_a_demonstration_ships_five_seeds_that_play_its_gait(name,
             obs = venv.reset()
             for _ in range(STEPS):
                 obs, _, _, infos = venv.step(model.predict(obs, deterministic=True)[0])
-            speed = 1e3 * infos[0]["forward_distance"] / (STEPS * 0.1)
-            if factor == 1.0:
-                assert speed == pytest.approx(wave[0], rel=rel), run
-            else:
-                assert speed == pytest.approx(wave[0], rel=rel + 0.02), run
+            speed[factor] = 1e3 * infos[0]["forward_distance"] / (STEPS * 0.1)
+        assert speed[1.0] == pytest.approx(wave[0], rel=rel), run
+        assert speed[4.0] == pytest.approx(speed[1.0], rel=0.02), run  # 0.3 % here
