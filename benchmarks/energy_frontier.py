@@ -21,6 +21,9 @@ holds that speed must beat on energy (issue 24, item 4). ``--cmaes N`` adds, per
 speed, a CMA-ES search over segment gaits (:func:`cmaes_band`) of the lowest cost of
 transport within the band, from the band's best gait where it is a phase or segment gait
 (else from the optimiser's straight start); the frontier is then the lower of the two.
+Beside it, the cost of transport of the cheapest alternation of two of those gaits (rest
+among them) at the target speed, :func:`agents.evaluate.frontier.time_sharing_power`: what a
+controller that switches gaits could approach, transitions taken as free.
 Printed: the frontier table (speed, the gait, its measured speed, cost of transport, power)
 and how many gaits were measured;
 ``--out`` draws every gait's cost of transport against its speed with the frontier, and
@@ -42,7 +45,7 @@ from command_gaits import measure, optimised_source, slowed_versions
 
 from agents import gait_search as gs
 from agents import optimize_gait
-from agents.evaluate.frontier import FRONTIER_PATH, draw_frontier, frontier_bands
+from agents.evaluate.frontier import FRONTIER_PATH, draw_frontier, frontier_bands, time_sharing_power
 from earthworm_gym.gaits import Gait, PhaseGait, SegmentGait, preset
 from earthworm_gym.params import RobotParams
 
@@ -168,20 +171,29 @@ def main(argv: list[str] | None = None) -> None:
                 r["gait"] = found
         print(f"CMA-ES: {args.cmaes} evaluations per target speed, "
               f"{time.perf_counter() - t1:.0f} s; the frontier is the lower of the two\n")
+    # alternating gaits (rest among them): the lower convex hull of power against speed
+    gaits = straight + [r["cmaes"] for r in rows if r.get("cmaes") is not None]
+    shared = time_sharing_power([g["forward_speed"] for g in gaits], [g["power"] for g in gaits],
+                                [r["target_speed"] for r in rows])
+    weight = params.total_mass * params.gravity
+    for r, power in zip(rows, shared, strict=True):
+        r["time_sharing_cost_of_transport"] = float(power / (weight * r["target_speed"]))
     print(f"| target speed | share of the fastest | lowest-cost gait within {100 * args.width:g} % "
-          "| its speed (mm/s) | cost of transport | power (mW) | gaits in the band | CMA-ES |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| its speed (mm/s) | cost of transport | power (mW) | gaits in the band | CMA-ES "
+          "| two gaits alternated |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         g = r["gait"]
         c = r.get("cmaes")
         cma_cell = "-" if c is None else f"{c['cost_of_transport']:.3f}"
+        shared_cell = f"{r['time_sharing_cost_of_transport']:.3f}"
         if g is None:
             print(f"| {1e3 * r['target_speed']:.1f} mm/s | {100 * r['share']:.0f} % | none | - | - "
-                  f"| - | 0 | {cma_cell} |")
+                  f"| - | 0 | {cma_cell} | {shared_cell} |")
             continue
         print(f"| {1e3 * r['target_speed']:.1f} mm/s | {100 * r['share']:.0f} % | {g['label']} "
               f"({g['source']}) | {1e3 * g['forward_speed']:.1f} | {g['cost_of_transport']:.3f} | "
-              f"{1e3 * g['power']:.1f} | {r['candidates']} | {cma_cell} |")
+              f"{1e3 * g['power']:.1f} | {r['candidates']} | {cma_cell} | {shared_cell} |")
     if args.out is None:
         return
     from agents.evaluate.plots import _pyplot
@@ -194,6 +206,10 @@ def main(argv: list[str] | None = None) -> None:
     fr = frontier_bands(rows)
     draw_frontier(ax, fr, "o-", color="C3",
                   label=f"frontier (lowest within {100 * args.width:g} % of each speed)")
+    grid = np.linspace(0.05, 1.0, 96) * max(g["forward_speed"] for g in gaits)
+    ax.plot(1e3 * grid, time_sharing_power([g["forward_speed"] for g in gaits],
+                                           [g["power"] for g in gaits], grid) / (weight * grid),
+            "--", color="C0", label="two gaits alternated (rest among them)")
     ax.set_xlabel("forward speed of the body (mm/s)")
     ax.set_ylabel("cost of transport P / (m g v)")
     ax.set_yscale("log")
@@ -207,6 +223,7 @@ def main(argv: list[str] | None = None) -> None:
               "candidates": r["candidates"],
               "cmaes_cost_of_transport": (None if r.get("cmaes") is None
                                           else r["cmaes"]["cost_of_transport"]),
+              "time_sharing_cost_of_transport": r["time_sharing_cost_of_transport"],
               "gait": None if r["gait"] is None else
               {k: r["gait"][k] for k in ("label", "source", "period", "forward_speed",
                                          "yaw_rate", "power", "cost_of_transport")}}

@@ -612,3 +612,27 @@ def test_cli_command_writes_the_frontier_of_every_policy(tmp_path) -> None:
     none = ev.run(["--task", "command", "--episodes", "1", "--max-episode-steps", "20",
                    "--out", str(tmp_path / "q"), "--no-frontier"])
     assert "frontier" not in none
+
+
+def test_time_sharing_power_is_the_least_mean_power_of_any_two_gaits() -> None:
+    """Against a brute force over every pair of gaits (rest included): the least power of
+    spending shares a, 1 - a of the time in two gaits whose mean speed is the target; a
+    single gait at its own speed costs its own power at most; inf above the fastest."""
+    from agents.evaluate.frontier import time_sharing_power
+
+    rng = np.random.default_rng(0)
+    v = rng.uniform(0.01, 0.15, 40)
+    q = 0.15 * 10.0 * v * rng.uniform(1.0, 2.0, 40)  # CoT 0.15-0.30 at a weight of 10 N
+    targets = np.linspace(0.005, 0.15, 60)
+    got = time_sharing_power(v, q, targets)
+    pv, pq = np.append(v, 0.0), np.append(q, 0.0)
+    for t, g in zip(targets, got, strict=True):
+        best = math.inf
+        for i in range(len(pv)):
+            for j in range(len(pv)):
+                if pv[i] <= t <= pv[j] and pv[j] > pv[i]:
+                    a = (pv[j] - t) / (pv[j] - pv[i])
+                    best = min(best, a * pq[i] + (1 - a) * pq[j])
+        assert g == pytest.approx(best, rel=1e-12) if math.isfinite(best) else g == math.inf
+    assert np.all(time_sharing_power(v, q, v) <= q * (1 + 1e-12))
+    assert time_sharing_power(v, q, [v.max() * 1.01])[0] == math.inf

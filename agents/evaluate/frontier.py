@@ -34,7 +34,7 @@ from earthworm_gym.params import RobotParams
 
 __all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "STALL_FRACTION", "command_frontier",
            "draw_frontier", "format_frontier_markdown", "frontier_bands", "frontier_report",
-           "hand_frontier", "plot_frontier", "steady_measures"]
+           "hand_frontier", "plot_frontier", "steady_measures", "time_sharing_power"]
 
 #: The hand-designed frontier's table (written by ``benchmarks/energy_frontier.py --out``).
 FRONTIER_PATH = Path(__file__).resolve().parents[1] / "data" / "energy_frontier.json"
@@ -50,7 +50,9 @@ STALL_FRACTION = 0.5
 
 def hand_frontier(path: str | Path = FRONTIER_PATH) -> list[dict[str, Any]]:
     """The hand-designed frontier's rows: ``share``, ``target_speed`` (m/s), ``gait`` (its
-    ``label``, ``forward_speed``, ``cost_of_transport``, ...), ``cmaes_cost_of_transport``."""
+    ``label``, ``forward_speed``, ``cost_of_transport``, ...), ``cmaes_cost_of_transport``,
+    ``time_sharing_cost_of_transport`` (two gaits alternated at the target speed,
+    :func:`time_sharing_power`)."""
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"frontier table {str(p)!r} does not exist (write it with "
@@ -81,6 +83,31 @@ def steady_measures(steps_v: np.ndarray, steps_w: np.ndarray, dissipation: np.nd
     weight = params.total_mass * params.gravity
     return {"forward_speed": v, "yaw_rate": float(np.mean(steps_w)), "power": power,
             "cost_of_transport": power / (weight * v) if v > 0 else math.inf}
+
+
+def time_sharing_power(speeds: Sequence[float], powers: Sequence[float],
+                       targets: Sequence[float]) -> np.ndarray:
+    """The least mean power (W) at each target speed (m/s) of alternating gaits of measured
+    forward ``speeds`` (m/s) and friction ``powers`` (W), rest (0 m/s, 0 W) among them:
+    spending the share a of the time in one gait and 1 - a in another averages both speed
+    and power, so the least power at v is the lower convex hull of the points (v_i, P_i)
+    at v (transitions between gaits taken as free: an idealisation, a bound from below for
+    a controller that switches gaits). ``inf`` above the fastest gait. Divided by ``m g v``
+    it is the cost of transport of the cheapest alternation."""
+    least: dict[float, float] = {0.0: 0.0}  # the least power of each speed
+    for v, q in zip(speeds, powers, strict=True):
+        if v > 0:
+            least[float(v)] = min(float(q), least.get(float(v), math.inf))
+    pts = sorted(least.items())
+    hull: list[tuple[float, float]] = []  # the lower hull, left to right (monotone chain)
+    for pt in pts:
+        while len(hull) >= 2 and ((hull[-1][0] - hull[-2][0]) * (pt[1] - hull[-2][1])
+                                  - (hull[-1][1] - hull[-2][1]) * (pt[0] - hull[-2][0])) <= 0:
+            hull.pop()
+        hull.append(pt)
+    hv, hp = np.array([h[0] for h in hull]), np.array([h[1] for h in hull])
+    t = np.asarray(targets, dtype=np.float64)
+    return np.where(t <= hv[-1], np.interp(t, hv, hp), np.inf)
 
 
 def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
