@@ -51,15 +51,8 @@ from terrain_student import Student, _buffer, _bytes, fit
 
 import earthworm_gym  # noqa: F401  (registers the ids)
 from agents.evaluate.aggregate import aggregate
-from agents.evaluate.faults import (
-    EPISODE_STEPS,
-    _policies,
-    fault_kwargs,
-    fault_metrics,
-    policy_summary,
-)
+from agents.evaluate.faults import EPISODE_STEPS, _policies, per_fault_metrics, policy_summary
 from earthworm_gym import RobotParams
-from earthworm_gym.faults import held_out_faults
 
 TRAIN_SEED_BASE = 1000  # training episodes: StraightFault-v0 reset seeds 1000 + k
 OBSERVATION = {"observation_history": 4}
@@ -113,12 +106,7 @@ def evaluate(policy: Any, physics_dt_factor: float = 1.0, episodes: int = 2,
     (a baseline reads the default one)."""
     params = RobotParams.default()
     params = params.replace(physics_dt=params.physics_dt * physics_dt_factor)
-    out = {}
-    for fault in (None, *held_out_faults(params.n_segments)):
-        kwargs = {**observation, "params": params, **fault_kwargs(fault)}
-        out["sound" if fault is None else fault.label] = fault_metrics(policy, kwargs,
-                                                                       episodes, 0)
-    return out
+    return per_fault_metrics(policy, observation, params, episodes, 0)
 
 
 def _evaluate_job(args: tuple[str, bytes | None, float]) -> tuple[tuple[str, float], dict]:

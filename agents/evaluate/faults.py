@@ -55,8 +55,8 @@ from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import GaitPolicy, HeadingFeedbackController
 
 __all__ = ["FEEDBACK", "PLOT_FAULTS", "TASK", "TUNE_SEED", "evaluate_faults", "fault_kwargs",
-           "fault_metrics", "fault_paths", "learned_policies", "main", "plot_faults",
-           "policy_summary", "tune_feedback"]
+           "fault_metrics", "fault_paths", "learned_policies", "main", "per_fault_metrics",
+           "plot_faults", "policy_summary", "tune_feedback"]
 
 TASK = "straight_fault"
 #: The feedback baseline's gain (per rad) and look-ahead (body lengths), from
@@ -206,6 +206,16 @@ def plot_faults(learned: Mapping[str, Any], path: str | Path, seed: int = 0,
     return out
 
 
+def per_fault_metrics(policy: Any, obs_kwargs: Mapping[str, Any], params: RobotParams,
+                      episodes: int = 2, seed: int = 0) -> dict[str, dict[str, list[float]]]:
+    """:func:`fault_metrics` of ``policy`` (its observation arguments ``obs_kwargs``) on the
+    sound robot (``"sound"``) and on every held-out fault (by its label), robot ``params``."""
+    faults: list[ActuatorFault | None] = [None, *held_out_faults(params.n_segments)]
+    return {"sound" if f is None else f.label: fault_metrics(
+        policy, {**obs_kwargs, "params": params, **fault_kwargs(f)}, episodes, seed)
+        for f in faults}
+
+
 def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0,
                     params: RobotParams | None = None, log: Any = print) -> dict[str, Any]:
     """Every policy on the sound robot and on every held-out fault.
@@ -220,14 +230,10 @@ def evaluate_faults(learned: Mapping[str, Any], episodes: int = 2, seed: int = 0
     policies = _policies(learned, params)
     open_loop = [name for name in policies
                  if name not in learned and name != "heading_feedback"]
-    faults: list[ActuatorFault | None] = [None, *held_out_faults(params.n_segments)]
-    labels = ["sound" if f is None else f.label for f in faults]
+    labels = ["sound", *(f.label for f in held_out_faults(params.n_segments))]
     results: dict[str, dict[str, Any]] = {}
     for name, (pol, obs_kwargs) in policies.items():
-        results[name] = {}
-        for fault, label in zip(faults, labels, strict=True):
-            results[name][label] = fault_metrics(
-                pol, {**obs_kwargs, "params": params, **fault_kwargs(fault)}, episodes, seed)
+        results[name] = per_fault_metrics(pol, obs_kwargs, params, episodes, seed)
         speeds = [np.mean(results[name][lb]["speed_mm_s"]) for lb in labels[1:]]
         log(f"{name}: mean speed over the faults {np.mean(speeds):.2f} mm/s")
     return {"faults": labels, "results": results, "open_loop": open_loop,
