@@ -39,14 +39,13 @@ import argparse
 import copy
 import dataclasses
 import json
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from earthworm_gym.gaits import Gait, gait_from_dict
-from earthworm_gym.policies import GaitPolicy, StrokeCompleteController
+from earthworm_gym.policies import GaitPolicy, StrokeCompleteController, actuator_columns
 
 from .config import TrainConfig
 from .train import (
@@ -125,12 +124,10 @@ class NearestPhaseRule:
                              f"{params.n_segments}")
         env = config.env.make_vector_env(1, params).unwrapped
         try:
-            names = env.observation_names
-            self._columns = np.array([i for i, c in enumerate(names)
-                                      if re.fullmatch(r"(length|rate)_[ab]\d+", c)])
+            self._columns = np.concatenate(actuator_columns(env.observation_names))
             policy = GaitPolicy(gait, env.params, env.dt)
             length = policy.period_steps
-            if abs(gait.period_for(params) / env.dt - length) > 1e-9:
+            if not policy.whole_period:
                 raise ValueError(f"gait: its period {gait.period_for(params):g} s is not a "
                                  f"whole number of control steps (dt = {env.dt:g} s)")
             steps = max(2, cycles) * length

@@ -31,7 +31,7 @@ from .params import RobotParams
 
 __all__ = ["COMMAND_LIBRARY_PATH", "CommandController", "GaitPolicy", "HeadingFeedbackController",
            "LibraryGait", "StrokeCompleteController", "TurnController", "WaypointController",
-           "command_library", "targets_to_action"]
+           "actuator_columns", "command_library", "targets_to_action"]
 
 
 def targets_to_action(targets: np.ndarray, params: RobotParams) -> np.ndarray:
@@ -84,6 +84,12 @@ class GaitPolicy:
         #: Control steps per gait period (rounded up when the period is not a whole number).
         self.period_steps = len(self._table) if self._table is not None else max(
             1, math.ceil(steps - 1e-9))
+
+    @property
+    def whole_period(self) -> bool:
+        """Whether the gait's period is a whole number of control steps (its actions then
+        repeat every :attr:`period_steps` steps)."""
+        return self._table is not None
 
     def actions_at(self, clock: np.ndarray) -> np.ndarray:
         """Actions (N, 2n) for gait clocks (N,) in control steps."""
@@ -345,6 +351,19 @@ class HeadingFeedbackController:
         return (act[0] if single else act), clock + 1
 
 
+def actuator_columns(observation_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The indices of the newest frame's actuator length (``length_*``) and rate (``rate_*``)
+    columns of an observation (with ``observation_history``, older frames end in ``_prevK``);
+    ``ValueError`` unless there are as many of each, and some."""
+    names = list(observation_names)
+    lengths = np.array([i for i, c in enumerate(names) if re.fullmatch(r"length_[ab]\d+", c)])
+    rates = np.array([i for i, c in enumerate(names) if re.fullmatch(r"rate_[ab]\d+", c)])
+    if len(lengths) == 0 or len(lengths) != len(rates):
+        raise ValueError("observation_names must name as many length_* as rate_* columns "
+                         "(an earthworm_gym observation)")
+    return lengths, rates
+
+
 class StrokeCompleteController:
     """The stroke-complete rule, a closed-loop gait without a clock: every actuator gets
     the same command; while the actuators contract (their mean observed rate < 0) they go
@@ -366,13 +385,7 @@ class StrokeCompleteController:
 
     def __init__(self, observation_names: Sequence[str], lo: float = 0.25,
                  hi: float = 0.25) -> None:
-        names = list(observation_names)
-        # the newest frame's columns (with observation_history, older frames end in _prevK)
-        self._lengths = np.array([i for i, c in enumerate(names) if re.fullmatch(r"length_[ab]\d+", c)])
-        self._rates = np.array([i for i, c in enumerate(names) if re.fullmatch(r"rate_[ab]\d+", c)])
-        if len(self._lengths) == 0 or len(self._lengths) != len(self._rates):
-            raise ValueError("observation_names must name as many length_* as rate_* columns "
-                             "(an earthworm_gym observation)")
+        self._lengths, self._rates = actuator_columns(observation_names)
         self.lo, self.hi = self.check_thresholds(lo, hi)
 
     @staticmethod
