@@ -281,6 +281,10 @@ class PPOConfig(_Section):
     steps (-1: once per rollout). ``noise_beta``: exploration noise coloured in time, power
     spectral density ~ f^-noise_beta (0: SB3's white noise; 1: pink;
     :mod:`earthworm_gym.integrations.colored_noise`), in sequences of ``noise_steps`` steps.
+    ``mirror_symmetric``: a policy equivariant and a value invariant under the left-right
+    mirror by construction, on mirror-symmetric normalisation statistics
+    (:mod:`earthworm_gym.integrations.mirror`; needs coloured noise and a task that
+    declares its mirror).
     """
 
     section: ClassVar[str] = "ppo"
@@ -303,6 +307,7 @@ class PPOConfig(_Section):
     activation: str = _field("tanh", _one_of(("tanh", "relu"), "tanh or relu"))
     noise_beta: float = _field(0.0, _noise_beta)
     noise_steps: int = _field(1000, _rule(lambda v: v >= 4, ">= 4"))
+    mirror_symmetric: bool = _field(False)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -409,6 +414,9 @@ class TrainConfig:
         if finetune.noise_beta > 0.0 and ppo.noise_beta == 0.0:
             return (f"finetune.noise_beta = {finetune.noise_beta!r}: needs coloured noise in the "
                     "first stage (ppo.noise_beta > 0)")
+        if ppo.mirror_symmetric and ppo.noise_beta == 0.0:
+            return ("ppo.mirror_symmetric = true: needs coloured noise (ppo.noise_beta > 0; "
+                    "the symmetric policy extends the coloured-noise one)")
         if ppo.noise_beta > 0.0 and ppo.use_sde:
             return (f"ppo.noise_beta = {ppo.noise_beta!r} with ppo.use_sde = true: coloured noise "
                     "replaces the white noise, not gSDE's (set noise_beta 0)")

@@ -159,6 +159,15 @@ def build_ppo(config: TrainConfig, env: VecEnv, seed: int, out: Path) -> PPO:
         policy = ColoredNoisePolicy
         policy_kwargs.update(noise_beta=p.noise_beta, noise_steps=p.noise_steps,
                              noise_seed=seed)
+    if p.mirror_symmetric:  # (TrainConfig: with coloured noise)
+        from earthworm_gym.integrations.mirror import MirrorSymmetricPolicy
+
+        robots = _robots(env)
+        _check_mirror_symmetric_episodes(config, robots)
+        obs_perm, obs_sign = robots.observation_mirror()
+        policy = MirrorSymmetricPolicy
+        policy_kwargs.update(obs_mirror_perm=obs_perm.tolist(), obs_mirror_sign=obs_sign.tolist(),
+                             action_mirror_perm=robots.action_mirror().tolist())
     return PPO(
         policy, env, learning_rate=lr, n_steps=p.n_steps,
         batch_size=p.batch_size, n_epochs=p.n_epochs, gamma=p.gamma,
@@ -362,17 +371,68 @@ def _load_ppo(stage: Stage, source: Path, env: VecEnv) -> PPO:
         model.policy.set_noise_beta(stage.noise_beta)
         model.policy_kwargs["noise_beta"] = stage.noise_beta  # what a saved model rebuilds
     # (finetune.noise_beta > 0 with a white first stage is refused by TrainConfig)
+    symmetric = type(model.policy).__name__ == "MirrorSymmetricPolicy"
+    if symmetric != stage.config.ppo.mirror_symmetric:
+        raise ValueError(f"{str(source)!r}: a {'' if symmetric else 'non-'}mirror-symmetric "
+                         f"policy, but the config has ppo.mirror_symmetric = "
+                         f"{str(stage.config.ppo.mirror_symmetric).lower()}")
+    if symmetric:
+        _check_mirror_matches(model, env, source)
     model.set_random_seed(stage.seed)
     return model
 
 
 def _new_normalization(config: TrainConfig, train_env: VecEnv) -> VecEnv:
-    """Fresh ``VecNormalize`` statistics over ``train_env``, as the ``normalize`` section says."""
+    """Fresh ``VecNormalize`` statistics over ``train_env``, as the ``normalize`` section says
+    (with ``ppo.mirror_symmetric``, observation statistics kept symmetric under the mirror)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
     n = config.normalize
-    return VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
-                        clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+    env = VecNormalize(train_env, norm_obs=n.norm_obs, norm_reward=n.norm_reward,
+                       clip_obs=n.clip_obs, gamma=config.ppo.gamma)
+    if config.ppo.mirror_symmetric and n.norm_obs:
+        from earthworm_gym.integrations.mirror import MirroredRunningMeanStd
+
+        env.obs_rms = MirroredRunningMeanStd(*_robots(train_env).observation_mirror(),
+                                             shape=env.observation_space.shape)
+    return env
+
+
+def _check_mirror_symmetric_episodes(config: TrainConfig, robots: Any) -> None:
+    """``ValueError`` unless the mirror image of an episode is as likely as the episode
+    (``ppo.mirror_symmetric``'s premise): no terrain or actuator faults (not checked to be
+    drawn symmetrically), no residual controller (not checked to be symmetric), and an
+    observed pose only with a start heading drawn uniformly."""
+    problems = [what for what, present in (
+        ("a terrain (env.id or env.kwargs.terrain)", robots.terrain is not None),
+        ("actuator faults (env.id or env.kwargs.actuator_faults)", robots.faults is not None),
+        ("env.residual", config.env.residual is not None),
+        ("env.kwargs.include_pose with a fixed start_heading",
+         robots.include_pose and robots.start_heading is not None)) if present]
+    if problems:
+        raise ValueError(f"ppo.mirror_symmetric = true with {', '.join(problems)}: the mirrored "
+                         "episodes are not known to be as likely as the episodes")
+
+
+def _check_mirror_matches(model: PPO, env: VecEnv, source: Path) -> None:
+    """``ValueError`` unless a saved symmetric policy's mirror is ``env``'s."""
+    kwargs = model.policy_kwargs
+    perm, sign = _robots(env).observation_mirror()
+    if (list(kwargs["obs_mirror_perm"]) != perm.tolist()
+            or list(kwargs["obs_mirror_sign"]) != sign.tolist()
+            or list(kwargs["action_mirror_perm"]) != _robots(env).action_mirror().tolist()):
+        raise ValueError(f"{str(source)!r}: its observation mirror is not the environment's "
+                         "(another column layout)")
+
+
+def _robots(env: VecEnv) -> Any:
+    """The native vector environment's ``RobotBatch`` under ``env``'s wrappers."""
+    inner: Any = env
+    while not hasattr(inner, "robots"):  # SB3's wrappers keep .venv, Gymnasium's .env
+        inner = getattr(inner, "venv", None) or getattr(inner, "env", None)
+        if inner is None:
+            raise ValueError(f"{env!r}: no earthworm_gym vector environment inside")
+    return inner.robots
 
 
 def _widened_columns(config: TrainConfig, source: Path, train_env: VecEnv
@@ -389,6 +449,10 @@ def _widened_columns(config: TrainConfig, source: Path, train_env: VecEnv
     old_shape = tuple(data["observation_space"].shape)
     if old_shape == tuple(train_env.observation_space.shape):
         return None
+    if config.ppo.mirror_symmetric or "obs_mirror_perm" in data.get("policy_kwargs", {}):
+        raise ValueError(f"train.init_from: {str(source)!r} observes {old_shape}, the new "
+                         f"environment {train_env.observation_space.shape}: widening is not "
+                         "supported for a mirror-symmetric policy")
     cfg_path = policy_config_path(source)
     if cfg_path is None:
         raise ValueError(f"train.init_from: {str(source)!r} observes {old_shape}, the new "

@@ -249,6 +249,12 @@ class CommandTask(Task):
                     ("body_forward_speed", float), ("body_yaw_rate", float),
                     ("body_heading", float), ("command_changes", int))
     reset_options = ("command", "schedule")
+    # the commands' yaw rates are drawn symmetric about zero: a mirrored episode is as likely
+    obs_mirror_signs = {"command_forward_speed": 1.0, "command_yaw_rate": -1.0,
+                        "mean_forward_speed": 1.0, "mean_yaw_rate": -1.0,
+                        "target_forward_speed": 1.0, "target_yaw_rate": -1.0,
+                        "speed_error_integral": 1.0, "yaw_rate_error_integral": -1.0,
+                        "heading_drift": -1.0}
     state_fields = ("command", "next_change", "changes", "scheduled", "schedule", "schedule_len",
                     "schedule_next", "_rngs", "_prev_xy", "_heading", "_window", "_window_pos",
                     "_mean", "_step_v", "_integral", "_drift")

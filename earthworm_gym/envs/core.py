@@ -29,6 +29,7 @@ from __future__ import annotations
 import abc
 import copy
 import math
+import re
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -72,6 +73,40 @@ __all__ = [
 
 #: Observation column: (name, low, high). Bounds are finite only where provable.
 ObsColumn = tuple[str, float, float]
+
+#: Sign of each robot column of the observation under the left-right mirror (the reflection
+#: of the robot and the world in the body's long axis): lengths and rates swap their a and b
+#: actuators (:func:`mirrored_column`) and keep their sign; bends, the head's leftward
+#: velocity and yaw rate change sign; the gait clock and the floor's friction factors (the
+#: mirrored robot on the mirrored floor feels the same) keep theirs. Pose columns: x and
+#: cos(heading) keep, y and sin(heading) change.
+ROBOT_MIRROR_SIGNS: Mapping[str, float] = {
+    "head_forward_velocity": 1.0, "head_lateral_velocity": -1.0, "yaw_rate": -1.0,
+    "clock_sin": 1.0, "clock_cos": 1.0,
+    "head_x": 1.0, "head_y": -1.0, "heading_sin": -1.0, "heading_cos": 1.0}
+_SIDE_SWAPPED = re.compile(r"^(length|rate)_([ab])(\d+)$")
+_PER_INDEX_SIGN = {"bend": -1.0, "floor": 1.0}
+
+
+def mirrored_column(name: str, task_signs: Mapping[str, float]) -> tuple[str, float]:
+    """The column of one observation frame that column ``name`` becomes under the
+    left-right mirror, and the sign it takes: ``length_a3`` -> (``length_b3``, 1),
+    ``bend_2`` -> (``bend_2``, -1). ``task_signs``: the task's goal columns' signs
+    (:attr:`Task.obs_mirror_signs`). A column whose mirror is not declared raises
+    ``ValueError`` naming it."""
+    side = _SIDE_SWAPPED.match(name)
+    if side:
+        kind, ab, j = side.groups()
+        return f"{kind}_{'b' if ab == 'a' else 'a'}{j}", 1.0
+    head, _, index = name.rpartition("_")
+    if head in _PER_INDEX_SIGN and index.isdigit():
+        return name, _PER_INDEX_SIGN[head]
+    sign = ROBOT_MIRROR_SIGNS.get(name, task_signs.get(name))
+    if sign is None:
+        raise ValueError(f"observation column {name!r}: its left-right mirror is not declared "
+                         "(the task's obs_mirror_signs)")
+    return name, sign
+
 
 _FRICTION_COLUMNS = {"xi_tp": P_XI_TP, "xi_tn": P_XI_TN, "xi_n": P_XI_N}
 
@@ -187,6 +222,9 @@ class Task(abc.ABC):
     #: Of :attr:`state_fields`, those whose rows may differ in length along their first axis
     #: between two tasks of the same class (a subclass trims and grows them).
     variable_length_fields: ClassVar[tuple[str, ...]] = ()
+    #: Sign of each goal column under the left-right mirror (:func:`mirrored_column`), for a
+    #: task whose episodes are as likely mirrored as not; empty: not declared symmetric.
+    obs_mirror_signs: ClassVar[Mapping[str, float]] = {}
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float) -> None:
         self.num_robots = B = int(num_robots)
@@ -564,6 +602,30 @@ class RobotBatch:
         names = tuple(c[0] for c in self.obs_columns)
         return tuple(f"{name}_prev{j}" for j in range(self.history - 1, 0, -1)
                      for name in names) + names
+
+    def observation_mirror(self) -> tuple[np.ndarray, np.ndarray]:
+        """The left-right mirror of an observation ``o`` (D,): ``sign * o[perm]``, as
+        ``perm`` (D,) int64 and ``sign`` (D,) float64 (each +-1; the mirror is its own
+        inverse), frame by frame with ``observation_history``. ``ValueError`` when a
+        column's mirror is not declared (the task's :attr:`Task.obs_mirror_signs`) or its
+        partner is not observed."""
+        names = [c[0] for c in self.obs_columns]  # one frame's
+        where = {name: i for i, name in enumerate(names)}
+        perm = np.empty(len(names), dtype=np.int64)
+        sign = np.empty(len(names))
+        for i, name in enumerate(names):
+            other, sign[i] = mirrored_column(name, self.task.obs_mirror_signs)
+            if other not in where:
+                raise ValueError(f"observation column {name!r}: its mirror {other!r} is not "
+                                 "observed")
+            perm[i] = where[other]
+        frames = np.arange(self.history)[:, None] * len(names)
+        return (perm[None, :] + frames).reshape(-1), np.tile(sign, self.history)
+
+    def action_mirror(self) -> np.ndarray:
+        """The left-right mirror of an action ``a`` (2n,): ``a[perm]``, each segment's
+        actuators a and b swapped (``perm`` (2n,) int64)."""
+        return np.arange(2 * self.n_segments).reshape(-1, 2)[:, ::-1].reshape(-1).copy()
 
     def _stack(self, obs: np.ndarray, rows: np.ndarray, reset: bool) -> np.ndarray:
         """The observations ``(k_rows, k D)`` of robots ``rows`` whose newest frames are

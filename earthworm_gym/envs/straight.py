@@ -87,6 +87,8 @@ class StraightTask(Task):
     info_columns = (("lateral_offset", float), ("forward_distance", float),
                     ("goal_direction", float))
     reset_options = ()  # the goal is the start heading: nothing to override
+    obs_mirror_signs = {"goal_heading_error_sin": -1.0, "goal_heading_error_cos": 1.0,
+                        "lateral_offset": -1.0}
     state_fields = ("origin", "direction", "axes", "_distance", "_offset")
 
     def __init__(self, num_robots: int, params: RobotParams, dt: float, *,
