@@ -371,7 +371,9 @@ def _load_ppo(stage: Stage, source: Path, env: VecEnv) -> PPO:
         model.policy.set_noise_beta(stage.noise_beta)
         model.policy_kwargs["noise_beta"] = stage.noise_beta  # what a saved model rebuilds
     # (finetune.noise_beta > 0 with a white first stage is refused by TrainConfig)
-    symmetric = type(model.policy).__name__ == "MirrorSymmetricPolicy"
+    from earthworm_gym.integrations.mirror import MirrorSymmetricPolicy
+
+    symmetric = isinstance(model.policy, MirrorSymmetricPolicy)
     if symmetric != stage.config.ppo.mirror_symmetric:
         raise ValueError(f"{str(source)!r}: a {'' if symmetric else 'non-'}mirror-symmetric "
                          f"policy, but the config has ppo.mirror_symmetric = "
@@ -416,11 +418,11 @@ def _check_mirror_symmetric_episodes(config: TrainConfig, robots: Any) -> None:
 
 def _check_mirror_matches(model: PPO, env: VecEnv, source: Path) -> None:
     """``ValueError`` unless a saved symmetric policy's mirror is ``env``'s."""
-    kwargs = model.policy_kwargs
-    perm, sign = _robots(env).observation_mirror()
+    kwargs, robots = model.policy_kwargs, _robots(env)
+    perm, sign = robots.observation_mirror()
     if (list(kwargs["obs_mirror_perm"]) != perm.tolist()
             or list(kwargs["obs_mirror_sign"]) != sign.tolist()
-            or list(kwargs["action_mirror_perm"]) != _robots(env).action_mirror().tolist()):
+            or list(kwargs["action_mirror_perm"]) != robots.action_mirror().tolist()):
         raise ValueError(f"{str(source)!r}: its observation mirror is not the environment's "
                          "(another column layout)")
 

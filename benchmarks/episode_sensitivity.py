@@ -21,6 +21,10 @@ against the nominal one (diverging episodes of K, median and largest change):
 * ``nominal again``: the nominal robot run a second time (must change nothing: the
   simulation is deterministic).
 
+A second table gives each version's change of the mean over the episodes with its paired
+bootstrap interval: where the friction nudge moves the mean as much as the quarter step,
+the mean's change at a quarter step is not evidence of integration error either.
+
 Policies: each shipped seed of ``--task`` (``earthworm_gym/pretrained/<task>/seeds``), or
 the best models of ``--runs`` (run folders, sweep folders, shipped task folders), and the
 task's hand-designed baselines of ``agents.evaluate --no-search`` (the CMA-ES gaits under
@@ -110,19 +114,39 @@ def main() -> None:
           f"{args.seed + args.episodes - 1}), change of each episode against the nominal "
           f"robot; cells: diverging episodes (>= {PHYSICS_DT_TOLERANCE:.0%}) / median / "
           f"largest change (%)  [{time.perf_counter() - t0:.0f} s]\n")
+    table(checks, names, episode_cell)
+    print("\nThe mean's signed change against the nominal robot (%) [95 % paired-bootstrap "
+          "interval over the episodes] and the check's verdict on it (within / beyond / "
+          f"undecided at {PHYSICS_DT_TOLERANCE:.0%}):\n")
+    table(checks, names, mean_cell)
+
+
+def episode_cell(c: dict) -> str:
+    """``diverging / median / largest change (%)`` of a check row's episodes."""
+    change = np.array([e["relative_change"] for e in c["episodes"]])
+    finite = change[np.isfinite(change)]
+    med = f"{100 * np.median(finite):.2f}" if finite.size else "-"
+    worst = c["worst_relative_change"]  # NaN: no episode defines it
+    top = "-" if math.isnan(worst) else "inf" if math.isinf(worst) else f"{100 * worst:.2f}"
+    return f"{c['diverging_episodes']} / {med} / {top}"
+
+
+def mean_cell(c: dict) -> str:
+    """``signed change [interval] verdict`` (%) of a check row's mean."""
+    if not math.isfinite(c["signed_change"]):
+        return "-"
+    lo, hi = c["signed_change_ci"]
+    return (f"{100 * c['signed_change']:+.2f} [{100 * lo:+.2f}, {100 * hi:+.2f}] "
+            f"{c['mean_verdict']}")
+
+
+def table(checks: dict, names: list[str], cell) -> None:
+    """Print one markdown row per policy, one ``cell(check)`` per version."""
     print("| policy | " + " | ".join(names) + " |")
     print("|---|" + "---|" * len(names))
     for row, by_version in checks.items():
-        cells = []
-        for v in names:
-            c = by_version[v]
-            change = np.array([e["relative_change"] for e in c["episodes"]])
-            finite = change[np.isfinite(change)]
-            med = f"{100 * np.median(finite):.2f}" if finite.size else "-"
-            worst = c["worst_relative_change"]  # NaN: no episode defines it
-            top = "-" if math.isnan(worst) else "inf" if math.isinf(worst) else f"{100 * worst:.2f}"
-            cells.append(f"{c['diverging_episodes']} / {med} / {top}")
-        print(f"| {row} | " + " | ".join(cells) + " |")
+        print(f"| {row} | " + " | ".join(cell(by_version[v]) for v in names) + " |")
+
 
 if __name__ == "__main__":
     main()

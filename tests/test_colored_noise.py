@@ -113,6 +113,11 @@ def test_coloured_noise_run_saves_and_reloads(tmp_path):
     assert isinstance(model.policy, ColoredNoisePolicy)
     assert (model.policy.noise_beta, model.policy.noise_steps) == (1.0, 64)
     assert train.load_config(out / "config.yaml").ppo.noise_beta == 1.0
+    # the policy saved alone (SB3's policy.save / load) keeps its noise settings too
+    model.policy.save(tmp_path / "policy.pth")
+    alone = ColoredNoisePolicy.load(tmp_path / "policy.pth", device="cpu")
+    assert (alone.noise_beta, alone.noise_steps, alone.noise_seed) == (
+        1.0, 64, model.policy.noise_seed)
 
 
 @pytest.mark.parametrize("ppo, finetune, match", [

@@ -428,6 +428,38 @@ def test_an_episode_defined_at_one_factor_only_diverges() -> None:
     assert "| p | dynamic | 4.5 | 4 |" in md and "| 2 of 4 |" in md and "**NO**" in md
 
 
+def test_the_mean_change_interval_decides_only_what_the_episodes_can_tell() -> None:
+    """The signed change of the mean and its paired-bootstrap interval: every episode moved
+    by the same factor gives that factor and a zero-width interval (within or beyond the
+    tolerance); episodes that move by +-30 % give an interval straddling it (undecided)
+    though the mean does not move; an episode defined at one factor only is left out."""
+    tol = ev.PHYSICS_DT_TOLERANCE
+    base = [2.0, 3.0, 5.0, 4.0, 6.0] * 2  # ten episodes: the fewest given a verdict
+    small = _check_of(base, [1.01 * x for x in base])
+    assert small["signed_change"] == pytest.approx(0.01)
+    assert small["signed_change_ci"] == pytest.approx((0.01, 0.01))
+    assert small["mean_verdict"] == "within"
+    large = _check_of(base, [0.97 * x for x in base])
+    assert large["signed_change"] == pytest.approx(-0.03) and large["mean_verdict"] == "beyond"
+    few = _check_of(base[:9], [0.97 * x for x in base[:9]])  # as clear, on nine episodes
+    assert few["signed_change_ci"] == pytest.approx((-0.03, -0.03))
+    assert few["mean_verdict"] == "undecided"
+    noisy = _check_of([1.0] * 10, [1.3, 0.7] * 5)
+    assert noisy["signed_change"] == pytest.approx(0.0, abs=1e-15) and noisy["ok_mean"] is True
+    lo, hi = noisy["signed_change_ci"]
+    assert lo < -tol and hi > tol and noisy["mean_verdict"] == "undecided"
+    # the interval's ends are percentiles of the paired resamples: inside the extremes
+    assert -0.3 <= lo and hi <= 0.3
+    partial = _check_of([1.0, math.nan, 1.0], [1.01, 1.0, 1.01])
+    assert partial["signed_change"] == pytest.approx(0.01)
+    assert math.isnan(_check_of([1.0], [1.01])["signed_change_ci"][0])  # one pair: no interval
+    assert _check_of([math.nan], [1.0])["mean_verdict"] == "undefined"
+    md = "\n".join(ev.physics_dt_lines(ev.json_safe({"task": "straight",
+                                                      "physics_dt_check": [small, noisy]})))
+    assert "| +1.00 [+1.00, +1.00] within |" in md
+    assert f"| +0.00 [{100 * lo:+.2f}, {100 * hi:+.2f}] undecided |" in md
+
+
 def test_physics_dt_check_refuses_mismatched_episodes() -> None:
     with pytest.raises(ValueError, match="3 values at factor 1 and 2 at factor 4.*episode seed"):
         ev.physics_dt_check({("p", "m"): [1, 2, 3]}, {("p", "m"): [1, 2]}, [0, 1, 2])
@@ -574,6 +606,30 @@ def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
     # the controller holds the commanded speed within 2 % and goes straight
     assert abs(rows[0]["forward_speed"] / band["target_speed"] - 1) < 0.02
     assert abs(rows[0]["yaw_rate"]) < 1e-3
+    # where the policy ran: the cheapest alternation of two frontier gaits, by brute force
+    from agents.evaluate.frontier import frontier_at_speed
+    weight = P.total_mass * P.gravity
+    pts = [(0.0, 0.0)] + [(b["gait"]["forward_speed"], b["gait"]["power"]) for b in table]
+
+    def brute(v: float) -> float:
+        best = math.inf
+        for vi, qi in pts:
+            for vj, qj in pts:
+                if vi <= v <= vj and vj > vi:
+                    a = (vj - v) / (vj - vi)
+                    best = min(best, a * qi + (1 - a) * qj)
+                elif vi == v:
+                    best = min(best, qi)
+        return best / (weight * v) if math.isfinite(best) else math.nan
+
+    fastest = max(v for v, _ in pts)
+    for v in (0.004, 0.031, rows[0]["forward_speed"], 0.097, table[3]["gait"]["forward_speed"]):
+        assert frontier_at_speed(table, [v], P)[0] == pytest.approx(brute(v), rel=1e-12)
+    g = table[3]["gait"]
+    assert frontier_at_speed(table, [g["forward_speed"]], P)[0] <= g["cost_of_transport"] + 1e-12
+    assert np.isnan(frontier_at_speed(table, [0.0, 1.01 * fastest], P)).all()
+    assert rows[0]["frontier_at_measured_cost_of_transport"] == pytest.approx(
+        frontier_at_speed([band], [rows[0]["forward_speed"]], P)[0], nan_ok=True)
     # a policy that stays relaxed has stalled: no cost of transport is reported for it
     class Relaxed:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

@@ -11,7 +11,10 @@ speeds, m/s), its yaw rate, the friction power ``P`` (the steps' dissipation ove
 W) and the cost of transport ``P / (m g v)`` (not reported for a policy slower than
 :data:`STALL_FRACTION` of its command: it has stalled). Beside each policy's cost the table gives the
 frontier's at the target's band (the lowest-cost hand-designed straight gait within 5 % of
-the target speed) and the ratio of the two (below 1: below the frontier).
+the target speed) and the ratio of the two (below 1: below the frontier). A policy need
+not run at its command, and the frontier's cost rises with speed, so the table also
+compares it where it does run: :func:`frontier_at_speed`, the cheapest alternation of two
+frontier gaits (rest among them) at the policy's measured speed, and the ratio to that.
 
 :func:`command_frontier` returns the rows; :func:`format_frontier_markdown` the table;
 :func:`plot_frontier` draws cost of transport against measured speed: every hand-designed
@@ -33,7 +36,8 @@ from agents.evaluate.rollouts import Policy, run_episodes
 from earthworm_gym.params import RobotParams
 
 __all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "STALL_FRACTION", "command_frontier",
-           "draw_frontier", "format_frontier_markdown", "frontier_bands", "frontier_report",
+           "draw_frontier", "format_frontier_markdown", "frontier_at_speed", "frontier_bands",
+           "frontier_report",
            "hand_frontier", "plot_frontier", "steady_measures", "time_sharing_power"]
 
 #: The hand-designed frontier's table (written by ``benchmarks/energy_frontier.py --out``).
@@ -110,6 +114,23 @@ def time_sharing_power(speeds: Sequence[float], powers: Sequence[float],
     return np.where(t <= hv[-1], np.interp(t, hv, hp), np.inf)
 
 
+def frontier_at_speed(table: Sequence[Mapping[str, Any]], speeds: Sequence[float],
+                      params: RobotParams) -> np.ndarray:
+    """The hand-designed cost of transport at each of ``speeds`` (m/s): the frontier gaits
+    of ``table`` (its rows with a gait, at their own measured speeds and powers) alternated
+    two at a time, rest among them (:func:`time_sharing_power`), over ``m g v``. A frontier
+    gait's own speed gives at most its own cost; NaN at or below 0 and above the fastest
+    frontier gait (nothing hand-designed reaches it)."""
+    bands = frontier_bands(table)
+    v = np.asarray(speeds, dtype=np.float64)
+    power = time_sharing_power([b["gait"]["forward_speed"] for b in bands],
+                               [b["gait"]["power"] for b in bands], np.maximum(v, 0.0))
+    weight = params.total_mass * params.gravity
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = power / (weight * v)
+    return np.where((v > 0) & np.isfinite(power), cot, np.nan)
+
+
 def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
                      params: RobotParams, seed: int = 0, episodes: int = EPISODES,
                      frontier: Sequence[Mapping[str, Any]] | None = None,
@@ -120,6 +141,7 @@ def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
     of transport (means over the episodes), the frontier's cost at that band and the
     ratio of the two."""
     table = frontier_bands(hand_frontier() if frontier is None else frontier)
+    everywhere = frontier_bands(hand_frontier()) if frontier is None else table
     rows = []
     for label, (policy, env_kwargs) in policies.items():
         dt = float(env_kwargs.get("dt", 0.1))
@@ -141,11 +163,14 @@ def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
             if stalled:
                 m["cost_of_transport"] = math.nan
             hand = float(band["gait"]["cost_of_transport"])
+            there = float(frontier_at_speed(everywhere, [m["forward_speed"]], params)[0])
             rows.append({"policy": label, "episodes": episodes, "share": float(band["share"]),
                          "target_speed": float(band["target_speed"]), "command": command,
                          **m, "stalled": stalled, "frontier_cost_of_transport": hand,
                          "frontier_gait": band["gait"]["label"],
-                         "ratio": m["cost_of_transport"] / hand})
+                         "ratio": m["cost_of_transport"] / hand,
+                         "frontier_at_measured_cost_of_transport": there,
+                         "ratio_at_measured": m["cost_of_transport"] / there})
             log(f"  frontier {label}: command {1e3 * command:.1f} mm/s -> "
                 f"{1e3 * m['forward_speed']:.1f} mm/s, CoT {m['cost_of_transport']:.3f} "
                 f"(hand-designed {hand:.3f}){' stalled' if stalled else ''}")
@@ -164,17 +189,28 @@ def format_frontier_markdown(rows: Sequence[Mapping[str, Any]], command: str | N
     lines += [f"- each policy: {episodes} episodes of {HOLD_S:g} s per speed with the command "
               f"fixed (yaw rate 0), measured over the last {MEASURE_S:g} s; the hand-designed "
               "frontier: the lowest cost of transport of the straight gaits within 5 % of "
-              "the target (benchmarks/energy_frontier.py)", "",
+              "the target (benchmarks/energy_frontier.py); at the measured speed: the "
+              "cheapest alternation of two frontier gaits (rest among them) at the speed the "
+              "policy ran (`-`: above the fastest frontier gait)", "",
               f"| policy | target (share of {top}) | command (mm/s) | measured (mm/s) | "
               "yaw rate (deg/s) | power (mW) | cost of transport | hand-designed frontier | "
-              "ratio |", "|---|---|---|---|---|---|---|---|---|"]
+              "ratio | frontier at the measured speed | ratio there |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def num(x: float, f: str) -> str:
+        return format(x, f) if math.isfinite(x) else "-"
+
     for r in rows:
+        there = r.get("frontier_at_measured_cost_of_transport", math.nan)
         lines.append(f"| {r['policy']} | {1e3 * r['target_speed']:.1f} ({100 * r['share']:.0f} %) "
                      f"| {1e3 * r['command']:.1f} | {1e3 * r['forward_speed']:.1f} | "
                      f"{math.degrees(r['yaw_rate']):+.2f} | {1e3 * r['power']:.1f} | "
-                     + (f"stalled | {r['frontier_cost_of_transport']:.3f} | - |" if r["stalled"]
+                     + (f"stalled | {r['frontier_cost_of_transport']:.3f} | - | - | - |"
+                        if r["stalled"]
                         else f"{r['cost_of_transport']:.3f} | "
-                             f"{r['frontier_cost_of_transport']:.3f} | {r['ratio']:.2f} |"))
+                             f"{r['frontier_cost_of_transport']:.3f} | {r['ratio']:.2f} | "
+                             f"{num(there, '.3f')} | "
+                             f"{num(r.get('ratio_at_measured', math.nan), '.2f')} |"))
     return "\n".join(lines) + "\n"
 
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluate.aggregate import bootstrap_ci
 from agents.evaluate.rollouts import Rollout
 from agents.tasks import task_spec
 from earthworm_gym import metrics
@@ -324,6 +325,40 @@ def _finite_mean(values: np.ndarray) -> float:
     return float(np.mean(values[ok])) if ok.any() else math.nan
 
 
+#: bootstrap resamples of :func:`physics_dt_check`'s interval of the mean's change, and
+#: the fewest episodes on which it gives a verdict (a percentile interval over fewer is too
+#: narrow to trust)
+CHANGE_CI_REPS = 2000
+CHANGE_CI_MIN_EPISODES = 10
+
+
+def _signed_change(a: np.ndarray, b: np.ndarray) -> tuple[float, tuple[float, float], str]:
+    """``(m_4 - m_1) / |m_1|`` of the means over the episodes finite at both factors
+    (``a``: factor 1, ``b``: factor 4, one value per episode), its paired-bootstrap 95 %
+    interval and :func:`physics_dt_check`'s verdict on it."""
+    both = np.isfinite(a) & np.isfinite(b)
+    pairs = np.stack([a[both], b[both]], axis=1)  # (episodes, 2): resampled by whole rows
+    nan2 = (math.nan, math.nan)
+    if pairs.shape[0] == 0 or np.mean(pairs[:, 0]) == 0:
+        return math.nan, nan2, "undefined"
+    m1, m4 = np.mean(pairs, axis=0)
+    signed = float((m4 - m1) / abs(m1))
+    if pairs.shape[0] < 2:
+        return signed, nan2, "undefined"
+
+    def change(r: np.ndarray) -> np.ndarray:  # r: (reps, episodes, 2)
+        r1 = r[:, :, 0].mean(axis=1)
+        return (r[:, :, 1].mean(axis=1) - r1) / np.abs(r1)
+
+    lo, hi = bootstrap_ci(pairs, change, reps=CHANGE_CI_REPS, rng=0, resample="runs",
+                          batched=True)
+    tol = PHYSICS_DT_TOLERANCE
+    verdict = ("undecided" if pairs.shape[0] < CHANGE_CI_MIN_EPISODES
+               else "within" if -tol < lo and hi < tol
+               else "beyond" if lo >= tol or hi <= -tol else "undecided")
+    return signed, (float(lo), float(hi)), verdict
+
+
 def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
                      factor_4: Mapping[tuple[str, str], Sequence[float]],
                      seeds: Sequence[int]) -> list[dict[str, Any]]:
@@ -344,6 +379,16 @@ def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
     largest change, None when none is defined), ``worst_relative_change``,
     ``diverging_episodes`` (their number), ``undefined_episodes`` (undefined at both),
     ``ok_episodes`` (no episode diverges) and ``ok`` (``ok_mean`` and ``ok_episodes``).
+
+    Whether the mean's change is below the tolerance can be undecidable on few episodes:
+    where the closed loop is sensitive, each episode's change is a draw of its own and the
+    mean's carries their sampling error. So ``signed_change`` (``(m_4 - m_1) / |m_1|`` over
+    the episodes defined at both factors), ``signed_change_ci`` (its 95 % percentile
+    interval, a paired bootstrap over those episodes: :data:`CHANGE_CI_REPS` resamples,
+    seed 0; ``(nan, nan)`` with fewer than two) and ``mean_verdict``: ``"within"`` (the
+    interval lies inside +-tolerance), ``"beyond"`` (wholly outside it), ``"undecided"``
+    (it straddles a bound, or fewer than :data:`CHANGE_CI_MIN_EPISODES` episodes: more are
+    needed) or ``"undefined"``.
 
     Raises ``ValueError`` when a key of ``factor_1`` is missing from ``factor_4`` or a
     sequence's length is not ``len(seeds)``.
@@ -374,8 +419,11 @@ def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
         m1, m4 = _finite_mean(a), _finite_mean(b)
         rel = relative_change(m1, m4)
         ok_mean = bool(math.isfinite(rel) and rel < PHYSICS_DT_TOLERANCE)
+        signed, ci, verdict = _signed_change(a, b)
         check.append({"policy": name, "model": m, "factor_1": m1, "factor_4": m4,
-                      "relative_change": rel, "ok_mean": ok_mean, "episodes": episodes,
+                      "relative_change": rel, "ok_mean": ok_mean,
+                      "signed_change": signed, "signed_change_ci": ci,
+                      "mean_verdict": verdict, "episodes": episodes,
                       "worst_episode": worst,
                       "worst_relative_change": (math.nan if worst is None
                                                 else worst["relative_change"]),

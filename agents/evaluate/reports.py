@@ -90,11 +90,24 @@ def _percent(rel: float | None, diverging: bool) -> str:
     return format(100 * rel, ".3f")
 
 
+def _signed_cell(c: Mapping[str, Any]) -> str:
+    """``+1.23 [-0.40, +2.90] undecided``: a check row's signed change of the mean (%),
+    its interval and verdict (``-`` where the row predates them or none is defined)."""
+    signed, ci = c.get("signed_change"), c.get("signed_change_ci")
+    if signed is None or not math.isfinite(signed):
+        return "-"
+    lo, hi = ci if ci is not None else (math.nan, math.nan)
+    interval = (f" [{100 * lo:+.2f}, {100 * hi:+.2f}]"
+                if lo is not None and math.isfinite(lo) else "")
+    return f"{100 * signed:+.2f}{interval} {c.get('mean_verdict', '')}".rstrip()
+
+
 def physics_dt_lines(result: Mapping[str, Any]) -> list[str]:
     """The markdown of ``result["physics_dt_check"]`` (no lines when absent): per policy
     (run) and model the headline at physics_dt factors 1 and 4, the relative change of the
-    mean, the worst episode, the diverging episodes and both rules; then every diverging
-    episode, then every episode (with its length in control steps at both factors where
+    mean, its signed value with its paired-bootstrap interval and verdict, the worst
+    episode, the diverging episodes and both rules; then every diverging episode, then
+    every episode (with its length in control steps at both factors where
     the check holds it: :func:`~agents.evaluate.quarter_step_check`)."""
     check = result.get("physics_dt_check")
     if not check:
@@ -114,17 +127,21 @@ def physics_dt_lines(result: Mapping[str, Any]) -> list[str]:
              f"- {n_ep} episodes (reset seeds {seeds[0]}..{seeds[-1]}), the same at both "
              "factors; change = |m_4 - m_1| / |m_1|; an episode diverges when its change is "
              f"not below {tol} (or it defines the metric at one factor only); "
-             "ok: the mean's change is below it and no episode diverges", "",
+             "ok: the mean's change is below it and no episode diverges; the signed change "
+             "of the mean with its 95 % interval (paired bootstrap over the episodes): "
+             f"within (inside +-{tol}), beyond (outside), undecided (straddling a bound, or "
+             "under 10 episodes: more episodes needed)", "",
              head + " factor 1 (mean) | factor 4 (mean) | change of the mean (%) "
+             "| signed change [95 % CI] (%) "
              "| worst episode (%) | diverging episodes | mean ok | episodes ok | ok |",
-             "|" + "---|" * (head.count("|") - 1 + 8)]
+             "|" + "---|" * (head.count("|") - 1 + 9)]
     for c in check:
         w = c["worst_episode"]
         worst = "-" if w is None else (f"{_percent(w['relative_change'], w['diverging'])} "
                                        f"(seed {w['seed']})")
         lines.append(
             f"{who(c)} {fmt(c['factor_1'], f)} | {fmt(c['factor_4'], f)} "
-            f"| {_percent(c['relative_change'], False)} | {worst} "
+            f"| {_percent(c['relative_change'], False)} | {_signed_cell(c)} | {worst} "
             f"| {c['diverging_episodes']} of {len(c['episodes'])} "
             f"| {'yes' if c['ok_mean'] else 'NO'} | {'yes' if c['ok_episodes'] else 'NO'} "
             f"| {'yes' if c['ok'] else '**NO**'} |")

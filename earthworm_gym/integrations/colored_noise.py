@@ -86,6 +86,14 @@ class ColoredNoisePolicy(ActorCriticPolicy):
         self._block: np.ndarray | None = None  # (n_envs, action_dim, noise_steps)
         self._t = 0
 
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        """SB3's constructor arguments of a saved policy (``policy.save`` / ``.load``), the
+        noise settings included, so that a policy saved alone reloads with its colour."""
+        data = super()._get_constructor_parameters()
+        data.update(noise_beta=self.noise_beta, noise_steps=self.noise_steps,
+                    noise_seed=self.noise_seed)
+        return data
+
     def set_noise_beta(self, beta: float) -> None:
         """Switch to spectral exponent ``beta`` (checked); the next column starts a new block."""
         check_beta(beta)
