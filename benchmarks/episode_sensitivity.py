@@ -80,7 +80,8 @@ def main() -> None:
     spec = task_spec(args.task)
     key, label, _ = spec.headline
     sources = args.runs or [pretrained.policy_dir(spec.name)]  # default: the shipped seeds
-    zips = {name: path for d in sources for name, path in policy_zips(d).items()}
+    zips = {(f"{d.name}/{name}" if len(sources) > 1 else name): path  # run names repeat
+            for d in sources for name, path in policy_zips(d).items()}
     if not zips:
         raise SystemExit(f"no policies for {args.task!r}: pass --runs")
     quiet = lambda *a, **k: None  # noqa: E731
@@ -133,9 +134,9 @@ def episode_cell(c: dict) -> str:
 
 def mean_cell(c: dict) -> str:
     """``signed change [interval] verdict`` (%) of a check row's mean."""
-    if not math.isfinite(c["signed_change"]):
-        return "-"
     lo, hi = c["signed_change_ci"]
+    if not all(math.isfinite(x) for x in (c["signed_change"], lo, hi)):
+        return f"- {c['mean_verdict']}"
     return (f"{100 * c['signed_change']:+.2f} [{100 * lo:+.2f}, {100 * hi:+.2f}] "
             f"{c['mean_verdict']}")
 

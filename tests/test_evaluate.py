@@ -454,6 +454,14 @@ def test_the_mean_change_interval_decides_only_what_the_episodes_can_tell() -> N
     assert partial["signed_change"] == pytest.approx(0.01)
     assert math.isnan(_check_of([1.0], [1.01])["signed_change_ci"][0])  # one pair: no interval
     assert _check_of([math.nan], [1.0])["mean_verdict"] == "undefined"
+    # resamples whose factor-1 mean is 0 leave no interval; a goal met at one factor only
+    # (an episode the interval leaves out) leaves the verdict open however clear the rest
+    zeros = _check_of([0.0] * 9 + [1.0], [0.1] * 9 + [1.0])
+    assert zeros["mean_verdict"] == "undefined" and not math.isfinite(zeros["signed_change_ci"][1])
+    lost = _check_of(base + [3.0], [1.01 * x for x in base] + [math.nan])
+    assert lost["signed_change"] == pytest.approx(0.01) and lost["mean_verdict"] == "undecided"
+    assert "| +90.00 undefined |" in "\n".join(ev.physics_dt_lines(json.loads(json.dumps(
+        ev.json_safe({"task": "straight", "physics_dt_check": [zeros]})))))
     md = "\n".join(ev.physics_dt_lines(ev.json_safe({"task": "straight",
                                                       "physics_dt_check": [small, noisy]})))
     assert "| +1.00 [+1.00, +1.00] within |" in md
@@ -628,8 +636,16 @@ def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
     g = table[3]["gait"]
     assert frontier_at_speed(table, [g["forward_speed"]], P)[0] <= g["cost_of_transport"] + 1e-12
     assert np.isnan(frontier_at_speed(table, [0.0, 1.01 * fastest], P)).all()
-    assert rows[0]["frontier_at_measured_cost_of_transport"] == pytest.approx(
-        frontier_at_speed([band], [rows[0]["forward_speed"]], P)[0], nan_ok=True)
+    # the row's value: over the bands given, the measured speed's (finite below the fastest)
+    whole = command_frontier({"c": (ctl, {})}, P, seed=3, episodes=1, frontier=table[:6],
+                             log=_quiet)[4]
+    assert whole["forward_speed"] == rows[0]["forward_speed"]  # the same episode
+    assert math.isfinite(whole["frontier_at_measured_cost_of_transport"])
+    assert whole["frontier_at_measured_cost_of_transport"] == pytest.approx(
+        frontier_at_speed(table[:6], [whole["forward_speed"]], P)[0], rel=1e-15)
+    assert whole["ratio_at_measured"] == pytest.approx(
+        whole["cost_of_transport"] / whole["frontier_at_measured_cost_of_transport"])
+    assert math.isnan(rows[0]["frontier_at_measured_cost_of_transport"])  # above band 4's gait
     # a policy that stays relaxed has stalled: no cost of transport is reported for it
     class Relaxed:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

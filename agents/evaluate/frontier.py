@@ -139,9 +139,11 @@ def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
     """Per policy (``label -> (policy, environment arguments)``) and target speed of the
     hand-designed frontier: the command held, the measured speed, yaw rate, power and cost
     of transport (means over the episodes), the frontier's cost at that band and the
-    ratio of the two."""
+    ratio of the two (``frontier_cost_of_transport``, ``ratio``), and the frontier's cost
+    at the measured speed (:func:`frontier_at_speed` over the bands of ``frontier``) and the
+    ratio to it (``frontier_at_measured_cost_of_transport``, ``ratio_at_measured``; NaN
+    above the fastest band's gait or for a stalled policy)."""
     table = frontier_bands(hand_frontier() if frontier is None else frontier)
-    everywhere = frontier_bands(hand_frontier()) if frontier is None else table
     rows = []
     for label, (policy, env_kwargs) in policies.items():
         dt = float(env_kwargs.get("dt", 0.1))
@@ -163,7 +165,7 @@ def command_frontier(policies: Mapping[str, tuple[Policy, Mapping[str, Any]]],
             if stalled:
                 m["cost_of_transport"] = math.nan
             hand = float(band["gait"]["cost_of_transport"])
-            there = float(frontier_at_speed(everywhere, [m["forward_speed"]], params)[0])
+            there = float(frontier_at_speed(table, [m["forward_speed"]], params)[0])
             rows.append({"policy": label, "episodes": episodes, "share": float(band["share"]),
                          "target_speed": float(band["target_speed"]), "command": command,
                          **m, "stalled": stalled, "frontier_cost_of_transport": hand,
@@ -197,8 +199,8 @@ def format_frontier_markdown(rows: Sequence[Mapping[str, Any]], command: str | N
               "ratio | frontier at the measured speed | ratio there |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
 
-    def num(x: float, f: str) -> str:
-        return format(x, f) if math.isfinite(x) else "-"
+    def num(x: float | None, f: str) -> str:  # None: a NaN of a JSON-loaded row
+        return format(x, f) if x is not None and math.isfinite(x) else "-"
 
     for r in rows:
         there = r.get("frontier_at_measured_cost_of_transport", math.nan)

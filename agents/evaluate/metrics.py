@@ -22,7 +22,8 @@ from earthworm_gym import metrics
 from earthworm_gym.envs.command import WINDOW_S
 from earthworm_gym.params import RobotParams
 
-__all__ = ["METRIC_FUNCTIONS", "PHYSICS_DT_CHECK_FACTOR", "PHYSICS_DT_TOLERANCE",
+__all__ = ["CHANGE_CI_MIN_EPISODES", "CHANGE_CI_REPS", "METRIC_FUNCTIONS",
+           "PHYSICS_DT_CHECK_FACTOR", "PHYSICS_DT_TOLERANCE",
            "RADIUS_MIN_HEADING_DEG", "SETTLE_SPEED_BAND", "SETTLE_YAW_RATE_BAND",
            "command_intervals", "episode_metrics", "physics_dt_check", "relative_change",
            "summarize"]
@@ -347,16 +348,20 @@ def _signed_change(a: np.ndarray, b: np.ndarray) -> tuple[float, tuple[float, fl
         return signed, nan2, "undefined"
 
     def change(r: np.ndarray) -> np.ndarray:  # r: (reps, episodes, 2)
-        r1 = r[:, :, 0].mean(axis=1)
-        return (r[:, :, 1].mean(axis=1) - r1) / np.abs(r1)
+        r1, r4 = r[:, :, 0].mean(axis=1), r[:, :, 1].mean(axis=1)
+        zero = np.where(r4 == r1, 0.0, np.copysign(np.inf, r4 - r1))  # m_1 = 0: 0 or +-inf
+        return np.where(r1 == 0, zero, (r4 - r1) / np.where(r1 == 0, 1.0, np.abs(r1)))
 
-    lo, hi = bootstrap_ci(pairs, change, reps=CHANGE_CI_REPS, rng=0, resample="runs",
-                          batched=True)
+    with np.errstate(invalid="ignore"):  # percentiles of +-inf ends are NaN: no interval
+        lo, hi = (float(x) for x in bootstrap_ci(pairs, change, reps=CHANGE_CI_REPS, rng=0,
+                                                 resample="runs", batched=True))
     tol = PHYSICS_DT_TOLERANCE
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return signed, (lo, hi), "undefined"  # resamples of zero mean: no interval
     verdict = ("undecided" if pairs.shape[0] < CHANGE_CI_MIN_EPISODES
                else "within" if -tol < lo and hi < tol
                else "beyond" if lo >= tol or hi <= -tol else "undecided")
-    return signed, (float(lo), float(hi)), verdict
+    return signed, (lo, hi), verdict
 
 
 def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
@@ -383,12 +388,15 @@ def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
     Whether the mean's change is below the tolerance can be undecidable on few episodes:
     where the closed loop is sensitive, each episode's change is a draw of its own and the
     mean's carries their sampling error. So ``signed_change`` (``(m_4 - m_1) / |m_1|`` over
-    the episodes defined at both factors), ``signed_change_ci`` (its 95 % percentile
-    interval, a paired bootstrap over those episodes: :data:`CHANGE_CI_REPS` resamples,
-    seed 0; ``(nan, nan)`` with fewer than two) and ``mean_verdict``: ``"within"`` (the
-    interval lies inside +-tolerance), ``"beyond"`` (wholly outside it), ``"undecided"``
-    (it straddles a bound, or fewer than :data:`CHANGE_CI_MIN_EPISODES` episodes: more are
-    needed) or ``"undefined"``.
+    the episodes defined at both factors, which can differ from ``factor_1`` and
+    ``factor_4``, each over its own defined episodes), ``signed_change_ci`` (its 95 %
+    percentile interval, a paired bootstrap over those episodes: :data:`CHANGE_CI_REPS`
+    resamples, seed 0; ``(nan, nan)`` with fewer than two) and ``mean_verdict``:
+    ``"within"`` (the interval lies inside +-tolerance), ``"beyond"`` (wholly outside it),
+    ``"undecided"`` (it straddles a bound, fewer than :data:`CHANGE_CI_MIN_EPISODES`
+    episodes, or an episode defined at one factor only, a change no interval of the rest
+    bounds: more are needed) or ``"undefined"`` (no interval: too few episodes, or
+    resamples whose factor-1 mean is 0).
 
     Raises ``ValueError`` when a key of ``factor_1`` is missing from ``factor_4`` or a
     sequence's length is not ``len(seeds)``.
@@ -420,6 +428,11 @@ def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
         rel = relative_change(m1, m4)
         ok_mean = bool(math.isfinite(rel) and rel < PHYSICS_DT_TOLERANCE)
         signed, ci, verdict = _signed_change(a, b)
+        if verdict in ("within", "beyond") and any(
+                math.isinf(e["relative_change"]) and not (math.isfinite(e["factor_1"])
+                                                          and math.isfinite(e["factor_4"]))
+                for e in episodes):
+            verdict = "undecided"  # a goal met at one factor only: the interval leaves it out
         check.append({"policy": name, "model": m, "factor_1": m1, "factor_4": m4,
                       "relative_change": rel, "ok_mean": ok_mean,
                       "signed_change": signed, "signed_change_ci": ci,

@@ -15,7 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluate.metrics import PHYSICS_DT_CHECK_FACTOR, PHYSICS_DT_TOLERANCE
+from agents.evaluate.metrics import (
+    CHANGE_CI_MIN_EPISODES,
+    PHYSICS_DT_CHECK_FACTOR,
+    PHYSICS_DT_TOLERANCE,
+)
 from agents.tasks import TaskSpec, task_spec
 
 __all__ = ["CHECK_FORMAT", "Log", "command_line", "finish_report", "fmt", "format_markdown",
@@ -96,9 +100,9 @@ def _signed_cell(c: Mapping[str, Any]) -> str:
     signed, ci = c.get("signed_change"), c.get("signed_change_ci")
     if signed is None or not math.isfinite(signed):
         return "-"
-    lo, hi = ci if ci is not None else (math.nan, math.nan)
-    interval = (f" [{100 * lo:+.2f}, {100 * hi:+.2f}]"
-                if lo is not None and math.isfinite(lo) else "")
+    lo, hi = ci if ci is not None else (None, None)  # JSON keeps NaN and inf as None
+    finite = all(x is not None and math.isfinite(x) for x in (lo, hi))
+    interval = f" [{100 * lo:+.2f}, {100 * hi:+.2f}]" if finite else ""
     return f"{100 * signed:+.2f}{interval} {c.get('mean_verdict', '')}".rstrip()
 
 
@@ -129,8 +133,10 @@ def physics_dt_lines(result: Mapping[str, Any]) -> list[str]:
              f"not below {tol} (or it defines the metric at one factor only); "
              "ok: the mean's change is below it and no episode diverges; the signed change "
              "of the mean with its 95 % interval (paired bootstrap over the episodes): "
-             f"within (inside +-{tol}), beyond (outside), undecided (straddling a bound, or "
-             "under 10 episodes: more episodes needed)", "",
+             f"within (inside +-{tol}), beyond (outside), undecided (straddling a bound, "
+             f"under {CHANGE_CI_MIN_EPISODES} episodes, or an episode defined at one factor "
+             "only: more episodes needed); it is over the episodes defined at both factors",
+             "",
              head + " factor 1 (mean) | factor 4 (mean) | change of the mean (%) "
              "| signed change [95 % CI] (%) "
              "| worst episode (%) | diverging episodes | mean ok | episodes ok | ok |",
