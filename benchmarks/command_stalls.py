@@ -1,7 +1,7 @@
 """Where a Command-v0 policy stalls: spans in which it crawls far slower than commanded.
 
     python benchmarks/command_stalls.py [--runs DIR ...] [--episodes 200] [--seed 40000]
-    python benchmarks/command_stalls.py --trace 30009 --runs runs/command_mirror_sharp2/s2
+    python benchmarks/command_stalls.py --trace 30009     # the shipped default, one episode
 
 A *stall* is a span of at least ``--span`` s (default 2 s) in which the window-mean forward
 speed (the task's 2.4 s mean, ``mean_forward_speed``) stays under ``--below`` (default
@@ -9,10 +9,11 @@ half) of a commanded window mean of at least ``--min-command`` (default 25 mm/s)
 first 3 s of an episode (the start from rest) left out. Per policy (every shipped seed of
 ``earthworm_gym/pretrained/command``, or the best models of ``--runs``, and
 ``CommandController``) on the episodes ``seed .. seed + episodes - 1``: the number of
-stalls, the episodes with one, and the share of the episodes' steps spent stalled.
+stalls, the episodes with one, and the share of the steps after the start spent in one.
 
-``--trace EPISODE`` prints instead, for the first policy of ``--runs``, that episode's
-command and window means every second at the nominal physics step and at a quarter of it.
+``--trace EPISODE`` prints instead, for the first policy of ``--runs`` (else the shipped
+default), that episode's command and window means every second at the nominal physics step
+and at a quarter of it.
 """
 
 from __future__ import annotations
@@ -30,27 +31,32 @@ from earthworm_gym import pretrained
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import CommandController
 
-#: the start from rest left out (s)
+#: the start from rest left out, and Command-v0's episode length (s)
 SKIP_S = 3.0
+EPISODE_S = 60.0
 
 
 def stalls(data: dict[str, np.ndarray], dt: float, min_command: float, below: float,
            span_s: float) -> tuple[int, int, float]:
-    """``(stalls, episodes with one, share of steps stalled)`` of a rollout's ``data``
-    (arrays ``(T, n)``: ``mean_forward_speed``, ``target_forward_speed``, m/s)."""
+    """``(stalls, episodes with one, share of the steps after the start spent in one)`` of a
+    rollout's ``data`` (arrays ``(T, n)``: ``mean_forward_speed``, ``target_forward_speed``,
+    m/s); a slow span shorter than ``span_s`` is not a stall and not counted."""
     v, target = data["mean_forward_speed"], data["target_forward_speed"]
-    slow = (target >= min_command) & (v < below * target)
-    slow[: round(SKIP_S / dt)] = False
+    skip = round(SKIP_S / dt)
+    slow = ((target >= min_command) & (v < below * target))[skip:]
     need = round(span_s / dt)
-    count, episodes = 0, 0
+    count, episodes, stalled = 0, 0, 0
     for column in slow.T:
         run, hit = 0, False
-        for s in column:
-            run = run + 1 if s else 0
-            if run == need:  # one stall per span, counted when it reaches the length
-                count, hit = count + 1, True
+        for s in np.append(column, False):  # a closing False ends the last span
+            if s:
+                run += 1
+                continue
+            if run >= need:  # a span that reached the length: one stall, all its steps
+                count, hit, stalled = count + 1, True, stalled + run
+            run = 0
         episodes += hit
-    return count, episodes, float(slow.mean())
+    return count, episodes, stalled / slow.size
 
 
 def main() -> None:
@@ -64,19 +70,20 @@ def main() -> None:
     ap.add_argument("--trace", type=int, default=None, help="an episode's reset seed")
     args = ap.parse_args()
     sources = args.runs or [pretrained.policy_dir("command")]
-    zips = {name: path for d in sources for name, path in policy_zips(d).items()}
+    zips = {(f"{d.name}/{name}" if len(sources) > 1 else name): path  # run names repeat
+            for d in sources for name, path in policy_zips(d).items()}
     if not zips:
         raise SystemExit("no Command-v0 policies: pass --runs")
-    steps = 600  # Command-v0's 60 s episodes
-    if args.trace is not None:
-        name, path = next(iter(zips.items()))
+    if args.trace is not None:  # the first policy of --runs, or the shipped default
+        name, path = (next(iter(zips.items())) if args.runs
+                      else ("shipped default", pretrained.model_path("command")))
         policy, kwargs, _ = load_learned_policy("command", path)
-        p = kwargs["params"]
+        p, steps = kwargs["params"], round(EPISODE_S / float(kwargs.get("dt", 0.1)))
         runs = [run_episodes(policy, "command", {**kwargs, "params": p.replace(
             physics_dt=p.physics_dt / f)}, 1, args.trace, steps).data for f in (1.0, 4.0)]
         print(f"{name}, episode {args.trace}: command | window means at the nominal step | "
               "at a quarter step (mm/s, deg/s)")
-        for t in range(0, steps, 10):
+        for t in range(0, steps, max(1, round(1.0 / float(kwargs.get("dt", 0.1))))):
             cells = [f"{1e3 * d['mean_forward_speed'][t, 0]:6.1f} "
                      f"{np.degrees(d['mean_yaw_rate'][t, 0]):6.2f}" for d in runs]
             print(f"{t / 10:5.1f} s | {1e3 * runs[0]['target_forward_speed'][t, 0]:6.1f} "
@@ -86,16 +93,17 @@ def main() -> None:
     print(f"stalls of at least {args.span:g} s under {args.below:g} of a command of at least "
           f"{1e3 * args.min_command:g} mm/s, {args.episodes} episodes (seeds {args.seed}.."
           f"{args.seed + args.episodes - 1})\n")
-    print("| policy | stalls | episodes with one | share of steps stalled |")
+    print("| policy | stalls | episodes with one | share of the steps after 3 s in a stall |")
     print("|---|---|---|---|")
     params = RobotParams.default()
     policies = {name: load_learned_policy("command", path)[:2] for name, path in zips.items()}
     policies[CommandController.__name__] = (
         CommandController(params, 0.1, observation_names("command", {})), {})
     for name, (policy, kwargs) in policies.items():
-        ro = run_episodes(policy, "command", kwargs, args.episodes, args.seed, steps)
-        n, eps, share = stalls(ro.data, float(kwargs.get("dt", 0.1)), args.min_command,
-                               args.below, args.span)
+        dt = float(kwargs.get("dt", 0.1))
+        ro = run_episodes(policy, "command", kwargs, args.episodes, args.seed,
+                          round(EPISODE_S / dt))
+        n, eps, share = stalls(ro.data, dt, args.min_command, args.below, args.span)
         print(f"| {name} | {n} | {eps} of {args.episodes} | {100 * share:.2f} % |", flush=True)
     print(f"\n[{time.perf_counter() - t0:.0f} s]")
 

@@ -97,8 +97,12 @@ def test_pretrained_policies_load_with_plain_ppo_load(tmp_path):
     lines = {line.split()[0]: line for line in out[:-1]}
     assert set(lines) == set(pretrained.TASKS)
     for task, env_id in IDS.items():
-        # coloured-noise runs save the package's policy class, white-noise runs SB3's
+        # coloured-noise runs save the package's policy class (mirror-symmetric: Command's),
+        # white-noise runs SB3's
+        if task == "command":
+            assert lines[task].split()[1] == "earthworm_gym.integrations.mirror"
         assert lines[task].split()[1] in ("earthworm_gym.integrations.colored_noise",
+                                          "earthworm_gym.integrations.mirror",
                                           "stable_baselines3.common.policies")
         model = PPO.load(pretrained.model_path(task), device="cpu")
         venv = VecNormalize.load(str(pretrained.vecnormalize_path(task)),

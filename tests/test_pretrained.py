@@ -61,9 +61,10 @@ def test_pretrained_files_are_shipped(task):
 
 
 #: the committed config of a shipped policy where it is not ``configs/ppo_<task>.yaml``:
-#: Command's is the last run of its chain (ppo_command, then ppo_command_sharp and
-#: ppo_command_sharp2, each from the one before's best model with narrower tracking sigmas)
-SHIPPED_CONFIGS = {"command": "ppo_command_sharp2.yaml"}
+#: Command's is the last run of its mirror-symmetric chain (ppo_command_mirror, then
+#: ppo_command_mirror_sharp and ppo_command_mirror_sharp2, each from the one before's best
+#: model with narrower tracking sigmas)
+SHIPPED_CONFIGS = {"command": "ppo_command_mirror_sharp2.yaml"}
 
 
 @pytest.mark.parametrize("task", pretrained.TASKS)
@@ -93,7 +94,7 @@ def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
 #: tasks shipping every seed of a sweep -> their per-seed report in docs/results_over_seeds/
 SEED_REPORTS = {"straight": "straight.md", "straight_fault": "straight_fault.md",
                 "straight_terrain": "straight_terrain.md",
-                "turn": "turn_v1.md", "waypoint": "waypoint.md", "command": "command.md"}
+                "turn": "turn_v1.md", "waypoint": "waypoint.md", "command": "command_mirror.md"}
 
 
 @pytest.mark.parametrize("task", [t for t in SEED_REPORTS if t in pretrained.TASKS])
@@ -169,6 +170,25 @@ def test_pretrained_command_follows_a_schedule_and_holds_still():
         assert np.sqrt(np.mean(err_v ** 2)) < 0.012 and np.sqrt(np.mean(err_w ** 2)) < np.radians(1.5)
     m = episode_metrics("command", ro, kwargs["params"])
     assert m["hold_drift_mm_s"][0] < 5.0
+
+
+def test_pretrained_command_seeds_are_mirror_symmetric():
+    """Every shipped Command-v0 seed is a MirrorSymmetricPolicy, and the default one, under
+    a straight command from the start heading drawn at reset, crawls with the body's yaw
+    rate zero to rounding at every step (a left-right asymmetric policy turns: the plain
+    chain shipped before reaches 0.026 rad/s here)."""
+    from stable_baselines3 import PPO
+
+    from agents.evaluate import load_learned_policy
+    from agents.evaluate.rollouts import run_episodes
+    from earthworm_gym.integrations.mirror import MirrorSymmetricPolicy
+
+    for run, (path, _) in pretrained.seed_paths("command").items():
+        assert isinstance(PPO.load(path, device="cpu").policy, MirrorSymmetricPolicy), run
+    policy, kwargs, _ = load_learned_policy("command", pretrained.model_path("command"))
+    ro = run_episodes(policy, "command", kwargs, 2, 7, 150, options={"schedule": [(0.0, 0.06, 0.0)]})
+    assert np.abs(ro.data["mean_yaw_rate"]).max() <= 1e-9
+    assert np.all(ro.data["mean_forward_speed"][-1] > 0.045)  # it crawls: 60 mm/s commanded
 
 
 def _demonstration_gait(name: str, params):

@@ -36,6 +36,7 @@ ppo:
   activation: tanh
   noise_beta: 1.0
   noise_steps: 1000
+  mirror_symmetric: true
 normalize:
   norm_obs: true
   norm_reward: true
@@ -55,4 +56,4 @@ train:
   torch_threads: 1
   physics_threads: 1
   progress_bar: false
-  init_from: runs/command_sharp/s{seed}/best_model.zip
+  init_from: runs/command_mirror_sharp/s{seed}/best_model.zip
