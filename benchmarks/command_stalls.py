@@ -5,8 +5,10 @@
 
 A *stall* is a span of at least ``--span`` s (default 2 s) in which the window-mean forward
 speed (the task's 2.4 s mean, ``mean_forward_speed``) stays under ``--below`` (default
-half) of a commanded window mean of at least ``--min-command`` (default 25 mm/s), the
-first 3 s of an episode (the start from rest) left out. Per policy (every shipped seed of
+half) of a commanded speed of at least ``--min-command`` (default 25 mm/s) that has been
+held for a whole window (its window mean equals it: a robot still catching up with a
+change of command is slow, not stalled), the first 3 s of an episode (the start from rest)
+left out. Per policy (every shipped seed of
 ``earthworm_gym/pretrained/command``, or the best models of ``--runs``, and
 ``CommandController``) on the episodes ``seed .. seed + episodes - 1``: the number of
 stalls, the episodes with one, and the share of the steps after the start spent in one.
@@ -39,11 +41,13 @@ EPISODE_S = 60.0
 def stalls(data: dict[str, np.ndarray], dt: float, min_command: float, below: float,
            span_s: float) -> tuple[int, int, float]:
     """``(stalls, episodes with one, share of the steps after the start spent in one)`` of a
-    rollout's ``data`` (arrays ``(T, n)``: ``mean_forward_speed``, ``target_forward_speed``,
-    m/s); a slow span shorter than ``span_s`` is not a stall and not counted."""
+    rollout's ``data`` (arrays ``(T, n)``, m/s: ``mean_forward_speed``, ``target_forward_speed``
+    and ``command_forward_speed``); a slow span shorter than ``span_s`` is not a stall."""
     v, target = data["mean_forward_speed"], data["target_forward_speed"]
+    command = data["command_forward_speed"]
+    held = np.isclose(target, command, rtol=1e-9, atol=1e-12)  # the window holds one command
     skip = round(SKIP_S / dt)
-    slow = ((target >= min_command) & (v < below * target))[skip:]
+    slow = (held & (command >= min_command) & (v < below * command))[skip:]
     need = round(span_s / dt)
     count, episodes, stalled = 0, 0, 0
     for column in slow.T:
