@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.evaluate import load_learned_policy
-from agents.evaluate.runs import policy_zips
+from agents.evaluate.runs import labelled_policy_zips
 from agents.tasks import task_spec
 from earthworm_gym import pretrained
 
@@ -35,8 +35,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the episode's reset seed")
     args = ap.parse_args()
     sources = args.runs or [pretrained.policy_dir("command")]
-    zips = {(f"{d.name}/{name}" if len(sources) > 1 else name): path
-            for d in sources for name, path in policy_zips(d).items()}
+    zips = labelled_policy_zips(sources)
     if not zips:
         raise SystemExit("no Command-v0 policies: pass --runs")
     print(f"command held at {1e3 * args.speed:g} mm/s and {np.degrees(args.yaw_rate):g} deg/s "

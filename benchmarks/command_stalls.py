@@ -28,7 +28,7 @@ import numpy as np
 
 from agents.evaluate import load_learned_policy
 from agents.evaluate.rollouts import observation_names, run_episodes
-from agents.evaluate.runs import policy_zips
+from agents.evaluate.runs import labelled_policy_zips
 from earthworm_gym import pretrained
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import CommandController
@@ -74,8 +74,7 @@ def main() -> None:
     ap.add_argument("--trace", type=int, default=None, help="an episode's reset seed")
     args = ap.parse_args()
     sources = args.runs or [pretrained.policy_dir("command")]
-    zips = {(f"{d.name}/{name}" if len(sources) > 1 else name): path  # run names repeat
-            for d in sources for name, path in policy_zips(d).items()}
+    zips = labelled_policy_zips(sources)
     if not zips:
         raise SystemExit("no Command-v0 policies: pass --runs")
     if args.trace is not None:  # the first policy of --runs, or the shipped default

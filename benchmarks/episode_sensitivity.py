@@ -43,7 +43,7 @@ import numpy as np
 
 from agents.evaluate.evaluation import evaluate_task
 from agents.evaluate.metrics import PHYSICS_DT_TOLERANCE, physics_dt_check
-from agents.evaluate.runs import policy_zips
+from agents.evaluate.runs import labelled_policy_zips
 from agents.tasks import task_spec
 from earthworm_gym import pretrained
 from earthworm_gym.params import RobotParams
@@ -80,8 +80,7 @@ def main() -> None:
     spec = task_spec(args.task)
     key, label, _ = spec.headline
     sources = args.runs or [pretrained.policy_dir(spec.name)]  # default: the shipped seeds
-    zips = {(f"{d.name}/{name}" if len(sources) > 1 else name): path  # run names repeat
-            for d in sources for name, path in policy_zips(d).items()}
+    zips = labelled_policy_zips(sources)
     if not zips:
         raise SystemExit(f"no policies for {args.task!r}: pass --runs")
     quiet = lambda *a, **k: None  # noqa: E731

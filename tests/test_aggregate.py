@@ -413,6 +413,31 @@ def test_find_runs_and_bad_folders(tmp_path) -> None:
     assert len(ev.find_runs([sweep])) == 3
 
 
+def test_policies_of_several_folders_keep_apart_as_the_tables_label_them(tmp_path) -> None:
+    """labelled_policy_zips: runs of the same name in two folders get ``parent/name`` (the
+    tables' labels), a unique name stays bare, a model zip is its stem; two labels that
+    still coincide, or one run given twice, are refused."""
+    from agents.evaluate.runs import labelled_policy_zips, policy_zips
+
+    for sweep, names in (("a", ("s0", "s1")), ("b", ("s0",))):
+        for name in names:
+            _fake_run(tmp_path / sweep / name)
+    zip_path = tmp_path / "other" / "model.zip"
+    zip_path.parent.mkdir()
+    zip_path.write_text("")
+    zips = labelled_policy_zips([tmp_path / "a", tmp_path / "b", zip_path])
+    assert zips == {"a/s0": tmp_path / "a" / "s0" / "best_model.zip",
+                    "s1": tmp_path / "a" / "s1" / "best_model.zip",
+                    "b/s0": tmp_path / "b" / "s0" / "best_model.zip", "model": zip_path}
+    assert policy_zips(tmp_path / "a") == {"s0": tmp_path / "a" / "s0" / "best_model.zip",
+                                              "s1": tmp_path / "a" / "s1" / "best_model.zip"}
+    _fake_run(tmp_path / "c" / "a" / "s0")  # parent a again: a/s0 twice
+    with pytest.raises(ValueError, match="two have the same label"):
+        labelled_policy_zips([tmp_path / "a", tmp_path / "c" / "a"])
+    with pytest.raises(ValueError, match="given twice"):
+        labelled_policy_zips([tmp_path / "a", tmp_path / "a" / "s1"])
+
+
 def test_a_shipped_task_folder_is_the_runs_of_its_seeds() -> None:
     """``--runs earthworm_gym/pretrained/turn``: the five shipped seeds, each a run of the
     folder's config with its own training seed; the folder's evaluation log is the seed

@@ -14,7 +14,7 @@ from typing import Any
 from agents.evaluate.evaluation import MODELS, evaluate_task
 from agents.evaluate.frontier import frontier_report
 from agents.evaluate.metrics import PHYSICS_DT_CHECK_FACTOR, PHYSICS_DT_TOLERANCE
-from agents.evaluate.runs import policy_zips
+from agents.evaluate.runs import labelled_policy_zips
 from agents.evaluate.seeds import evaluate_runs
 from agents.tasks import TASKS
 
@@ -116,7 +116,7 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 physics_dt_factor=args.physics_dt_factor, check_physics_dt=args.check_physics_dt,
                 max_episode_steps=args.max_episode_steps, processes=args.processes,
                 refresh_search=args.refresh_search, reps=args.bootstrap_reps, command=command)
-            zips = {k: v for source in args.runs for k, v in policy_zips(source).items()}
+            zips = labelled_policy_zips(args.runs)
             _frontier(args, zips, result, command)
             return result
         except ValueError as exc:

@@ -48,7 +48,7 @@ from agents import optimize_gait, residual
 from agents.evaluate.aggregate import aggregate
 from agents.evaluate.learned import OBSERVATION_KWARGS, load_learned_policy
 from agents.evaluate.rollouts import run_episodes
-from agents.evaluate.runs import policy_zips
+from agents.evaluate.runs import labelled_policy_zips
 from earthworm_gym import gaits
 from earthworm_gym.faults import ActuatorFault, held_out_faults
 from earthworm_gym.params import RobotParams
@@ -328,21 +328,20 @@ def markdown(report: Mapping[str, Any], summary: Mapping[str, Any]) -> str:
 
 def learned_policies(sources: Sequence[str | Path], params: RobotParams | None = None
                      ) -> dict[str, tuple[Any, dict[str, Any]]]:
-    """The policies of ``sources`` (:func:`agents.evaluate.runs.policy_zips`: run folders'
-    best models, a sweep's or a shipped task's seeds, model zips) as ``{name: (policy,
+    """The policies of ``sources`` (:func:`agents.evaluate.runs.labelled_policy_zips`: run
+    folders' best models, a sweep's or a shipped task's seeds, model zips) as ``{name: (policy,
     observation kwargs)}`` for :func:`evaluate_faults`. Raises ``ValueError`` for a run
     trained on another robot or control period than the evaluation's (its episodes would
     not be the baselines')."""
     params = params or RobotParams.default()
     out = {}
-    for source in sources:
-        for name, model in policy_zips(source).items():
-            policy, kwargs, _ = load_learned_policy(TASK, model)
-            if kwargs.get("params", params) != params or float(kwargs.get("dt", 0.1)) != 0.1:
-                raise ValueError(f"run {str(model)!r}: trained on another robot or control "
-                                 "period than the fault evaluation's (the default robot, "
-                                 "dt = 0.1 s)")
-            out[name] = (policy, {k: kwargs[k] for k in OBSERVATION_KWARGS if k in kwargs})
+    for name, model in labelled_policy_zips(sources).items():
+        policy, kwargs, _ = load_learned_policy(TASK, model)
+        if kwargs.get("params", params) != params or float(kwargs.get("dt", 0.1)) != 0.1:
+            raise ValueError(f"run {str(model)!r}: trained on another robot or control "
+                             "period than the fault evaluation's (the default robot, "
+                             "dt = 0.1 s)")
+        out[name] = (policy, {k: kwargs[k] for k in OBSERVATION_KWARGS if k in kwargs})
     return out
 
 

@@ -336,7 +336,8 @@ CHANGE_CI_MIN_EPISODES = 10
 def _signed_change(a: np.ndarray, b: np.ndarray) -> tuple[float, tuple[float, float], str]:
     """``(m_4 - m_1) / |m_1|`` of the means over the episodes finite at both factors
     (``a``: factor 1, ``b``: factor 4, one value per episode), its paired-bootstrap 95 %
-    interval and :func:`physics_dt_check`'s verdict on it."""
+    interval and :func:`physics_dt_check`'s verdict on it (no ``within`` or ``beyond``
+    where an episode is finite at one factor only: the interval leaves it out)."""
     both = np.isfinite(a) & np.isfinite(b)
     pairs = np.stack([a[both], b[both]], axis=1)  # (episodes, 2): resampled by whole rows
     nan2 = (math.nan, math.nan)
@@ -358,7 +359,8 @@ def _signed_change(a: np.ndarray, b: np.ndarray) -> tuple[float, tuple[float, fl
     tol = PHYSICS_DT_TOLERANCE
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return signed, (lo, hi), "undefined"  # resamples of zero mean: no interval
-    verdict = ("undecided" if pairs.shape[0] < CHANGE_CI_MIN_EPISODES
+    one_factor_only = bool(np.any(np.isfinite(a) != np.isfinite(b)))  # e.g. a goal met at one
+    verdict = ("undecided" if pairs.shape[0] < CHANGE_CI_MIN_EPISODES or one_factor_only
                else "within" if -tol < lo and hi < tol
                else "beyond" if lo >= tol or hi <= -tol else "undecided")
     return signed, (lo, hi), verdict
@@ -428,11 +430,6 @@ def physics_dt_check(factor_1: Mapping[tuple[str, str], Sequence[float]],
         rel = relative_change(m1, m4)
         ok_mean = bool(math.isfinite(rel) and rel < PHYSICS_DT_TOLERANCE)
         signed, ci, verdict = _signed_change(a, b)
-        if verdict in ("within", "beyond") and any(
-                math.isinf(e["relative_change"]) and not (math.isfinite(e["factor_1"])
-                                                          and math.isfinite(e["factor_4"]))
-                for e in episodes):
-            verdict = "undecided"  # a goal met at one factor only: the interval leaves it out
         check.append({"policy": name, "model": m, "factor_1": m1, "factor_4": m4,
                       "relative_change": rel, "ok_mean": ok_mean,
                       "signed_change": signed, "signed_change_ci": ci,

@@ -42,7 +42,7 @@ from agents.tasks import TaskSpec
 from earthworm_gym.params import RobotParams
 
 __all__ = ["NOT_EPISODE_KWARGS", "LoadedRun", "Run", "config_differences", "find_runs",
-           "load_runs", "policy_zips"]
+           "labelled_policy_zips", "load_runs", "policy_zips"]
 
 #: Environment arguments that change only what a policy observes or is rewarded, not the
 #: episodes or their metrics: runs may differ in them and still share the baselines.
@@ -101,10 +101,26 @@ def policy_zips(source: str | Path) -> dict[str, Path]:
     """The policy zips ``source`` names, by run name: a model zip itself (by its stem), or
     the best models of the runs :func:`find_runs` finds in a folder (a run, a sweep
     folder's runs, a shipped task folder's seeds)."""
-    path = Path(source)
-    if path.is_file():
-        return {path.stem: path}
-    return {r.path.name: r.model for r in find_runs([path])}
+    return labelled_policy_zips([source])
+
+
+def labelled_policy_zips(sources: Sequence[str | Path]) -> dict[str, Path]:
+    """The policy zips of every source (as :func:`policy_zips`), in order, labelled as the
+    tables label runs (:func:`_labels`): the run name, ``parent/name`` where names repeat
+    across the sources. ``ValueError`` where a policy is given twice or two labels still
+    coincide."""
+    named: list[tuple[str, Path, Path]] = []  # (run name, its folder, zip)
+    for path in map(Path, sources):
+        named += ([(path.stem, path.parent, path)] if path.is_file() else
+                  [(r.path.name, r.path.parent, r.model) for r in find_runs([path])])
+    zips = [z.resolve() for *_, z in named]
+    twice = sorted({str(z) for z in zips if zips.count(z) > 1})
+    if twice:
+        raise ValueError(f"policies {twice} given twice")
+    labels = _repeat_labels([(name, folder) for name, folder, _ in named])
+    if len(set(labels)) < len(labels):
+        raise ValueError(f"policies {labels}: two have the same label (pass the folders apart)")
+    return dict(zip(labels, (z for *_, z in named), strict=True))
 
 
 def find_runs(dirs: Sequence[str | Path]) -> list[RunSource]:
@@ -166,9 +182,13 @@ def find_runs(dirs: Sequence[str | Path]) -> list[RunSource]:
 
 def _labels(runs: Sequence[RunSource]) -> list[str]:
     """Table labels: the folder names, ``parent/name`` where names repeat."""
-    names = [r.path.name for r in runs]
-    return [f"{r.path.parent.name}/{r.path.name}" if names.count(r.path.name) > 1 else r.path.name
-            for r in runs]
+    return _repeat_labels([(r.path.name, r.path.parent) for r in runs])
+
+
+def _repeat_labels(named: Sequence[tuple[str, Path]]) -> list[str]:
+    """``name`` of each ``(name, parent folder)``, ``parent/name`` where names repeat."""
+    names = [name for name, _ in named]
+    return [f"{parent.name}/{name}" if names.count(name) > 1 else name for name, parent in named]
 
 
 def _read_run(spec: TaskSpec, source: RunSource, label: str) -> Run:
