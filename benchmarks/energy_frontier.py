@@ -28,7 +28,9 @@ Printed: the frontier table (speed, the gait, its measured speed, cost of transp
 and how many gaits were measured;
 ``--out`` draws every gait's cost of transport against its speed with the frontier, and
 writes the table as JSON to ``--table`` (default ``agents/data/energy_frontier.json``, the
-hand-designed frontier ``python -m agents.evaluate --task command`` compares with).
+hand-designed frontier ``python -m agents.evaluate --task command`` compares with), each
+band's gait with its definition (``earthworm_gym.gaits.gait_to_dict``), so that it can be
+replayed (``benchmarks/command_slip.py``).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from command_gaits import measure, optimised_source, slowed_versions
 from agents import gait_search as gs
 from agents import optimize_gait
 from agents.evaluate.frontier import FRONTIER_PATH, draw_frontier, frontier_bands, time_sharing_power
-from earthworm_gym.gaits import Gait, PhaseGait, SegmentGait, preset
+from earthworm_gym.gaits import Gait, PhaseGait, SegmentGait, gait_to_dict, preset
 from earthworm_gym.params import RobotParams
 
 #: Largest |yaw rate| of a straight gait (rad/s; 0.6 deg/s).
@@ -225,8 +227,9 @@ def main(argv: list[str] | None = None) -> None:
                                           else r["cmaes"]["cost_of_transport"]),
               "time_sharing_cost_of_transport": r["time_sharing_cost_of_transport"],
               "gait": None if r["gait"] is None else
-              {k: r["gait"][k] for k in ("label", "source", "period", "forward_speed",
-                                         "yaw_rate", "power", "cost_of_transport")}}
+              {**{k: r["gait"][k] for k in ("label", "source", "period", "forward_speed",
+                                            "yaw_rate", "power", "cost_of_transport")},
+               "definition": gait_to_dict(r["gait"]["gait"])}}
              for r in rows]
     args.table.write_text(json.dumps(table, indent=1, default=float))
     print(f"\nplot -> {args.out}; table -> {args.table}")

@@ -203,6 +203,14 @@ class RobotParams:
     def total_mass(self) -> float:
         return self.n_plates * self.plate_mass
 
+    @property
+    def xi_min(self) -> float:
+        """The smallest friction coefficient, ``min(xi_tp, xi_tn, xi_n)``: a sliding plate
+        dissipates at least ``xi_min m g`` per metre it slides, so no motion costs less than
+        ``xi_min M g`` per metre the centre of mass travels (the floor of the cost of
+        transport, docs/results.md, "The energy frontier")."""
+        return min(self.xi_tp, self.xi_tn, self.xi_n)
+
     def to_array(self) -> np.ndarray:
         """Packed float64 row for the Numba kernels (layout: the ``P_*`` constants)."""
         a = np.empty(N_PARAMS, dtype=np.float64)

@@ -162,6 +162,77 @@ def test_reward_terms_against_their_formulas():
     assert min(i["reward_energy"] for i in infos) < 0
 
 
+@pytest.mark.parametrize("case", ["nominal", "sideways_cheapest", "mass", "friction"])
+def test_excess_energy_cost_charges_only_the_work_above_the_friction_floor(case):
+    """``energy_cost="excess"``: the step's dissipation minus ``xi_min M g |delta c|`` (a
+    lower bound of it, so never negative), recomputed from the recorded centre of mass
+    with each robot's own smallest coefficient and mass (a lateral coefficient under the
+    forward one; mass or friction randomised); every other term as with the whole
+    dissipation charged."""
+    from earthworm_gym import RobotParams
+    from earthworm_gym.params import P_MASS, P_XI_N, P_XI_TN, P_XI_TP
+
+    kwargs = dict(energy_cost_weight=3.0, ctrl_cost_weight=0.01)
+    if case == "sideways_cheapest":
+        kwargs["params"] = RobotParams.default(xi_n=0.1)
+    elif case == "mass":
+        kwargs["randomize_mass"] = (0.6, 0.7)
+    elif case == "friction":
+        kwargs["randomize_friction"] = (0.6, 0.7)
+    excess = CommandEnv(energy_cost="excess", **kwargs)
+    whole = CommandEnv(**kwargs)
+    options = {"schedule": [(0, 0.1, 0.0), (3.0, 0.05, 0.1)]}
+    _, info = excess.reset(seed=2, options=options)
+    whole.reset(seed=2, options=options)
+    phys = excess.robots.phys[0]
+    xi_min = min(phys[P_XI_TP], phys[P_XI_TN], phys[P_XI_N])
+    p = excess.params
+    expected_xi = {"nominal": 0.15, "sideways_cheapest": 0.1}.get(case)
+    if expected_xi is not None:
+        assert xi_min == expected_xi == p.xi_min
+    else:  # randomised: the robot's own draw, not the nominal robot's
+        assert (phys[P_MASS] if case == "mass" else xi_min) < 0.7 * (
+            p.plate_mass if case == "mass" else p.xi_min) + 1e-12
+    weight = p.n_plates * phys[P_MASS] * p.gravity
+    com = np.array([info["com_x"], info["com_y"]])
+    rng = np.random.default_rng(4)
+    charged = []
+    for k in range(80):
+        # a square wave, then random targets: forward travel and backward slips both
+        u = (np.full(N_ACT, -1.0 if k % 8 < 4 else 1.0) if k < 40
+             else rng.uniform(-1, 1, N_ACT))
+        _, reward, _, _, info = excess.step(u)
+        _, reward_whole, _, _, info_whole = whole.step(u)
+        new_com = np.array([info["com_x"], info["com_y"]])
+        floor = xi_min * weight * float(np.linalg.norm(new_com - com))
+        com = new_com
+        assert info["dissipation"] == info_whole["dissipation"]  # the same motion
+        assert info["dissipation"] >= floor * (1 - 1e-9)  # the floor bounds it below
+        scale = -3.0 / (p.total_mass * p.gravity * p.body_length)  # the nominal robot's
+        assert info["reward_energy"] == pytest.approx(
+            scale * max(0.0, info["dissipation"] - floor), rel=1e-9, abs=1e-15)
+        for key in ("reward_speed", "reward_yaw_rate", "reward_ctrl"):
+            assert info[key] == info_whole[key]
+        assert reward == pytest.approx(reward_whole - info_whole["reward_energy"]
+                                       + info["reward_energy"], rel=1e-12)
+        charged.append((info["reward_energy"], info_whole["reward_energy"]))
+    charged = np.array(charged)
+    assert np.all(charged[:, 0] >= charged[:, 1])  # never more than the whole
+    assert charged[:, 0].min() < 0  # waste is charged
+    share = np.sum(charged[:, 0]) / np.sum(charged[:, 1])  # both sums negative
+    assert 0.1 < share < 0.9  # the travel itself is not
+
+
+def test_excess_energy_cost_is_refused_where_it_has_no_floor():
+    from earthworm_gym.terrain import FrictionField
+
+    with pytest.raises(ValueError, match="energy_cost = 'all'"):
+        CommandEnv(energy_cost="all")
+    env = CommandEnv(energy_cost="excess", terrain=FrictionField.uniform(0.8))
+    with pytest.raises(ValueError, match="energy_cost = 'excess' needs a uniform floor"):
+        env.reset(seed=0)
+
+
 def test_at_rest_under_a_zero_command_full_tracking_and_no_energy_cost():
     env = gym.make(ID)
     obs, _ = env.reset(seed=4, options={"command": (0.0, 0.0)})

@@ -581,6 +581,36 @@ def test_command_controller_scores_on_the_target() -> None:
     assert np.all(m["energy_per_metre_j_m"] > 0)
 
 
+def test_the_committed_frontier_gaits_replay_to_their_measured_speed_and_cost() -> None:
+    """Each band of agents/data/energy_frontier.json carries its gait's definition
+    (gait_to_dict): replayed on the dynamic model with benchmarks/command_gaits.py's
+    measure (settle 2.4 s of whole periods, then at least 4.8 s and 3 periods), it gives
+    the table's speed and cost of transport to rounding."""
+    from agents.evaluate.frontier import hand_frontier
+    from earthworm_gym.envs.command import body_step_velocities
+    from earthworm_gym.gaits import gait_from_dict
+    from earthworm_gym.simulate import simulate
+
+    bands = [b for b in hand_frontier() if b["gait"]]
+    assert len(bands) >= 8
+    weight = P.total_mass * P.gravity
+    for band in bands:
+        row = band["gait"]
+        gait = gait_from_dict(row["definition"])
+        period = gait.period_for(P)
+        assert period == pytest.approx(row["period"], rel=1e-12)
+        steps, settle = round(period / 0.1), max(1, math.ceil(2.4 / period - 1e-9))
+        periods = max(3, math.ceil(4.8 / period - 1e-9))
+        tr = simulate(P, gait.targets(P, 0.1, settle + periods), 0.1,
+                      record_every=P.substeps(0.1))
+        v, _ = body_step_velocities(tr.com_xy, tr.plate_heading.mean(axis=1), 0.1)
+        a, b = steps * settle, steps * (settle + periods)
+        speed = float(v[a:b].mean())
+        power = float((tr.dissipation[b] - tr.dissipation[a]) / (periods * period))
+        assert speed == pytest.approx(row["forward_speed"], rel=1e-9), row["label"]
+        assert power / (weight * speed) == pytest.approx(row["cost_of_transport"], rel=1e-9)
+
+
 def test_frontier_of_a_held_command_against_an_independent_measure() -> None:
     """command_frontier holds the command and measures the last 40 s of a 60 s episode: the
     same speed and power as the recorded infos give, and the CoT formula P / (m g v)."""

@@ -603,6 +603,39 @@ def test_bad_simulate_arguments_raise():
 
 
 @pytest.mark.parametrize("which", ["rectilinear", "square_wave", "random"])
+def test_friction_energy_splits_by_the_direction_plates_slide(which):
+    """Coulomb friction in each plate's frame: the recorded friction energy equals
+    ``m g (xi_tp f + xi_tn b + xi_n s)`` summed over the plates and physics steps, with
+    ``f``, ``b``, ``s`` the step's forward, backward and sideways slide in the plate's frame
+    at the step's start (what benchmarks/command_slip.py reports). Exact for the straight
+    gaits, whose plates do not turn; within 1e-3 for random targets, whose do a little."""
+    params = RobotParams.default()
+    dt = 0.1
+    if which == "rectilinear":
+        targets = gaits.preset("rectilinear", params).targets(params, dt, 3)
+    elif which == "square_wave":
+        g = gaits.SegmentGait(period=0.8, phases=(0.0,) * params.n_segments,
+                              duties=(0.5,) * params.n_segments)
+        targets = g.targets(params, dt, 12)
+    else:
+        rng = np.random.default_rng(5)
+        targets = rng.uniform(params.length_contracted, params.length_contracted + params.stroke,
+                              (90, params.n_segments, 2))
+    tr = simulate(params, targets, dt, record_every=1)
+    d = np.diff(tr.plate_xy, axis=0)  # (K-1, N, 2) m
+    c, s = np.cos(tr.plate_heading[:-1]), np.sin(tr.plate_heading[:-1])
+    along, across = d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+    split = params.plate_mass * params.gravity * (
+        params.xi_tp * np.clip(along, 0.0, None).sum()
+        + params.xi_tn * np.clip(-along, 0.0, None).sum() + params.xi_n * np.abs(across).sum())
+    energy = tr.dissipation[-1] - tr.dissipation[0]
+    assert energy > 0.01  # J: the plates slid
+    assert split == pytest.approx(energy, rel=1e-3 if which == "random" else 1e-9)
+    if which != "random":
+        assert np.abs(across).max() < 1e-12  # straight: nothing slides sideways
+
+
+@pytest.mark.parametrize("which", ["rectilinear", "square_wave", "random"])
 def test_friction_work_bounds_the_cost_of_transport_below(which):
     """Sliding plate i dissipates at least xi_min W_i per metre it slides (xi_min the
     smallest of the forward, backward and lateral coefficients), and a sticking plate does

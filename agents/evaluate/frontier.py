@@ -54,7 +54,8 @@ STALL_FRACTION = 0.5
 
 def hand_frontier(path: str | Path = FRONTIER_PATH) -> list[dict[str, Any]]:
     """The hand-designed frontier's rows: ``share``, ``target_speed`` (m/s), ``gait`` (its
-    ``label``, ``forward_speed``, ``cost_of_transport``, ...), ``cmaes_cost_of_transport``,
+    ``label``, ``forward_speed``, ``cost_of_transport``, ..., and ``definition``, the gait
+    itself for :func:`earthworm_gym.gaits.gait_from_dict`), ``cmaes_cost_of_transport``,
     ``time_sharing_cost_of_transport`` (two gaits alternated at the target speed,
     :func:`time_sharing_power`)."""
     p = Path(path)

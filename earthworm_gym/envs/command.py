@@ -23,11 +23,11 @@ import numpy as np
 from numba import njit
 
 from ..checks import finite_real, non_negative, positive, real_in
-from ..params import RobotParams
+from ..params import P_GRAVITY, P_MASS, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from .base import COMMON_DOC, EarthwormEnv
 from .core import RobotBatch, Task
 
-__all__ = ["COMMAND_REGION", "DRIFT_COLUMNS", "INTEGRAL_COLUMNS", "MAX_EPISODE_STEPS",
+__all__ = ["COMMAND_REGION", "DRIFT_COLUMNS", "ENERGY_COSTS", "INTEGRAL_COLUMNS", "MAX_EPISODE_STEPS",
            "WINDOW_S", "CommandEnv", "CommandTask",
            "body_step_velocities", "command_refresh", "command_step", "in_region"]
 
@@ -38,6 +38,9 @@ MAX_EPISODE_STEPS = 600
 #: of the fastest turning gaits (0.4 s); every library gait's period divides it
 #: (docs/environments.md, "Command-v0").
 WINDOW_S = 2.4
+#: What ``reward_energy`` charges (``energy_cost``): the step's friction energy, or its part
+#: above the floor ``xi_min M g`` per metre the centre of mass moves.
+ENERGY_COSTS = ("dissipation", "excess")
 #: The command region's defaults (docs/environments.md, "Command-v0": measured by
 #: benchmarks/command_gaits.py): the fastest forward speed (m/s), the fastest yaw rate
 #: (rad/s), the smallest turning radius (m) and the forward speed lost per unit of yaw
@@ -127,15 +130,19 @@ def _goal_and_info(i, command, mean, step_v, heading, changes, integral, drift,
 
 
 @njit(cache=True, error_model="numpy")
-def command_step(body, head, beta, dissipation, prev_xy, heading, window, window_pos, mean,
-                 step_v, command, changes, integral, drift, constants, terms, terminated,
+def command_step(body, head, beta, dissipation, phys, prev_xy, heading, window, window_pos,
+                 mean, step_v, command, changes, integral, drift, constants, terms, terminated,
                  goal, info) -> None:
     """One step of B robots' Command task (arrays as the attributes of ``CommandTask``).
 
-    ``constants`` (11,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
+    ``constants`` (12,): ``1 / dt``, the speed term's weight and sigma, the yaw-rate
     term's weight and sigma, ``-energy_cost_weight / (total weight * body length)``,
     ``1 / body_length``, the error integrals' decay per step ``exp(-dt / tau)``, the
-    heading drift's decay per step, the drift term's weight and sigma. Per
+    heading drift's decay per step, the drift term's weight and sigma, and the number of
+    plates with ``energy_cost = "excess"`` (0: the whole dissipation is charged), which
+    then subtracts each robot's friction floor ``xi_min M g`` (N, from its row of ``phys``
+    (B, N_PARAMS): its own coefficients and mass where they are randomised) per metre the
+    centre of mass moves. Per
     robot: the step's body velocities (``step_v`` (B, 2)) and the command in force during
     the step (``command`` (B, 2)) go into the ring buffer ``window`` (B, W, 4) at
     ``window_pos``; ``mean`` (B, 4) is the buffer's mean: the measured speeds, then the
@@ -151,16 +158,16 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
     with_drift = _with_drift(goal.shape[1])
     if terms.shape[1] != (4 if with_drift else 3) or goal.shape[1] < 6 \
             or goal.shape[1] > 9 or info.shape[1] != 10 or window.shape[2] != 4 \
-            or mean.shape[1] != 4 or integral.shape[1] != 2 or constants.shape[0] != 11 \
+            or mean.shape[1] != 4 or integral.shape[1] != 2 or constants.shape[0] != 12 \
             or drift.shape[0] != body.shape[0]:
         raise ValueError("command_step: terms (B, 3), or (B, 4) with the drift column, goal "
                          "(B, 6 to 9: 7 or 9 with it), info (B, 10), window (B, W, 4), mean "
-                         "(B, 4), integral (B, 2), drift (B,) and constants (11,) expected")
+                         "(B, 4), integral (B, 2), drift (B,) and constants (12,) expected")
     inv_dt = constants[0]
     w_v, s_v, w_w, s_w, energy, inv_bl = (constants[1], constants[2], constants[3],
                                           constants[4], constants[5], constants[6])
     decay, dt = constants[7], 1.0 / constants[0]
-    drift_decay, w_d, s_d = constants[8], constants[9], constants[10]
+    drift_decay, w_d, s_d, plates = constants[8], constants[9], constants[10], constants[11]
     size = window.shape[1]
     for i in range(body.shape[0]):
         theta = _body_heading(head[i, 2], beta[i])
@@ -188,7 +195,12 @@ def command_step(body, head, beta, dissipation, prev_xy, heading, window, window
         ew = mean[i, 1] - mean[i, 3]
         terms[i, 0] = w_v * math.exp(-ev * ev / s_v)
         terms[i, 1] = w_w * math.exp(-ew * ew / s_w)
-        terms[i, 2] = energy * dissipation[i]
+        charged = dissipation[i]
+        if plates > 0.0:  # energy_cost "excess": the work above the floor of this motion
+            xi_min = min(phys[i, P_XI_TP], phys[i, P_XI_TN], phys[i, P_XI_N])
+            floor = xi_min * (plates * phys[i, P_MASS] * phys[i, P_GRAVITY])  # N
+            charged = max(0.0, charged - floor * math.sqrt(dx * dx + dy * dy))
+        terms[i, 2] = energy * charged
         terminated[i] = False
         if with_integrals:  # with error_integral_time
             integral[i, 0] = decay * integral[i, 0] + dt * (step_v[i, 0] - command[i, 0])
@@ -275,6 +287,7 @@ class CommandTask(Task):
                  yaw_rate_reward_weight: float = 0.5,
                  yaw_rate_sigma: float = 2.5e-3,
                  energy_cost_weight: float = 10.0,
+                 energy_cost: str = "dissipation",
                  error_integral_time: float | None = None,
                  heading_drift_time: float | None = None,
                  heading_drift_reward_weight: float = 0.5,
@@ -323,6 +336,9 @@ class CommandTask(Task):
                                                    yaw_rate_reward_weight)
         self.yaw_rate_sigma = positive("yaw_rate_sigma", yaw_rate_sigma)
         self.energy_cost_weight = non_negative("energy_cost_weight", energy_cost_weight)
+        if energy_cost not in ENERGY_COSTS:
+            raise ValueError(f"energy_cost = {energy_cost!r}: must be one of {list(ENERGY_COSTS)}")
+        self.energy_cost = energy_cost
         self.region = {"max_forward_speed": self.max_forward_speed,
                        "max_yaw_rate": self.max_yaw_rate,
                        "min_turn_radius": self.min_turn_radius,
@@ -353,7 +369,8 @@ class CommandTask(Task):
             1.0 / self.dt, self.speed_reward_weight, self.speed_sigma,
             self.yaw_rate_reward_weight, self.yaw_rate_sigma,
             -self.energy_cost_weight / (weight * self.body_length), 1.0 / self.body_length,
-            decay, drift_decay, self.heading_drift_reward_weight, self.heading_drift_sigma])
+            decay, drift_decay, self.heading_drift_reward_weight, self.heading_drift_sigma,
+            float(params.n_plates) if energy_cost == "excess" else 0.0])
 
     # ----------------------------------------------------------------- commands
     def _check_command(self, key: str, speed: Any, yaw_rate: Any) -> tuple[float, float]:
@@ -449,6 +466,9 @@ class CommandTask(Task):
         command generator; from that generator the interval, then the command), or
         ``options={"command": (v, w)}`` (held all episode) or
         ``options={"schedule": [(t, v, w), ...]}`` (no draws)."""
+        if self.energy_cost == "excess" and robots.plate_friction is not None:
+            raise ValueError("energy_cost = 'excess' needs a uniform floor: its friction floor "
+                             "xi_min M g per metre is no bound on a friction field (terrain)")
         rows = self._schedule_from(options)
         for i in idx:
             self.changes[i] = 0
@@ -474,8 +494,9 @@ class CommandTask(Task):
                         self._drift, self._constants[6], self.goal_obs, self.info_values)
 
     def step(self, robots: RobotBatch, terms: np.ndarray, terminated: np.ndarray) -> None:
-        command_step(robots.body, robots.head, robots.beta, robots.dissipation, self._prev_xy,
-                     self._heading, self._window, self._window_pos, self._mean, self._step_v,
+        command_step(robots.body, robots.head, robots.beta, robots.dissipation, robots.phys,
+                     self._prev_xy, self._heading, self._window, self._window_pos, self._mean,
+                     self._step_v,
                      self.command, self.changes, self._integral, self._drift, self._constants,
                      terms, terminated, self.goal_obs, self.info_values)
         due = np.flatnonzero(robots.steps >= self.next_change)
@@ -573,6 +594,16 @@ class CommandEnv(EarthwormEnv):
     - `reward_energy = -energy_cost_weight * dissipation / (M g L)`, the friction energy of
       the step (J; the actuators' work ends up there) over the robot's weight `M g` times
       its body length `L` (the fastest gait costs about 0.05 a step at the default weight);
+      with `energy_cost="excess"`, only the part above the floor that any motion of the
+      centre of mass costs: `max(0, dissipation - xi_min M g |delta c|)`, with `delta c`
+      the step's displacement of the centre of mass (m) and `xi_min` the smallest friction
+      coefficient (a sliding plate dissipates at least `xi_min m g` per metre, so the
+      floor is a lower bound of the dissipation: what is charged is the work of plates
+      sliding backward, or sideways or forward beyond the centre of mass's own travel,
+      without the charge for the travel itself, which grows with speed). The floor is
+      each robot's own (its coefficients and mass as randomised); `|delta c|` counts
+      travel in any direction, so a body sliding sideways as a whole is charged only
+      `xi_n - xi_min` of it. Not with a terrain (a friction field has no such floor);
     - with `heading_drift_time`: `reward_heading_drift = heading_drift_reward_weight *
       exp(-D^2 / heading_drift_sigma)` (rad);
     - `reward_ctrl`, the action-rate cost: see above (`ctrl_cost_weight`).
@@ -628,6 +659,7 @@ class CommandEnv(EarthwormEnv):
     | `yaw_rate_reward_weight` | float | `0.5` | weight of `reward_yaw_rate` |
     | `yaw_rate_sigma` | float | `2.5e-3` | its sigma, (rad/s)^2 |
     | `energy_cost_weight` | float | `10.0` | weight of `reward_energy` |
+    | `energy_cost` | str | `"dissipation"` | `reward_energy` charges the friction energy, or its `"excess"` |
     | `error_integral_time` | float or None | `None` | observed error integrals' time constant, s |
     | `heading_drift_time` | float or None | `None` | heading drift's time constant, s: observed and rewarded |
     | `heading_drift_reward_weight` | float | `0.5` | weight of `reward_heading_drift` |
