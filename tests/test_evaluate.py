@@ -585,7 +585,7 @@ def test_the_committed_frontier_gaits_replay_to_their_measured_speed_and_cost() 
     """Each band of agents/data/energy_frontier.json carries its gait's definition
     (gait_to_dict): replayed on the dynamic model with benchmarks/command_gaits.py's
     measure (settle 2.4 s of whole periods, then at least 4.8 s and 3 periods), it gives
-    the table's speed and cost of transport to rounding."""
+    the table's speed, yaw rate and cost of transport to rounding."""
     from agents.evaluate.frontier import hand_frontier
     from earthworm_gym.envs.command import body_step_velocities
     from earthworm_gym.gaits import gait_from_dict
@@ -603,11 +603,12 @@ def test_the_committed_frontier_gaits_replay_to_their_measured_speed_and_cost() 
         periods = max(3, math.ceil(4.8 / period - 1e-9))
         tr = simulate(P, gait.targets(P, 0.1, settle + periods), 0.1,
                       record_every=P.substeps(0.1))
-        v, _ = body_step_velocities(tr.com_xy, tr.plate_heading.mean(axis=1), 0.1)
+        v, w = body_step_velocities(tr.com_xy, tr.plate_heading.mean(axis=1), 0.1)
         a, b = steps * settle, steps * (settle + periods)
         speed = float(v[a:b].mean())
         power = float((tr.dissipation[b] - tr.dissipation[a]) / (periods * period))
         assert speed == pytest.approx(row["forward_speed"], rel=1e-9), row["label"]
+        assert float(w[a:b].mean()) == pytest.approx(row["yaw_rate"], rel=1e-6, abs=1e-12)
         assert power / (weight * speed) == pytest.approx(row["cost_of_transport"], rel=1e-9)
 
 
