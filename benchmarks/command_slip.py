@@ -29,6 +29,7 @@ frame turns a little during a step).
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import gymnasium as gym
@@ -91,10 +92,13 @@ def slide_split(tr: Trajectory, params: RobotParams, measure_s: float = MEASURE_
     plate_w = params.plate_mass * params.gravity
     parts = {"forward": params.xi_tp * fwd, "backward": params.xi_tn * back,
              "sideways": params.xi_n * side}
-    return {"speed": dist / measure_s, "cot": energy / (weight * dist),
-            "slide_forward": fwd / dist, "slide_backward": back / dist, "slide_sideways": side / dist,
-            **{f"cot_{k}": plate_w * v / (weight * dist) for k, v in parts.items()},
-            "split_gap": plate_w * sum(parts.values()) / energy - 1.0, "energy": energy}
+    per_m = 1.0 / dist if dist > 0 else math.nan  # a robot that did not go forward: NaN
+    return {"speed": dist / measure_s, "cot": energy / weight * per_m,
+            "slide_forward": fwd * per_m, "slide_backward": back * per_m,
+            "slide_sideways": side * per_m,
+            **{f"cot_{k}": plate_w * v / weight * per_m for k, v in parts.items()},
+            "split_gap": plate_w * sum(parts.values()) / energy - 1.0 if energy > 0 else 0.0,
+            "energy": energy}
 
 
 def main() -> None:
@@ -138,7 +142,7 @@ def main() -> None:
             rows.append((label, simulate(params, targets, DT), env_energy, MEASURE_S))
         for label, tr, env_energy, measure_s in rows:
             m = slide_split(tr, params, measure_s)
-            agree = "-" if env_energy is None else f"{m['energy'] / env_energy:.6f}"
+            agree = "-" if not env_energy else f"{m['energy'] / env_energy:.6f}"
             print(f"| {v_mm:g} | {label} | {1e3 * m['speed']:.1f} | {m['cot']:.3f} | "
                   f"{m['slide_forward']:.2f} | {m['slide_backward']:.3f} | {m['slide_sideways']:.3f} | "
                   f"{m['cot_forward']:.3f} | {m['cot_backward']:.3f} | {m['cot_sideways']:.3f} | "
