@@ -22,8 +22,8 @@ whole periods), per metre the centre of mass travels: the plates' slide forward,
 sideways (summed over the plates, m/m; the robot's weight is spread over them alike), and
 the cost of transport with the part each direction contributes
 (``xi W_plate slide / (M g distance)``). A plate's frame is its heading at the start of the
-step: the three parts sum to the recorded energy within the "split gap" printed (the
-frame turns a little during a step).
+step (``Trajectory.plate_slides``): the three parts sum to the recorded energy within the
+"split gap" printed (the frame turns a little during a step).
 """
 
 from __future__ import annotations
@@ -76,16 +76,13 @@ def slide_split(tr: Trajectory, params: RobotParams, measure_s: float = MEASURE_
     """Over the trajectory's last ``measure_s`` s: speed (m/s), cost of transport, the
     slides per metre travelled (m/m) and each direction's part of the cost of transport."""
     k0 = int(np.searchsorted(tr.time, tr.time[-1] - measure_s - 1e-9))
-    xy, th = tr.plate_xy[k0:], tr.plate_heading[k0:]
-    d = np.diff(xy, axis=0)                              # (K-1, N, 2) m
-    c, s = np.cos(th[:-1]), np.sin(th[:-1])
-    along = d[..., 0] * c + d[..., 1] * s                # + forward in the plate's frame
-    across = -d[..., 0] * s + d[..., 1] * c
+    along, across = (x[k0:] for x in tr.plate_slides())  # (K-1-k0, N) m, + forward
     fwd = float(np.clip(along, 0.0, None).sum())
     back = float(np.clip(-along, 0.0, None).sum())
     side = float(np.abs(across).sum())
     com = tr.com_xy[k0:]
-    heading = np.array([np.cos(th[0].mean()), np.sin(th[0].mean())])
+    th0 = tr.plate_heading[k0].mean()
+    heading = np.array([np.cos(th0), np.sin(th0)])
     dist = float((com[-1] - com[0]) @ heading)           # along the start heading, m
     energy = float(tr.dissipation[-1] - tr.dissipation[k0])
     weight = params.total_mass * params.gravity

@@ -68,6 +68,17 @@ class Trajectory:
                                    self.length_rates.reshape(K, -1))
         return inertia * self.angular_velocity + k
 
+    def plate_slides(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each plate's displacement between consecutive records in its own frame at the
+        earlier one: ``(along, across)``, each (K - 1, N) m, ``along`` positive forward
+        along the plate's heading. With every physics step recorded (``record_every=1``),
+        Coulomb friction in the plate's frame makes the friction energy ``m g`` times the
+        sum of ``xi_tp along`` where positive, ``-xi_tn along`` where negative and ``xi_n
+        |across|`` (docs/results.md, "The energy frontier of the hand-designed gaits")."""
+        d = np.diff(self.plate_xy, axis=0)
+        c, s = np.cos(self.plate_heading[:-1]), np.sin(self.plate_heading[:-1])
+        return d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+
 
 def inertia_terms(params: RobotParams, s: np.ndarray, sdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``I(s)`` (kg m^2) and ``k(s, sdot)`` (kg m^2/s) for K shapes s, sdot of shape (K, 2n)."""

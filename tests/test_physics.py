@@ -17,6 +17,7 @@ from earthworm_gym.physics.kinematics import (
     plate_angles,
 )
 from earthworm_gym.physics.terrain import flat_floor
+from earthworm_gym.simulate import Trajectory
 
 P = RobotParams.default()
 PRESETS = ("rectilinear", "circular_left", "circular_right", "sidewinding")
@@ -602,13 +603,9 @@ def test_bad_simulate_arguments_raise():
         simulate(P, tg, 0.1, initial_pose=(0.0, float("nan"), 0.0))
 
 
-@pytest.mark.parametrize("which", ["rectilinear", "square_wave", "random"])
-def test_friction_energy_splits_by_the_direction_plates_slide(which):
-    """Coulomb friction in each plate's frame: the recorded friction energy equals
-    ``m g (xi_tp f + xi_tn b + xi_n s)`` summed over the plates and physics steps, with
-    ``f``, ``b``, ``s`` the step's forward, backward and sideways slide in the plate's frame
-    at the step's start (what benchmarks/command_slip.py reports). Exact for the straight
-    gaits, whose plates do not turn; within 1e-3 for random targets, whose do a little."""
+def _friction_test_run(which: str) -> tuple[RobotParams, Trajectory]:
+    """The default robot driven for the friction-energy tests, every physics step recorded:
+    the rectilinear preset, the 0.8 s square wave, or random targets (which turn it)."""
     params = RobotParams.default()
     dt = 0.1
     if which == "rectilinear":
@@ -621,10 +618,21 @@ def test_friction_energy_splits_by_the_direction_plates_slide(which):
         rng = np.random.default_rng(5)
         targets = rng.uniform(params.length_contracted, params.length_contracted + params.stroke,
                               (90, params.n_segments, 2))
-    tr = simulate(params, targets, dt, record_every=1)
-    d = np.diff(tr.plate_xy, axis=0)  # (K-1, N, 2) m
-    c, s = np.cos(tr.plate_heading[:-1]), np.sin(tr.plate_heading[:-1])
-    along, across = d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+    return params, simulate(params, targets, dt, record_every=1)
+
+
+@pytest.mark.parametrize("which", ["rectilinear", "square_wave", "random"])
+def test_friction_energy_splits_by_the_direction_plates_slide(which):
+    """Coulomb friction in each plate's frame: the recorded friction energy equals
+    ``m g (xi_tp f + xi_tn b + xi_n s)`` summed over the plates and physics steps, with
+    ``f``, ``b``, ``s`` the step's forward, backward and sideways slide in the plate's frame
+    at the step's start (what benchmarks/command_slip.py reports). Exact for the straight
+    gaits, whose plates do not turn; within 1e-3 for random targets, whose do a little.
+    ``Trajectory.plate_slides`` gives the slides."""
+    params, tr = _friction_test_run(which)
+    along, across = tr.plate_slides()  # (K-1, N) m each
+    d = np.diff(tr.plate_xy, axis=0)  # the same displacements in the world frame
+    assert np.allclose(np.hypot(along, across), np.linalg.norm(d, axis=2), rtol=0, atol=1e-15)
     split = params.plate_mass * params.gravity * (
         params.xi_tp * np.clip(along, 0.0, None).sum()
         + params.xi_tn * np.clip(-along, 0.0, None).sum() + params.xi_n * np.abs(across).sum())
@@ -643,20 +651,9 @@ def test_friction_work_bounds_the_cost_of_transport_below(which):
     |centre-of-mass displacement|: no gait, learned or hand-designed, has a cost of
     transport under xi_min (0.15, the forward coefficient: docs/results.md, "The energy
     frontier"). Checked on the recorded plate paths too (the tighter bound)."""
-    params = RobotParams.default()
-    dt = 0.1
-    if which == "rectilinear":
-        targets = gaits.preset("rectilinear", params).targets(params, dt, 3)
-    elif which == "square_wave":
-        g = gaits.SegmentGait(period=0.8, phases=(0.0,) * params.n_segments,
-                              duties=(0.5,) * params.n_segments)
-        targets = g.targets(params, dt, 12)
-    else:
-        rng = np.random.default_rng(5)
-        targets = rng.uniform(params.length_contracted, params.length_contracted + params.stroke,
-                              (90, params.n_segments, 2))
-    tr = simulate(params, targets, dt, record_every=1)
-    xi_min = min(params.xi_tp, params.xi_tn, params.xi_n)
+    params, tr = _friction_test_run(which)
+    xi_min = params.xi_min
+    assert xi_min == min(params.xi_tp, params.xi_tn, params.xi_n)
     weight = params.plate_mass * params.gravity  # every plate alike
     paths = np.linalg.norm(np.diff(tr.plate_xy, axis=0), axis=2).sum(axis=0)  # (N,) m
     energy = tr.dissipation[-1] - tr.dissipation[0]
