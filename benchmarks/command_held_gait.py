@@ -15,12 +15,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from agents.evaluate import load_learned_policy
+from agents.evaluate.rollouts import run_episodes
 from agents.evaluate.runs import labelled_policy_zips
-from agents.tasks import task_spec
 from earthworm_gym import pretrained
 
 #: episode length and the final part measured (s)
@@ -44,20 +43,11 @@ def main() -> None:
     print("|---|---|---|---|")
     for name, path in zips.items():
         policy, kwargs, _ = load_learned_policy("command", path)
-        kwargs = {k: v for k, v in kwargs.items() if k != "model"}  # the dynamic model
         dt = float(kwargs.get("dt", 0.1))
-        env = gym.make(task_spec("command").env_id, max_episode_steps=round(HOLD_S / dt),
-                       **kwargs)
-        obs, _ = env.reset(seed=args.seed, options={"command": (args.speed, args.yaw_rate)})
-        targets, speeds = [], []
-        state, start = None, np.ones(1, dtype=bool)
-        for _ in range(round(HOLD_S / dt)):
-            action, state = policy.predict(obs[None], state, start, deterministic=True)
-            start[:] = False
-            obs, _, _, _, info = env.step(action[0])
-            targets.append(np.clip(action[0], -1.0, 1.0))
-            speeds.append(info["body_forward_speed"])
-        env.close()
+        ro = run_episodes(policy, "command", kwargs, 1, args.seed, round(HOLD_S / dt),
+                          options={"command": (args.speed, args.yaw_rate)})
+        targets = np.clip(ro.actions[:, 0, :], -1.0, 1.0)
+        speeds = ro.data["body_forward_speed"][1:, 0]
         a = np.array(targets[-round(MEASURE_S / dt):])
         power = (np.abs(np.fft.rfft(a - a.mean(axis=0), axis=0)) ** 2).sum(axis=1)
         freq = np.fft.rfftfreq(len(a), dt)

@@ -32,17 +32,16 @@ import argparse
 import math
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 from agents.evaluate import load_learned_policy
 from agents.evaluate.frontier import frontier_bands, hand_frontier
-from agents.evaluate.rollouts import observation_names
+from agents.evaluate.rollouts import observation_names, run_episodes
 from agents.evaluate.runs import labelled_policy_zips
-from agents.tasks import task_spec
 from earthworm_gym import pretrained
 from earthworm_gym.gaits import gait_from_dict
 from earthworm_gym.params import RobotParams
+from earthworm_gym.physics.actuator import command_targets
 from earthworm_gym.policies import CommandController
 from earthworm_gym.simulate import Trajectory, simulate
 
@@ -51,24 +50,24 @@ HOLD_S, MEASURE_S = 60.0, 40.0
 DT = 0.1
 
 
-def closed_loop_targets(policy, env_kwargs: dict, speed: float, seed: int) -> tuple[np.ndarray, float]:
-    """Actuator targets (T, n, 2) m a policy sets over one held episode, and the
-    environment's friction energy over its last :data:`MEASURE_S` s (J)."""
-    env = gym.make(task_spec("command").env_id, max_episode_steps=round(HOLD_S / DT),
-                   **env_kwargs)
-    robots = env.unwrapped._robots
-    obs, _ = env.reset(seed=seed, options={"command": (speed, 0.0)})
-    targets, energy = [], []
-    state, start = None, np.ones(1, dtype=bool)
-    for _ in range(round(HOLD_S / DT)):
-        action, state = policy.predict(obs[None], state, start, deterministic=True)
-        start[:] = False
-        obs, _, _, _, info = env.step(np.asarray(action)[0])
-        targets.append(robots.targets[0].reshape(-1, 2).copy())
-        energy.append(info["dissipation"])
-    env.close()
-    measured = round(MEASURE_S / DT)
-    return np.array(targets), float(np.sum(energy[-measured:]))
+def closed_loop_targets(policy, env_kwargs: dict, speed: float, seed: int,
+                        params: RobotParams) -> tuple[np.ndarray, float]:
+    """Actuator targets (T, n, 2) m a policy sets over one held episode
+    (:func:`agents.evaluate.rollouts.run_episodes`, as the frontier evaluation holds a
+    command; its actions mapped to targets by the environment's own
+    :func:`~earthworm_gym.physics.actuator.command_targets`), and the environment's friction
+    energy over its last :data:`MEASURE_S` s (J)."""
+    steps = round(HOLD_S / DT)
+    ro = run_episodes(policy, "command", env_kwargs, 1, seed, steps,
+                      options={"command": (speed, 0.0)})
+    actions = np.ascontiguousarray(ro.actions[:, 0, :], dtype=np.float64)  # (T, 2n)
+    targets, clipped = np.empty_like(actions), np.empty_like(actions)
+    if not command_targets(actions, np.ones_like(actions), clipped, targets,
+                           np.empty(len(actions)), params.length_contracted,
+                           params.length_relaxed):
+        raise ValueError("the policy's actions are not finite")
+    energy = ro.data["dissipation"][1:, 0]
+    return targets.reshape(steps, -1, 2), float(np.sum(energy[-round(MEASURE_S / DT):]))
 
 
 def slide_split(tr: Trajectory, params: RobotParams, measure_s: float = MEASURE_S
@@ -135,7 +134,8 @@ def main() -> None:
                  simulate(params, gait.targets(params, DT, settle + measured), DT), None,
                  measured * period)]
         for label, (policy, kwargs) in policies.items():
-            targets, env_energy = closed_loop_targets(policy, kwargs, 1e-3 * v_mm, args.seed)
+            targets, env_energy = closed_loop_targets(policy, kwargs, 1e-3 * v_mm, args.seed,
+                                                      params)
             rows.append((label, simulate(params, targets, DT), env_energy, MEASURE_S))
         for label, tr, env_energy, measure_s in rows:
             m = slide_split(tr, params, measure_s)
