@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from earthworm_gym import metrics
+from earthworm_gym import checks, metrics
 from earthworm_gym.gaits import (  # gait_to_dict, gait_from_dict: re-exported here
     DiscreteGait,
     Gait,
@@ -274,13 +274,11 @@ def _family(gait: Gait) -> str:
 
 
 def _check_model(model: str) -> None:
-    if model not in MODELS:
-        raise ValueError(f"model = {model!r}: must be one of {MODELS}")
+    checks.one_of("model", model, MODELS)
 
 
 def _check_kind(kind: str) -> None:
-    if kind not in KINDS:
-        raise ValueError(f"kind = {kind!r}: must be one of {KINDS}")
+    checks.one_of("kind", kind, KINDS)
 
 
 def _check_periods(periods: Any, settle_periods: Any) -> None:
@@ -482,8 +480,7 @@ def best_turn(params: RobotParams, model: str = "dynamic", direction: str | None
     or ``'right'``; if the best gait turns the other way its mirror is evaluated and
     returned instead.
     """
-    if direction not in (None, "left", "right"):
-        raise ValueError(f"direction = {direction!r}: must be one of (None, 'left', 'right')")
+    checks.one_of("direction", direction, (None, "left", "right"))
     best = search(params, "turn", model, top=1, **kwargs)
     if not best:
         raise ValueError("no candidate gaits")

@@ -137,22 +137,18 @@ class Args:
     out: str | None = None  # JSON result (default: runs/optimized_gait_<task>.json)
 
     def __post_init__(self) -> None:
-        if self.task not in KINDS:
-            raise ValueError(f"task = {self.task!r}: must be one of {KINDS}")
+        checks.one_of("task", self.task, KINDS)
         self.evaluations = checks.integer("evaluations", self.evaluations, low=1)
         self.popsize = checks.integer("popsize", self.popsize, low=2)
         self.sigma0 = checks.positive("sigma0", self.sigma0)
         self.seed = checks.integer("seed", self.seed, low=0)
         self.periods = checks.integer("periods", self.periods, low=1)
         self.settle_periods = checks.integer("settle_periods", self.settle_periods, low=0)
-        if self.model not in ("dynamic", "kinematic"):
-            raise ValueError(f"model = {self.model!r}: must be 'dynamic' or 'kinematic'")
-        if self.start not in ("grid", "wave"):
-            raise ValueError(f"start = {self.start!r}: must be 'grid' or 'wave'")
+        checks.one_of("model", self.model, ("dynamic", "kinematic"))
+        checks.one_of("start", self.start, ("grid", "wave"))
         self.dt = checks.positive("dt", self.dt)
         self.episode_s = checks.positive("episode_s", self.episode_s)
-        if self.terrain not in TERRAINS:
-            raise ValueError(f"terrain = {self.terrain!r}: must be one of {TERRAINS}")
+        checks.one_of("terrain", self.terrain, TERRAINS)
         self.floors = checks.integer("floors", self.floors, low=1)
         self.floor_seeds_from = checks.integer("floor_seeds_from", self.floor_seeds_from, low=0)
         if self.floor_seeds_from < EVALUATION_FLOORS:

@@ -26,6 +26,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from earthworm_gym import checks
 from earthworm_gym.params import RobotParams
 
 __all__ = ["CONTROLLERS", "check_residual", "residual_controller"]
@@ -82,9 +83,7 @@ def check_residual(name: str, value: Mapping[str, Any] | None) -> None:
     if not isinstance(value, Mapping) or set(value) != keys:
         raise ValueError(f"{name} = {value!r}: must be null or a mapping with exactly the "
                          f"keys {sorted(keys)}")
-    if value["controller"] not in CONTROLLERS:
-        raise ValueError(f"{name}.controller = {value['controller']!r}: must be one of "
-                         f"{sorted(CONTROLLERS)}")
+    checks.one_of(f"{name}.controller", value["controller"], sorted(CONTROLLERS))
     scale = value["scale"]
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale <= 2:
         raise ValueError(f"{name}.scale = {scale!r}: must be a number in (0, 2]")

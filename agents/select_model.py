@@ -159,9 +159,7 @@ def select_model(run_dir: str | Path, out_dir: str | Path | None = None,
     ``ValueError`` for a folder without a config or candidates, an unknown metric, a bad
     ``episodes`` or ``physics_dt_rule``, or, with the check, when none passes.
     """
-    if physics_dt_rule not in PHYSICS_DT_RULES:
-        raise ValueError(f"physics_dt_rule = {physics_dt_rule!r}: must be one of "
-                         f"{list(PHYSICS_DT_RULES)}")
+    checks.one_of("physics_dt_rule", physics_dt_rule, PHYSICS_DT_RULES)
     run = RunFolder(Path(run_dir))
     if not run.config.is_file():
         raise ValueError(f"run_dir {str(run_dir)!r}: no config.yaml (not a run folder)")

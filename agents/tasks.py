@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 import earthworm_gym  # noqa: F401  (registers the environments)
+from earthworm_gym import checks
 from earthworm_gym.envs.registration import (
     CONTROLLERS,
     GOALS,
@@ -102,8 +103,7 @@ class TaskSpec:
     threshold: float | None = None
 
     def __post_init__(self) -> None:
-        if self.goal not in GOALS:
-            raise ValueError(f"TaskSpec.goal = {self.goal!r}: must be one of {GOALS}")
+        checks.one_of("TaskSpec.goal", self.goal, GOALS)
         unknown = set(self.period_metrics) - set(self.metric_keys)
         if unknown:
             raise ValueError(f"TaskSpec.period_metrics: {sorted(unknown)} are not metrics of "
@@ -151,9 +151,7 @@ def task_spec(name: str) -> TaskSpec:
     """The :class:`TaskSpec` of task ``name``."""
     if name not in TASKS:
         _sync()
-    if name not in TASKS:
-        raise ValueError(f"task = {name!r}: must be one of {tuple(TASKS)}")
-    return TASKS[name]
+    return TASKS[checks.one_of("task", name, TASKS)]
 
 
 def task_for_env_id(env_id: str) -> TaskSpec:

@@ -33,6 +33,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from earthworm_gym import checks
+
 #: The kinds ``--actions`` accepts, in the order the tables print them.
 ACTION_KINDS = ("uniform", "gaussian", "pink", "held", "policy")
 
@@ -116,8 +118,7 @@ def action_series(kind: str, steps: int, robots: int, dim: int, seed: int,
     Raises ``ValueError`` for an unknown kind, ``steps < MIN_STEPS``, ``robots < 1``,
     ``dim < 1``, or a missing or mis-shaped ``recorded``.
     """
-    if kind not in ACTION_KINDS:
-        raise ValueError(f"action kind {kind!r}: must be one of {ACTION_KINDS}")
+    checks.one_of("action kind", kind, ACTION_KINDS)
     if steps < MIN_STEPS or robots < 1 or dim < 1:
         raise ValueError(f"need steps >= {MIN_STEPS}, robots >= 1 and dim >= 1, got "
                          f"{steps}, {robots}, {dim}")

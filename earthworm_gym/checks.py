@@ -9,6 +9,7 @@ value and what is allowed. A bool is never a number here, though Python counts i
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ __all__ = [
     "is_integer",
     "is_real",
     "non_negative",
+    "one_of",
     "positive",
     "real_in",
     "real_range",
@@ -78,6 +80,19 @@ def real_in(name: str, value: Any, low: float, high: float) -> float:
     if not low <= v <= high:
         raise ValueError(f"{name} = {value!r}: must be in [{low}, {high}]")
     return v
+
+
+def one_of(name: str, value: Any, choices: Iterable[Any]) -> Any:
+    """``value`` itself when it equals one of ``choices`` (names, usually); the message lists
+    them. An unhashable value is refused as any other, not with ``TypeError``."""
+    allowed = list(choices)
+    try:
+        known = bool(value in allowed)
+    except (TypeError, ValueError):  # a value whose == gives no truth value (an array)
+        known = False
+    if not known:
+        raise ValueError(f"{name} = {value!r}: must be one of {allowed}")
+    return value
 
 
 def integer(name: str, value: Any, low: int | None = None, high: int | None = None) -> int:

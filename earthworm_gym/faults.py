@@ -63,10 +63,8 @@ class ActuatorFault:
     def __post_init__(self) -> None:
         object.__setattr__(self, "segment", checks.integer("fault segment", self.segment,
                                                            low=1))
-        if self.side not in FAULT_SIDES:
-            raise ValueError(f"fault side = {self.side!r}: must be one of {FAULT_SIDES}")
-        if self.kind not in FAULT_KINDS:
-            raise ValueError(f"fault kind = {self.kind!r}: must be one of {FAULT_KINDS}")
+        checks.one_of("fault side", self.side, FAULT_SIDES)
+        checks.one_of("fault kind", self.kind, FAULT_KINDS)
         if self.kind == "stuck":
             value = checks.real_in("stuck fault value (the held command)", self.value,
                                    -1.0, 1.0)

@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from earthworm_gym.checks import finite_real, integer, positive, real_in
+from earthworm_gym.checks import finite_real, integer, one_of, positive, real_in
 from earthworm_gym.params import RobotParams
 
 __all__ = ["GAIT_TYPES", "PRESETS", "DiscreteGait", "Gait", "PhaseGait", "SegmentGait", "TableGait",
@@ -446,10 +446,7 @@ def gait_to_dict(gait: Gait) -> dict[str, Any]:
 
 def gait_from_dict(data: Mapping[str, Any]) -> Gait:
     """Inverse of :func:`gait_to_dict` (JSON lists read back as tuples)."""
-    name = data.get("type")
-    kind = GAIT_TYPES.get(name) if isinstance(name, str) else None
-    if kind is None:
-        raise ValueError(f"gait type {name!r}: must be one of {sorted(GAIT_TYPES)}")
+    kind = GAIT_TYPES[one_of("gait type", data.get("type"), sorted(GAIT_TYPES))]
     return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()
                    if k != "type"})
 
@@ -490,8 +487,7 @@ def preset(
     DiscreteGait
         State string ``head + '0' * (n - len(head))``.
     """
-    if name not in PRESETS:
-        raise ValueError(f"unknown gait preset {name!r}; allowed: {sorted(PRESETS)}")
+    one_of("gait preset", name, sorted(PRESETS))
     if params is not None:
         if n_segments is not None and n_segments != params.n_segments:
             raise ValueError(

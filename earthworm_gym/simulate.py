@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .checks import integer, positive
+from .checks import integer, one_of, positive
 from .params import RobotParams
 from .physics.actuator import PLAN_SIZE, advance, plans_at_rest, set_targets, shape_at
 from .physics.dynamics import (
@@ -168,8 +168,7 @@ def simulate(
     """
     if not isinstance(params, RobotParams):
         raise ValueError(f"params must be a RobotParams, got {type(params).__name__}")
-    if model not in MODEL_NAMES:
-        raise ValueError(f"model = {model!r}: must be one of {MODEL_NAMES}")
+    one_of("model", model, MODEL_NAMES)
     integer("record_every", record_every, low=1)
     if terrain is not None:
         if not isinstance(terrain, FrictionField):

@@ -239,9 +239,7 @@ def _factor_pair(name: str, value: Any) -> tuple[float, float]:
 
 
 def _orientation(name: str, value: Any) -> str:
-    if value not in ORIENTATIONS:
-        raise ValueError(f"{name} = {value!r}: must be one of {list(ORIENTATIONS)}")
-    return value
+    return checks.one_of(name, value, ORIENTATIONS)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -600,7 +598,7 @@ def terrain_from_spec(spec: Any, name: str = "terrain") -> FrictionField | Terra
         raise ValueError(f"{name} must be None, a FrictionField, a TerrainGenerator, a kind "
                          f"name or a dict with 'kind', got {type(spec).__name__}")
     args = dict(spec)
-    kind = args.pop("kind", None)
+    kind = checks.one_of(f"{name}.kind", args.pop("kind", None), kinds)
     if kind == "mixture":
         parts = args.pop("of", None)
         if not isinstance(parts, Sequence) or isinstance(parts, str) or not parts:
@@ -612,8 +610,6 @@ def terrain_from_spec(spec: Any, name: str = "terrain") -> FrictionField | Terra
                              "kind, of, weights")
         return Mixture(generators=tuple(gens), weights=None if weights is None
                        else tuple(weights))
-    if kind not in GENERATORS:
-        raise ValueError(f"{name}: kind = {kind!r}: must be one of {kinds}")
     cls = GENERATORS[kind]
     allowed = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(args) - set(allowed))

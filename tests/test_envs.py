@@ -8,6 +8,7 @@ import inspect
 import math
 import os
 import pickle
+import re
 import warnings
 
 import gymnasium as gym
@@ -277,6 +278,40 @@ def test_invalid_task_arguments_raise():
         WaypointEnv(reach_radius=-0.05)
     with pytest.raises(TypeError):
         WaypointEnv(turn_range_deg=(45, 90))  # another task's argument
+
+
+def _choice_fields():
+    """(field, call) for each field whose value is one name of a fixed list."""
+    from earthworm_gym.faults import ActuatorFault
+    from earthworm_gym.gaits import gait_from_dict, preset
+    from earthworm_gym.simulate import simulate
+    from earthworm_gym.terrain import terrain_from_spec
+
+    P = RobotParams.default()
+    return [
+        ("model", lambda v: StraightEnv(model=v)),
+        ("render_mode", lambda v: StraightEnv(render_mode=v)),
+        ("render_mode", lambda v: StraightVectorEnv(2, render_mode=v)),
+        ("energy_cost", lambda v: gym.make("earthworm_gym/Command-v0", energy_cost=v)),
+        ("model", lambda v: simulate(P, np.full((2, 2 * P.n_segments), P.length_relaxed), 0.1, model=v)),
+        ("gait type", lambda v: gait_from_dict({"type": v})),
+        ("gait preset", lambda v: preset(v)),
+        ("fault side", lambda v: ActuatorFault(segment=1, side=v, kind="slow", value=0.5)),
+        ("terrain.kind", lambda v: terrain_from_spec({"kind": v})),
+        ("Stripes.orientation",
+         lambda v: terrain_from_spec({"kind": "stripes", "orientation": v})),
+    ]
+
+
+@pytest.mark.parametrize("value", ["no_such_name", ["a", "list"], np.zeros(2)],
+                         ids=["unknown", "unhashable", "array"])
+def test_a_choice_field_refuses_what_it_does_not_list(value):
+    """Every field that takes one name of a list (checks.one_of) answers an unknown name, an
+    unhashable value or an array with ValueError naming the field and listing the names,
+    never TypeError from the membership test or the truth value of an array."""
+    for field, call in _choice_fields():
+        with pytest.raises(ValueError, match=rf"{re.escape(field)} = .*: must be one of \["):
+            call(value)
 
 
 # --------------------------------------------------------------------------- determinism

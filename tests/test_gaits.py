@@ -97,7 +97,7 @@ def test_presets_for_six_and_other_n() -> None:
     assert preset("rectilinear", n_segments=2).states == "11"
     with pytest.raises(ValueError, match="n_segments >= 5"):
         preset("sidewinding", n_segments=4)
-    with pytest.raises(ValueError, match="allowed.*rectilinear"):
+    with pytest.raises(ValueError, match="gait preset = .crawl.: must be one of .*rectilinear"):
         preset("crawl")
     with pytest.raises(ValueError, match="n_segments"):
         preset("rectilinear", P, n_segments=5)

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("pygame")
 
-# Load the module by file path, so these tests do not depend on the package's
-# ``__init__`` files (written concurrently, and importing the physics).
-_PATH = Path(__file__).resolve().parent.parent / "earthworm_gym" / "envs" / "rendering.py"
-_SPEC = importlib.util.spec_from_file_location("earthworm_rendering_under_test", _PATH)
-rendering = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(rendering)
+from earthworm_gym.envs import rendering  # noqa: E402  (after the skip without pygame)
 
 R = 0.055
 L_MIN = 0.070

@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from earthworm_gym import checks
+
 __all__ = ["RESAMPLING", "aggregate", "bootstrap_ci", "iqm", "iqm_band",
            "probability_of_improvement", "probability_of_improvement_ci"]
 
@@ -112,8 +114,7 @@ def _resample_indices(rng: np.random.Generator, reps: int, n: int, n_tasks: int,
                       resample: str) -> np.ndarray:
     """(reps, n, n_tasks) run indices drawn with replacement: independent per column
     (``strata``) or the same for every column (``runs``)."""
-    if resample not in RESAMPLING:
-        raise ValueError(f"resample = {resample!r}: must be one of {RESAMPLING}")
+    checks.one_of("resample", resample, RESAMPLING)
     if resample == "strata":
         return rng.integers(0, n, size=(reps, n, n_tasks))
     return np.repeat(rng.integers(0, n, size=(reps, n, 1)), n_tasks, axis=2)

@@ -21,6 +21,7 @@ from agents import optimize_gait
 from agents.evaluate.reports import json_safe
 from agents.gait_search import gait_from_dict, gait_to_dict
 from agents.tasks import BaselineSpec, task_spec
+from earthworm_gym import checks
 from earthworm_gym.gaits import Gait, preset
 from earthworm_gym.params import RobotParams
 from earthworm_gym.policies import (
@@ -114,8 +115,7 @@ def searched_gaits(kind: str, model: str, params: RobotParams, dt: float,
         name -> search result summary (``label``, ``speed_mm_s``, ``heading_rate_deg_s``,
         ...) with ``gait`` the rebuilt :class:`Gait` object.
     """
-    if kind not in _SEARCHES:
-        raise ValueError(f"kind = {kind!r}: must be 'straight' or 'turn'")
+    checks.one_of("kind", kind, _SEARCHES)
     path = None if cache_dir is None else search_cache_path(cache_dir, kind, model)
     key = {"kind": kind, "model": model, "dt_control": float(dt), "params": params.to_dict()}
     if path is not None and path.is_file() and not refresh:

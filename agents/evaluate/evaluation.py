@@ -53,9 +53,7 @@ def _check_models(model: Any) -> tuple[str, ...]:
     """The models of ``model`` (one of :data:`MODELS` or ``'both'``)."""
     if model == "both":
         return MODELS
-    if model not in MODELS:
-        raise ValueError(f"model = {model!r}: must be one of {MODELS + ('both',)}")
-    return (model,)
+    return (checks.one_of("model", model, MODELS + ("both",)),)
 
 
 def split_models(spec: TaskSpec, models: Sequence[str], env_kwargs: Mapping[str, Any]

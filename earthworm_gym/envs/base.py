@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from .. import checks
 from ..params import RobotParams
 from .core import (
     RobotBatch,
@@ -138,11 +139,7 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             task_kwargs = kwargs
         render_mode = options.render_mode
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode = {render_mode!r}: must be None or one of "
-                f"{self.metadata['render_modes']}"
-            )
+        checks.one_of("render_mode", render_mode, [None, *self.metadata["render_modes"]])
         self.options = options
         self._robots = make_robot_batch(self.task_class, 1, options, task_kwargs)
         self.params: RobotParams = self._robots.params

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from ..checks import finite_real, non_negative, positive, real_in
+from ..checks import finite_real, non_negative, one_of, positive, real_in
 from ..params import P_GRAVITY, P_MASS, P_XI_N, P_XI_TN, P_XI_TP, RobotParams
 from .base import COMMON_DOC, EarthwormEnv
 from .core import RobotBatch, Task
@@ -336,9 +336,7 @@ class CommandTask(Task):
                                                    yaw_rate_reward_weight)
         self.yaw_rate_sigma = positive("yaw_rate_sigma", yaw_rate_sigma)
         self.energy_cost_weight = non_negative("energy_cost_weight", energy_cost_weight)
-        if energy_cost not in ENERGY_COSTS:
-            raise ValueError(f"energy_cost = {energy_cost!r}: must be one of {list(ENERGY_COSTS)}")
-        self.energy_cost = energy_cost
+        self.energy_cost = one_of("energy_cost", energy_cost, ENERGY_COSTS)
         self.region = {"max_forward_speed": self.max_forward_speed,
                        "max_yaw_rate": self.max_yaw_rate,
                        "min_turn_radius": self.min_turn_radius,

@@ -135,8 +135,7 @@ class EnvOptions:
         set_ = object.__setattr__
         set_(self, "params", resolve_params(self.params))
         set_(self, "dt", checks.positive("dt", self.dt))
-        if self.model not in MODELS:
-            raise ValueError(f"model = {self.model!r}: must be one of {sorted(MODELS)}")
+        checks.one_of("model", self.model, sorted(MODELS))
         if self.start_heading is not None:
             set_(self, "start_heading", checks.finite_real("start_heading", self.start_heading))
         set_(self, "_friction", _friction_ranges(self.randomize_friction))

@@ -121,9 +121,7 @@ class BaselineSpec:
     options: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise ValueError(f"BaselineSpec.controller = {self.controller!r}: must be one of "
-                             f"{tuple(CONTROLLERS)}")
+        checks.one_of("BaselineSpec.controller", self.controller, CONTROLLERS)
         if self.searched and self.optimized:
             raise ValueError(f"BaselineSpec {self.name!r}: searched or optimized, not both")
         if len(self.gaits) != CONTROLLERS[self.controller]:
@@ -201,8 +199,7 @@ class Evaluation:
 
     def __post_init__(self) -> None:
         keys = [key for key, _, _ in self.metrics]
-        if self.goal not in GOALS:
-            raise ValueError(f"Evaluation.goal = {self.goal!r}: must be one of {GOALS}")
+        checks.one_of("Evaluation.goal", self.goal, GOALS)
         for field, names in (("headline", (self.headline[0],)),
                              ("period_metrics", self.period_metrics)):
             unknown = sorted(set(names) - set(keys))

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from .. import checks
+
 __all__ = [
     "RobotRenderer",
     "RenderDependencyNotInstalled",
@@ -140,8 +142,7 @@ class RobotRenderer:
         pixels_per_metre: float | None = None,
         follow: bool = True,
     ) -> None:
-        if render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
+        checks.one_of("render_mode", render_mode, RENDER_MODES)
         if not plate_radius > 0.0:
             raise ValueError(f"plate_radius must be > 0, got {plate_radius!r}")
         if not 0.0 < l_min < l_max:

@@ -96,12 +96,7 @@ class EarthwormVectorEnv(VectorEnv):
             options, task_kwargs = EnvOptions.split(kwargs)
         else:
             task_kwargs = kwargs
-        if options.render_mode is not None and \
-                options.render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode = {options.render_mode!r}: the vector environment supports None "
-                f"or {self.metadata['render_modes']}"
-            )
+        checks.one_of("render_mode", options.render_mode, [None, *self.metadata["render_modes"]])
         if isinstance(max_episode_steps, str) and max_episode_steps == "default":
             max_episode_steps = self.default_max_episode_steps
         if max_episode_steps is not None and not (

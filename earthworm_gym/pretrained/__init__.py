@@ -45,6 +45,8 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+from .. import checks
+
 __all__ = ["TASKS", "model_path", "policy_dir", "seed_paths", "vecnormalize_path"]
 
 #: Tasks with a shipped policy (``agents.tasks`` names).
@@ -54,9 +56,7 @@ TASKS = ("straight", "straight_fault", "straight_terrain", "turn", "turn_v0", "w
 
 def policy_dir(task: str) -> Path:
     """The folder of ``task``'s shipped policy (``ValueError`` for a task without one)."""
-    if task not in TASKS:
-        raise ValueError(f"task = {task!r}: must be one of {TASKS} (the tasks with a shipped "
-                         "policy)")
+    checks.one_of("task", task, TASKS)  # the tasks with a shipped policy
     return Path(str(resources.files(__name__) / task))
 
 
