@@ -28,6 +28,7 @@ import gymnasium as gym
 import yaml
 
 import earthworm_gym  # noqa: F401  (registers the environments)
+from agents.run_folder import BEST_BY
 from earthworm_gym import RobotParams, checks
 from earthworm_gym.envs.registration import ENV_IDS
 
@@ -67,8 +68,9 @@ def _rule(test: Callable[[Any], bool], allowed: str) -> Check:
     return check
 
 
-def _one_of(choices: Sequence[str], allowed: str | None = None) -> Check:
-    return _rule(lambda v: v in choices, allowed or f"one of {tuple(choices)}")
+def _one_of(choices: Sequence[str]) -> Check:
+    """A check raising ``"<name> = <value>: must be one of [...]"`` (checks.one_of)."""
+    return lambda name, value: checks.one_of(name, value, choices)
 
 
 def _layers(v: Any) -> bool:
@@ -87,7 +89,7 @@ def _noise_beta(name: str, value: float) -> None:
 
 _UNIT = _rule(lambda v: 0 < v <= 1, "in (0, 1]")
 _POSITIVE_OR_NULL = _rule(lambda v: v is None or v > 0, "> 0 or null")
-_SCHEDULE = _one_of(("constant", "linear"), "constant or linear")
+_SCHEDULE = _one_of(("constant", "linear"))
 _NET_ARCH = _rule(
     lambda v: (set(v) == {"pi", "vf"} and _layers(v["pi"]) and _layers(v["vf"]))
     if isinstance(v, dict) else _layers(v),
@@ -304,7 +306,7 @@ class PPOConfig(_Section):
     log_std_init: float = _field(0.0)
     use_sde: bool = _field(False)
     sde_sample_freq: int = _field(-1, _rule(lambda v: v == -1 or v > 0, "-1 or > 0"))
-    activation: str = _field("tanh", _one_of(("tanh", "relu"), "tanh or relu"))
+    activation: str = _field("tanh", _one_of(("tanh", "relu")))
     noise_beta: float = _field(0.0, _noise_beta)
     noise_steps: int = _field(1000, _rule(lambda v: v >= 4, ">= 4"))
     mirror_symmetric: bool = _field(False)
@@ -357,7 +359,7 @@ class TrainLoopConfig(_Section):
     seed: int = _field(0, checks.non_negative)
     eval_every: int = _field(20_000, checks.positive)  # steps between evaluations
     eval_episodes: int = _field(8, checks.positive)
-    best_by: str = _field("reward", _one_of(("reward", "task"), "reward or task"))
+    best_by: str = _field("reward", _one_of(BEST_BY))
     checkpoint_every: int = _field(100_000, checks.positive)  # steps
     torch_threads: int = _field(1, checks.positive)
     physics_threads: int | None = _field(None, _rule(lambda v: v is None or v > 0,

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from agents.tasks import task_for_env_id
+from earthworm_gym import checks
 
 if TYPE_CHECKING:
     from agents.config import TrainConfig
@@ -161,15 +162,16 @@ class EvaluationLog:
 #: an evaluation's rank: a tuple, larger is better
 Score = Callable[[Evaluation], tuple[float, ...]]
 
+#: the orderings ``train.best_by`` names (:func:`best_score`)
+BEST_BY = ("reward", "task")
+
 
 def best_score(best_by: str, env_id: str) -> Score:
     """The ordering of ``train.best_by``: "reward", the mean return; "task", the task's
     training metric (``agents.tasks``), then, for a task that ranks by episode length
     (success ends an episode), the shorter mean episode."""
-    if best_by == "reward":
+    if checks.one_of("best_by", best_by, BEST_BY) == "reward":
         return lambda e: (e.mean_reward,)
-    if best_by != "task":
-        raise ValueError(f"best_by = {best_by!r}: must be reward or task")
     if not task_for_env_id(env_id).rank_by_episode_length:
         return lambda e: (e.metric,)
     return lambda e: (e.metric, -e.mean_episode_s)

@@ -125,7 +125,7 @@ def test_coloured_noise_run_saves_and_reloads(tmp_path):
      "finetune.noise_beta = 1.0: needs coloured noise in the first stage"),
     ({}, {"total_timesteps": -1}, "finetune.total_timesteps = -1: must be >= 0"),
     ({}, {"learning_rat": 1e-4}, "unknown key finetune.learning_rat"),
-    ({}, {"lr_schedule": "cosine"}, "finetune.lr_schedule = 'cosine': must be constant or linear"),
+    ({}, {"lr_schedule": "cosine"}, "finetune.lr_schedule = 'cosine': must be one of \\['constant', 'linear'\\]"),
 ])
 def test_finetune_settings_are_validated(tmp_path, ppo, finetune, match):
     raw = yaml.safe_load((ROOT / "configs" / "ppo_straight.yaml").read_text())

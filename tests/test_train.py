@@ -91,7 +91,7 @@ def test_load_config_builds_no_environment(monkeypatch):
         ({"robot": {"overrides": {"plate_size": 1.0}}}, "plate_size"),
         ({"ppo": {"batch_size": 10**6}}, "ppo.batch_size"),
         ({"optimizer": {"lr": 1}}, "unknown section 'optimizer'"),
-        ({"ppo": {"lr_schedule": "cosine"}}, "ppo.lr_schedule = 'cosine': must be constant or linear"),
+        ({"ppo": {"lr_schedule": "cosine"}}, "ppo.lr_schedule = 'cosine': must be one of \\['constant', 'linear'\\]"),
         ({"ppo": {"sde_sample_freq": 0}}, "ppo.sde_sample_freq = 0: must be -1 or > 0"),
         ({"ppo": {"net_arch": {"pi": [64]}}}, "ppo.net_arch"),
         ({"ppo": {"net_arch": [64, 0]}}, "ppo.net_arch"),
@@ -276,7 +276,7 @@ def test_best_model_ordering(task):
         assert by_task(b) == by_task(c) > by_task(a)
     else:  # success first, then the shorter episodes
         assert by_task(c) > by_task(b) > by_task(a)
-    with pytest.raises(ValueError, match="best_by = 'speed': must be reward or task"):
+    with pytest.raises(ValueError, match=r"best_by = 'speed': must be one of \['reward', 'task'\]"):
         best_score("speed", cfg.env.id)
 
 
