@@ -25,12 +25,12 @@ from pathlib import Path
 from typing import Any, ClassVar, TypeVar, Union
 
 import gymnasium as gym
-import yaml
 
 import earthworm_gym  # noqa: F401  (registers the environments)
 from agents.run_folder import BEST_BY
 from earthworm_gym import RobotParams, checks
 from earthworm_gym.envs.registration import ENV_IDS
+from earthworm_gym.yaml_files import load_yaml
 
 __all__ = [
     "ConfigError",
@@ -118,6 +118,20 @@ def _field_types(cls: type) -> dict[str, tuple[type, ...]]:
     return out
 
 
+#: Environment arguments a config sets elsewhere: ``env.kwargs`` may not hold them.
+_SET_ELSEWHERE = {
+    "params": "the robot is the robot section's (robot.config, robot.overrides)",
+    "autoreset_mode": "training resets in the step that ends an episode (SAME_STEP, as SB3 "
+                      "expects)",
+}
+
+
+def _env_kwargs(name: str, value: dict[str, Any]) -> None:
+    for key, why in _SET_ELSEWHERE.items():
+        if key in value:
+            raise ValueError(f"{name}.{key}: not an environment argument here: {why}")
+
+
 def _check_residual(name: str, value: Any) -> None:
     from agents.residual import check_residual
 
@@ -198,7 +212,8 @@ class _Section:
 class EnvConfig(_Section):
     """The environment: a registered id, the number of robots and the environment's arguments.
 
-    ``kwargs`` go to the environment unchecked here (it validates its own arguments; ``dt``,
+    ``kwargs`` go to the environment, which validates them (``params`` and
+    ``autoreset_mode`` are refused: the config sets them elsewhere; ``dt``,
     the control period in s, defaults to 0.1). ``max_episode_steps`` None: the registered limit.
     ``residual`` None, or ``{controller, scale}``: the policy learns a correction of at most
     ``scale`` on a hand-designed controller's actions (:mod:`agents.residual`).
@@ -208,7 +223,7 @@ class EnvConfig(_Section):
     id: str = _field(check=_one_of(ENV_IDS))
     num_envs: int = _field(16, checks.positive)
     max_episode_steps: int | None = _field(None, _POSITIVE_OR_NULL)
-    kwargs: dict[str, Any] = _field({})
+    kwargs: dict[str, Any] = _field({}, _env_kwargs)
     residual: dict[str, Any] | None = _field(None, _check_residual)
 
     @property
@@ -475,10 +490,7 @@ class TrainConfig:
         value) replace or add keys of the file first. Raises ``ValueError`` as
         :meth:`from_dict` does, or for a missing file or one that is not a mapping."""
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"config file {str(path)!r} does not exist")
-        with path.open() as fh:
-            raw = yaml.safe_load(fh) or {}
+        raw = load_yaml("config file", path) or {}
         if not isinstance(raw, dict):
             raise ValueError(f"config {str(path)!r} must be a mapping of sections "
                              f"{sorted(cls.sections())}")

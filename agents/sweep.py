@@ -73,8 +73,6 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from agents.config import TrainConfig
 from agents.run_folder import (
     DONE_MARKER,
@@ -86,6 +84,7 @@ from agents.run_folder import (
     model_steps,
 )
 from agents.tasks import task_for_env_id
+from earthworm_gym.yaml_files import load_yaml, parse_yaml
 
 __all__ = ["ERROR_FILE", "FORCED", "LOG_FILE", "REPORT_EVERY_S", "Sweep", "SweepError",
            "Trial", "main", "parse_set", "plan_sweep", "resume_sweep", "run_sweep", "run_trial",
@@ -207,12 +206,9 @@ def _split_values(text: str) -> list[str]:
 
 
 def _parse_value(token: str) -> Any:
-    """A ``--set`` value: the YAML scalar or flow collection ``token``, a number written
-    as YAML 1.1 reads a string (``1e-4``) taken as the float it is."""
-    value = yaml.safe_load(token)
-    if isinstance(value, str) and re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value):
-        return float(value)
-    return value
+    """A ``--set`` value: the YAML scalar or flow collection ``token``, read as the config
+    files are (:func:`earthworm_gym.yaml_files.parse_yaml`: ``1e-4`` is a float)."""
+    return parse_yaml(token, f"value {token!r}")
 
 
 def parse_set(option: str) -> tuple[str, list[str], list[Any]]:
@@ -242,9 +238,8 @@ def parse_set(option: str) -> tuple[str, list[str], list[Any]]:
             raise SweepError(f"--set {option!r}: an empty value (values are separated by commas)")
         try:
             values.append(_parse_value(token))
-        except yaml.YAMLError as exc:
-            problem = str(exc).splitlines()[0]
-            raise SweepError(f"--set {key}: value {token!r} is not a YAML value ({problem})") from None
+        except ValueError as exc:
+            raise SweepError(f"--set {key}: {exc}") from None
     if key in FORCED and any(v != FORCED[key] or type(v) is not type(FORCED[key]) for v in values):
         raise SweepError(f"--set {key}: not sweepable, forced to {json.dumps(FORCED[key])} by the sweep")
     for i, v in enumerate(values):
@@ -340,8 +335,10 @@ def plan_sweep(config_path: str | Path, seeds: Sequence[int], sets: Sequence[str
         raise SweepError("--total-timesteps and --set train.total_timesteps: give one")
     if "env.id" in parsed:
         raise SweepError("--set env.id: not sweepable (a sweep is of one task; sweep each task apart)")
-    with path.open() as fh:
-        raw = yaml.safe_load(fh) or {}
+    try:
+        raw = load_yaml("CONFIG", path) or {}
+    except ValueError as exc:
+        raise SweepError(str(exc)) from None
     if not isinstance(raw, dict):
         raise SweepError(f"CONFIG {str(config_path)!r}: must be a mapping of sections "
                          f"{sorted(TrainConfig.sections())}")

@@ -621,6 +621,8 @@ def train(config: TrainConfig, out: Path, resume: bool = False) -> Path:
     out = Path(out)
     if resume and not RunFolder(out).resumable():
         raise ValueError(f"--resume {str(out)!r}: no checkpoint in {str(out / 'checkpoints')!r}")
+    if not resume:
+        config.train.init_model()  # a missing start model, before anything is written
     out.mkdir(parents=True, exist_ok=True)
     plan = stages(config, out)
     if len(plan) > 1:  # the whole config, for --resume while the first stage runs
@@ -659,6 +661,7 @@ def main(argv: list[str] | None = None) -> None:
                 ap.error("a config file (or --resume DIR) is required")
             config = load_config(args.config, overrides)
             out = args.out or Path("runs") / f"{args.config.stem}_s{config.train.seed}"
+            config.train.init_model()  # a missing start model: a message, not a traceback
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 __all__ = [
     "boolean",
+    "existing_file",
     "finite_real",
     "integer",
     "is_integer",
@@ -25,6 +27,7 @@ __all__ = [
     "positive",
     "real_in",
     "real_range",
+    "seed",
 ]
 
 _REAL_TYPES = (int, float, np.integer, np.floating)
@@ -107,6 +110,27 @@ def integer(name: str, value: Any, low: int | None = None, high: int | None = No
     if high is not None and v > high:
         raise ValueError(f"{name} = {value!r}: must be an integer <= {high}")
     return v
+
+
+def seed(name: str, value: Any) -> int | None:
+    """``value`` as a random seed: None (fresh entropy) or an int >= 0 (Python or NumPy;
+    Gymnasium's ``np_random`` takes these)."""
+    if value is None:
+        return None
+    return integer(name, value, low=0)
+
+
+def existing_file(name: str, path: Any) -> Path:
+    """``path`` (a str or path) as a :class:`~pathlib.Path` of a file that exists; the
+    message says which of "does not exist" and "is a folder, not a file" holds."""
+    if not isinstance(path, (str, Path)):
+        raise ValueError(f"{name} = {path!r}: must be a file path")
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{name} {str(p)!r} is a folder, not a file")
+    if not p.is_file():
+        raise ValueError(f"{name} {str(p)!r} does not exist")
+    return p
 
 
 def real_range(name: str, value: Any, *, positive_low: bool = False,

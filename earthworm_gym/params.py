@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .checks import finite_real, positive
+from .yaml_files import load_yaml
 
 #: The default robot, package data of ``earthworm_gym`` (``configs/robot.yaml`` in the
 #: repository is the same file: a documented copy to edit and pass to :meth:`RobotParams.from_yaml`).
@@ -148,10 +148,7 @@ class RobotParams:
     def from_yaml(cls, path: str | Path = DEFAULT_ROBOT_YAML, **overrides: Any) -> RobotParams:
         """Load a robot YAML file; ``overrides`` replace single fields."""
         path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"robot parameter file {str(path)!r} does not exist")
-        with path.open() as fh:
-            data = yaml.safe_load(fh)
+        data = load_yaml("robot parameter file", path)
         if not isinstance(data, dict):
             raise ValueError(f"robot parameter file {str(path)!r} must hold a mapping")
         merged = dict(data)

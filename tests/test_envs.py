@@ -432,6 +432,68 @@ def test_bad_action_raises_and_leaves_state(bad):
         assert np.array_equal(r1[0], r2[0]) and r1[1:] == r2[1:]
 
 
+_REFUSED_RESETS = [  # (id, reset keywords a reset must refuse)
+    ("earthworm_gym/Turn-v0", dict(options={"target_heading": float("nan")})),
+    ("earthworm_gym/Waypoint-v0", dict(options={"waypoints": [[1.0, 2.0]]})),
+    ("earthworm_gym/Waypoint-v0", dict(options={"waypoints": "abc"})),
+    ("earthworm_gym/Command-v0", dict(options={"command": (1.0, 0.0)})),
+    ("earthworm_gym/Command-v0", dict(options={"schedule": [(0.0, 0.05, 0.0), (1e19, 0.1, 0.0)]})),
+    ("earthworm_gym/Command-v0", dict(options={"schedule": [(-0.04, 0.05, 0.0)]})),
+    ("earthworm_gym/StraightFault-v0", dict(options={"actuator_fault": "bogus"})),
+    ("earthworm_gym/Straight-v0", dict(seed=-1)),
+    ("earthworm_gym/Straight-v0", dict(seed=True)),
+    ("earthworm_gym/Straight-v0", dict(seed=1.5)),
+]
+
+
+@pytest.mark.parametrize("env_id, kwargs", _REFUSED_RESETS)
+@pytest.mark.parametrize("vector", [False, True], ids=["single", "vector"])
+def test_a_refused_reset_changes_nothing(env_id, kwargs, vector):
+    """A reset whose seed or options are refused raises ValueError before it seeds or
+    changes anything: the episode goes on exactly as its twin's, which was not asked to
+    reset (the same observations, rewards and infos), and a later seeded reset is as usual."""
+    def make():
+        if vector:
+            return gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+        return gym.make(env_id).unwrapped
+
+    env, twin = make(), make()
+    shape = env.action_space.shape
+    actions = np.random.default_rng(3).uniform(-1.0, 1.0, (10, *shape))
+    env.reset(seed=9)
+    twin.reset(seed=9)
+    for a in actions[:5]:
+        env.step(a)
+        twin.step(a)
+    with pytest.raises(ValueError, match=r"seed|options"):
+        env.reset(**kwargs)
+    for a in actions[5:]:
+        r1, r2 = env.step(a), twin.step(a)
+        assert np.array_equal(r1[0], r2[0]) and np.array_equal(r1[1], r2[1])
+        assert all(np.array_equal(r1[4][k], r2[4][k]) for k in r2[4] if k != "episode")
+    o1, _ = env.reset(seed=4)
+    o2, _ = twin.reset(seed=4)
+    assert np.array_equal(o1, o2)
+
+
+def test_vector_seeds_are_checked_before_any_robot_is_seeded():
+    """A seed list is checked whole (each None or an int >= 0, NumPy ints and a 1-d array
+    too) before the first robot is seeded; seed = s gives s, s + 1, ..."""
+    vec, twin = StraightVectorEnv(3), StraightVectorEnv(3)
+    _, a = vec.reset(seed=np.arange(4, 7))
+    _, b = twin.reset(seed=[4, np.int64(5), 6])
+    assert np.array_equal(a["head_heading"], b["head_heading"])
+    with pytest.raises(ValueError, match=r"seed\[1\] = -1: must be an integer >= 0"):
+        vec.reset(seed=[0, -1, 2])
+    with pytest.raises(ValueError, match=r"seed = 1.5: must be None, an integer >= 0"):
+        vec.reset(seed=1.5)
+    with pytest.raises(ValueError, match=r"seed\[0\] = True: must be an integer"):
+        vec.reset(seed=[True, 1, 2])
+    _, a = vec.reset()  # the generators go on from seeds 4, 5, 6 in both
+    _, b = twin.reset()
+    assert np.array_equal(a["head_heading"], b["head_heading"])
+
+
 def test_nonfinite_action_error_names_the_indices():
     env = StraightEnv()
     env.reset(seed=0)

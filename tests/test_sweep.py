@@ -53,7 +53,7 @@ def test_set_values_are_yaml_scalars_split_at_top_level_commas():
     ("train.progress_bar=true,false", "train.progress_bar: not sweepable, forced to false"),
     ("ppo.gamma=0.9,,0.99", "an empty value"),
     ("ppo.gamma=0.9,0.90", "value '0.90' given twice"),
-    ("ppo.net_arch=[64", "ppo.net_arch: value '\\[64' is not a YAML value"),
+    ("ppo.net_arch=[64", "ppo.net_arch: value '\\[64' is not valid YAML"),
 ])
 def test_bad_set_options_are_named(option, match):
     with pytest.raises(sweep.SweepError, match=match):

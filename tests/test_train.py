@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import re
 import shutil
 import subprocess
 import sys
@@ -96,12 +97,58 @@ def test_load_config_builds_no_environment(monkeypatch):
         ({"ppo": {"net_arch": {"pi": [64]}}}, "ppo.net_arch"),
         ({"ppo": {"net_arch": [64, 0]}}, "ppo.net_arch"),
         ({"ppo": {"use_sde": 1}}, "ppo.use_sde"),
+        ({"env": {"kwargs": {"params": {"plate_mass": 5.0}}}},
+         r"env.kwargs.params: not an environment argument here: the robot is the robot section"),
+        ({"env": {"kwargs": {"autoreset_mode": "next_step"}}}, "env.kwargs.autoreset_mode"),
     ],
 )
 def test_bad_config_fails_before_training_naming_it(tmp_path, sections, match):
     path = write_config(tmp_path, **sections)
     with pytest.raises(ValueError, match=match):
         train.load_config(path)
+
+
+def test_config_files_read_as_yaml_1_2_numbers_and_name_the_file_they_refuse(tmp_path):
+    """``3e-4`` (no dot: a string to YAML 1.1) reads as the float 0.0003 in a training config,
+    a robot file and a sweep's --set; a malformed, binary, missing or folder path gives
+    ValueError naming the file (and the line), not a parser's traceback."""
+    from agents import sweep
+
+    text = (ROOT / "configs" / "ppo_straight.yaml").read_text()
+    assert "learning_rate: 0.0003" in text
+    path = tmp_path / "exp.yaml"
+    path.write_text(text.replace("learning_rate: 0.0003", "learning_rate: 3e-4"))
+    assert train.load_config(path) == train.load_config(ROOT / "configs" / "ppo_straight.yaml")
+    robot = (ROOT / "configs" / "robot.yaml").read_text()
+    mass = RobotParams.default().plate_mass
+    (tmp_path / "robot.yaml").write_text(
+        re.sub(r"(?m)^plate_mass: .*$", f"plate_mass: {mass * 1e2:.6g}e-2", robot))
+    assert RobotParams.from_yaml(tmp_path / "robot.yaml") == RobotParams.default()
+    assert sweep.parse_set("ppo.learning_rate=1e-4,.5E3")[2] == [1e-4, 500.0]
+    (tmp_path / "bad.yaml").write_text("ppo:\n  gamma: [0.9\n")
+    (tmp_path / "binary.yaml").write_bytes(b"\xff\xfe\x00")
+    for name, match in (("bad.yaml", r"config file .*bad.yaml' is not valid YAML: .* line 3"),
+                        ("binary.yaml", r"config file .*binary.yaml' is not UTF-8 text"),
+                        ("missing.yaml", r"config file .*missing.yaml' does not exist"),
+                        ("", r"config file .* is a folder, not a file")):
+        with pytest.raises(ValueError, match=match):
+            train.load_config(tmp_path / name)
+    with pytest.raises(ValueError, match=r"robot parameter file .* is a folder, not a file"):
+        RobotParams.from_yaml(tmp_path)
+    with pytest.raises(ValueError, match=r"robot parameter file .*bad.yaml' is not valid YAML"):
+        RobotParams.from_yaml(tmp_path / "bad.yaml")
+
+
+def test_a_missing_start_model_is_refused_before_anything_is_written(tmp_path, capsys):
+    path = write_config(tmp_path, train={"init_from": str(tmp_path / "none" / "model.zip")})
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as exit_:
+        train.main([str(path), "--out", str(out)])
+    assert exit_.value.code == 2 and not out.exists()
+    assert "error: train.init_from = " in capsys.readouterr().err
+    with pytest.raises(ValueError, match="train.init_from"):
+        train.train(train.load_config(path), out)
+    assert not out.exists()
 
 
 def test_typed_config_reads_writes_and_equals_the_plain_sections():

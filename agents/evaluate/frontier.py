@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from agents.evaluate.rollouts import Policy, run_episodes
+from earthworm_gym import checks
 from earthworm_gym.params import RobotParams
 
 __all__ = ["EPISODES", "FRONTIER_PATH", "HOLD_S", "MEASURE_S", "STALL_FRACTION", "command_frontier",
@@ -59,10 +60,10 @@ def hand_frontier(path: str | Path = FRONTIER_PATH) -> list[dict[str, Any]]:
     ``time_sharing_cost_of_transport`` (two gaits alternated at the target speed,
     :func:`time_sharing_power`)."""
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise ValueError(f"frontier table {str(p)!r} does not exist (write it with "
                          "python benchmarks/energy_frontier.py --cmaes 600 --out ...)")
-    return json.loads(p.read_text())
+    return json.loads(checks.existing_file("frontier table", p).read_text())
 
 
 def frontier_bands(table: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:

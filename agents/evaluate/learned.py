@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from agents.tasks import task_spec
-from earthworm_gym import pretrained
+from earthworm_gym import checks, pretrained
 
 __all__ = ["DROPPED_ENV_KWARGS", "OBSERVATION_KWARGS", "LearnedPolicy", "default_policy_path",
            "load_learned_policy", "policy_config_path", "vecnormalize_path"]
@@ -121,9 +121,7 @@ def load_learned_policy(task: str, policy_path: str | Path,
     from stable_baselines3 import PPO
 
     env_id = task_spec(task).env_id
-    path = Path(policy_path)
-    if not path.is_file():
-        raise ValueError(f"policy {str(path)!r} does not exist")
+    path = checks.existing_file("policy", policy_path)
     info: dict[str, Any] = {"path": str(path), "vecnormalize": None, "config": None,
                             "trained_model": None, "dropped_env_kwargs": {},
                             "max_episode_steps": None}

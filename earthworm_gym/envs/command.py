@@ -41,6 +41,9 @@ WINDOW_S = 2.4
 #: What ``reward_energy`` charges (``energy_cost``): the step's friction energy, or its part
 #: above the floor ``xi_min M g`` per metre the centre of mass moves.
 ENERGY_COSTS = ("dissipation", "excess")
+#: The latest time a schedule entry may take effect (s; a year): later ones would never come
+#: and only overflow the step counters.
+MAX_SCHEDULE_TIME = 3.15e7
 #: The command region's defaults (docs/environments.md, "Command-v0": measured by
 #: benchmarks/command_gaits.py): the fastest forward speed (m/s), the fastest yaw rate
 #: (rad/s), the smallest turning radius (m) and the forward speed lost per unit of yaw
@@ -411,7 +414,7 @@ class CommandTask(Task):
             if len(entry) != 3:
                 raise ValueError(f"{key} = {entry!r}: must be (time s, forward speed m/s, "
                                  "yaw rate rad/s)")
-            t = finite_real(f"{key} time", entry[0])
+            t = real_in(f"{key} time", entry[0], 0.0, MAX_SCHEDULE_TIME)
             step = round(t / self.dt)
             if j == 0 and step != 0:
                 raise ValueError(f"{key}: time = {t!r} s: the first entry must be at time 0")
@@ -459,14 +462,21 @@ class CommandTask(Task):
             else _NEVER
 
     # ----------------------------------------------------------------- Task API
+    def _check_floor(self, robots: RobotBatch) -> None:
+        if self.energy_cost == "excess" and robots.plate_friction is not None:
+            raise ValueError("energy_cost = 'excess' needs a uniform floor: its friction floor "
+                             "xi_min M g per metre is no bound on a friction field (terrain)")
+
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+        self._check_floor(robots)
+        self._schedule_from(options)
+
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """A random command and the step of its change (draws: the seed of the episode's
         command generator; from that generator the interval, then the command), or
         ``options={"command": (v, w)}`` (held all episode) or
         ``options={"schedule": [(t, v, w), ...]}`` (no draws)."""
-        if self.energy_cost == "excess" and robots.plate_friction is not None:
-            raise ValueError("energy_cost = 'excess' needs a uniform floor: its friction floor "
-                             "xi_min M g per metre is no bound on a friction field (terrain)")
+        self._check_floor(robots)
         rows = self._schedule_from(options)
         for i in idx:
             self.changes[i] = 0
@@ -630,7 +640,7 @@ class CommandEnv(EarthwormEnv):
 
     Reset `options`: `{"command": (v, w)}` holds one command all episode;
     `{"schedule": [(t, v, w), ...]}` (time s from the episode's start, the first at 0, at
-    least a step apart; m/s; rad/s) switches to each entry at step `round(t / dt)` and
+    least a step apart, at most a year; m/s; rad/s) switches to each entry at step `round(t / dt)` and
     holds the last one. Either draws nothing; a speed outside [0, `max_forward_speed`] or
     a yaw rate outside [-`max_yaw_rate`, `max_yaw_rate`] raises `ValueError` naming the
     entry and the range (the region's other edges only bound the random draws).

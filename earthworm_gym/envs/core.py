@@ -209,7 +209,8 @@ class Task(abc.ABC):
     Subclasses set :attr:`obs_columns`, :attr:`reward_terms` (the info keys of their
     reward terms, in summation order), :attr:`info_columns` and :attr:`reset_options`
     (the keys :meth:`reset` reads from ``options``; the environments refuse any other key,
-    :func:`check_reset_options`) and :attr:`state_fields` (the attributes that hold robot
+    :func:`check_reset_options`, and any value :meth:`check_options` refuses, before
+    anything changes) and :attr:`state_fields` (the attributes that hold robot
     i's goal state in row or item i: arrays of first axis ``B`` and lists of length ``B``,
     what :meth:`robot_state` copies), and implement the abstract methods.
     """
@@ -233,6 +234,13 @@ class Task(abc.ABC):
         self.body_length = params.body_length
         self.goal_obs = np.zeros((B, len(self.obs_columns)))
         self.info_values = np.zeros((B, len(self.info_columns)))
+
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+        """``ValueError`` for reset ``options`` (keys of :attr:`reset_options`) whose values
+        :meth:`reset` cannot take. The environments call it before they seed or change
+        anything, so that a refused reset leaves the episode as it was. Here: a task without
+        reset options (only their keys are checked, by :func:`check_reset_options`)."""
+        return None
 
     @abc.abstractmethod
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
@@ -733,6 +741,16 @@ class RobotBatch:
         return np.roll(self.trail[i], -int(self.trail_next[i]), axis=0)[self.trail_length - k:]
 
     # ----------------------------------------------------------------- reset
+    def check_options(self, options: Mapping[str, Any]) -> None:
+        """``ValueError`` for reset ``options`` whose values :meth:`reset` cannot take (a
+        fault this robot cannot have, the task's :meth:`Task.check_options`), before
+        anything is seeded or changed."""
+        if "actuator_fault" in options:
+            fault = fault_from_spec("options['actuator_fault']", options["actuator_fault"])
+            if fault is not None:
+                fault.check_segments(self.n_segments)
+        self.task.check_options(self, options)
+
     def reset(self, idx: np.ndarray, options: Mapping[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Start a new episode for robots ``idx`` (their ``rngs`` must be set).
@@ -1058,12 +1076,17 @@ class RobotBatch:
 
 def seeds_for(seed: int | Sequence[int | None] | None, num: int) -> list[int | None]:
     """Per-robot seeds as ``SyncVectorEnv`` makes them: ``None`` -> all None, an int ``s``
-    -> ``s, s + 1, ...``, a sequence -> itself (length checked)."""
+    -> ``s, s + 1, ...``, a sequence (or 1-d array) -> itself; each checked
+    (:func:`checks.seed`) and the length too, before any robot is seeded."""
     if seed is None:
         return [None] * num
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + i for i in range(num)]
-    seeds = list(seed)
-    if len(seeds) != num:
-        raise ValueError(f"seed list must have length num_envs = {num}, got {len(seeds)}")
-    return seeds
+    if checks.is_integer(seed):
+        first = checks.seed("seed", seed)
+        return [first + i for i in range(num)]
+    if isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)) \
+            or np.ndim(seed) != 1:
+        raise ValueError(f"seed = {seed!r}: must be None, an integer >= 0, or a list of "
+                         f"num_envs = {num} of them (each None or an integer >= 0)")
+    if len(seed) != num:
+        raise ValueError(f"seed list must have length num_envs = {num}, got {len(seed)}")
+    return [checks.seed(f"seed[{k}]", s) for k, s in enumerate(seed)]

@@ -197,12 +197,21 @@ class _TargetHeadingTask(Task):
         self._constants = np.array([self.heading_reward_weight, self._tolerance,
                                     self.success_bonus])
 
+    @staticmethod
+    def _given_target(options: Mapping[str, Any] | None) -> float | None:
+        """``options['target_heading']`` (rad, finite), or None when not given."""
+        if not options or "target_heading" not in options:
+            return None
+        return finite_real("options['target_heading']", options["target_heading"])
+
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+        self._given_target(options)
+
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """Target = start heading + s * U(turn_range_deg), s = -1 or +1 with equal odds
         (draws: the angle, then the sign). ``options={"target_heading": rad}`` sets the
         absolute target heading instead (no draws)."""
-        given = None if not options or "target_heading" not in options else finite_real(
-            "options['target_heading']", options["target_heading"])
+        given = self._given_target(options)
         lo, hi = self.turn_range_deg
         for i in idx:
             if given is not None:

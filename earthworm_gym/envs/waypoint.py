@@ -139,17 +139,30 @@ class WaypointTask(Task):
         self._constants = np.array([self.progress_reward_weight / self.body_length,
                                     self.reach_radius, self.reach_bonus, 1.0 / self.body_length])
 
+    def _given_waypoints(self, options: Mapping[str, Any] | None) -> np.ndarray | None:
+        """``options['waypoints']`` as a finite ``(n_waypoints, 2)`` float array (m), or None
+        when not given."""
+        if not options or "waypoints" not in options:
+            return None
+        value = options["waypoints"]
+        message = (f"options['waypoints'] = {value!r}: must be a finite ({self.n_waypoints}, 2) "
+                   "array of real numbers (m)")
+        try:
+            given = np.array(value)
+        except (TypeError, ValueError):  # ragged
+            raise ValueError(message) from None
+        if given.dtype.kind not in "iuf" or given.shape != (self.n_waypoints, 2) \
+                or not np.isfinite(given).all():
+            raise ValueError(f"{message}, got shape {given.shape} and dtype {given.dtype}")
+        return given.astype(np.float64)
+
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+        self._given_waypoints(options)
+
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """Sample the waypoints (see the class docstring), or take
         ``options={"waypoints": (W, 2) array}`` (m, world frame; no draws)."""
-        given = None
-        if options and "waypoints" in options:
-            given = np.asarray(options["waypoints"], dtype=np.float64)
-            if given.shape != (self.n_waypoints, 2) or not np.isfinite(given).all():
-                raise ValueError(
-                    f"options['waypoints'] must be a finite ({self.n_waypoints}, 2) array, "
-                    f"got shape {given.shape}"
-                )
+        given = self._given_waypoints(options)
         (d_lo, d_hi), (a_lo, a_hi) = self.waypoint_distance_range, self.waypoint_angle_range_deg
         for i in idx:
             if given is not None:
