@@ -87,13 +87,25 @@ class StayTask(Task):
         self.radius = positive("radius", radius)
         self.origin = np.zeros((self.num_robots, 2))
 
+    @staticmethod
+    def _given_origin(options: Mapping[str, Any] | None) -> np.ndarray | None:
+        """``options["origin"]`` as a finite (x, y) (m), or None when not given."""
+        if not options or "origin" not in options:
+            return None
+        origin = np.asarray(options["origin"], dtype=np.float64)
+        if origin.shape != (2,) or not np.isfinite(origin).all():
+            raise ValueError(f"options['origin'] = {options['origin']!r}: must be a finite "
+                             "(x, y), m")
+        return origin
+
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+        self._given_origin(options)  # before the environment changes anything
+
     def reset(self, robots: RobotBatch, idx: np.ndarray,
               options: Mapping[str, Any] | None) -> None:
         """The origin: the centre of mass at reset, or ``options["origin"]`` (x, y), m."""
-        if options and "origin" in options:
-            self.origin[idx] = np.asarray(options["origin"], dtype=np.float64)
-        else:
-            self.origin[idx] = robots.body[idx, 0:2]
+        origin = self._given_origin(options)
+        self.origin[idx] = robots.body[idx, 0:2] if origin is None else origin
         stay_refresh(idx, robots.body, self.origin, self.radius, 1.0 / self.body_length,
                      self.goal_obs, self.info_values)
 
@@ -196,6 +208,8 @@ def test_the_extra_task_state_restores_bit_for_bit():
     vec = make_vec(STAY.id, 2).unwrapped
     vec.reset(seed=8)
     vec.set_state(1, env.get_state())
+    with pytest.raises(ValueError, match=r"options\['origin'\]"):  # its check_options: nothing
+        env.reset(seed=3, options={"origin": (0.0, float("nan"))})  # changes, as below
     for a in rng.uniform(-1, 1, (5, N_ACT)):
         obs, reward, *_ = env.step(a)
         vobs, vreward, *_ = vec.step(np.stack([a, a]))
