@@ -446,6 +446,8 @@ def gait_to_dict(gait: Gait) -> dict[str, Any]:
 
 def gait_from_dict(data: Mapping[str, Any]) -> Gait:
     """Inverse of :func:`gait_to_dict` (JSON lists read back as tuples)."""
+    if not isinstance(data, Mapping):
+        raise ValueError(f"gait = {data!r}: must be a mapping with 'type' (gait_to_dict's)")
     kind = GAIT_TYPES[one_of("gait type", data.get("type"), sorted(GAIT_TYPES))]
     return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()
                    if k != "type"})
@@ -488,6 +490,9 @@ def preset(
         State string ``head + '0' * (n - len(head))``.
     """
     one_of("gait preset", name, sorted(PRESETS))
+    if params is not None and not isinstance(params, RobotParams):
+        raise ValueError(f"params = {params!r}: must be a RobotParams or None (the number of "
+                         "segments alone: n_segments=...)")
     if params is not None:
         if n_segments is not None and n_segments != params.n_segments:
             raise ValueError(

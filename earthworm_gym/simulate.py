@@ -95,8 +95,14 @@ def inertia_terms(params: RobotParams, s: np.ndarray, sdot: np.ndarray) -> tuple
 
 def validate_targets(params: RobotParams, targets: np.ndarray, name: str = "targets") -> np.ndarray:
     """Check a (T, n, 2) table of target lengths; returns it as C-contiguous float64."""
-    arr = np.asarray(targets, dtype=np.float64)
     n = params.n_segments
+    try:
+        arr = np.asarray(targets, dtype=np.float64)
+    except (TypeError, ValueError):
+        hint = " (a gait: pass gait.targets(params, dt, periods))" \
+            if hasattr(targets, "targets") else ""
+        raise ValueError(f"{name} must be an array of target lengths (m) of shape (T, {n}, 2), "
+                         f"got {type(targets).__name__}{hint}") from None
     if arr.ndim != 3 or arr.shape[1:] != (n, 2) or arr.shape[0] < 1:
         raise ValueError(f"{name} must have shape (T, {n}, 2) with T >= 1, got {arr.shape}")
     if not np.all(np.isfinite(arr)):

@@ -416,6 +416,7 @@ def test_actuator_speed_randomisation_slows_the_servos_and_widens_the_rate_bound
 @pytest.mark.parametrize("bad", [
     np.full(N_ACT, np.nan), np.r_[np.zeros(N_ACT - 1), np.inf], np.r_[-np.inf, np.zeros(N_ACT - 1)],
     np.zeros(N_ACT - 1), np.zeros((1, N_ACT)), np.zeros(N_ACT + 1), "not an action",
+    ["0.5"] * N_ACT, np.ones(N_ACT, dtype=bool), np.full(N_ACT, 0.5 + 0.5j),  # not real numbers
 ])
 def test_bad_action_raises_and_leaves_state(bad):
     actions = random_actions(12, seed=2)
@@ -430,6 +431,25 @@ def test_bad_action_raises_and_leaves_state(bad):
     for a in actions[6:]:
         r1, r2 = env.step(a), twin.step(a)
         assert np.array_equal(r1[0], r2[0]) and r1[1:] == r2[1:]
+
+
+def test_arguments_of_the_wrong_kind_get_an_error_naming_them():
+    """Values of the wrong kind where a user plausibly puts them get ValueError naming the
+    argument, not AttributeError or TypeError from deep inside."""
+    from earthworm_gym.gaits import gait_from_dict, preset
+    from earthworm_gym.simulate import simulate
+
+    P = RobotParams.default()
+    for n in (-1, 0, None, 2.5):
+        with pytest.raises(ValueError, match=rf"num_envs = {n}: must be an integer"):
+            gym.make_vec("earthworm_gym/Straight-v0", num_envs=n,
+                         vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match=r"gait = \[\]: must be a mapping with 'type'"):
+        gait_from_dict([])
+    with pytest.raises(ValueError, match=r"params = \{'n_segments': 6\}: must be a RobotParams"):
+        preset("rectilinear", {"n_segments": 6})
+    with pytest.raises(ValueError, match=r"targets must be an array .* got DiscreteGait \(a gait"):
+        simulate(P, preset("rectilinear", P), 0.1)
 
 
 _REFUSED_RESETS = [  # (id, reset keywords a reset must refuse)

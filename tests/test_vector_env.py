@@ -288,6 +288,7 @@ def test_task_options_on_vector_reset():
 # --------------------------------------------------------------------------- actions
 @pytest.mark.parametrize("bad", [
     np.full((4, N_ACT), np.nan), np.zeros((4, N_ACT - 1)), np.zeros((3, N_ACT)), np.zeros(N_ACT),
+    np.ones((4, N_ACT), dtype=bool), np.full((4, N_ACT), "0.5"),
 ])
 def test_bad_actions_raise_and_leave_state(bad):
     actions = np.random.default_rng(2).uniform(-1, 1, (10, 4, N_ACT))

@@ -115,6 +115,7 @@ COMMON_DOC = r"""
 def make_robot_batch(task_class: type[Task], num_robots: int, options: EnvOptions,
                      task_kwargs: Mapping[str, Any] | None = None) -> RobotBatch:
     """Build the task and the :class:`RobotBatch` of ``num_robots`` robots doing it."""
+    num_robots = checks.integer("num_envs", num_robots, low=1)  # before the task sizes by it
     task = task_class(num_robots, options.params, options.dt, **dict(task_kwargs or {}))
     return RobotBatch(num_robots, task, options)
 

@@ -145,16 +145,21 @@ def render_fps_for(dt: float) -> int | float:
 
 
 def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``actions`` as a float64 array of ``shape``; ``ValueError`` on a wrong shape.
+    """``actions`` as a float64 array of ``shape``; ``ValueError`` on a wrong shape or on
+    values that are not real numbers (text, bools, complex numbers, objects).
 
     NaN and infinite entries are caught by :meth:`RobotBatch.advance` (in the kernel that
     maps actions to targets, before it writes anything), which raises
     :func:`nonfinite_action_error` and changes nothing.
     """
     try:
-        arr = np.asarray(actions, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+        arr = np.asarray(actions)
+    except (TypeError, ValueError) as err:  # ragged
         raise ValueError(f"action must be a numeric array of shape {shape}: {err}") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"action must be an array of real numbers of shape {shape}, got dtype "
+                         f"{arr.dtype}")
+    arr = np.asarray(arr, dtype=np.float64)
     if arr.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {arr.shape}")
     return arr
