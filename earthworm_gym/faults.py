@@ -102,6 +102,13 @@ class ActuatorFault:
         return f"{names} {self.kind} {self.value:g}"
 
 
+def _items(name: str, value: Any) -> tuple[Any, ...]:
+    """``value``, a list or tuple (not a string), as a tuple."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValueError(f"{name} = {value!r}: must be a list")
+    return tuple(value)
+
+
 @dataclasses.dataclass(frozen=True)
 class FaultGenerator:
     """Faults drawn per episode and robot: with probability ``probability`` one fault,
@@ -125,7 +132,7 @@ class FaultGenerator:
         set_(self, "probability", checks.real_in("actuator_faults probability",
                                                  self.probability, 0.0, 1.0))
         for name, allowed in (("sides", FAULT_SIDES), ("kinds", FAULT_KINDS)):
-            values = tuple(getattr(self, name))
+            values = _items(f"actuator_faults {name}", getattr(self, name))
             if not values or any(v not in allowed for v in values) or \
                     len(set(values)) != len(values):
                 raise ValueError(f"actuator_faults {name} = {getattr(self, name)!r}: must be "
@@ -137,7 +144,7 @@ class FaultGenerator:
             "actuator_faults slow_range", self.slow_range, positive_low=True, hi_bound=1.0))
         if self.segments is not None:
             segs = tuple(checks.integer("actuator_faults segments", s, low=1)
-                         for s in self.segments)
+                         for s in _items("actuator_faults segments", self.segments))
             if not segs or len(set(segs)) != len(segs):
                 raise ValueError(f"actuator_faults segments = {self.segments!r}: must be "
                                  "distinct segment numbers (1 = head)")
@@ -183,7 +190,7 @@ def faults_from_spec(spec: Any) -> ActuatorFault | FaultGenerator | None:
     :class:`FaultGenerator`, a dict of its fields, or ``"default"`` for its defaults)."""
     if spec is None or isinstance(spec, (ActuatorFault, FaultGenerator)):
         return spec
-    if spec == "default":
+    if isinstance(spec, str) and spec == "default":
         return FaultGenerator()
     if isinstance(spec, Mapping):
         if "segment" in spec:

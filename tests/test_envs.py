@@ -450,6 +450,11 @@ def test_arguments_of_the_wrong_kind_get_an_error_naming_them():
         preset("rectilinear", {"n_segments": 6})
     with pytest.raises(ValueError, match=r"targets must be an array .* got DiscreteGait \(a gait"):
         simulate(P, preset("rectilinear", P), 0.1)
+    for key, value in (("segments", 3), ("sides", "left"), ("kinds", None)):
+        with pytest.raises(ValueError, match=rf"actuator_faults {key} = .*: must be a list"):
+            StraightEnv(actuator_faults={key: value})
+    with pytest.raises(ValueError, match=r"actuator_faults must be None, 'default'"):
+        StraightEnv(actuator_faults=np.array([1, 2]))
 
 
 _REFUSED_RESETS = [  # (id, reset keywords a reset must refuse)
