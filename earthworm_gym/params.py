@@ -136,9 +136,10 @@ class RobotParams:
         if not isinstance(data, Mapping):
             raise ValueError(f"robot parameters must be a mapping, got {type(data).__name__}")
         names = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(data) - set(names))
+        unknown = sorted(map(repr, set(data) - set(names)))  # repr: keys of any type sort
         if unknown:
-            raise ValueError(f"unknown robot parameter(s) {unknown}; allowed: {names}")
+            raise ValueError(f"unknown robot parameter(s) [{', '.join(unknown)}]; allowed: "
+                             f"{names}")
         missing = [k for k in names if k not in data]
         if missing:
             raise ValueError(f"missing robot parameter(s) {missing}")
@@ -152,9 +153,11 @@ class RobotParams:
         if not isinstance(data, dict):
             raise ValueError(f"robot parameter file {str(path)!r} must hold a mapping")
         merged = dict(data)
-        unknown = sorted(set(overrides) - set(merged))
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - names)
         if unknown:
-            raise ValueError(f"unknown robot parameter override(s) {unknown}")
+            raise ValueError(f"unknown robot parameter override(s) {unknown}; allowed: "
+                             f"{sorted(names)}")
         merged.update(overrides)
         return cls.from_dict(merged)
 

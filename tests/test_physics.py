@@ -579,6 +579,25 @@ def test_invalid_stroke_and_limits_raise():
         P.replace(plate_size=1.0)
 
 
+def test_a_robot_file_may_leave_a_field_to_its_override(tmp_path):
+    """from_yaml's overrides may give a field the file lacks (it is a field, not unknown);
+    without it the field is named missing; a key that is no field is named unknown, as
+    any key type is."""
+    import yaml
+
+    data = P.to_dict()
+    del data["plate_mass"]
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert RobotParams.from_yaml(path, plate_mass=P.plate_mass) == P
+    with pytest.raises(ValueError, match=r"missing robot parameter\(s\) \['plate_mass'\]"):
+        RobotParams.from_yaml(path)
+    with pytest.raises(ValueError, match=r"unknown robot parameter override\(s\) \['plate_size'\]"):
+        RobotParams.from_yaml(path, plate_size=0.1)
+    with pytest.raises(ValueError, match=r"unknown robot parameter\(s\) \[1\]"):
+        RobotParams.from_dict({**P.to_dict(), 1: 0.5})
+
+
 @pytest.mark.parametrize(
     "targets, match",
     [(np.full((5, 6), 0.08), "shape"), (np.full((5, 5, 2), 0.08), "shape"),
