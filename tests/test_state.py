@@ -365,7 +365,10 @@ def test_malformed_states_are_refused_before_anything_is_written():
            ({"fault": "stuck"}, "state.fault"),
            ({"floor": dataclasses.replace(draw, geom=draw.geom[:3])}, "state.floor"),
            ({"floor": None}, "state.floor"),
-           ({"task_state": {**state.task_state, "origin": np.zeros(3)}}, "'origin'")]
+           ({"task_state": {**state.task_state, "origin": np.zeros(3)}}, "'origin'"),
+           ({"arrays": {**state.arrays, "body": np.where(np.arange(state.arrays["body"].size)
+                                                          == 2, np.nan, state.arrays["body"])}},
+            r"robot state field 'body': NaN or infinite values at \[\[2\]\]")]
     target = gym.make("earthworm_gym/StraightTerrain-v0").unwrapped
     target.reset(seed=1)
     before = _robot_arrays(target)

@@ -942,6 +942,10 @@ class RobotBatch:
                 raise ValueError(f"state field {name!r}: {has} has it and {lacks} does not "
                                  f"(built with another {self._STATE_OPTION[name]})")
         _check_rows("robot", arrays, state.arrays)
+        for name, value in state.arrays.items():  # a robot the physics reached has no NaN
+            if value.dtype.kind == "f" and not np.isfinite(value).all():
+                raise ValueError(f"robot state field {name!r}: NaN or infinite values at "
+                                 f"{np.argwhere(~np.isfinite(value)).tolist()}")
         self.task.check_robot_state(state.task_state)
         if state.fault is not None and not isinstance(state.fault, ActuatorFault):
             raise ValueError(f"state.fault: an ActuatorFault or None, got "
