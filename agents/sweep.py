@@ -207,8 +207,12 @@ def _split_values(text: str) -> list[str]:
 
 def _parse_value(token: str) -> Any:
     """A ``--set`` value: the YAML scalar or flow collection ``token``, read as the config
-    files are (:func:`earthworm_gym.yaml_files.parse_yaml`: ``1e-4`` is a float)."""
-    return parse_yaml(token, f"value {token!r}")
+    files are (:func:`earthworm_gym.yaml_files.parse_yaml`: ``1e-4`` is a float), and a
+    number quoted as a string (``'1e-4'``) taken as the float it is too."""
+    value = parse_yaml(token, f"value {token!r}")
+    if isinstance(value, str) and re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value):
+        return float(value)
+    return value
 
 
 def parse_set(option: str) -> tuple[str, list[str], list[Any]]:

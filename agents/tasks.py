@@ -149,7 +149,7 @@ _sync()
 
 def task_spec(name: str) -> TaskSpec:
     """The :class:`TaskSpec` of task ``name``."""
-    if name not in TASKS:
+    if isinstance(name, str) and name not in TASKS:
         _sync()
     return TASKS[checks.one_of("task", name, TASKS)]
 

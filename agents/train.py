@@ -61,12 +61,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import yaml
 
 from agents.config import TrainConfig, TrainLoopConfig
 from agents.run_folder import Evaluation, RunFolder, best_score, best_so_far, model_steps
 from agents.tasks import task_for_env_id
 from earthworm_gym.integrations.sb3 import SB3VecEnvAdapter
+from earthworm_gym.yaml_files import dump_yaml
 
 if TYPE_CHECKING:
     from stable_baselines3 import PPO
@@ -514,7 +514,7 @@ def _continue_noise(model: PPO) -> None:
 def write_config(config: TrainConfig, path: Path) -> None:
     """``config`` as the YAML file ``path`` (a run folder's ``config.yaml``)."""
     with Path(path).open("w") as fh:
-        yaml.safe_dump(config.to_dict(), fh, sort_keys=False)
+        dump_yaml(config.to_dict(), fh)
 
 
 def _write_config(stage: Stage) -> None:

@@ -9,6 +9,7 @@ value and what is allowed. A bool is never a number here, though Python counts i
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -89,9 +90,9 @@ def one_of(name: str, value: Any, choices: Iterable[Any]) -> Any:
     """``value`` itself when it equals one of ``choices`` (names, usually); the message lists
     them. An unhashable value is refused as any other, not with ``TypeError``."""
     allowed = list(choices)
-    try:
-        known = bool(value in allowed)
-    except (TypeError, ValueError):  # a value whose == gives no truth value (an array)
+    try:  # an array is no name, though a one-element one compares equal to it
+        known = not isinstance(value, np.ndarray) and bool(value in allowed)
+    except (TypeError, ValueError):  # a value whose == gives no truth value
         known = False
     if not known:
         raise ValueError(f"{name} = {value!r}: must be one of {allowed}")
@@ -113,8 +114,8 @@ def integer(name: str, value: Any, low: int | None = None, high: int | None = No
 
 
 def seed(name: str, value: Any) -> int | None:
-    """``value`` as a random seed: None (fresh entropy) or an int >= 0 (Python or NumPy;
-    Gymnasium's ``np_random`` takes these)."""
+    """``value`` as a random seed: None (fresh entropy) or an int >= 0, returned as a Python
+    int (Gymnasium's ``np_random`` takes Python ints only; a NumPy int is converted)."""
     if value is None:
         return None
     return integer(name, value, low=0)
@@ -123,7 +124,7 @@ def seed(name: str, value: Any) -> int | None:
 def existing_file(name: str, path: Any) -> Path:
     """``path`` (a str or path) as a :class:`~pathlib.Path` of a file that exists; the
     message says which of "does not exist" and "is a folder, not a file" holds."""
-    if not isinstance(path, (str, Path)):
+    if not isinstance(path, (str, os.PathLike)):
         raise ValueError(f"{name} = {path!r}: must be a file path")
     p = Path(path)
     if p.is_dir():

@@ -10,24 +10,30 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import yaml
 
 from . import checks
 
-__all__ = ["load_yaml", "parse_yaml"]
+__all__ = ["dump_yaml", "load_yaml", "parse_yaml"]
+
+#: YAML 1.2's floats with an exponent that YAML 1.1 reads as strings (``1e-4``, ``-2E+3``,
+#: ``.5e3``, ``1.e5``: no dot, or no sign in the exponent)
+_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
 
 
 class _Loader(yaml.SafeLoader):
-    """The safe loader, with YAML 1.2's floats that need no dot (``1e-4``, ``-2E+3``)."""
+    """The safe loader, reading :data:`_EXPONENT_FLOAT` as floats."""
 
 
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+.0123456789"),
-)
+class _Dumper(yaml.SafeDumper):
+    """The safe dumper, quoting a string that :class:`_Loader` would read as a float."""
+
+
+for _cls in (_Loader, _Dumper):
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT,
+                               list("-+.0123456789"))
 
 
 def parse_yaml(text: str, what: str = "YAML text") -> Any:
@@ -40,6 +46,11 @@ def parse_yaml(text: str, what: str = "YAML text") -> Any:
         where = "" if mark is None else f" at line {mark.line + 1}, column {mark.column + 1}"
         problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
         raise ValueError(f"{what} is not valid YAML: {problem}{where}") from None
+
+
+def dump_yaml(data: Any, stream: IO[str]) -> None:
+    """Write ``data`` as :func:`parse_yaml` reads it back (keys in their order)."""
+    yaml.dump(data, stream, Dumper=_Dumper, sort_keys=False)
 
 
 def load_yaml(what: str, path: str | Path) -> Any:

@@ -433,6 +433,19 @@ def test_bad_action_raises_and_leaves_state(bad):
         assert np.array_equal(r1[0], r2[0]) and r1[1:] == r2[1:]
 
 
+def test_a_name_in_an_array_is_not_the_name():
+    """A one-element array compares equal to its string; it is refused, as a task name of
+    another type is by agents.tasks.task_spec (which looks it up in the registry first)."""
+    from agents.tasks import task_spec
+    from earthworm_gym import checks
+
+    assert checks.one_of("model", "dynamic", ("dynamic", "kinematic")) == "dynamic"
+    with pytest.raises(ValueError, match=r"model = array\(\['dynamic'\]"):
+        checks.one_of("model", np.array(["dynamic"]), ("dynamic", "kinematic"))
+    with pytest.raises(ValueError, match=r"task = \['turn'\]: must be one of"):
+        task_spec(["turn"])
+
+
 def test_arguments_of_the_wrong_kind_get_an_error_naming_them():
     """Values of the wrong kind where a user plausibly puts them get ValueError naming the
     argument, not AttributeError or TypeError from deep inside."""
@@ -463,7 +476,7 @@ _REFUSED_RESETS = [  # (id, reset keywords a reset must refuse)
     ("earthworm_gym/Waypoint-v0", dict(options={"waypoints": "abc"})),
     ("earthworm_gym/Command-v0", dict(options={"command": (1.0, 0.0)})),
     ("earthworm_gym/Command-v0", dict(options={"schedule": [(0.0, 0.05, 0.0), (1e19, 0.1, 0.0)]})),
-    ("earthworm_gym/Command-v0", dict(options={"schedule": [(-0.04, 0.05, 0.0)]})),
+    ("earthworm_gym/Command-v0", dict(options={"schedule": [(-1.0, 0.05, 0.0)]})),
     ("earthworm_gym/StraightFault-v0", dict(options={"actuator_fault": "bogus"})),
     ("earthworm_gym/Straight-v0", dict(seed=-1)),
     ("earthworm_gym/Straight-v0", dict(seed=True)),
@@ -499,6 +512,22 @@ def test_a_refused_reset_changes_nothing(env_id, kwargs, vector):
     o1, _ = env.reset(seed=4)
     o2, _ = twin.reset(seed=4)
     assert np.array_equal(o1, o2)
+
+
+def test_a_schedule_may_be_read_once():
+    """A schedule given as an iterator (of iterators) is read once, in the check before the
+    reset, and gives the episode the same list gives; a first time a little below 0 (float
+    arithmetic) still rounds to step 0."""
+    rows = [(0.0, 0.05, 0.0), (1.0, 0.1, 0.02)]
+    results = []
+    for schedule in (rows, iter(rows), (iter(r) for r in rows),
+                     [(-1e-12, 0.05, 0.0), rows[1]]):
+        env = gym.make("earthworm_gym/Command-v0").unwrapped
+        obs, _ = env.reset(seed=0, options={"schedule": schedule})
+        for _ in range(15):
+            obs, *_ = env.step(np.zeros(env.action_space.shape))
+        results.append(obs)
+    assert all(np.array_equal(r, results[0]) for r in results[1:])
 
 
 def test_vector_seeds_are_checked_before_any_robot_is_seeded():

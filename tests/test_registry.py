@@ -98,8 +98,9 @@ class StayTask(Task):
                              "(x, y), m")
         return origin
 
-    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> Mapping[str, Any]:
         self._given_origin(options)  # before the environment changes anything
+        return options
 
     def reset(self, robots: RobotBatch, idx: np.ndarray,
               options: Mapping[str, Any] | None) -> None:

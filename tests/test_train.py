@@ -25,6 +25,7 @@ from agents.run_folder import (
     model_steps,
 )
 from earthworm_gym import RobotParams
+from earthworm_gym.yaml_files import dump_yaml, load_yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -124,7 +125,12 @@ def test_config_files_read_as_yaml_1_2_numbers_and_name_the_file_they_refuse(tmp
     (tmp_path / "robot.yaml").write_text(
         re.sub(r"(?m)^plate_mass: .*$", f"plate_mass: {mass * 1e2:.6g}e-2", robot))
     assert RobotParams.from_yaml(tmp_path / "robot.yaml") == RobotParams.default()
-    assert sweep.parse_set("ppo.learning_rate=1e-4,.5E3")[2] == [1e-4, 500.0]
+    assert sweep.parse_set("ppo.learning_rate=1e-4,.5E3,'2e-4'")[2] == [1e-4, 500.0, 2e-4]
+    saved = tmp_path / "saved.yaml"  # what a run writes reads back equal: a string that
+    plain = {**train.load_config(path).to_dict(), "notes": {"tag": "1e5"}}  # looks like a
+    with saved.open("w") as fh:  # number is quoted
+        dump_yaml(plain, fh)
+    assert "tag: '1e5'" in saved.read_text() and load_yaml("config file", saved) == plain
     (tmp_path / "bad.yaml").write_text("ppo:\n  gamma: [0.9\n")
     (tmp_path / "binary.yaml").write_bytes(b"\xff\xfe\x00")
     for name, match in (("bad.yaml", r"config file .*bad.yaml' is not valid YAML: .* line 3"),

@@ -183,7 +183,7 @@ class EarthwormEnv(gym.Env[np.ndarray, np.ndarray]):
         options = check_reset_options(options, (*self.task_class.reset_options,
                                                  *self._robots.reset_options))
         seed = checks.seed("seed", seed)
-        self._robots.check_options(options)  # before anything is seeded or changed
+        options = self._robots.check_options(options)  # before anything is seeded or changed
         super().reset(seed=seed)
         self._robots.rngs[0] = self.np_random
         obs, info = self._robots.reset(np.zeros(1, dtype=np.int64), options or None)

@@ -386,6 +386,15 @@ class CommandTask(Task):
                              f"{self.max_yaw_rate!r}]")
         return v, w
 
+    @staticmethod
+    def _schedule_entries(value: Any) -> list[tuple[Any, ...]]:
+        """``options['schedule']`` as a list of tuples (each entry read once)."""
+        try:
+            return [tuple(e) for e in value]
+        except TypeError:
+            raise ValueError(f"options['schedule'] = {value!r}: must be a list of (time s, "
+                             "forward speed m/s, yaw rate rad/s)") from None
+
     def _schedule_from(self, options: Mapping[str, Any] | None) -> np.ndarray | None:
         """``options``' command or schedule as ``(S, 3)`` rows (step, speed, yaw rate), or
         None (random draws)."""
@@ -400,12 +409,7 @@ class CommandTask(Task):
                 raise ValueError(f"options['command'] = {value!r}: must be (forward speed m/s, "
                                  "yaw rate rad/s)")
             return np.array([[0.0, *self._check_command("options['command']", *value)]])
-        value = options["schedule"]
-        try:
-            entries = [tuple(e) for e in value]
-        except TypeError:
-            raise ValueError(f"options['schedule'] = {value!r}: must be a list of (time s, "
-                             "forward speed m/s, yaw rate rad/s)") from None
+        entries = self._schedule_entries(options["schedule"])
         if not entries:
             raise ValueError("options['schedule']: must have at least one entry")
         rows = []
@@ -414,7 +418,10 @@ class CommandTask(Task):
             if len(entry) != 3:
                 raise ValueError(f"{key} = {entry!r}: must be (time s, forward speed m/s, "
                                  "yaw rate rad/s)")
-            t = real_in(f"{key} time", entry[0], 0.0, MAX_SCHEDULE_TIME)
+            t = finite_real(f"{key} time", entry[0])
+            if t > MAX_SCHEDULE_TIME:
+                raise ValueError(f"{key}: time = {t!r} s: must be at most {MAX_SCHEDULE_TIME} s "
+                                 "(a year)")
             step = round(t / self.dt)
             if j == 0 and step != 0:
                 raise ValueError(f"{key}: time = {t!r} s: the first entry must be at time 0")
@@ -467,9 +474,12 @@ class CommandTask(Task):
             raise ValueError("energy_cost = 'excess' needs a uniform floor: its friction floor "
                              "xi_min M g per metre is no bound on a friction field (terrain)")
 
-    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> Mapping[str, Any]:
         self._check_floor(robots)
+        if "schedule" in options:  # read once: it may be an iterator, of iterators
+            options = {**options, "schedule": self._schedule_entries(options["schedule"])}
         self._schedule_from(options)
+        return options
 
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """A random command and the step of its change (draws: the seed of the episode's

@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import abc
 import copy
+import decimal
 import math
+import numbers
 import re
 import zlib
 from collections.abc import Callable, Mapping, Sequence
@@ -156,7 +158,9 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> np.ndarray:
         arr = np.asarray(actions)
     except (TypeError, ValueError) as err:  # ragged
         raise ValueError(f"action must be a numeric array of shape {shape}: {err}") from None
-    if arr.dtype.kind not in "iuf":
+    if arr.dtype.kind not in "iuf" and not (  # objects: each a real number (a Decimal too)
+            arr.dtype.kind == "O" and all(isinstance(x, (numbers.Real, decimal.Decimal))
+                                          and not isinstance(x, bool) for x in arr.flat)):
         raise ValueError(f"action must be an array of real numbers of shape {shape}, got dtype "
                          f"{arr.dtype}")
     arr = np.asarray(arr, dtype=np.float64)
@@ -240,12 +244,14 @@ class Task(abc.ABC):
         self.goal_obs = np.zeros((B, len(self.obs_columns)))
         self.info_values = np.zeros((B, len(self.info_columns)))
 
-    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> Mapping[str, Any]:
         """``ValueError`` for reset ``options`` (keys of :attr:`reset_options`) whose values
-        :meth:`reset` cannot take. The environments call it before they seed or change
-        anything, so that a refused reset leaves the episode as it was. Here: a task without
-        reset options (only their keys are checked, by :func:`check_reset_options`)."""
-        return None
+        :meth:`reset` cannot take; else the options :meth:`reset` is to read: ``options``
+        itself, or a copy whose one-shot values (an iterator) are read into lists. The
+        environments call it before they seed or change anything, so that a refused reset
+        leaves the robots as they were. Here: a task without reset options (their keys are
+        checked by :func:`check_reset_options`)."""
+        return options
 
     @abc.abstractmethod
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
@@ -746,15 +752,15 @@ class RobotBatch:
         return np.roll(self.trail[i], -int(self.trail_next[i]), axis=0)[self.trail_length - k:]
 
     # ----------------------------------------------------------------- reset
-    def check_options(self, options: Mapping[str, Any]) -> None:
+    def check_options(self, options: Mapping[str, Any]) -> Mapping[str, Any]:
         """``ValueError`` for reset ``options`` whose values :meth:`reset` cannot take (a
         fault this robot cannot have, the task's :meth:`Task.check_options`), before
-        anything is seeded or changed."""
+        anything is seeded or changed; else the options for :meth:`reset` (the task's)."""
         if "actuator_fault" in options:
             fault = fault_from_spec("options['actuator_fault']", options["actuator_fault"])
             if fault is not None:
                 fault.check_segments(self.n_segments)
-        self.task.check_options(self, options)
+        return self.task.check_options(self, options)
 
     def reset(self, idx: np.ndarray, options: Mapping[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -1085,17 +1091,21 @@ class RobotBatch:
 
 def seeds_for(seed: int | Sequence[int | None] | None, num: int) -> list[int | None]:
     """Per-robot seeds as ``SyncVectorEnv`` makes them: ``None`` -> all None, an int ``s``
-    -> ``s, s + 1, ...``, a sequence (or 1-d array) -> itself; each checked
+    -> ``s, s + 1, ...``, any other iterable (a list, a 1-d array) -> its items; each checked
     (:func:`checks.seed`) and the length too, before any robot is seeded."""
     if seed is None:
         return [None] * num
     if checks.is_integer(seed):
         first = checks.seed("seed", seed)
         return [first + i for i in range(num)]
-    if isinstance(seed, (str, bytes)) or not isinstance(seed, (Sequence, np.ndarray)) \
-            or np.ndim(seed) != 1:
-        raise ValueError(f"seed = {seed!r}: must be None, an integer >= 0, or a list of "
-                         f"num_envs = {num} of them (each None or an integer >= 0)")
-    if len(seed) != num:
-        raise ValueError(f"seed list must have length num_envs = {num}, got {len(seed)}")
-    return [checks.seed(f"seed[{k}]", s) for k, s in enumerate(seed)]
+    message = (f"seed = {seed!r}: must be None, an integer >= 0, or a list of num_envs = {num} "
+               "of them (each None or an integer >= 0)")
+    if isinstance(seed, (str, bytes, Mapping)):
+        raise ValueError(message)
+    try:
+        seeds = list(seed)
+    except TypeError:
+        raise ValueError(message) from None
+    if len(seeds) != num:
+        raise ValueError(f"seed list must have length num_envs = {num}, got {len(seeds)}")
+    return [checks.seed(f"seed[{k}]", s) for k, s in enumerate(seeds)]

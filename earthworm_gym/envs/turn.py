@@ -204,8 +204,9 @@ class _TargetHeadingTask(Task):
             return None
         return finite_real("options['target_heading']", options["target_heading"])
 
-    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> Mapping[str, Any]:
         self._given_target(options)
+        return options
 
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """Target = start heading + s * U(turn_range_deg), s = -1 or +1 with equal odds

@@ -169,7 +169,7 @@ class EarthwormVectorEnv(VectorEnv):
                 )
         idx = np.flatnonzero(mask)
         robots = self._robots
-        robots.check_options(options)  # before any robot is seeded or changed
+        options = robots.check_options(options)  # before any robot is seeded or changed
         for i in idx:
             if seeds[i] is not None or robots.rngs[i] is None:
                 robots.rngs[i], _ = seeding.np_random(seeds[i])

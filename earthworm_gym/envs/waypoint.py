@@ -156,8 +156,9 @@ class WaypointTask(Task):
             raise ValueError(f"{message}, got shape {given.shape} and dtype {given.dtype}")
         return given.astype(np.float64)
 
-    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> None:
+    def check_options(self, robots: RobotBatch, options: Mapping[str, Any]) -> Mapping[str, Any]:
         self._given_waypoints(options)
+        return options
 
     def reset(self, robots: RobotBatch, idx: np.ndarray, options: Mapping[str, Any] | None) -> None:
         """Sample the waypoints (see the class docstring), or take
