@@ -61,10 +61,10 @@ def test_pretrained_files_are_shipped(task):
 
 
 #: the committed config of a shipped policy where it is not ``configs/ppo_<task>.yaml``:
-#: Command's is the last run of its mirror-symmetric chain (ppo_command_mirror, then
-#: ppo_command_mirror_sharp and ppo_command_mirror_sharp2, each from the one before's best
-#: model with narrower tracking sigmas)
-SHIPPED_CONFIGS = {"command": "ppo_command_mirror_sharp2.yaml"}
+#: Command's is run 2 of its mirror-symmetric chain charged for the excess energy
+#: (ppo_command_mirror_excess_scratch, then ppo_command_mirror_excess_scratch_sharp from
+#: run 1's best model with narrower tracking sigmas)
+SHIPPED_CONFIGS = {"command": "ppo_command_mirror_excess_scratch_sharp.yaml"}
 
 
 @pytest.mark.parametrize("task", pretrained.TASKS)
@@ -94,7 +94,7 @@ def test_pretrained_straight_does_not_live_on_integration_error(learned_speed):
 #: tasks shipping every seed of a sweep -> their per-seed report in docs/results_over_seeds/
 SEED_REPORTS = {"straight": "straight.md", "straight_fault": "straight_fault.md",
                 "straight_terrain": "straight_terrain.md",
-                "turn": "turn_v1.md", "waypoint": "waypoint.md", "command": "command_mirror.md"}
+                "turn": "turn_v1.md", "waypoint": "waypoint.md", "command": "command_excess.md"}
 
 
 @pytest.mark.parametrize("task", [t for t in SEED_REPORTS if t in pretrained.TASKS])

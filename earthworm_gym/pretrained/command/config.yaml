@@ -7,9 +7,10 @@ env:
     gait_clock_period: 0.8
     ctrl_cost_weight: 0.001
     mean_command_interval: 5.0
-    speed_sigma: 0.00025
-    yaw_rate_sigma: 0.0005
-    energy_cost_weight: 10.0
+    speed_sigma: 0.0005
+    yaw_rate_sigma: 0.001
+    energy_cost_weight: 50.0
+    energy_cost: excess
   residual: null
 robot:
   config: null
@@ -48,7 +49,7 @@ finetune:
   noise_beta: 0.0
 train:
   total_timesteps: 4000000
-  seed: 2
+  seed: 4
   eval_every: 20000
   eval_episodes: 8
   best_by: reward
@@ -56,4 +57,4 @@ train:
   torch_threads: 1
   physics_threads: 1
   progress_bar: false
-  init_from: runs/command_mirror_sharp/s{seed}/best_model.zip
+  init_from: runs/command_mirror_excess_scratch/s{seed}/best_model.zip
