@@ -709,8 +709,9 @@ def test_cli_command_writes_the_frontier_of_every_policy(tmp_path) -> None:
     assert [r["share"] for r in rows] == [b["share"] for b in bands]
     for suffix in (".md", ".json", ".png"):
         assert (tmp_path / "all" / f"frontier_command{suffix}").is_file()
+    # the file holds the rows as written, a stalled policy's undefined cost as null
     assert json.loads((tmp_path / "all" / "frontier_command.json").read_text())["rows"] \
-        == res["frontier"]["rows"]
+        == ev.json_safe(res["frontier"]["rows"])
     assert not any(r["stalled"] for r in rows)  # the controller holds every speed
     none = ev.run(["--task", "command", "--episodes", "1", "--max-episode-steps", "20",
                    "--out", str(tmp_path / "q"), "--no-frontier"])
