@@ -84,7 +84,7 @@ from agents.run_folder import (
     model_steps,
 )
 from agents.tasks import task_for_env_id
-from earthworm_gym.yaml_files import load_yaml, parse_yaml
+from earthworm_gym.yaml_files import EXPONENT_FLOAT, load_yaml, parse_yaml
 
 __all__ = ["ERROR_FILE", "FORCED", "LOG_FILE", "REPORT_EVERY_S", "Sweep", "SweepError",
            "Trial", "main", "parse_set", "plan_sweep", "resume_sweep", "run_sweep", "run_trial",
@@ -210,7 +210,7 @@ def _parse_value(token: str) -> Any:
     files are (:func:`earthworm_gym.yaml_files.parse_yaml`: ``1e-4`` is a float), and a
     number quoted as a string (``'1e-4'``) taken as the float it is too."""
     value = parse_yaml(token, f"value {token!r}")
-    if isinstance(value, str) and re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", value):
+    if isinstance(value, str) and EXPONENT_FLOAT.fullmatch(value):
         return float(value)
     return value
 

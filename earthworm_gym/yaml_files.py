@@ -16,15 +16,15 @@ import yaml
 
 from . import checks
 
-__all__ = ["dump_yaml", "load_yaml", "parse_yaml"]
+__all__ = ["EXPONENT_FLOAT", "dump_yaml", "load_yaml", "parse_yaml"]
 
 #: YAML 1.2's floats with an exponent that YAML 1.1 reads as strings (``1e-4``, ``-2E+3``,
 #: ``.5e3``, ``1.e5``: no dot, or no sign in the exponent)
-_EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
+EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
 
 
 class _Loader(yaml.SafeLoader):
-    """The safe loader, reading :data:`_EXPONENT_FLOAT` as floats."""
+    """The safe loader, reading :data:`EXPONENT_FLOAT` as floats."""
 
 
 class _Dumper(yaml.SafeDumper):
@@ -32,7 +32,7 @@ class _Dumper(yaml.SafeDumper):
 
 
 for _cls in (_Loader, _Dumper):
-    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _EXPONENT_FLOAT,
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT,
                                list("-+.0123456789"))
 
 

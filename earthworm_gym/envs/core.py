@@ -757,10 +757,15 @@ class RobotBatch:
         fault this robot cannot have, the task's :meth:`Task.check_options`), before
         anything is seeded or changed; else the options for :meth:`reset` (the task's)."""
         if "actuator_fault" in options:
-            fault = fault_from_spec("options['actuator_fault']", options["actuator_fault"])
-            if fault is not None:
-                fault.check_segments(self.n_segments)
+            self._given_fault(options)
         return self.task.check_options(self, options)
+
+    def _given_fault(self, options: Mapping[str, Any]) -> ActuatorFault | None:
+        """``options['actuator_fault']`` as a fault this robot can have (None: sound)."""
+        fault = fault_from_spec("options['actuator_fault']", options["actuator_fault"])
+        if fault is not None:
+            fault.check_segments(self.n_segments)
+        return fault
 
     def reset(self, idx: np.ndarray, options: Mapping[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -777,9 +782,7 @@ class RobotBatch:
         # a fault given in the options replaces the draws (the same for every robot reset)
         given_fault = options is not None and "actuator_fault" in options
         if given_fault:
-            fault = fault_from_spec("options['actuator_fault']", options["actuator_fault"])
-            if fault is not None:
-                fault.check_segments(self.n_segments)
+            fault = self._given_fault(options)
         for i in idx:
             rng = self.rngs[i]
             if rng is None:
